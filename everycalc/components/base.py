@@ -1,0 +1,176 @@
+"""Component building blocks: parameters, variables, ports and the Component base.
+
+A component owns CasADi symbols named ``<component>.<variable>`` and returns its
+equations as residuals (``lhs - rhs``).  Ports are bundles of those symbols with
+a flow flag, as in ModelingToolkitStandardLibrary: ``connect`` makes the
+potentials equal and the flows sum to zero.  Parameters stay symbols; their
+numbers travel beside them until a study needs them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from ..errors import EveryCalcError
+
+
+class Param:
+    """A symbolic parameter declared on a component class.
+
+    ``check`` is "positive", "nonnegative", "fraction" (0 < x <= 1) or None; it
+    guards the values a user can give, so the model never divides by zero.
+    """
+
+    def __init__(self, unit: str, doc: str, default: float | None = None, check: str | None = None):
+        self.unit, self.doc, self.default, self.check = unit, doc, default, check
+
+    def __set_name__(self, owner, name):
+        self.name = name
+
+    def __get__(self, comp, owner=None):
+        return self if comp is None else comp._param_syms[self.name]
+
+    def validate(self, comp_name: str, value: float) -> float:
+        key = f"{comp_name}.{self.name}"
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise EveryCalcError(f"{key} must be a number in {self.unit}, got {value!r}.") from None
+        bad = {
+            "positive": value <= 0,
+            "nonnegative": value < 0,
+            "fraction": not 0 < value <= 1,
+        }.get(self.check, False)
+        if bad or value != value:
+            need = {"positive": "greater than 0", "nonnegative": "0 or more",
+                    "fraction": "in (0, 1]"}.get(self.check, "a number")
+            raise EveryCalcError(f"{key} must be {need} ({self.unit}), got {value:g}.")
+        return value
+
+
+@dataclass
+class Var:
+    """A model variable: an unknown, or a state when it has a derivative."""
+    sym: ca.SX
+    unit: str
+    doc: str
+    der: ca.SX | None = None  # derivative symbol for states
+    start: float = 0.0        # initial value for states (the mechanism starts at rest)
+
+    @property
+    def name(self) -> str:
+        return self.sym.name()
+
+
+@dataclass
+class Port:
+    """Potentials are equal across a connection; flows sum to zero."""
+    kind: str
+    owner: str
+    name: str
+    potentials: dict[str, ca.SX]
+    flows: dict[str, ca.SX]
+
+    def __getattr__(self, item):
+        try:
+            return {**self.potentials, **self.flows}[item]
+        except KeyError:
+            raise AttributeError(item) from None
+
+
+# Port kinds: (potential names, flow names, units).  Flanges carry speed rather
+# than angle: every dynamic here is first order in speed, and a component that
+# needs a position (spring, arm gravity, the body) integrates its own; flattening
+# then merges states that are the same integral.
+PORT_KINDS = {
+    "pin": ({"v": "V"}, {"i": "A"}),
+    "rotational": ({"w": "rad/s"}, {"tau": "N*m"}),
+    "translational": ({"v": "m/s"}, {"f": "N"}),
+}
+
+
+@dataclass
+class Equation:
+    residual: ca.SX
+    origin: str  # component name, or "connect"
+
+
+class Component:
+    """Base of every component: declares symbols and returns equations."""
+
+    def __init__(self, name: str, **values):
+        self.name = name
+        self.vars: dict[str, Var] = {}
+        self.ports: dict[str, Port] = {}
+        self._param_syms: dict[str, ca.SX] = {}
+        self.param_values: dict[str, float] = {}
+        params = self.params()
+        unknown = set(values) - set(params)
+        if unknown:
+            raise EveryCalcError(f"{name}: unknown parameter(s) {sorted(unknown)}; "
+                                 f"known: {sorted(params)}.")
+        for pname, p in params.items():
+            value = values.get(pname, p.default)
+            if value is None:
+                raise EveryCalcError(f"{name}.{pname} is required ({p.doc}, {p.unit}).")
+            self.param_values[pname] = p.validate(name, value)
+            self._param_syms[pname] = ca.SX.sym(f"{name}.{pname}")
+
+    @classmethod
+    def params(cls) -> dict[str, Param]:
+        out = {}
+        for klass in reversed(cls.__mro__):
+            out.update({k: v for k, v in vars(klass).items() if isinstance(v, Param)})
+        return out
+
+    # -- declarations ---------------------------------------------------
+    def var(self, name: str, unit: str, doc: str) -> ca.SX:
+        sym = ca.SX.sym(f"{self.name}.{name}")
+        self.vars[name] = Var(sym, unit, doc)
+        return sym
+
+    def state(self, name: str, unit: str, doc: str) -> tuple[ca.SX, ca.SX]:
+        """A differential variable; returns (symbol, its time derivative)."""
+        sym = self.var(name, unit, doc)
+        der = ca.SX.sym(f"der({self.name}.{name})")
+        self.vars[name].der = der
+        return sym, der
+
+    def port(self, kind: str, name: str) -> Port:
+        pots, flows = PORT_KINDS[kind]
+        port = Port(kind, self.name, name,
+                    {k: self.var(f"{name}.{k}", u, f"{kind} port {name}: {k}") for k, u in pots.items()},
+                    {k: self.var(f"{name}.{k}", u, f"{kind} port {name}: {k} (into the component)")
+                     for k, u in flows.items()})
+        self.ports[name] = port
+        return port
+
+    def equations(self) -> list[ca.SX]:
+        """Residuals that are zero on a solution."""
+        raise NotImplementedError
+
+
+class OnePort(Component):
+    """Two pins; v = p.v - n.v across, i = p.i through (Modelica's OnePort)."""
+
+    def __init__(self, name: str, **values):
+        super().__init__(name, **values)
+        self.p, self.n = self.port("pin", "p"), self.port("pin", "n")
+        self.v = self.var("v", "V", "voltage across, p minus n")
+        self.i = self.var("i", "A", "current through, into p")
+
+    def equations(self):
+        return [self.v - (self.p.v - self.n.v), self.p.i + self.n.i, self.i - self.p.i]
+
+
+class TwoFlange(Component):
+    """Rotational flange_a -> flange_b element (a gear, a clamp)."""
+
+    def __init__(self, name: str, **values):
+        super().__init__(name, **values)
+        self.flange_a = self.port("rotational", "flange_a")
+        self.flange_b = self.port("rotational", "flange_b")
+
+    def equations(self):
+        return []

@@ -1,0 +1,33 @@
+"""Brushed-DC-style motor model of the seed (eqs 15-16), N identical motors in parallel."""
+from .base import OnePort, Param
+
+
+class DCMotor(OnePort):
+    """Torque falls linearly with speed; current follows torque plus a free-current term.
+
+    Per motor, with terminal voltage V and shaft speed w (seed eqs 15 and 16):
+        tau = stall_torque * (V/V_nom - w/free_speed)
+        i   = (stall_current - free_current) * tau/stall_torque + free_current * V/V_nom
+    """
+    free_speed = Param("rad/s", "free speed at nominal voltage", None, "positive")
+    stall_torque = Param("N*m", "stall torque at nominal voltage", None, "positive")
+    stall_current = Param("A", "stall current at nominal voltage", None, "positive")
+    free_current = Param("A", "free current at nominal voltage", None, "nonnegative")
+    nominal_voltage = Param("V", "voltage the figures were measured at", 12.0, "positive")
+    count = Param("1", "identical motors on the same shaft", 1.0, "positive")
+
+    def __init__(self, name, **values):
+        super().__init__(name, **values)
+        self.flange = self.port("rotational", "flange")
+        self.tau_each = self.var("tau_each", "N*m", "torque of one motor")
+        self.i_each = self.var("i_each", "A", "current of one motor")
+
+    def equations(self):
+        v_rel = self.v / self.nominal_voltage
+        return super().equations() + [
+            self.tau_each - self.stall_torque * (v_rel - self.flange.w / self.free_speed),
+            self.i_each - ((self.stall_current - self.free_current) * self.tau_each / self.stall_torque
+                           + self.free_current * v_rel),
+            self.i - self.count * self.i_each,
+            self.flange.tau + self.count * self.tau_each,  # the motors drive what they are connected to
+        ]

@@ -1,0 +1,92 @@
+"""Rotational components: gearbox, friction clamp, inertia and rotary loads."""
+import casadi as ca
+
+from .base import Component, Param, TwoFlange
+
+STANDARD_GRAVITY = 9.80665  # m/s^2, a physical constant rather than a mechanism number
+
+
+class Gearbox(TwoFlange):
+    """Ideal reduction with a constant efficiency (seed eq 3).
+
+    flange_a turns ``ratio`` times for each turn of flange_b; the torque out is
+    ratio x efficiency x torque in.  The efficiency applies whichever way power
+    flows (as in the seed), so a back-driven gearbox is modelled optimistically.
+    """
+    ratio = Param("1", "input turns per output turn", None, "positive")
+    efficiency = Param("1", "torque efficiency, 0 to 1", 1.0, "fraction")
+
+    def equations(self):
+        a, b = self.flange_a, self.flange_b
+        return [a.w - self.ratio * b.w, b.tau + self.ratio * self.efficiency * a.tau]
+
+
+class FrictionClamp(TwoFlange):
+    """Torque-limiting friction interface (seed eq 5): |torque| <= mu * N * r.
+
+    Below the cap both sides turn together; at the cap the interface slips and
+    the drive side (motor and gearbox, massless here) runs faster.  Coulomb's
+    law "stick with |tau| <= cap, or slip with tau = cap*sign(slip)" is the
+    projection tau = clamp(tau + k*(w_a - w_b), -cap, cap), for any k > 0.
+    """
+    friction_coefficient = Param("1", "friction coefficient mu", None, "positive")
+    normal_force = Param("N", "normal force on the interface", None, "positive")
+    radius = Param("m", "radius of the friction interface", None, "positive")
+
+    def __init__(self, name, **values):
+        super().__init__(name, **values)
+        self.tau = self.var("tau", "N*m", "torque transmitted through the interface")
+
+    def equations(self):
+        a, b = self.flange_a, self.flange_b
+        cap = self.friction_coefficient * self.normal_force * self.radius
+        k = 1.0  # N*m*s/rad; scales the Newton step only
+        return [
+            a.tau + b.tau,
+            self.tau - a.tau,
+            self.tau - ca.fmin(ca.fmax(self.tau + k * (a.w - b.w), -cap), cap),
+        ]
+
+
+class Inertia(Component):
+    """Rigid rotating body; its angle is the angle travelled from the start."""
+    inertia = Param("kg*m^2", "moment of inertia about the axis", None, "positive")
+
+    def __init__(self, name, **values):
+        super().__init__(name, **values)
+        self.flange = self.port("rotational", "flange")
+        self.phi, self.der_phi = self.state("phi", "rad", "angle travelled from the start")
+        self.w, self.der_w = self.state("w", "rad/s", "angular speed")
+
+    def equations(self):
+        return [self.der_phi - self.w, self.w - self.flange.w,
+                self.inertia * self.der_w - self.flange.tau]
+
+
+class ConstantTorque(Component):
+    """A resisting torque of fixed size (positive opposes forward motion)."""
+    torque = Param("N*m", "resisting torque", 0.0)
+
+    def __init__(self, name, **values):
+        super().__init__(name, **values)
+        self.flange = self.port("rotational", "flange")
+
+    def equations(self):
+        return [self.flange.tau - self.torque]
+
+
+class ArmGravity(Component):
+    """Gravity on an arm: torque m*g*d*cos(angle), angle measured from horizontal."""
+    mass = Param("kg", "arm mass", None, "positive")
+    cg_distance = Param("m", "pivot to centre of gravity", None, "positive")
+    start_angle = Param("rad", "angle above horizontal at the start", 0.0)
+
+    def __init__(self, name, **values):
+        super().__init__(name, **values)
+        self.flange = self.port("rotational", "flange")
+        self.phi, self.der_phi = self.state("phi", "rad", "angle travelled from the start")
+
+    def equations(self):
+        angle = self.start_angle + self.phi
+        return [self.der_phi - self.flange.w,
+                self.flange.tau - self.mass * STANDARD_GRAVITY * self.cg_distance * ca.cos(angle)]

@@ -1,0 +1,35 @@
+"""The motor library: ``motors.toml`` beside this file, each entry with its source."""
+from __future__ import annotations
+
+import difflib
+import tomllib
+from functools import lru_cache
+from pathlib import Path
+
+from .errors import EveryCalcError
+from .units import to_si
+
+FIGURES = {  # motor key -> dimension
+    "free_speed": "angular_speed", "stall_torque": "torque", "stall_current": "current",
+    "free_current": "current", "nominal_voltage": "voltage",
+}
+
+
+@lru_cache(maxsize=1)
+def library() -> dict[str, dict]:
+    """Motor name -> its figures as written (unit strings) and ``source``."""
+    with open(Path(__file__).with_name("motors.toml"), "rb") as f:
+        return tomllib.load(f)["motors"]
+
+
+def motor_figures(name: str) -> dict[str, float]:
+    """SI figures of a library motor; an unknown name gets a did-you-mean."""
+    lib = library()
+    if name not in lib:
+        by_lower = {k.lower(): k for k in lib}
+        close = difflib.get_close_matches(name.lower(), list(by_lower), n=1, cutoff=0.5)
+        hint = f" Did you mean {by_lower[close[0]]!r}?" if close else ""
+        raise EveryCalcError(f"motor.name = {name!r} is not in the motor library.{hint} "
+                             "Run `everycalc motors` for the list.")
+    entry = lib[name]
+    return {k: to_si(entry[k], dim, f"motors.toml [{name}].{k}")[0] for k, dim in FIGURES.items()}

@@ -1,0 +1,135 @@
+"""Results for people and programs: a table in the file's units, SI JSON, a plot."""
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from .mechanism import Mechanism
+from .studies.steady_state import SteadyState
+from .studies.transient import Transient
+from .units import from_si
+
+
+@dataclass
+class Result:
+    mechanism: Mechanism
+    steady_state: SteadyState
+    transient: Transient
+
+
+def si_units(mech: Mechanism) -> dict[str, str]:
+    """The SI unit of every figure in the JSON output."""
+    lin = mech.kind == "linear"
+    speed, load, pos = ("m/s", "N", "m") if lin else ("rad/s", "N*m", "rad")
+    return {"free_speed": speed, "adjusted_speed": speed, "loaded_speed": speed,
+            "loaded_current": "A", "stall_load": load, "traction_limited_current": "A",
+            "time_to_target": "s", "final_speed": speed, "peak_current": "A",
+            "peak_supply_current": "A", "min_bus_voltage": "V",
+            "target": speed if mech.target.kind == "speed" else pos}
+
+
+def to_json(result: Result) -> dict:
+    """SI figures; null where a figure does not apply."""
+    m = result.mechanism
+
+    def clean(d):
+        return {k: None if v is None or (isinstance(v, float) and not math.isfinite(v))
+                else (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v)
+                for k, v in d.items()}
+    return {
+        "name": m.name, "kind": m.kind, "units": si_units(m),
+        "target": {m.target.key: m.target.value},
+        "steady_state": clean(result.steady_state.as_dict()),
+        "transient": clean(result.transient.as_dict()),
+    }
+
+
+def _fmt(value, unit: str, si_unit: str) -> str:
+    if value is None:
+        return "-"
+    shown = from_si(value, unit) if unit != si_unit else value
+    return f"{shown:.5g} {unit}"
+
+
+def table(result: Result) -> str:
+    m, ss, tr = result.mechanism, result.steady_state, result.transient
+    du = m.display_units
+    lin = m.kind == "linear"
+    spd, load, pos = (du["speed"], du["force"], du["position"])
+    si_spd, si_load, si_pos = ("m/s", "N", "m") if lin else ("rad/s", "N*m", "rad")
+    tgt_unit, tgt_si = (spd, si_spd) if m.target.kind == "speed" else (pos, si_pos)
+    rows = [
+        ("Steady state", None),
+        ("free speed", _fmt(ss.free_speed, spd, si_spd)),
+        (f"adjusted speed (SLC {m.speed_loss_constant:g})", _fmt(ss.adjusted_speed, spd, si_spd)),
+        ("loaded speed", _fmt(ss.loaded_speed, spd, si_spd)),
+        ("current per motor, loaded", _fmt(ss.loaded_current, "A", "A")),
+        ("stall load", _fmt(ss.stall_load, load, si_load)),
+        ("current per motor at traction limit", _fmt(ss.traction_limited_current, "A", "A")),
+        (f"Transient from rest to {m.target.key} {_fmt(m.target.value, tgt_unit, tgt_si)}", None),
+        ("time to target", _fmt(tr.time_to_target, "s", "s") if tr.reached else f"not reached: {tr.reason}"),
+        ("final speed", _fmt(tr.final_speed, spd, si_spd)),
+        ("peak current per motor", _fmt(tr.peak_current, "A", "A")),
+        ("peak supply current (battery)", _fmt(tr.peak_supply_current, "A", "A")),
+        ("minimum bus voltage", _fmt(tr.min_bus_voltage, "V", "V")),
+    ]
+    width = max(len(k) for k, v in rows if v is not None) + 2
+    lines = [f"{m.name} ({m.kind})"]
+    for k, v in rows:
+        lines.append(k if v is None else f"  {k:<{width}}{v}")
+    lines += [f"  note: {n}" for n in ss.notes]
+    return "\n".join(lines)
+
+
+def plot(result: Result, path: str | Path) -> None:
+    """Position, speed, currents and bus voltage against time; the target marked.
+
+    Written to a temporary file and renamed, so a failure leaves nothing behind.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    m, tr = result.mechanism, result.transient
+    du, tc = m.display_units, tr.traces
+    t = tc["time"]
+    conv = lambda v, u: [from_si(x, u) for x in v]  # noqa: E731
+    fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
+    axes[0].plot(t, conv(tc["position"], du["position"]))
+    axes[0].set_ylabel(f"position [{du['position']}]")
+    axes[1].plot(t, conv(tc["speed"], du["speed"]))
+    axes[1].set_ylabel(f"speed [{du['speed']}]")
+    axes[2].plot(t, tc["motor_current"], label="per motor")
+    axes[2].plot(t, tc["supply_current"], label="supply (battery)")
+    axes[2].set_ylabel("current [A]")
+    axes[2].legend(loc="best")
+    axes[3].plot(t, tc["bus_voltage"])
+    axes[3].set_ylabel("bus voltage [V]")
+    axes[3].set_xlabel("time [s]")
+    target_ax = axes[1] if m.target.kind == "speed" else axes[0]
+    unit = du["speed"] if m.target.kind == "speed" else du["position"]
+    target_ax.axhline(from_si(m.target.value, unit), color="grey", ls="--", label="target")
+    if tr.reached:
+        for ax in axes:
+            ax.axvline(tr.time_to_target, color="grey", ls=":")
+        title = f"{m.name}: target reached at {tr.time_to_target:.4g} s"
+    else:
+        title = f"{m.name}: target not reached"
+    target_ax.legend(loc="best")
+    axes[0].set_title(title)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent or ".")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.remove(tmp)

@@ -1,0 +1,81 @@
+"""Steady-state figures: the spreadsheet calculators' numbers, from the same DAE.
+
+Free speed is the seed's eq 23 (motor free speed through the gearing, nominal
+voltage); the others are solved from the full model at the start position, so
+battery resistance, the current limit and traction are in force.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..mechanism import Mechanism
+from .evaluate import Evaluator
+
+
+@dataclass
+class SteadyState:
+    """SI figures; speeds in m/s or rad/s, loads in N or N*m, currents per motor in A."""
+    free_speed: float
+    adjusted_speed: float
+    loaded_speed: float | None
+    loaded_current: float | None
+    stall_load: float
+    traction_limited_current: float | None
+    notes: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d.pop("notes")
+        return d
+
+
+def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | None = None) -> SteadyState:
+    ev = ev or Evaluator(mech)
+    p = mech.dae.parameters() if p is None else p
+    free = float(ca.Function("free", [mech.dae.ps], [mech.free_speed_expr])(p))
+    notes = []
+
+    stall = ev.at(ev.state(), p)
+    traction_current = None
+    if mech.traction:
+        if stall["slip"] > 1e-9 * free:
+            traction_current = stall["motor_current"]
+        else:
+            notes.append("traction never limits: the drive stalls before the wheels slip")
+
+    loaded = _loaded_speed(ev, p, free, stall["accel"])
+    loaded_current = None
+    if loaded is None:
+        notes.append("the load keeps accelerating the mechanism: no running speed")
+    elif loaded == 0.0:
+        notes.append("the load is at or above the stall load: the mechanism does not move")
+    else:
+        loaded_current = ev.at(ev.state(speed=loaded), p)["motor_current"]
+    return SteadyState(free, mech.speed_loss_constant * free, loaded, loaded_current,
+                       stall["effort"], traction_current, notes)
+
+
+def _loaded_speed(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float) -> float | None:
+    """Running speed: where the acceleration at the start position falls to zero.
+
+    The drive's output falls with speed (motor curve, flat at a current limit or
+    a traction cap), so the acceleration is monotone and bisection is safe
+    across the kinks where Newton's method would stall.
+    """
+    if accel_at_rest <= 0:
+        return 0.0
+    accel = lambda v: ev.at(ev.state(speed=v), p)["accel"]  # noqa: E731
+    lo, hi = 0.0, 1.5 * free
+    for _ in range(60):
+        if accel(hi) < 0:
+            break
+        lo, hi = hi, 2 * hi
+    else:
+        return None
+    while hi - lo > 1e-13 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if accel(mid) > 0 else (lo, mid)
+    return 0.5 * (lo + hi)
