@@ -148,6 +148,7 @@ def _value(key: str, value, dim: str, written: dict):
     si, unit = to_si(value, dim, key)
     if unit:
         written.setdefault(dim, unit)
+        written[key] = unit
     return si
 
 
@@ -298,14 +299,18 @@ def _build_rotary(spec: dict, written: dict) -> Mechanism:
 
 
 def _display_units(kind: str, written: dict) -> dict:
-    """Units for the table: the file's own where it used them, else SI."""
+    """Units for the table: the file's own where it used them, else SI.
+
+    ``written`` maps each dimension, and each key, to the unit first written.
+    A file in inches, feet, pounds or lbf reports speeds in ft/s, as JVN does.
+    """
     if kind == "linear":
-        length = written.get("length", "m")
+        length = written.get("target.distance", written.get("length", "m"))
         imperial = length in ("in", "ft") or written.get("force") == "lbf" or written.get("mass") == "lb"
         return {"position": length if length in ("in", "ft", "m", "mm", "cm") else "m",
                 "speed": "ft/s" if imperial else "m/s",
                 "force": "lbf" if imperial else "N", "current": "A", "voltage": "V", "time": "s"}
-    angle = written.get("angle", "rad")
+    angle = written.get("target.angle", written.get("angle", "rad"))
     return {"position": angle if angle in ("deg", "rad", "rev") else "rad",
             "speed": "rpm" if written.get("angular_speed") == "rpm" else "rad/s",
             "force": written.get("torque", "N*m") if written.get("torque") in ("N*m", "lbf*in", "lbf*ft",

@@ -128,6 +128,9 @@ def plot(result: Result, path: str | Path) -> None:
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=110)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 is for the temporary, not the figure
         os.replace(tmp, path)
     finally:
         plt.close(fig)

@@ -6,6 +6,9 @@ interval brackets the target, a second IDAS call integrates that last stretch
 with the target quantity g (position or speed) as the independent variable:
 dx/dg = f / g', dt/dg = 1 / g'.  The target is then the end of an integration,
 not a root searched for, and its time is as accurate as the integrator.
+
+States are scaled by parameters (target distance, free speed) so one relative
+tolerance means the same for metres, radians and speeds.
 """
 from __future__ import annotations
 
@@ -16,15 +19,22 @@ import numpy as np
 
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
+from ..units import from_si
 from .evaluate import Evaluator
 
 GRID = 100          # output points per window
+SIGMA0 = 1e-6       # where the distance-parametrised integration starts (fraction of sqrt(target))
+ABSTOL_FRACTION = 1e-2  # absolute tolerance on scaled states, relative to rtol: early times are small
 MAX_WINDOWS = 40    # each at least doubles the horizon: never a hang
 
 
 @dataclass
 class Transient:
-    """SI results; currents per motor except ``peak_supply_current`` (battery total)."""
+    """SI results; currents per motor except ``peak_supply_current`` (battery total).
+
+    Peaks and the minimum bus voltage are taken over the output grid, refined
+    around an extreme that falls between grid points.
+    """
     time_to_target: float | None
     reached: bool
     reason: str | None
@@ -40,92 +50,207 @@ class Transient:
 
 
 class Simulator:
-    """IDAS integrators for one mechanism, built once and reused across calls."""
+    """IDAS integrators for one mechanism, built once and reused across calls.
 
-    def __init__(self, mech: Mechanism, rtol: float = 1e-10, atol: float = 1e-10):
+    ``rtol`` applies to states scaled by the target and the free speed.
+    """
+
+    def __init__(self, mech: Mechanism, rtol: float = 1e-8):
         self.mech, self.ev = mech, Evaluator(mech)
         dae = self.dae = mech.dae
-        opts = {"reltol": rtol, "abstol": atol, "max_num_steps": 100000}
+        opts = {"reltol": rtol, "abstol": ABSTOL_FRACTION * rtol, "max_num_steps": 100000,
+                "suppress_algebraic": True}
+        nx = len(dae.x)
+        scale, xt = ca.SX.sym("scale", nx), ca.SX.sym("x_scaled", nx)
+        unscale = lambda e: ca.substitute(e, dae.xs, scale * xt)  # noqa: E731
+        ode, alg = unscale(dae.odes) / scale, unscale(dae.algs)
+        base = {"x": xt, "ode": ode} | ({"z": dae.zs, "alg": alg} if dae.z else {})
         horizon = ca.SX.sym("horizon")
-        scaled = dae.dae_dict() | {"p": ca.vertcat(dae.ps, horizon), "ode": horizon * dae.odes}
-        self.window = ca.integrator("window", "idas", scaled, 0.0, list(np.linspace(0, 1, GRID + 1)[1:]), opts)
-        self.target_index = self.ev.i_speed if mech.target.kind == "speed" else self.ev.i_pos
+        self.window = ca.integrator("window", "idas", base | {
+            "p": ca.vertcat(dae.ps, scale, horizon), "ode": horizon * ode},
+            0.0, list(np.linspace(0, 1, GRID + 1)[1:]), opts)
         # Last stretch: independent variable sigma in [0, 1], g = g0 + sigma * dg.
+        self.target_index = self.ev.i_speed if mech.target.kind == "speed" else self.ev.i_pos
+        k = self.target_index
         t_sym, dg = ca.SX.sym("t"), ca.SX.sym("dg")
-        g_rate = dae.odes[self.target_index]
-        last = dae.dae_dict() | {"x": ca.vertcat(dae.xs, t_sym), "p": ca.vertcat(dae.ps, dg),
-                                 "ode": ca.vertcat(dg * dae.odes / g_rate, dg / g_rate)}
-        self.last = ca.integrator("last_stretch", "idas", last, 0.0, 1.0, opts)
-        self.g_rate = ca.Function("g_rate", [dae.xs, dae.zs, dae.ps], [g_rate])
+        g_rate = ode[k]  # d(x_k / scale_k)/dt
+        self.last = ca.integrator("last_stretch", "idas", base | {
+            "x": ca.vertcat(xt, t_sym), "p": ca.vertcat(dae.ps, scale, dg),
+            "ode": ca.vertcat(dg * ode / g_rate, dg / g_rate)}, 0.0, 1.0, opts)
+        # With dynamics that do not depend on the position, speed rises
+        # monotonically from rest, so the distance itself can be the independent
+        # variable: one integration that ends exactly at the target.
+        i_pos, i_speed = self.ev.i_pos, self.ev.i_speed
+        self.in_distance = mech.target.kind == "position" and not ca.depends_on(
+            ca.vertcat(dae.odes, dae.algs), dae.x[i_pos])
+        if self.in_distance:
+            sigma, dist, t_scale = ca.SX.sym("sigma"), ca.SX.sym("distance"), ca.SX.sym("t_scale")
+            dt_dsigma = 2 * sigma * dist / (scale[i_speed] * xt[i_speed])  # s = sigma^2 * distance
+            self.sweep = ca.integrator("in_distance", "idas", base | {
+                "t": sigma, "x": ca.vertcat(xt, t_sym), "p": ca.vertcat(dae.ps, scale, dist, t_scale),
+                "ode": ca.vertcat(ode * dt_dsigma, dt_dsigma / t_scale)},
+                SIGMA0, list(np.linspace(SIGMA0, 1, GRID + 1)[1:]), opts)
+        self.probe = self._probe_function()
         self.traces_fn = ca.Function("traces", [dae.xs, dae.zs, dae.ps], [self.ev.output_exprs])
+        self._maps: dict[int, ca.Function] = {}
 
     def run(self, p: np.ndarray | None = None) -> Transient:
         mech, ev, target = self.mech, self.ev, self.mech.target
         p = self.dae.parameters() if p is None else np.asarray(p, dtype=float)
         x = ev.state()
-        z = ev.solve_z(x, p)
-        start = ev.at(x, p, z)
-        free = float(ca.Function("free", [self.dae.ps], [mech.free_speed_expr])(p))
-        ts, xs, zs = [0.0], [x], [z]
-
-        def finish(reached, t_hit=None, reason=None):
-            return self._result(p, np.array(ts), np.column_stack(xs), np.column_stack(zs),
-                                reached, t_hit, reason)
-
+        z, start, half, free, ode0 = self.probe(p)
+        z, free = np.array(z).ravel(), float(free)
+        start, half = (dict(zip(ev.OUTPUTS, np.array(o).ravel())) for o in (start, half))
         if start["accel"] <= 0:
-            return finish(False, reason=(
-                f"the mechanism cannot start: at rest the drive gives {start['effort']:.6g} "
-                f"{'N' if mech.kind == 'linear' else 'N*m'}, not more than the load"))
-        t_char = free / start["accel"]     # time to free speed at the starting acceleration
-        horizon = 5 * t_char + (target.value / free if target.kind == "position" else 0.0)
+            return self._result(p, [np.zeros(1)], [x[:, None]], [z[:, None]], False, None, (
+                f"the mechanism cannot start: at rest the drive gives "
+                f"{_show(mech, start['effort'], 'force')}, not more than the load"))
+        horizon, t_char = self._first_horizon(free, start["accel"], half["accel"])
+        scale = np.ones(len(x))
+        scale[ev.i_speed] = free
+        scale[ev.i_pos] = target.value if target.kind == "position" else free * t_char
+        ts, xs, zs = [np.zeros(1)], [x[:, None]], [z[:, None]]
+        if self.in_distance:
+            return self._run_in_distance(p, x, z, np.array(ode0).ravel(), start["accel"], horizon, scale,
+                                         ts, xs, zs)
         t0 = 0.0
         for _ in range(MAX_WINDOWS):
-            out = self.window(x0=x, z0=z, p=np.append(p, horizon))
-            X, Z = np.array(out["xf"]), np.array(out["zf"]).reshape(len(self.dae.z), -1)
+            out = self.window(x / scale, z, np.concatenate([p, scale, [horizon]]), 0, 0, 0, 0)
+            X = np.array(out[0]) * scale[:, None]
+            Z = np.array(out[1]).reshape(len(z), -1)
             grid = t0 + horizon * np.linspace(0, 1, GRID + 1)[1:]
-            g = X[self.target_index] - target.value
-            hit = np.flatnonzero(g >= 0)
+            hit = np.flatnonzero(X[self.target_index] >= target.value)
+            if hit.size and hit[0] == 0 and x[ev.i_speed] <= 0:
+                horizon /= GRID  # crossed in the first interval from rest: look closer
+                continue
             if hit.size:
                 k = hit[0]
-                x_prev = X[:, k - 1] if k > 0 else x
-                z_prev = Z[:, k - 1] if k > 0 else z
-                t_prev = grid[k - 1] if k > 0 else t0
-                t_hit, x_hit, z_hit = self._last_stretch(x_prev, z_prev, t_prev, p)
-                ts.extend(grid[:k]); xs.extend(X[:, :k].T); zs.extend(Z[:, :k].T)
-                ts.append(t_hit); xs.append(x_hit); zs.append(z_hit)
-                return finish(True, t_hit)
-            ts.extend(grid); xs.extend(X.T); zs.extend(Z.T)
+                x_prev, z_prev = (X[:, k - 1], Z[:, k - 1]) if k else (x, z)
+                t_hit, x_hit, z_hit = self._last_stretch(x_prev, z_prev, grid[k - 1] if k else t0, p, scale)
+                ts += [grid[:k], [t_hit]]
+                xs += [X[:, :k], x_hit[:, None]]
+                zs += [Z[:, :k], z_hit[:, None]]
+                return self._result(p, ts, xs, zs, True, t_hit, None, scale)
+            ts.append(grid), xs.append(X), zs.append(Z)
             x, z, t0 = X[:, -1], Z[:, -1], grid[-1]
             end = ev.at(x, p, z)
             settled = abs(end["accel"]) * t_char < 1e-9 * free
             if target.kind == "position":  # still moving forward: it gets there
                 settled = settled and x[ev.i_speed] < 1e-9 * free
             if settled:
-                what = (f"comes to rest at {x[ev.i_pos]:.6g} {'m' if mech.kind == 'linear' else 'rad'}"
+                what = (f"comes to rest at {_show(mech, x[ev.i_pos], 'position')}"
                         if target.kind == "position" else
-                        f"settles at {x[ev.i_speed]:.6g} {'m/s' if mech.kind == 'linear' else 'rad/s'}")
-                return finish(False, reason=f"the mechanism {what}, short of the target")
+                        f"settles at {_show(mech, x[ev.i_speed], 'speed')}")
+                return self._result(p, ts, xs, zs, False, None, f"the mechanism {what}, short of the target",
+                                    scale)
             remaining = (target.value - x[ev.i_pos]) / max(x[ev.i_speed], 1e-300)
             horizon = max(2 * horizon, 1.2 * remaining) if target.kind == "position" else 2 * horizon
-        return finish(False, reason=f"not reached within {t0:.6g} s of simulated time")
+        return self._result(p, ts, xs, zs, False, None, f"not reached within {t0:.6g} s of simulated time",
+                            scale)
 
-    def _last_stretch(self, x, z, t, p):
-        g0 = x[self.target_index] - self.mech.target.value
-        if float(self.g_rate(x, z, p)) <= 0:
-            raise EveryCalcError("the target is crossed while its rate is not positive; "
+    def _probe_function(self) -> ca.Function:
+        """p -> (z at rest, outputs at rest, outputs at half free speed, free speed).
+
+        One call instead of five: each CasADi call from Python costs tens of
+        microseconds, as much as the evaluation itself.
+        """
+        ev, dae = self.ev, self.dae
+        p = ca.MX.sym("p", len(dae.p))
+        free = ca.Function("free", [dae.ps], [self.mech.free_speed_expr])(p)
+        outputs = ca.Function("out", [dae.xs, dae.zs, dae.ps], [ev.output_exprs])
+        rest = ca.DM(ev.state())
+        half = rest + 0.5 * free * ca.DM([float(i == ev.i_speed) for i in range(len(dae.x))])
+        z_rest = ev.z_solver(ca.DM.zeros(len(dae.z)), rest, p)
+        z_half = ev.z_solver(z_rest, half, p)
+        ode = ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])
+        return ca.Function("probe", [p], [z_rest, outputs(rest, z_rest, p), outputs(half, z_half, p), free,
+                                          ode(rest, z_rest, p)])
+
+    def _first_horizon(self, free, accel0, accel_half) -> tuple[float, float]:
+        """A window that most often just covers the target.
+
+        The acceleration at rest and at half the free speed give a straight-line
+        estimate of the running speed and the time constant (exact for the seed's
+        model with a constant load); later windows correct a poor guess.
+        """
+        target = self.mech.target
+        slope = (accel0 - accel_half) / (0.5 * free)
+        v_run = accel0 / slope if slope > 0 and accel0 / slope < 10 * free else free
+        tau = v_run / accel0
+        if target.kind == "position":
+            return 1.1 * (target.value / v_run + tau), tau
+        if target.value < v_run:
+            return -1.1 * tau * np.log1p(-target.value / v_run), tau
+        return 5 * tau, tau
+
+    def _run_in_distance(self, p, x, z, ode0, accel0, horizon, scale, ts, xs, zs) -> Transient:
+        """From rest to the target with the distance as independent variable.
+
+        sigma = sqrt(s / target) keeps the start regular (dt/dsigma = 2*sigma*target/v
+        tends to a finite limit as s and v vanish together); the first sigma0 of the
+        way is the series s = a0*t^2/2, v = a0*t, whose error is O(t0/tau) of a
+        t0 that is 1e-6 of the time scale.
+        """
+        ev, target = self.ev, self.mech.target
+        s0 = SIGMA0**2 * target.value
+        t0 = np.sqrt(2 * s0 / accel0)
+        x0 = x + ode0 * t0
+        x0[ev.i_pos], x0[ev.i_speed] = s0, accel0 * t0
+        out = self.sweep(np.append(x0 / scale, t0 / horizon), z,
+                         np.concatenate([p, scale, [target.value, horizon]]), 0, 0, 0, 0)
+        X = np.array(out[0])
+        t = X[-1] * horizon
+        ts.append(t), xs.append(X[:-1] * scale[:, None]), zs.append(np.array(out[1]).reshape(len(z), -1))
+        return self._result(p, ts, xs, zs, True, float(t[-1]), None, scale)
+
+    def _last_stretch(self, x, z, t, p, scale):
+        target = self.mech.target
+        rate = x[self.ev.i_speed] if target.kind == "position" else self.ev.at(x, p, z)["accel"]
+        if rate <= 0:
+            raise EveryCalcError(f"the target {target.key} is crossed while it is not increasing; "
                                  "time to target is not defined for this motion.")
-        out = self.last(x0=np.append(x, t), z0=z, p=np.append(p, -g0))
-        xa = np.array(out["xf"]).ravel()
-        return xa[-1], xa[:-1], np.array(out["zf"]).ravel()
+        k = self.target_index
+        dg = (target.value - x[k]) / scale[k]
+        out = self.last(np.append(x / scale, t), z, np.concatenate([p, scale, [dg]]), 0, 0, 0, 0)
+        xa = np.array(out[0]).ravel()
+        return xa[-1], xa[:-1] * scale, np.array(out[1]).ravel()
 
-    def _result(self, p, t, X, Z, reached, t_hit, reason) -> Transient:
+    def _result(self, p, ts, xs, zs, reached, t_hit, reason, scale=None) -> Transient:
         ev = self.ev
-        Y = np.array(self.traces_fn.map(X.shape[1])(X, Z, np.tile(p[:, None], X.shape[1])))
+        t, X, Z = np.concatenate(ts), np.hstack(xs), np.hstack(zs)
+        Y = self._outputs(X, Z, p)
         traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
                   "motor_current": Y[2], "supply_current": Y[3], "bus_voltage": Y[4]}
-        return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]),
-                         float(np.max(np.abs(Y[2]))), float(np.max(np.abs(Y[3]))),
-                         float(np.min(Y[4])), traces)
+        peak = lambda row: self._extreme(lambda y: np.abs(y[row]), Y, t, X, Z, p, scale)  # noqa: E731
+        min_bus = -self._extreme(lambda y: -y[4], Y, t, X, Z, p, scale)
+        return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]), peak(2), peak(3), min_bus, traces)
+
+    def _extreme(self, of, Y, t, X, Z, p, scale) -> float:
+        """The largest of(outputs) on the grid; where it falls strictly between
+        grid points (a limit letting go, say), re-integrate the two intervals
+        around it on a grid GRID times finer."""
+        values = of(Y)
+        j = int(np.argmax(values))
+        best = float(values[j])
+        interior = 0 < j < len(t) - 1 and scale is not None
+        if interior and best - max(values[j - 1], values[j + 1]) > 1e-12 * (1 + abs(best)):
+            out = self.window(X[:, j - 1] / scale, Z[:, j - 1], np.concatenate([p, scale, [t[j + 1] - t[j - 1]]]),
+                              0, 0, 0, 0)
+            fine = self._outputs(np.array(out[0]) * scale[:, None], np.array(out[1]).reshape(len(Z), -1), p)
+            best = max(best, float(np.max(of(fine))))
+        return best
+
+    def _outputs(self, X, Z, p) -> np.ndarray:
+        n = X.shape[1]
+        if n not in self._maps:  # p is shared by every column, not repeated
+            self._maps[n] = self.traces_fn.map("traces", "serial", n, [2], [])
+        return np.array(self._maps[n](X, Z, p))
+
+
+def _show(mech: Mechanism, si_value: float, what: str) -> str:
+    """A figure in the mechanism file's own units, for a reason a person reads."""
+    unit = mech.display_units[what]
+    return f"{from_si(si_value, unit):.5g} {unit}"
 
 
 def time_to_target(mech: Mechanism, p: np.ndarray | None = None, **tolerances) -> Transient:
