@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -53,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
     except EveryCalcError as e:
         print(f"everycalc: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `everycalc inspect ... | head`: the reader left, nothing is wrong
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 def _solve(args) -> int:
@@ -91,14 +95,16 @@ def _inspect(args) -> int:
     print("algebraic:")
     for a in d["algebraic"]:
         print(f"  {a['name']} [{a['unit']}]")
-    print("parameters:")
+    print("parameters (SI):")
     for name, value in d["parameters"].items():
-        print(f"  {name} = {value:.10g}")
+        print(f"  {name} = {value:.10g} [{units.get(name, '')}]")
     print("equations:")
     for e in d["equations"]:
         print(f"  {e}")
-    print("observed (eliminated, computed from the above):")
-    for name, e in d["observed"].items():
+    own = {n: e for n, e in d["observed"].items() if n.count(".") == 1}
+    print(f"observed (eliminated, computed from the above; {len(d['observed']) - len(own)} port "
+          "aliases more with --json):")
+    for name, e in own.items():
         print(f"  {name} [{units.get(name, '')}] = {e}")
     return 0
 

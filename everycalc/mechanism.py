@@ -172,6 +172,8 @@ def _drive_train(spec: dict, s: System):
     if missing:
         raise EveryCalcError(f"[motor] needs name (a library motor) or {', '.join(missing)}.")
     count = _positive(spec, "motor", "count", default=1.0)
+    if count != int(count):
+        raise EveryCalcError(f"motor.count must be a whole number of motors, got {count:g}.")
     g = spec["gearbox"]
     if "ratio" in g and "stages" in g:
         raise EveryCalcError("[gearbox] has both ratio and stages; keep one.")
@@ -231,8 +233,15 @@ def _common(spec, written, system, kind, target, position, speed, effort, free_s
     return Mechanism(
         name=spec[""]["name"], kind=kind, system=system, target=target,
         position=position, speed=speed, effort=effort, free_speed_expr=free_speed,
-        traction=traction, speed_loss_constant=spec["analysis"].get("speed_loss_constant", 0.81),
+        traction=traction, speed_loss_constant=_speed_loss_constant(spec),
         display_units=_display_units(kind, written))
+
+
+def _speed_loss_constant(spec: dict) -> float:
+    slc = spec["analysis"].get("speed_loss_constant", 0.81)
+    if not 0 < slc <= 1:
+        raise EveryCalcError(f"analysis.speed_loss_constant must be in (0, 1], got {slc:g}.")
+    return slc
 
 
 def _build_linear(spec: dict, written: dict) -> Mechanism:
@@ -306,12 +315,13 @@ def _display_units(kind: str, written: dict) -> dict:
     """
     if kind == "linear":
         length = written.get("target.distance", written.get("length", "m"))
+        length = "in" if length == "inch" else length
         imperial = length in ("in", "ft") or written.get("force") == "lbf" or written.get("mass") == "lb"
         return {"position": length if length in ("in", "ft", "m", "mm", "cm") else "m",
                 "speed": "ft/s" if imperial else "m/s",
                 "force": "lbf" if imperial else "N", "current": "A", "voltage": "V", "time": "s"}
     angle = written.get("target.angle", written.get("angle", "rad"))
-    return {"position": angle if angle in ("deg", "rad", "rev") else "rad",
+    return {"position": angle if angle in ("deg", "rad", "revolution") else "rad",
             "speed": "rpm" if written.get("angular_speed") == "rpm" else "rad/s",
             "force": written.get("torque", "N*m") if written.get("torque") in ("N*m", "lbf*in", "lbf*ft",
                                                                               "in*lbf", "ft*lbf") else "N*m",

@@ -177,6 +177,7 @@ def flatten(system: System) -> Dae:
         raise EveryCalcError(
             f"{system.name}: {len(eqs)} algebraic equations for {len(z_syms)} unknowns "
             f"({', '.join(unknowns)}); check the connections.")
+    _check_index_one([e for e, _ in eqs], [o for _, o in eqs], z_syms, system.name)
     return Dae(
         name=system.name,
         x=[v.sym for v in kept], x_units=[v.unit for v in kept], x0=[v.start for v in kept],
@@ -184,5 +185,21 @@ def flatten(system: System) -> Dae:
         z=z_syms, alg=[e for e, _ in eqs], alg_origin=[o for _, o in eqs],
         p=[s for s, _ in params], p_values=[val for _, val in params],
         observed=observed,
-        units={v.name: v.unit for v in all_vars},
+        units={v.name: v.unit for v in all_vars}
+        | {f"{c.name}.{k}": p.unit for c in comps for k, p in c.params().items()},
     )
+
+
+def _check_index_one(alg: list[ca.SX], origins: list[str], z: list[ca.SX], name: str) -> None:
+    """IDAS needs d(alg)/dz nonsingular; check its structure, and say why not."""
+    if not alg:
+        return
+    zs = ca.vertcat(*z) if z else ca.SX(0, 1)
+    states_only = [o for e, o in zip(alg, origins) if not ca.depends_on(e, zs)]
+    if states_only:
+        raise EveryCalcError(
+            f"{name}: an equation from {states_only[0]} constrains states only, so two storage "
+            "elements are rigidly connected; combine them into one body.")
+    if ca.sprank(ca.jacobian(ca.vertcat(*alg), zs).sparsity()) < len(z):
+        raise EveryCalcError(f"{name}: the algebraic equations do not determine "
+                             f"{', '.join(s.name() for s in z)}; check the connections.")

@@ -37,7 +37,7 @@ FAST_UNITS = {
     "m/s": ("speed", 1.0), "ft/s": ("speed", 12 * INCH), "in/s": ("speed", INCH),
     "rad/s": ("angular_speed", 1.0), "rpm": ("angular_speed", RPM),
     "deg/s": ("angular_speed", math.pi / 180),
-    "rad": ("angle", 1.0), "deg": ("angle", math.pi / 180), "rev": ("angle", 2 * math.pi),
+    "rad": ("angle", 1.0), "deg": ("angle", math.pi / 180), "revolution": ("angle", 2 * math.pi),
     "V": ("voltage", 1.0), "A": ("current", 1.0), "ohm": ("resistance", 1.0),
     "mohm": ("resistance", 0.001),
     "kg*m^2": ("inertia", 1.0), "lb*in^2": ("inertia", POUND * INCH**2),
@@ -65,26 +65,36 @@ def to_si(value, dimension: str, key: str) -> tuple[float, str | None]:
     if isinstance(value, bool) or not isinstance(value, (int, float, str)):
         raise EveryCalcError(f"{key} must be a number or a string such as \"12 in\", got {value!r}.")
     if not isinstance(value, str):
-        return float(value), None
+        return _finite(float(value), key, value), None
     m = _NUMBER_UNIT.match(value)
-    if m and m.group(2) in FAST_UNITS:
+    if not m:
+        raise EveryCalcError(f"{key} = {value!r} does not start with a number; "
+                             f"write a number and a unit, such as \"2 in\".")
+    if m.group(2) in FAST_UNITS:
         dim, factor = FAST_UNITS[m.group(2)]
         if dim != dimension:
             raise EveryCalcError(f"{key} = {value!r} is a {dim.replace('_', ' ')}; "
                                  f"give a {dimension.replace('_', ' ')} (for example in {SI[dimension]}).")
-        return float(m.group(1)) * factor, m.group(2)
-    if m and not m.group(2):
-        return float(m.group(1)), None
-    return _pint_to_si(value, dimension, key)
+        return _finite(float(m.group(1)) * factor, key, value), m.group(2)
+    if not m.group(2):
+        return _finite(float(m.group(1)), key, value), None
+    si, unit = _pint_to_si(value, dimension, key)
+    return _finite(si, key, value), unit
+
+
+def _finite(si: float, key: str, value) -> float:
+    if not math.isfinite(si):
+        raise EveryCalcError(f"{key} = {value!r} is not a finite number; give a finite value.")
+    return si
 
 
 def _pint_to_si(value: str, dimension: str, key: str) -> tuple[float, str]:
     import pint
+
     ureg = _pint()
     try:
         q = ureg.Quantity(value)
-    except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError,
-            AttributeError, ValueError, TypeError, SyntaxError):
+    except Exception:  # pint's parser raises many kinds (TokenError, AssertionError, ...) on garbage
         raise EveryCalcError(f"{key} = {value!r} is not a quantity pint understands; "
                              f"write a number and a unit, such as \"2 in\".") from None
     target = SI[dimension] or "dimensionless"

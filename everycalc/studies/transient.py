@@ -13,6 +13,7 @@ tolerance means the same for metres, radians and speeds.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -58,41 +59,51 @@ class Simulator:
     def __init__(self, mech: Mechanism, rtol: float = 1e-8):
         self.mech, self.ev = mech, Evaluator(mech)
         dae = self.dae = mech.dae
-        opts = {"reltol": rtol, "abstol": ABSTOL_FRACTION * rtol, "max_num_steps": 100000,
-                "suppress_algebraic": True}
+        self.opts = {"reltol": rtol, "abstol": ABSTOL_FRACTION * rtol, "max_num_steps": 100000,
+                     "suppress_algebraic": True}
         nx = len(dae.x)
-        scale, xt = ca.SX.sym("scale", nx), ca.SX.sym("x_scaled", nx)
-        unscale = lambda e: ca.substitute(e, dae.xs, scale * xt)  # noqa: E731
-        ode, alg = unscale(dae.odes) / scale, unscale(dae.algs)
-        base = {"x": xt, "ode": ode} | ({"z": dae.zs, "alg": alg} if dae.z else {})
-        horizon = ca.SX.sym("horizon")
-        self.window = ca.integrator("window", "idas", base | {
-            "p": ca.vertcat(dae.ps, scale, horizon), "ode": horizon * ode},
-            0.0, list(np.linspace(0, 1, GRID + 1)[1:]), opts)
-        # Last stretch: independent variable sigma in [0, 1], g = g0 + sigma * dg.
+        self.scale, self.xt = ca.SX.sym("scale", nx), ca.SX.sym("x_scaled", nx)
+        unscale = lambda e: ca.substitute(e, dae.xs, self.scale * self.xt)  # noqa: E731
+        self.ode = unscale(dae.odes) / self.scale
+        self.base = {"x": self.xt, "ode": self.ode} | ({"z": dae.zs, "alg": unscale(dae.algs)} if dae.z else {})
         self.target_index = self.ev.i_speed if mech.target.kind == "speed" else self.ev.i_pos
-        k = self.target_index
-        t_sym, dg = ca.SX.sym("t"), ca.SX.sym("dg")
-        g_rate = ode[k]  # d(x_k / scale_k)/dt
-        self.last = ca.integrator("last_stretch", "idas", base | {
-            "x": ca.vertcat(xt, t_sym), "p": ca.vertcat(dae.ps, scale, dg),
-            "ode": ca.vertcat(dg * ode / g_rate, dg / g_rate)}, 0.0, 1.0, opts)
         # With dynamics that do not depend on the position, speed rises
         # monotonically from rest, so the distance itself can be the independent
         # variable: one integration that ends exactly at the target.
-        i_pos, i_speed = self.ev.i_pos, self.ev.i_speed
         self.in_distance = mech.target.kind == "position" and not ca.depends_on(
-            ca.vertcat(dae.odes, dae.algs), dae.x[i_pos])
-        if self.in_distance:
-            sigma, dist, t_scale = ca.SX.sym("sigma"), ca.SX.sym("distance"), ca.SX.sym("t_scale")
-            dt_dsigma = 2 * sigma * dist / (scale[i_speed] * xt[i_speed])  # s = sigma^2 * distance
-            self.sweep = ca.integrator("in_distance", "idas", base | {
-                "t": sigma, "x": ca.vertcat(xt, t_sym), "p": ca.vertcat(dae.ps, scale, dist, t_scale),
-                "ode": ca.vertcat(ode * dt_dsigma, dt_dsigma / t_scale)},
-                SIGMA0, list(np.linspace(SIGMA0, 1, GRID + 1)[1:]), opts)
+            ca.vertcat(dae.odes, dae.algs), dae.x[self.ev.i_pos])
         self.probe = self._probe_function()
         self.traces_fn = ca.Function("traces", [dae.xs, dae.zs, dae.ps], [self.ev.output_exprs])
         self._maps: dict[int, ca.Function] = {}
+
+    # The integrators are built on first use: a command-line solve needs one or two.
+    @cached_property
+    def window(self) -> ca.Function:
+        """Time from t0 over a horizon (a parameter), on GRID output points."""
+        horizon = ca.SX.sym("horizon")
+        return ca.integrator("window", "idas", self.base | {
+            "p": ca.vertcat(self.dae.ps, self.scale, horizon), "ode": horizon * self.ode},
+            0.0, list(np.linspace(0, 1, GRID + 1)[1:]), self.opts)
+
+    @cached_property
+    def last(self) -> ca.Function:
+        """The last stretch, in sigma in [0, 1] with g = g0 + sigma * dg."""
+        t, dg = ca.SX.sym("t"), ca.SX.sym("dg")
+        g_rate = self.ode[self.target_index]  # d(x_k / scale_k)/dt
+        return ca.integrator("last_stretch", "idas", self.base | {
+            "x": ca.vertcat(self.xt, t), "p": ca.vertcat(self.dae.ps, self.scale, dg),
+            "ode": ca.vertcat(dg * self.ode / g_rate, dg / g_rate)}, 0.0, 1.0, self.opts)
+
+    @cached_property
+    def sweep(self) -> ca.Function:
+        """From rest to the target in sigma = sqrt(distance travelled / target)."""
+        sigma, dist, t_scale, t = (ca.SX.sym(n) for n in ("sigma", "distance", "t_scale", "t"))
+        i = self.ev.i_speed
+        dt_dsigma = 2 * sigma * dist / (self.scale[i] * self.xt[i])  # s = sigma^2 * distance
+        return ca.integrator("in_distance", "idas", self.base | {
+            "t": sigma, "x": ca.vertcat(self.xt, t), "p": ca.vertcat(self.dae.ps, self.scale, dist, t_scale),
+            "ode": ca.vertcat(self.ode * dt_dsigma, dt_dsigma / t_scale)},
+            SIGMA0, list(np.linspace(SIGMA0, 1, GRID + 1)[1:]), self.opts)
 
     def run(self, p: np.ndarray | None = None) -> Transient:
         mech, ev, target = self.mech, self.ev, self.mech.target
@@ -143,8 +154,10 @@ class Simulator:
                         f"settles at {_show(mech, x[ev.i_speed], 'speed')}")
                 return self._result(p, ts, xs, zs, False, None, f"the mechanism {what}, short of the target",
                                     scale)
-            remaining = (target.value - x[ev.i_pos]) / max(x[ev.i_speed], 1e-300)
-            horizon = max(2 * horizon, 1.2 * remaining) if target.kind == "position" else 2 * horizon
+            # Next window: long enough to get there at the present speed, if it is
+            # moving, but at most ten times this one so a slow creep cannot blow it up.
+            to_go = (target.value - x[ev.i_pos]) / x[ev.i_speed] if x[ev.i_speed] > 0 else 0.0
+            horizon = min(max(2 * horizon, 1.2 * to_go if target.kind == "position" else 0.0), 10 * horizon)
         return self._result(p, ts, xs, zs, False, None, f"not reached within {t0:.6g} s of simulated time",
                             scale)
 
@@ -219,26 +232,37 @@ class Simulator:
         ev = self.ev
         t, X, Z = np.concatenate(ts), np.hstack(xs), np.hstack(zs)
         Y = self._outputs(X, Z, p)
+        # An extreme strictly between grid points (a current limit letting go) is
+        # re-integrated on a grid GRID times finer, and those samples join the traces.
+        extremes = [(np.abs(Y[2]), 1), (np.abs(Y[3]), 1), (Y[4], -1)]
+        fine = [self._refine(j, t, X, Z, p, scale) for j in {self._interior_extreme(v * sign)
+                                                            for v, sign in extremes} - {None}]
+        if fine and scale is not None:
+            t = np.concatenate([t] + [f[0] for f in fine])
+            order = np.argsort(t, kind="stable")
+            t = t[order]
+            X = np.hstack([X] + [f[1] for f in fine])[:, order]
+            Z = np.hstack([Z] + [f[2] for f in fine])[:, order]
+            Y = self._outputs(X, Z, p)
         traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
                   "motor_current": Y[2], "supply_current": Y[3], "bus_voltage": Y[4]}
-        peak = lambda row: self._extreme(lambda y: np.abs(y[row]), Y, t, X, Z, p, scale)  # noqa: E731
-        min_bus = -self._extreme(lambda y: -y[4], Y, t, X, Z, p, scale)
-        return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]), peak(2), peak(3), min_bus, traces)
+        return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]),
+                         float(np.max(np.abs(Y[2]))), float(np.max(np.abs(Y[3]))), float(np.min(Y[4])), traces)
 
-    def _extreme(self, of, Y, t, X, Z, p, scale) -> float:
-        """The largest of(outputs) on the grid; where it falls strictly between
-        grid points (a limit letting go, say), re-integrate the two intervals
-        around it on a grid GRID times finer."""
-        values = of(Y)
+    @staticmethod
+    def _interior_extreme(values) -> int | None:
+        """Index of the largest value when it stands above both neighbours."""
         j = int(np.argmax(values))
-        best = float(values[j])
-        interior = 0 < j < len(t) - 1 and scale is not None
-        if interior and best - max(values[j - 1], values[j + 1]) > 1e-12 * (1 + abs(best)):
-            out = self.window(X[:, j - 1] / scale, Z[:, j - 1], np.concatenate([p, scale, [t[j + 1] - t[j - 1]]]),
-                              0, 0, 0, 0)
-            fine = self._outputs(np.array(out[0]) * scale[:, None], np.array(out[1]).reshape(len(Z), -1), p)
-            best = max(best, float(np.max(of(fine))))
-        return best
+        if 0 < j < len(values) - 1 and values[j] - max(values[j - 1], values[j + 1]) > 1e-12 * (1 + abs(values[j])):
+            return j
+        return None
+
+    def _refine(self, j, t, X, Z, p, scale):
+        """Samples between grid points j-1 and j+1, GRID of them."""
+        horizon = t[j + 1] - t[j - 1]
+        out = self.window(X[:, j - 1] / scale, Z[:, j - 1], np.concatenate([p, scale, [horizon]]), 0, 0, 0, 0)
+        fine_t = t[j - 1] + horizon * np.linspace(0, 1, GRID + 1)[1:-1]
+        return fine_t, (np.array(out[0]) * scale[:, None])[:, :-1], np.array(out[1]).reshape(len(Z), -1)[:, :-1]
 
     def _outputs(self, X, Z, p) -> np.ndarray:
         n = X.shape[1]

@@ -1,0 +1,100 @@
+"""Arms, springs, unreachable targets and monotone properties, each against something independent."""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import everycalc
+from tests.conftest import MODELS, RPM
+
+G0 = 9.80665
+NEO = dict(free_speed=5676 * RPM, stall_torque=2.6, stall_current=105.0, free_current=1.8)
+
+
+def arm(start_deg=-30.0, target_deg=120.0, mass=5.0, cg=0.4, ratio=60.0, count=2, **load):
+    return {"name": "arm", "kind": "rotary", "motor": dict(NEO, count=count),
+            "gearbox": {"ratio": ratio, "efficiency": 0.9},
+            "load": {"mass": mass, "cg_distance": cg, "gravity": True, "start_angle": math.radians(start_deg)}
+            | load, "target": {"angle": math.radians(target_deg)}}
+
+
+def test_arm_time_to_angle_matches_scipy():
+    res = everycalc.solve(everycalc.Mechanism.from_dict(arm()))
+    j, stall, wf = 5.0 * 0.4**2, 2 * 60 * 0.9 * 2.6, NEO["free_speed"]
+
+    def rhs(t, y):  # y = (angle travelled, speed); default inertia m*d^2
+        drive = stall * (1 - 60 * y[1] / wf)
+        return [y[1], (drive - 5.0 * G0 * 0.4 * math.cos(math.radians(-30) + y[0])) / j]
+    hit = lambda t, y: y[0] - math.radians(120)  # noqa: E731
+    hit.terminal = True
+    ref = solve_ivp(rhs, (0, 10), [0, 0], method="DOP853", rtol=1e-12, atol=1e-12, events=hit).t_events[0][0]
+    assert res.transient.time_to_target == pytest.approx(ref, rel=1e-7)
+
+
+def test_arm_too_weak_comes_to_rest_where_gravity_equals_stall():
+    # Stall torque 0.9 * m*g*d: from 60 deg below horizontal the arm rises until
+    # m*g*d*cos(angle) equals the stall torque, short of the horizontal.  A light
+    # arm (small inertia) overshoots that balance by a few degrees only, then settles.
+    weight_moment = 5.0 * G0 * 0.4
+    ratio = 0.9 * weight_moment / (2 * 0.9 * 2.6)
+    spec = arm(start_deg=-60, target_deg=90, ratio=ratio, inertia=0.002)
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    assert not res.transient.reached
+    assert "comes to rest" in res.transient.reason
+    rest = -math.acos(0.9) - math.radians(-60)     # angle travelled
+    assert res.transient.traces["position"][-1] == pytest.approx(rest, rel=1e-6)
+
+
+def test_spring_comes_to_rest_at_force_balance():
+    spec = {"name": "spring", "kind": "linear", "motor": {"name": "BAG"}, "gearbox": {"ratio": 50},
+            "drive": {"radius": 0.0254}, "load": {"mass": 5, "spring_rate": 2000, "spring_preload": 100},
+            "target": {"distance": 0.75}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    stall = 50 * 0.43 / 0.0254                     # N: BAG stall through 50:1 on a 1 in radius
+    assert res.steady_state.stall_load == pytest.approx(stall, rel=1e-12)
+    assert not res.transient.reached and "comes to rest" in res.transient.reason
+    assert res.transient.traces["position"][-1] == pytest.approx((stall - 100) / 2000, rel=1e-6)
+
+
+def test_load_above_stall_is_not_reached_and_says_why():
+    spec = {"name": "heavy", "kind": "linear", "motor": {"name": "BAG"}, "gearbox": {"ratio": 100, "efficiency": 0.8},
+            "drive": {"diameter": "2 in"}, "load": {"mass": "154 lb", "force": "310 lbf"},
+            "target": {"distance": "12 in"}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    assert not res.transient.reached and res.transient.time_to_target is None
+    assert "cannot start" in res.transient.reason and "lbf" in res.transient.reason
+    assert res.steady_state.loaded_speed == 0.0
+
+
+def test_speed_above_the_running_speed_is_not_reached():
+    spec = {"name": "fly", "kind": "rotary", "motor": {"name": "Falcon 500"}, "gearbox": {"ratio": 0.5},
+            "load": {"inertia": 0.003}, "target": {"speed": "13000 rpm"}}   # free speed 12760 rpm
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    assert not res.transient.reached and "settles at" in res.transient.reason
+    assert res.transient.final_speed == pytest.approx(res.steady_state.loaded_speed, rel=1e-6)
+
+
+def test_time_falls_as_voltage_rises_without_rebuilding():
+    mech = everycalc.load(MODELS / "case_b_elevator.toml")
+    sim = everycalc.Simulator(mech)
+    times = [sim.run(mech.dae.parameters(**{"battery.voltage": v})).time_to_target for v in (10, 11, 12, 13)]
+    assert all(a > b for a, b in zip(times, times[1:]))
+    assert times[2] == pytest.approx(1.777, abs=0.0005)
+
+
+@pytest.mark.parametrize("count,ratio", [(1, 100), (2, 100), (1, 50), (3, 70)])
+def test_stall_load_scales_with_count_and_ratio(count, ratio):
+    spec = {"name": "b", "kind": "linear", "motor": {"name": "BAG", "count": count},
+            "gearbox": {"ratio": ratio, "efficiency": 0.8}, "drive": {"diameter": "2 in"},
+            "load": {"mass": "10 lb"}, "target": {"distance": "12 in"}}
+    ss = everycalc.steady_state(everycalc.Mechanism.from_dict(spec))
+    assert ss.stall_load == pytest.approx(count * ratio * 0.8 * 0.43 / 0.0254, rel=1e-12)
+
+
+def test_case_a_starts_at_the_traction_limit():
+    res = everycalc.solve(everycalc.load(MODELS / "case_a_drivetrain.toml"))
+    # The wheels slip from rest, so the starting current is the traction-limited one.
+    assert res.transient.peak_current == pytest.approx(res.steady_state.traction_limited_current, rel=1e-9)
+    # Speed never falls, but for noise at the integrator tolerance (1e-8 of the free speed).
+    assert np.all(np.diff(res.transient.traces["speed"]) >= -1e-8 * res.steady_state.free_speed)
