@@ -68,17 +68,27 @@ def scipy_time_to_target() -> float:
     return float(sol.t_events[0][0])
 
 
-def median_per_call(fn) -> float:
-    """Median seconds per call over ROUNDS rounds of N calls (a round ~0.2 s)."""
+def calls_per_round(fn) -> int:
+    """N calls make a round of about 0.2 s."""
     t0 = time.perf_counter(); fn(); once = time.perf_counter() - t0
-    n = max(1, round(0.2 / max(once, 1e-6)))
-    per_call = []
+    return max(1, round(0.2 / max(once, 1e-6)))
+
+
+def paired_rounds(fa, fb):
+    """Alternate rounds of fa and fb, so both see the same load on a shared machine.
+
+    Returns the median seconds per call of each and the median of the per-round ratios b/a.
+    """
+    na, nb = calls_per_round(fa), calls_per_round(fb)
+    ta, tb = [], []
     for _ in range(ROUNDS):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        per_call.append((time.perf_counter() - t0) / n)
-    return statistics.median(per_call), n
+        for fn, n, out in ((fa, na, ta), (fb, nb, tb)):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                fn()
+            out.append((time.perf_counter() - t0) / n)
+    ratios = [b / a for a, b in zip(ta, tb)]
+    return statistics.median(ta), na, statistics.median(tb), nb, statistics.median(ratios)
 
 
 def median_wall(cmd) -> float:
@@ -105,16 +115,14 @@ def main() -> None:
     t_ec = sim.run(p).time_to_target
     t_sp = scipy_time_to_target()
 
-    ec, n_ec = median_per_call(lambda: sim.run(p))
-    sp, n_sp = median_per_call(scipy_time_to_target)
+    ec, n_ec, sp, n_sp, ratio = paired_rounds(lambda: sim.run(p), scipy_time_to_target)
     print(f"EveryCalc load + Simulator build {build * 1e3:9.2f} ms (once)")
     print(f"{'method':<22}{'t (s)':>20}{'abs error':>12}{'rel error':>12}{'ms/call':>10}{'N':>6}")
     for name, t, per, n in (("EveryCalc sim.run", t_ec, ec, n_ec), ("scipy RK45 script", t_sp, sp, n_sp)):
         err = abs(t - t_exact)
         print(f"{name:<22}{t:>20.16g}{err:>12.2e}{err / t_exact:>12.2e}{per * 1e3:>10.3f}{n:>6}")
-    ratio = sp / ec
     acc_ok = abs(t_ec - t_exact) <= abs(t_sp - t_exact)
-    print(f"\nratio scipy / EveryCalc per call: {ratio:.2f}x")
+    print(f"\nratio scipy / EveryCalc per call: {ratio:.2f}x (median of the per-round ratios)")
     print("goal: EveryCalc at least 5x faster than the scipy script at equal or better accuracy")
     print(f"  speed {'MET' if ratio >= 5 else 'NOT MET'} ({ratio:.2f}x), "
           f"accuracy {'MET' if acc_ok else 'NOT MET'}")

@@ -109,9 +109,7 @@ class Simulator:
         mech, ev, target = self.mech, self.ev, self.mech.target
         p = self.dae.parameters() if p is None else np.asarray(p, dtype=float)
         x = ev.state()
-        z, start, half, free, ode0 = self.probe(p)
-        z, free = np.array(z).ravel(), float(free)
-        start, half = (dict(zip(ev.OUTPUTS, np.array(o).ravel())) for o in (start, half))
+        z, start, half, free, ode0 = self._probe(p)
         if start["accel"] <= 0:
             return self._result(p, [np.zeros(1)], [x[:, None]], [z[:, None]], False, None, (
                 f"the mechanism cannot start: at rest the drive gives "
@@ -122,7 +120,7 @@ class Simulator:
         scale[ev.i_pos] = target.value if target.kind == "position" else free * t_char
         ts, xs, zs = [np.zeros(1)], [x[:, None]], [z[:, None]]
         if self.in_distance:
-            return self._run_in_distance(p, x, z, np.array(ode0).ravel(), start["accel"], horizon, scale,
+            return self._run_in_distance(p, x, z, ode0, start["accel"], horizon, scale,
                                          ts, xs, zs)
         t0 = 0.0
         for _ in range(MAX_WINDOWS):
@@ -161,8 +159,15 @@ class Simulator:
         return self._result(p, ts, xs, zs, False, None, f"not reached within {t0:.6g} s of simulated time",
                             scale)
 
+    def _probe(self, p):
+        flat = self.probe(p).full().ravel()  # one conversion from CasADi to numpy
+        nz, no = len(self.dae.z), len(self.ev.OUTPUTS)
+        z, start, half = flat[:nz], flat[nz:nz + no], flat[nz + no:nz + 2 * no]
+        free, ode0 = flat[nz + 2 * no], flat[nz + 2 * no + 1:]
+        return (z, dict(zip(self.ev.OUTPUTS, start)), dict(zip(self.ev.OUTPUTS, half)), float(free), ode0)
+
     def _probe_function(self) -> ca.Function:
-        """p -> (z at rest, outputs at rest, outputs at half free speed, free speed).
+        """p -> [z at rest; outputs at rest; outputs at half free speed; free speed; ode at rest].
 
         One call instead of five: each CasADi call from Python costs tens of
         microseconds, as much as the evaluation itself.
@@ -176,8 +181,8 @@ class Simulator:
         z_rest = ev.z_solver(ca.DM.zeros(len(dae.z)), rest, p)
         z_half = ev.z_solver(z_rest, half, p)
         ode = ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])
-        return ca.Function("probe", [p], [z_rest, outputs(rest, z_rest, p), outputs(half, z_half, p), free,
-                                          ode(rest, z_rest, p)])
+        return ca.Function("probe", [p], [ca.vertcat(z_rest, outputs(rest, z_rest, p), outputs(half, z_half, p),
+                                                     free, ode(rest, z_rest, p))])
 
     def _first_horizon(self, free, accel0, accel_half) -> tuple[float, float]:
         """A window that most often just covers the target.
