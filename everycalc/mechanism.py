@@ -191,10 +191,13 @@ def _drive_train(spec: dict, s: System):
 
     bat = s.add(c.Battery("battery", **{k: b[k] for k in ("voltage", "resistance") if k in b}))
     gnd = s.add(c.Ground("ground"))
-    limit = _positive(spec, "controller", "stator_current_limit", required=False)
-    ctl_c = (s.add(c.CurrentLimitedController("controller", duty=duty, count=count, current_limit=limit))
-             if limit else s.add(c.MotorController("controller", duty=duty, count=count)))
     mot = s.add(c.DCMotor("motor", count=count, **figures))
+    limit = _positive(spec, "controller", "stator_current_limit", required=False)
+    # One controller per motor: the controllers' count is the motors' count symbol.
+    ctl_c = (s.add(c.CurrentLimitedController(
+        "controller", duty=duty, count=mot.count, current_limit=limit,
+        resistance_scale=mot.nominal_voltage / (mot.count * mot.stall_current)))
+        if limit else s.add(c.MotorController("controller", duty=duty, count=mot.count)))
     gb = s.add(c.Gearbox("gearbox", ratio=ratio, efficiency=eff))
     s.connect(bat.p, ctl_c.bus_p)
     s.connect(bat.n, ctl_c.bus_n, gnd.g)
@@ -204,14 +207,17 @@ def _drive_train(spec: dict, s: System):
     return mot, gb
 
 
-def _traction(spec: dict, s: System, flange, radius: float, normal_default: float | None):
-    """Insert the friction clamp after ``flange`` when [traction] is given."""
+def _traction(spec: dict, s: System, mot, gb, radius: float, normal_default: float | None):
+    """Insert the friction clamp after the gearbox when [traction] is given."""
     t = spec["traction"]
+    flange = gb.flange_b
     if not t:
         return flange, False
     mu = _positive(spec, "traction", "friction_coefficient")
     normal = _positive(spec, "traction", "normal_force", default=normal_default)
-    clamp = s.add(c.FrictionClamp("traction", friction_coefficient=mu, normal_force=normal, radius=radius))
+    slope = mot.count * gb.ratio**2 * gb.efficiency * mot.stall_torque / mot.free_speed
+    clamp = s.add(c.FrictionClamp("traction", friction_coefficient=mu, normal_force=normal, radius=radius,
+                                  slope_scale=slope))
     s.connect(flange, clamp.flange_a)
     return clamp.flange_b, True
 
@@ -257,7 +263,7 @@ def _build_linear(spec: dict, written: dict) -> Mechanism:
     ld = spec["load"]
     s = System(spec[""]["name"])
     mot, gb = _drive_train(spec, s)
-    out, traction = _traction(spec, s, gb.flange_b, radius, mass * G)
+    out, traction = _traction(spec, s, mot, gb, radius, mass * G)
     wheel = s.add(c.Wheel("drive", radius=radius))
     body = s.add(c.Mass("load", mass=mass, gravity=G if ld.get("gravity") else 0.0))
     resist = s.add(c.ConstantForce("resist", force=ld.get("force", 0.0)))
@@ -294,7 +300,7 @@ def _build_rotary(spec: dict, written: dict) -> Mechanism:
     s = System(spec[""]["name"])
     mot, gb = _drive_train(spec, s)
     radius = _positive(spec, "traction", "radius") if spec["traction"] else None
-    out, traction = _traction(spec, s, gb.flange_b, radius, None)
+    out, traction = _traction(spec, s, mot, gb, radius, None)
     body = s.add(c.Inertia("load", inertia=inertia))
     resist = s.add(c.ConstantTorque("resist", torque=ld.get("torque", 0.0)))
     node = [out, body.flange, resist.flange]

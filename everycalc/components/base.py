@@ -8,6 +8,7 @@ numbers travel beside them until a study needs them.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -18,8 +19,9 @@ from ..errors import EveryCalcError
 class Param:
     """A symbolic parameter declared on a component class.
 
-    ``check`` is "positive", "nonnegative", "fraction" (0 < x <= 1) or None; it
-    guards the values a user can give, so the model never divides by zero.
+    ``check`` is "positive", "nonnegative", "fraction" (0 < x <= 1), "duty"
+    (-1 to 1) or None; it guards the values a user can give, in a file or in a
+    sweep, so the model never divides by zero.
     """
 
     def __init__(self, unit: str, doc: str, default: float | None = None, check: str | None = None):
@@ -41,10 +43,11 @@ class Param:
             "positive": value <= 0,
             "nonnegative": value < 0,
             "fraction": not 0 < value <= 1,
+            "duty": not -1 <= value <= 1,
         }.get(self.check, False)
-        if bad or value != value:
+        if bad or not math.isfinite(value):
             need = {"positive": "greater than 0", "nonnegative": "0 or more",
-                    "fraction": "in (0, 1]"}.get(self.check, "a number")
+                    "fraction": "in (0, 1]", "duty": "in [-1, 1]"}.get(self.check, "a finite number")
             raise EveryCalcError(f"{key} must be {need} ({self.unit}), got {value:g}.")
         return value
 
@@ -90,12 +93,6 @@ PORT_KINDS = {
 }
 
 
-@dataclass
-class Equation:
-    residual: ca.SX
-    origin: str  # component name, or "connect"
-
-
 class Component:
     """Base of every component: declares symbols and returns equations."""
 
@@ -114,6 +111,11 @@ class Component:
             value = values.get(pname, p.default)
             if value is None:
                 raise EveryCalcError(f"{name}.{pname} is required ({p.doc}, {p.unit}).")
+            if isinstance(value, ca.SX):
+                # Bound to other components' parameters (a controller's motor count,
+                # a numerical scale): one symbol, so a sweep changes both together.
+                self._param_syms[pname] = value
+                continue
             self.param_values[pname] = p.validate(name, value)
             self._param_syms[pname] = ca.SX.sym(f"{name}.{pname}")
 
@@ -174,3 +176,27 @@ class TwoFlange(Component):
 
     def equations(self):
         return []
+
+
+# A kink in a DAE (a limit engaging) makes IDAS's Newton iteration fail with the
+# step size driven to zero.  These clamps are smooth within ``SOFTNESS`` of the
+# bound's size and exact to (SOFTNESS*size)^2/(4*distance) away from it: a 1e-6
+# relative rounding at the corner, and nothing anyone can measure elsewhere.
+SOFTNESS = 1e-6
+
+
+def smooth_clamp(x, lo, hi, size):
+    """clamp(x, lo, hi) with the corners rounded over SOFTNESS * size."""
+    w2 = (SOFTNESS * size) ** 2
+    above_lo = (x + lo + ca.sqrt((x - lo) ** 2 + w2)) / 2
+    return (above_lo + hi - ca.sqrt((above_lo - hi) ** 2 + w2)) / 2
+
+
+def soft_bound(x, lo, hi, size):
+    """x inside [lo, hi], exactly; beyond, a smooth turn that stays within
+    SOFTNESS * size of the bound.  For a bound the normal state sits on (a
+    terminal voltage at full duty), where smooth_clamp would be off by half the
+    rounding all the time."""
+    w = SOFTNESS * size
+    return ca.if_else(x > hi, hi + w * ca.tanh((x - hi) / w),
+                      ca.if_else(x < lo, lo + w * ca.tanh((x - lo) / w), x))

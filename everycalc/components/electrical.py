@@ -1,7 +1,5 @@
 """Electrical components: battery, ground and the motor controller."""
-import casadi as ca
-
-from .base import Component, OnePort, Param
+from .base import Component, OnePort, Param, smooth_clamp, soft_bound
 
 
 class Battery(OnePort):
@@ -33,7 +31,7 @@ class MotorController(Component):
     Terminal voltage = duty x bus voltage; the bus supplies the power the motors
     take, so supply current = output current x terminal voltage / bus voltage.
     """
-    duty = Param("1", "duty cycle, -1 to 1", 1.0)
+    duty = Param("1", "duty cycle, -1 to 1", 1.0, "duty")
     count = Param("1", "controllers in parallel, one per motor", 1.0, "positive")
 
     def __init__(self, name, **values):
@@ -46,7 +44,7 @@ class MotorController(Component):
         self.i_out = self.var("i_out", "A", "current delivered to the motors")
 
     def output_law(self):
-        return self.v_out - self.duty * self.v_bus
+        return [self.v_out - self.duty * self.v_bus]
 
     def equations(self):
         return [
@@ -62,22 +60,34 @@ class MotorController(Component):
             # the battery resistance then stays one algebraic equation, and the
             # spurious V_bus = 0 root of v_bus*i_bus = v_out*i_out never appears.
             self.i_bus - self.v_out * self.i_out / self.v_bus,
-            self.output_law(),
-        ]
+        ] + self.output_law()
 
 
 class CurrentLimitedController(MotorController):
     """A motor controller with a stator (motor) current limit per motor.
 
-    It lowers the terminal voltage below duty x bus just enough that each motor's
-    current stays within +-limit.  The law is the complementarity "either the
-    voltage is duty x bus, or the current is at the limit", written as one
-    projection: i = clamp(i + (duty*v_bus - v_out)/R_s, -I, I).  Any positive
-    R_s gives the same solution; 1 ohm keeps the Newton steps well scaled.
+    It lowers (or, braking, raises) the terminal voltage from duty x bus just
+    enough that each motor's current stays within +-limit, but an H-bridge can
+    never apply more than the bus voltage: where holding the limit would need
+    more, the terminal voltage stops at +-bus and the current is what the motor
+    then draws.  As residuals, with v_cmd the voltage the limit asks for:
+        v_out = clamp(v_cmd, -v_bus, v_bus)
+        i = clamp(i + (duty*v_bus - v_cmd)/R_s, -I, I) - (v_cmd - v_out)/R_s
+    The clamp in the second line is the complementarity "either v_cmd is duty x
+    bus, or the current is at the limit"; the last term lets the current pass the
+    limit by exactly what the missing headroom forces.  Any R_s > 0 gives the same
+    solution; the motors' own resistance makes the law linear in v_cmd, so Newton
+    converges in one step on either side of the limit.
     """
     current_limit = Param("A", "stator current limit per motor", None, "positive")
+    resistance_scale = Param("ohm", "numerical scale of the limit law (any value > 0)", 1.0, "positive")
+
+    def __init__(self, name, **values):
+        super().__init__(name, **values)
+        self.v_cmd = self.var("v_cmd", "V", "terminal voltage the current limit asks for")
 
     def output_law(self):
-        limit = self.count * self.current_limit
-        trial = self.i_out + (self.duty * self.v_bus - self.v_out) / 1.0
-        return self.i_out - ca.fmin(ca.fmax(trial, -limit), limit)
+        limit, r_s = self.count * self.current_limit, self.resistance_scale
+        trial = self.i_out + (self.duty * self.v_bus - self.v_cmd) / r_s
+        return [self.v_out - soft_bound(self.v_cmd, -self.v_bus, self.v_bus, self.v_bus),
+                self.i_out - smooth_clamp(trial, -limit, limit, limit) + (self.v_cmd - self.v_out) / r_s]

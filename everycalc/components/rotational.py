@@ -1,7 +1,7 @@
 """Rotational components: gearbox, friction clamp, inertia and rotary loads."""
 import casadi as ca
 
-from .base import Component, Param, TwoFlange
+from .base import Component, Param, TwoFlange, smooth_clamp
 
 STANDARD_GRAVITY = 9.80665  # m/s^2, a physical constant rather than a mechanism number
 
@@ -27,11 +27,14 @@ class FrictionClamp(TwoFlange):
     Below the cap both sides turn together; at the cap the interface slips and
     the drive side (motor and gearbox, massless here) runs faster.  Coulomb's
     law "stick with |tau| <= cap, or slip with tau = cap*sign(slip)" is the
-    projection tau = clamp(tau + k*(w_a - w_b), -cap, cap), for any k > 0.
+    projection tau = clamp(tau + k*(w_a - w_b), -cap, cap), for any k > 0.  With
+    k the drive's own torque-speed slope the law is linear in the slip speed, so
+    Newton converges in one step whether the interface sticks or slips.
     """
     friction_coefficient = Param("1", "friction coefficient mu", None, "positive")
     normal_force = Param("N", "normal force on the interface", None, "positive")
     radius = Param("m", "radius of the friction interface", None, "positive")
+    slope_scale = Param("N*m*s/rad", "numerical scale of the slip law (any value > 0)", 1.0, "positive")
 
     def __init__(self, name, **values):
         super().__init__(name, **values)
@@ -40,11 +43,10 @@ class FrictionClamp(TwoFlange):
     def equations(self):
         a, b = self.flange_a, self.flange_b
         cap = self.friction_coefficient * self.normal_force * self.radius
-        k = 1.0  # N*m*s/rad; scales the Newton step only
         return [
             a.tau + b.tau,
             self.tau - a.tau,
-            self.tau - ca.fmin(ca.fmax(self.tau + k * (a.w - b.w), -cap), cap),
+            self.tau - smooth_clamp(self.tau + self.slope_scale * (a.w - b.w), -cap, cap, cap),
         ]
 
 

@@ -1,9 +1,11 @@
 """Point evaluation of a mechanism's DAE: solve the algebraic loop, read outputs.
 
-Shared by the steady-state and transient studies.  The algebraic variables are
-found with CasADi's Newton rootfinder from a zero guess; the loop is small
-(a bus current, a clamp's drive-side speed, a limited terminal voltage) and
-piecewise linear or nearly so, so a few iterations suffice.
+Shared by the steady-state and transient studies.  The algebraic unknowns are
+found with CasADi's Newton rootfinder.  With battery resistance and a current
+limit the loop can have two solutions at rest (the limit holding the current
+with the bus near the battery voltage, or full duty with the bus collapsed), so
+the operating point at rest is found by continuation from zero resistance: the
+solution a real system reaches as the current builds up.
 """
 from __future__ import annotations
 
@@ -12,14 +14,21 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 
-ROOT_OPTS = {"abstol": 1e-12, "max_iter": 100, "error_on_fail": True}
+ROOT_OPTS = {"abstol": 1e-12, "max_iter": 100}
+
+
+class NoOperatingPoint(EveryCalcError):
+    """The algebraic loop has no solution at this state: the bus voltage collapses
+    (the battery cannot deliver, through its resistance, the power asked of it)."""
 
 
 class Evaluator:
     """Numbers from a mechanism's DAE at a given state and parameter vector."""
 
+    # slip: of a traction clamp, relative to the free speed at the gearbox output
     OUTPUTS = ("accel", "effort", "motor_current", "supply_current", "bus_voltage", "slip")
 
     def __init__(self, mech: Mechanism):
@@ -27,44 +36,71 @@ class Evaluator:
         self.dae = dae = mech.dae
         self.i_pos = dae.x_names.index(mech.position)
         self.i_speed = dae.x_names.index(mech.speed)
+        # Zeroes the battery resistance, for the continuation at rest.
+        self.no_resistance = np.array([0.0 if n == "battery.resistance" else 1.0 for n in dae.p_names])
+
+    @cached_property
+    def free_fn(self) -> ca.Function:
+        """p -> free speed (seed eq 23)."""
+        return ca.Function("free", [self.dae.ps], [self.mech.free_speed_expr])
 
     @cached_property
     def output_exprs(self) -> ca.SX:
         dae, m = self.dae, self.mech
-        slip = (dae.expr("traction.flange_a.w") - dae.expr("traction.flange_b.w")
-                if m.traction else ca.SX(0))
+        # Slip relative to the output's free speed, so one threshold serves every mechanism.
+        slip = ((dae.expr("traction.flange_a.w") - dae.expr("traction.flange_b.w"))
+                * dae.expr("gearbox.ratio") / dae.expr("motor.free_speed") if m.traction else ca.SX(0))
         return ca.vertcat(dae.ode[self.i_speed], -dae.expr(m.effort), dae.expr(m.motor_current),
                           dae.expr(m.supply_current), dae.expr(m.bus_voltage), slip)
 
     @cached_property
-    def z_solver(self) -> ca.Function:
-        """(z_guess, x, p) -> consistent z."""
-        dae = self.dae
-        x, p = ca.SX.sym("x", len(dae.x)), ca.SX.sym("p", len(dae.p))
-        if not dae.z:
-            return ca.Function("z_of_x", [ca.SX(0, 1), x, p], [ca.SX(0, 1)])
-        g = ca.substitute(dae.algs, ca.vertcat(dae.xs, dae.ps), ca.vertcat(x, p))
-        rf = ca.rootfinder("z_of_x", "newton", {"x": dae.zs, "p": ca.vertcat(x, p), "g": g}, ROOT_OPTS)
-        zg, xm, pm = ca.MX.sym("z0", len(dae.z)), ca.MX.sym("x", len(dae.x)), ca.MX.sym("p", len(dae.p))
-        return ca.Function("z_of_x", [zg, xm, pm], [rf(zg, ca.vertcat(xm, pm))])
+    def outputs_fn(self) -> ca.Function:
+        """(x, z, p) -> the OUTPUTS, stacked."""
+        return ca.Function("outputs", [self.dae.xs, self.dae.zs, self.dae.ps], [self.output_exprs])
+
+    def z_solver(self, strict: bool = True) -> ca.Function:
+        """(z_guess, x, p) -> z; a lenient one returns its last iterate instead of raising."""
+        return self._z_solvers[strict]
 
     @cached_property
-    def outputs_fn(self) -> ca.Function:
-        return ca.Function("outputs", [self.dae.xs, self.dae.zs, self.dae.ps], [self.output_exprs])
+    def _z_solvers(self) -> dict[bool, ca.Function]:
+        dae = self.dae
+        x, p = ca.SX.sym("x", len(dae.x)), ca.SX.sym("p", len(dae.p))
+        zg, xm, pm = ca.MX.sym("z0", len(dae.z)), ca.MX.sym("x", len(dae.x)), ca.MX.sym("p", len(dae.p))
+        if not dae.z:
+            none = ca.Function("z_of_x", [zg, xm, pm], [ca.MX(0, 1)])
+            return {True: none, False: none}
+        g = ca.substitute(dae.algs, ca.vertcat(dae.xs, dae.ps), ca.vertcat(x, p))
+        out = {}
+        for strict in (True, False):
+            rf = ca.rootfinder("z_of_x", "newton", {"x": dae.zs, "p": ca.vertcat(x, p), "g": g},
+                               ROOT_OPTS | {"error_on_fail": strict})
+            out[strict] = ca.Function("z_of_x", [zg, xm, pm], [rf(zg, ca.vertcat(xm, pm))])
+        return out
 
     def state(self, position: float = 0.0, speed: float = 0.0) -> np.ndarray:
         x = np.array(self.dae.x0, dtype=float)
         x[self.i_pos], x[self.i_speed] = position, speed
         return x
 
-    def solve_z(self, x: np.ndarray, p: np.ndarray, guess: np.ndarray | None = None) -> np.ndarray:
-        if not self.dae.z:
-            return np.zeros(0)
-        guess = np.zeros(len(self.dae.z)) if guess is None else guess
-        return np.array(self.z_solver(guess, x, p)).ravel()
+    def z_at_rest(self, p: np.ndarray) -> np.ndarray:
+        """The operating point at rest, continued from zero battery resistance."""
+        x = self.state()
+        try:
+            z = self.z_solver()(np.zeros(len(self.dae.z)), x, p * self.no_resistance)
+            return np.array(self.z_solver()(z, x, p)).ravel()
+        except RuntimeError:
+            raise NoOperatingPoint("the bus voltage collapses: the battery cannot deliver, through its "
+                                   "resistance, the power the motors draw") from None
 
-    def at(self, x: np.ndarray, p: np.ndarray, z: np.ndarray | None = None) -> dict[str, float]:
-        """The study outputs at state x (solving z unless given)."""
-        z = self.solve_z(x, p) if z is None else z
+    def at(self, x: np.ndarray, p: np.ndarray, z: np.ndarray | None = None,
+           guess: np.ndarray | None = None) -> dict[str, float]:
+        """The study outputs at state x (solving z from ``guess`` unless z is given)."""
+        if z is None:
+            try:
+                z = np.array(self.z_solver()(np.zeros(len(self.dae.z)) if guess is None else guess, x, p)).ravel()
+            except RuntimeError:
+                raise NoOperatingPoint("the bus voltage collapses: the battery cannot deliver, through its "
+                                       "resistance, the power the motors draw") from None
         vals = np.array(self.outputs_fn(x, z, p)).ravel()
         return dict(zip(self.OUTPUTS, vals.tolist())) | {"z": z}

@@ -8,11 +8,10 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-import casadi as ca
 import numpy as np
 
 from ..mechanism import Mechanism
-from .evaluate import Evaluator
+from .evaluate import Evaluator, NoOperatingPoint
 
 
 @dataclass
@@ -22,7 +21,7 @@ class SteadyState:
     adjusted_speed: float
     loaded_speed: float | None
     loaded_current: float | None
-    stall_load: float
+    stall_load: float | None
     traction_limited_current: float | None
     notes: list[str] = field(default_factory=list)
 
@@ -35,39 +34,45 @@ class SteadyState:
 def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | None = None) -> SteadyState:
     ev = ev or Evaluator(mech)
     p = mech.dae.parameters() if p is None else p
-    free = float(ca.Function("free", [mech.dae.ps], [mech.free_speed_expr])(p))
+    free = float(ev.free_fn(p))
+    adjusted = mech.speed_loss_constant * free
+    try:
+        z_rest = ev.z_at_rest(p)
+    except NoOperatingPoint as e:
+        return SteadyState(free, adjusted, None, None, None, None, [f"{e} at rest"])
+    stall = ev.at(ev.state(), p, z_rest)
     notes = []
-
-    stall = ev.at(ev.state(), p)
     traction_current = None
     if mech.traction:
-        if stall["slip"] > 1e-9 * free:
+        if stall["slip"] > 1e-9:
             traction_current = stall["motor_current"]
         else:
             notes.append("traction never limits: the drive stalls before the wheels slip")
 
-    loaded = _loaded_speed(ev, p, free, stall["accel"])
-    loaded_current = None
-    if loaded is None:
-        notes.append("the load keeps accelerating the mechanism: no running speed")
-    elif loaded == 0.0:
-        notes.append("the load is at or above the stall load: the mechanism does not move")
-    else:
-        loaded_current = ev.at(ev.state(speed=loaded), p)["motor_current"]
-    return SteadyState(free, mech.speed_loss_constant * free, loaded, loaded_current,
-                       stall["effort"], traction_current, notes)
+    loaded, loaded_current = None, None
+    try:
+        loaded = _loaded_speed(ev, p, free, stall["accel"], z_rest)
+        if loaded is None:
+            notes.append("the load keeps accelerating the mechanism: no running speed")
+        elif loaded == 0.0:
+            notes.append("the load is at or above the stall load: the mechanism does not move")
+        else:
+            loaded_current = ev.at(ev.state(speed=loaded), p, guess=z_rest)["motor_current"]
+    except NoOperatingPoint as e:
+        notes.append(f"no running speed: {e} before the load balances the drive")
+    return SteadyState(free, adjusted, loaded, loaded_current, stall["effort"], traction_current, notes)
 
 
-def _loaded_speed(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float) -> float | None:
+def _loaded_speed(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float, z_rest) -> float | None:
     """Running speed: where the acceleration at the start position falls to zero.
 
     The drive's output falls with speed (motor curve, flat at a current limit or
     a traction cap), so the acceleration is monotone and bisection is safe
-    across the kinks where Newton's method would stall.
+    across the corners where Newton's method would stall.
     """
     if accel_at_rest <= 0:
         return 0.0
-    accel = lambda v: ev.at(ev.state(speed=v), p)["accel"]  # noqa: E731
+    accel = lambda v: ev.at(ev.state(speed=v), p, guess=z_rest)["accel"]  # noqa: E731
     lo, hi = 0.0, 1.5 * free
     for _ in range(60):
         if accel(hi) < 0:

@@ -1,32 +1,39 @@
 """Transient from rest with IDAS, and the time the mechanism reaches its target.
 
-One IDAS integration runs over a window on a fixed output grid (time scaled by
-a parameter, so one integrator serves every window length).  Once a grid
-interval brackets the target, a second IDAS call integrates that last stretch
-with the target quantity g (position or speed) as the independent variable:
-dx/dg = f / g', dt/dg = 1 / g'.  The target is then the end of an integration,
-not a root searched for, and its time is as accurate as the integrator.
+Two ways to the target, both ending exactly on it:
+- when the dynamics do not depend on the position (drivetrains, lifts,
+  flywheels), speed rises monotonically, so one integration runs with the
+  distance itself as independent variable, sigma = sqrt(s / target);
+- otherwise (arms, springs, speed targets) time windows on a fixed output grid
+  (time scaled by a parameter, so one integrator serves every window), and once
+  a grid interval brackets the target, one more integration over that interval
+  with the target quantity g as independent variable: dx/dg = f/g', dt/dg = 1/g'.
 
-States are scaled by parameters (target distance, free speed) so one relative
-tolerance means the same for metres, radians and speeds.
+States and algebraic unknowns are scaled by parameters (target, free speed,
+their size at rest) so one tolerance means the same for metres, volts and amps.
+A target never reached, a bus that collapses, or an integrator that cannot go
+on is a result with its reason, never an exception.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import casadi as ca
 import numpy as np
 
-from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from ..units import from_si
-from .evaluate import Evaluator
+from .evaluate import Evaluator, NoOperatingPoint
 
-GRID = 100          # output points per window
-SIGMA0 = 1e-6       # where the distance-parametrised integration starts (fraction of sqrt(target))
+GRID = 100              # output points per integration
+MAX_WINDOWS = 60        # time windows at most
+MAX_RETRIES = 8         # a window IDAS cannot finish is tried again 10x shorter, this often
+MAX_HORIZON = 50        # longest window, in units of the time to free speed
+SIGMA0 = 1e-6           # sigma where the distance-parametrised integration starts
 ABSTOL_FRACTION = 1e-2  # absolute tolerance on scaled states, relative to rtol: early times are small
-MAX_WINDOWS = 40    # each at least doubles the horizon: never a hang
+REFINE_LEVELS = 2       # an extreme between grid points is re-integrated GRID times finer, twice
 
 
 @dataclass
@@ -50,49 +57,52 @@ class Transient:
                                                 "peak_current", "peak_supply_current", "min_bus_voltage")}
 
 
-class Simulator:
-    """IDAS integrators for one mechanism, built once and reused across calls.
+class _Stopped(Exception):
+    """IDAS gave up; carries the reason for the result, and whether the bus collapses."""
 
-    ``rtol`` applies to states scaled by the target and the free speed.
-    """
+    def __init__(self, reason: str, collapse: bool = False):
+        super().__init__(reason)
+        self.collapse = collapse
+
+
+class Simulator:
+    """IDAS integrators for one mechanism, built on first use and reused across calls."""
 
     def __init__(self, mech: Mechanism, rtol: float = 1e-8):
         self.mech, self.ev = mech, Evaluator(mech)
         dae = self.dae = mech.dae
-        self.opts = {"reltol": rtol, "abstol": ABSTOL_FRACTION * rtol, "max_num_steps": 100000,
+        self.opts = {"reltol": rtol, "abstol": ABSTOL_FRACTION * rtol, "max_num_steps": 20000,
                      "suppress_algebraic": True}
-        nx = len(dae.x)
-        self.scale, self.xt = ca.SX.sym("scale", nx), ca.SX.sym("x_scaled", nx)
-        unscale = lambda e: ca.substitute(e, dae.xs, self.scale * self.xt)  # noqa: E731
-        self.ode = unscale(dae.odes) / self.scale
-        self.base = {"x": self.xt, "ode": self.ode} | ({"z": dae.zs, "alg": unscale(dae.algs)} if dae.z else {})
+        nx, nz = len(dae.x), len(dae.z)
+        self.scale = ca.SX.sym("scale", nx + nz)
+        xt, zt = ca.SX.sym("x_scaled", nx), ca.SX.sym("z_scaled", nz)
+        unscale = lambda e: ca.substitute(e, ca.vertcat(dae.xs, dae.zs), self.scale * ca.vertcat(xt, zt))  # noqa: E731
+        self.xt, self.ode = xt, unscale(dae.odes) / self.scale[:nx]
+        self.base = {"x": xt, "ode": self.ode} | ({"z": zt, "alg": unscale(dae.algs)} if nz else {})
         self.target_index = self.ev.i_speed if mech.target.kind == "speed" else self.ev.i_pos
-        # With dynamics that do not depend on the position, speed rises
-        # monotonically from rest, so the distance itself can be the independent
-        # variable: one integration that ends exactly at the target.
         self.in_distance = mech.target.kind == "position" and not ca.depends_on(
             ca.vertcat(dae.odes, dae.algs), dae.x[self.ev.i_pos])
         self.probe = self._probe_function()
-        self.traces_fn = ca.Function("traces", [dae.xs, dae.zs, dae.ps], [self.ev.output_exprs])
         self._maps: dict[int, ca.Function] = {}
 
-    # The integrators are built on first use: a command-line solve needs one or two.
+    # -- integrators --------------------------------------------------------------
+    def _integrator(self, name, extra_x, extra_p, ode, t0, grid, t=None):
+        dae = {**self.base, "x": ca.vertcat(self.xt, *extra_x), "p": ca.vertcat(self.dae.ps, self.scale, *extra_p),
+               "ode": ode} | ({"t": t} if t is not None else {})
+        return ca.integrator(name, "idas", dae, t0, grid, self.opts)
+
     @cached_property
     def window(self) -> ca.Function:
         """Time from t0 over a horizon (a parameter), on GRID output points."""
-        horizon = ca.SX.sym("horizon")
-        return ca.integrator("window", "idas", self.base | {
-            "p": ca.vertcat(self.dae.ps, self.scale, horizon), "ode": horizon * self.ode},
-            0.0, list(np.linspace(0, 1, GRID + 1)[1:]), self.opts)
+        h = ca.SX.sym("horizon")
+        return self._integrator("window", [], [h], h * self.ode, 0.0, list(np.linspace(0, 1, GRID + 1)[1:]))
 
     @cached_property
     def last(self) -> ca.Function:
         """The last stretch, in sigma in [0, 1] with g = g0 + sigma * dg."""
         t, dg = ca.SX.sym("t"), ca.SX.sym("dg")
-        g_rate = self.ode[self.target_index]  # d(x_k / scale_k)/dt
-        return ca.integrator("last_stretch", "idas", self.base | {
-            "x": ca.vertcat(self.xt, t), "p": ca.vertcat(self.dae.ps, self.scale, dg),
-            "ode": ca.vertcat(dg * self.ode / g_rate, dg / g_rate)}, 0.0, 1.0, self.opts)
+        rate = self.ode[self.target_index]  # d(x_k / scale_k)/dt
+        return self._integrator("last_stretch", [t], [dg], ca.vertcat(dg * self.ode / rate, dg / rate), 0.0, 1.0)
 
     @cached_property
     def sweep(self) -> ca.Function:
@@ -100,100 +110,168 @@ class Simulator:
         sigma, dist, t_scale, t = (ca.SX.sym(n) for n in ("sigma", "distance", "t_scale", "t"))
         i = self.ev.i_speed
         dt_dsigma = 2 * sigma * dist / (self.scale[i] * self.xt[i])  # s = sigma^2 * distance
-        return ca.integrator("in_distance", "idas", self.base | {
-            "t": sigma, "x": ca.vertcat(self.xt, t), "p": ca.vertcat(self.dae.ps, self.scale, dist, t_scale),
-            "ode": ca.vertcat(self.ode * dt_dsigma, dt_dsigma / t_scale)},
-            SIGMA0, list(np.linspace(SIGMA0, 1, GRID + 1)[1:]), self.opts)
+        return self._integrator("in_distance", [t], [dist, t_scale],
+                                ca.vertcat(self.ode * dt_dsigma, dt_dsigma / t_scale),
+                                SIGMA0, list(np.linspace(SIGMA0, 1, GRID + 1)[1:]), t=sigma)
 
+    def _call(self, integrator, x, z, extra_x, extra_p, p, scale, t_at):
+        """One integrator call in physical units; IDAS failing becomes _Stopped."""
+        nx = len(x)
+        try:
+            out = integrator(np.append(x / scale[:nx], extra_x), z / scale[nx:],
+                             np.concatenate([p, scale, extra_p]), 0, 0, 0, 0)
+        except RuntimeError as e:
+            code = re.search(r"IDA_[A-Z_]+", str(e))
+            raise self._why_stopped(x, z, p, t_at, code.group(0) if code else "an error") from None
+        X, Z = np.array(out[0]), np.array(out[1]).reshape(len(z), -1)
+        return X[:nx] * scale[:nx, None], X[nx:], Z * scale[nx:, None]
+
+    def _why_stopped(self, x, z, p, t, code) -> _Stopped:
+        """The usual cause first: a little faster, the algebraic loop has no solution."""
+        ahead, v, free = x.copy(), x[self.ev.i_speed], float(self.ev.free_fn(p))
+        for step in (1e-3, 3e-3, 1e-2):  # of the free speed: close ahead, where IDAS is stuck
+            ahead[self.ev.i_speed] = v + step * free
+            try:
+                self.ev.at(ahead, p, guess=z)
+            except NoOperatingPoint as e:
+                return _Stopped(f"{e} once the speed passes about {_show(self.mech, v, 'speed')}, "
+                                f"{t:.6g} s from the start", collapse=True)
+        return _Stopped(f"the integrator could not continue after t = {t:.6g} s ({code}); "
+                        "the model changes too sharply there")
+
+    # -- the run --------------------------------------------------------------------
     def run(self, p: np.ndarray | None = None) -> Transient:
         mech, ev, target = self.mech, self.ev, self.mech.target
         p = self.dae.parameters() if p is None else np.asarray(p, dtype=float)
         x = ev.state()
-        z, start, half, free, ode0 = self._probe(p)
+        try:
+            z = ev.z_at_rest(p)
+        except NoOperatingPoint as e:
+            return self._result(p, [np.zeros(1)], [x[:, None]], [np.zeros((len(self.dae.z), 1))], False, None,
+                                str(e))
+        start, half, free, ode0 = self._probe(p, z)
+        ts, xs, zs = [np.zeros(1)], [x[:, None]], [z[:, None]]
         if start["accel"] <= 0:
-            return self._result(p, [np.zeros(1)], [x[:, None]], [z[:, None]], False, None, (
+            return self._result(p, ts, xs, zs, False, None, (
                 f"the mechanism cannot start: at rest the drive gives "
                 f"{_show(mech, start['effort'], 'force')}, not more than the load"))
         horizon, t_char = self._first_horizon(free, start["accel"], half["accel"])
-        scale = np.ones(len(x))
+        scale = np.concatenate([np.ones(len(x)), np.maximum(np.abs(z), 1.0)])
         scale[ev.i_speed] = free
         scale[ev.i_pos] = target.value if target.kind == "position" else free * t_char
-        ts, xs, zs = [np.zeros(1)], [x[:, None]], [z[:, None]]
-        if self.in_distance:
-            return self._run_in_distance(p, x, z, ode0, start["accel"], horizon, scale,
-                                         ts, xs, zs)
-        t0 = 0.0
+        try:
+            if self.in_distance:
+                try:
+                    return self._in_distance(p, x, z, ode0, start["accel"], horizon, scale, ts, xs, zs)
+                except _Stopped:
+                    pass  # the time windows find where and why, and keep the traces up to there
+            return self._windows(p, x, z, horizon, t_char, free, scale, ts, xs, zs)
+        except _Stopped as stop:
+            return self._result(p, ts, xs, zs, False, None, str(stop), scale)
+
+    def _windows(self, p, x, z, horizon, t_char, free, scale, ts, xs, zs) -> Transient:
+        ev, target, k = self.ev, self.mech.target, self.target_index
+        t0, retries = 0.0, 0
         for _ in range(MAX_WINDOWS):
-            out = self.window(x / scale, z, np.concatenate([p, scale, [horizon]]), 0, 0, 0, 0)
-            X = np.array(out[0]) * scale[:, None]
-            Z = np.array(out[1]).reshape(len(z), -1)
+            try:
+                X, _, Z = self._call(self.window, x, z, [], [horizon], p, scale, t0)
+            except _Stopped as stop:
+                if stop.collapse or retries == MAX_RETRIES:
+                    raise
+                horizon, retries = horizon / 10, retries + 1  # close in on where IDAS stops
+                continue
+            recovered, retries = retries > 0, 0
             grid = t0 + horizon * np.linspace(0, 1, GRID + 1)[1:]
-            hit = np.flatnonzero(X[self.target_index] >= target.value)
+            hit = np.flatnonzero(X[k] >= target.value)
             if hit.size and hit[0] == 0 and x[ev.i_speed] <= 0:
                 horizon /= GRID  # crossed in the first interval from rest: look closer
                 continue
             if hit.size:
-                k = hit[0]
-                x_prev, z_prev = (X[:, k - 1], Z[:, k - 1]) if k else (x, z)
-                t_hit, x_hit, z_hit = self._last_stretch(x_prev, z_prev, grid[k - 1] if k else t0, p, scale)
-                ts += [grid[:k], [t_hit]]
-                xs += [X[:, :k], x_hit[:, None]]
-                zs += [Z[:, :k], z_hit[:, None]]
+                j = hit[0]
+                x_prev, z_prev, t_prev = (X[:, j - 1], Z[:, j - 1], grid[j - 1]) if j else (x, z, t0)
+                ts.append(grid[:j]), xs.append(X[:, :j]), zs.append(Z[:, :j])
+                t_hit, x_hit, z_hit = self._last_stretch(x_prev, z_prev, t_prev, p, scale)
+                ts.append([t_hit]), xs.append(x_hit[:, None]), zs.append(z_hit[:, None])
                 return self._result(p, ts, xs, zs, True, t_hit, None, scale)
             ts.append(grid), xs.append(X), zs.append(Z)
             x, z, t0 = X[:, -1], Z[:, -1], grid[-1]
-            end = ev.at(x, p, z)
-            settled = abs(end["accel"]) * t_char < 1e-9 * free
+            accel = ev.at(x, p, z)["accel"]
+            settled = abs(accel) * t_char < 1e-9 * free
             if target.kind == "position":  # still moving forward: it gets there
                 settled = settled and x[ev.i_speed] < 1e-9 * free
             if settled:
-                what = (f"comes to rest at {_show(mech, x[ev.i_pos], 'position')}"
+                what = (f"comes to rest at {_show(self.mech, x[ev.i_pos], 'position')}"
                         if target.kind == "position" else
-                        f"settles at {_show(mech, x[ev.i_speed], 'speed')}")
-                return self._result(p, ts, xs, zs, False, None, f"the mechanism {what}, short of the target",
-                                    scale)
+                        f"settles at {_show(self.mech, x[ev.i_speed], 'speed')}")
+                return self._result(p, ts, xs, zs, False, None, f"the mechanism {what}, short of the target", scale)
             # Next window: long enough to get there at the present speed, if it is
-            # moving, but at most ten times this one so a slow creep cannot blow it up.
+            # moving, but at most MAX_HORIZON time scales: a window spanning many
+            # cycles of a periodic motion (an arm spinning) defeats IDAS's start.
             to_go = (target.value - x[ev.i_pos]) / x[ev.i_speed] if x[ev.i_speed] > 0 else 0.0
-            horizon = min(max(2 * horizon, 1.2 * to_go if target.kind == "position" else 0.0), 10 * horizon)
-        return self._result(p, ts, xs, zs, False, None, f"not reached within {t0:.6g} s of simulated time",
-                            scale)
+            grown = 2 * horizon if recovered else max(2 * horizon, 1.2 * to_go if target.kind == "position" else 0.0)
+            horizon = min(grown, max(MAX_HORIZON * t_char, horizon))
+        return self._result(p, ts, xs, zs, False, None, f"not reached within {t0:.6g} s of simulated time", scale)
 
-    def _probe(self, p):
-        flat = self.probe(p).full().ravel()  # one conversion from CasADi to numpy
-        nz, no = len(self.dae.z), len(self.ev.OUTPUTS)
-        z, start, half = flat[:nz], flat[nz:nz + no], flat[nz + no:nz + 2 * no]
-        free, ode0 = flat[nz + 2 * no], flat[nz + 2 * no + 1:]
-        return (z, dict(zip(self.ev.OUTPUTS, start)), dict(zip(self.ev.OUTPUTS, half)), float(free), ode0)
+    def _in_distance(self, p, x, z, ode0, accel0, horizon, scale, ts, xs, zs) -> Transient:
+        """From rest to the target with sigma = sqrt(s / target) as independent variable.
 
+        dt/dsigma = 2*sigma*target/v tends to a finite limit as s and v vanish
+        together; the first sigma0 of the way is the series s = a0*t^2/2,
+        v = a0*t, whose error is O(t0/tau) of a t0 that is 1e-6 of the time scale.
+        """
+        ev, target = self.ev, self.mech.target
+        s0 = SIGMA0**2 * target.value
+        t0 = np.sqrt(2 * s0 / accel0)
+        x0 = x + ode0 * t0
+        x0[ev.i_pos], x0[ev.i_speed] = s0, accel0 * t0
+        X, T, Z = self._call(self.sweep, x0, z, [t0 / horizon], [target.value, horizon], p, scale, 0.0)
+        t = T[0] * horizon
+        ts.append(t), xs.append(X), zs.append(Z)
+        return self._result(p, ts, xs, zs, True, float(t[-1]), None, scale)
+
+    def _last_stretch(self, x, z, t, p, scale):
+        target, k = self.mech.target, self.target_index
+        rate = x[self.ev.i_speed] if target.kind == "position" else self.ev.at(x, p, z)["accel"]
+        if rate <= 0:
+            raise _Stopped(f"the {target.key} crosses the target while it is not increasing, "
+                           f"near t = {t:.6g} s; time to target is not defined for this motion")
+        X, T, Z = self._call(self.last, x, z, [t], [(target.value - x[k]) / scale[k]], p, scale, t)
+        return float(T[0, -1]), X[:, -1], Z[:, -1]
+
+    # -- the start: one CasADi call ---------------------------------------------------
     def _probe_function(self) -> ca.Function:
-        """p -> [z at rest; outputs at rest; outputs at half free speed; free speed; ode at rest].
+        """(p, z at rest) -> [outputs at rest; outputs at half free speed; free speed; ode at rest].
 
-        One call instead of five: each CasADi call from Python costs tens of
-        microseconds, as much as the evaluation itself.
+        One call instead of four: each CasADi call from Python costs tens of
+        microseconds, as much as the evaluation itself.  The half-speed point only
+        sizes the first window, so its solve may fail without harm (lenient).
         """
         ev, dae = self.ev, self.dae
-        p = ca.MX.sym("p", len(dae.p))
-        free = ca.Function("free", [dae.ps], [self.mech.free_speed_expr])(p)
-        outputs = ca.Function("out", [dae.xs, dae.zs, dae.ps], [ev.output_exprs])
+        p, z = ca.MX.sym("p", len(dae.p)), ca.MX.sym("z", len(dae.z))
+        free = ev.free_fn(p)
         rest = ca.DM(ev.state())
         half = rest + 0.5 * free * ca.DM([float(i == ev.i_speed) for i in range(len(dae.x))])
-        z_rest = ev.z_solver(ca.DM.zeros(len(dae.z)), rest, p)
-        z_half = ev.z_solver(z_rest, half, p)
+        z_half = ev.z_solver(strict=False)(z, half, p)
         ode = ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])
-        return ca.Function("probe", [p], [ca.vertcat(z_rest, outputs(rest, z_rest, p), outputs(half, z_half, p),
-                                                     free, ode(rest, z_rest, p))])
+        return ca.Function("probe", [p, z], [ca.vertcat(ev.outputs_fn(rest, z, p), ev.outputs_fn(half, z_half, p),
+                                                        free, ode(rest, z, p))])
+
+    def _probe(self, p, z):
+        flat = self.probe(p, z).full().ravel()  # one conversion from CasADi to numpy
+        no = len(self.ev.OUTPUTS)
+        start, half = dict(zip(self.ev.OUTPUTS, flat[:no])), dict(zip(self.ev.OUTPUTS, flat[no:2 * no]))
+        return start, half, float(flat[2 * no]), flat[2 * no + 1:]
 
     def _first_horizon(self, free, accel0, accel_half) -> tuple[float, float]:
-        """A window that most often just covers the target.
+        """A window that most often just covers the target, and the time scale.
 
-        The acceleration at rest and at half the free speed give a straight-line
+        The accelerations at rest and at half the free speed give a straight-line
         estimate of the running speed and the time constant (exact for the seed's
         model with a constant load); later windows correct a poor guess.
         """
         target = self.mech.target
         slope = (accel0 - accel_half) / (0.5 * free)
-        v_run = accel0 / slope if slope > 0 and accel0 / slope < 10 * free else free
+        v_run = accel0 / slope if np.isfinite(slope) and slope > 0 and accel0 / slope < 10 * free else free
         tau = v_run / accel0
         if target.kind == "position":
             return 1.1 * (target.value / v_run + tau), tau
@@ -201,50 +279,19 @@ class Simulator:
             return -1.1 * tau * np.log1p(-target.value / v_run), tau
         return 5 * tau, tau
 
-    def _run_in_distance(self, p, x, z, ode0, accel0, horizon, scale, ts, xs, zs) -> Transient:
-        """From rest to the target with the distance as independent variable.
-
-        sigma = sqrt(s / target) keeps the start regular (dt/dsigma = 2*sigma*target/v
-        tends to a finite limit as s and v vanish together); the first sigma0 of the
-        way is the series s = a0*t^2/2, v = a0*t, whose error is O(t0/tau) of a
-        t0 that is 1e-6 of the time scale.
-        """
-        ev, target = self.ev, self.mech.target
-        s0 = SIGMA0**2 * target.value
-        t0 = np.sqrt(2 * s0 / accel0)
-        x0 = x + ode0 * t0
-        x0[ev.i_pos], x0[ev.i_speed] = s0, accel0 * t0
-        out = self.sweep(np.append(x0 / scale, t0 / horizon), z,
-                         np.concatenate([p, scale, [target.value, horizon]]), 0, 0, 0, 0)
-        X = np.array(out[0])
-        t = X[-1] * horizon
-        ts.append(t), xs.append(X[:-1] * scale[:, None]), zs.append(np.array(out[1]).reshape(len(z), -1))
-        return self._result(p, ts, xs, zs, True, float(t[-1]), None, scale)
-
-    def _last_stretch(self, x, z, t, p, scale):
-        target = self.mech.target
-        rate = x[self.ev.i_speed] if target.kind == "position" else self.ev.at(x, p, z)["accel"]
-        if rate <= 0:
-            raise EveryCalcError(f"the target {target.key} is crossed while it is not increasing; "
-                                 "time to target is not defined for this motion.")
-        k = self.target_index
-        dg = (target.value - x[k]) / scale[k]
-        out = self.last(np.append(x / scale, t), z, np.concatenate([p, scale, [dg]]), 0, 0, 0, 0)
-        xa = np.array(out[0]).ravel()
-        return xa[-1], xa[:-1] * scale, np.array(out[1]).ravel()
-
+    # -- results --------------------------------------------------------------------
     def _result(self, p, ts, xs, zs, reached, t_hit, reason, scale=None) -> Transient:
         ev = self.ev
         t, X, Z = np.concatenate(ts), np.hstack(xs), np.hstack(zs)
         Y = self._outputs(X, Z, p)
         # An extreme strictly between grid points (a current limit letting go) is
-        # re-integrated on a grid GRID times finer, and those samples join the traces.
-        extremes = [(np.abs(Y[2]), 1), (np.abs(Y[3]), 1), (Y[4], -1)]
-        fine = [self._refine(j, t, X, Z, p, scale) for j in {self._interior_extreme(v * sign)
-                                                            for v, sign in extremes} - {None}]
-        if fine and scale is not None:
-            t = np.concatenate([t] + [f[0] for f in fine])
-            order = np.argsort(t, kind="stable")
+        # re-integrated on finer grids, and those samples join the traces.
+        for _ in range(REFINE_LEVELS if scale is not None else 0):
+            where = {self._interior_extreme(v) for v in (np.abs(Y[2]), np.abs(Y[3]), -Y[4])} - {None}
+            fine = [f for j in where if (f := self._refine(j, t, X, Z, p, scale)) is not None]
+            if not fine:
+                break
+            order = np.argsort(t := np.concatenate([t] + [f[0] for f in fine]), kind="stable")
             t = t[order]
             X = np.hstack([X] + [f[1] for f in fine])[:, order]
             Z = np.hstack([Z] + [f[2] for f in fine])[:, order]
@@ -263,16 +310,18 @@ class Simulator:
         return None
 
     def _refine(self, j, t, X, Z, p, scale):
-        """Samples between grid points j-1 and j+1, GRID of them."""
+        """GRID samples between grid points j-1 and j+1 (None if IDAS gives up there)."""
         horizon = t[j + 1] - t[j - 1]
-        out = self.window(X[:, j - 1] / scale, Z[:, j - 1], np.concatenate([p, scale, [horizon]]), 0, 0, 0, 0)
-        fine_t = t[j - 1] + horizon * np.linspace(0, 1, GRID + 1)[1:-1]
-        return fine_t, (np.array(out[0]) * scale[:, None])[:, :-1], np.array(out[1]).reshape(len(Z), -1)[:, :-1]
+        try:
+            Xf, _, Zf = self._call(self.window, X[:, j - 1], Z[:, j - 1], [], [horizon], p, scale, t[j - 1])
+        except _Stopped:
+            return None
+        return t[j - 1] + horizon * np.linspace(0, 1, GRID + 1)[1:-1], Xf[:, :-1], Zf[:, :-1]
 
     def _outputs(self, X, Z, p) -> np.ndarray:
         n = X.shape[1]
         if n not in self._maps:  # p is shared by every column, not repeated
-            self._maps[n] = self.traces_fn.map("traces", "serial", n, [2], [])
+            self._maps[n] = self.ev.outputs_fn.map("traces", "serial", n, [2], [])
         return np.array(self._maps[n](X, Z, p))
 
 

@@ -25,7 +25,7 @@ def test_traction_and_current_limit_each_add_one_algebraic_unknown():
     assert len(everycalc.Mechanism.from_dict(base).dae.z) == 1
     assert len(everycalc.Mechanism.from_dict(base | {"traction": {"friction_coefficient": 1.0}}).dae.z) == 2
     limited = everycalc.Mechanism.from_dict(base | {"controller": {"stator_current_limit": 40}}).dae
-    assert limited.z_names == ["battery.i", "controller.v_out"]
+    assert limited.z_names == ["battery.i", "controller.v_cmd"]   # the voltage the limit asks for
 
 
 def test_a_springs_travel_merges_with_the_bodys():
