@@ -6,11 +6,14 @@ derivatives) and, later, FMU export, without rebuilding.
 """
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import casadi as ca
 import numpy as np
+
+from .errors import EveryCalcError
 
 
 @dataclass
@@ -26,6 +29,7 @@ class Dae:
     p: list[ca.SX]
     p_values: list[float]
     observed: dict[str, ca.SX]
+    p_checks: dict = field(default_factory=dict)   # name -> Param: the ranges a value may take
     units: dict[str, str] = field(default_factory=dict)
 
     # -- names -----------------------------------------------------------
@@ -42,12 +46,19 @@ class Dae:
         return [s.name() for s in self.p]
 
     def parameters(self, **overrides: float) -> np.ndarray:
-        """Parameter vector, with values overridden by name (``{"load.mass": 70}``)."""
+        """Parameter vector, with values overridden by name (``{"load.mass": 70}``).
+
+        An override gets the same checks as a value in a mechanism file, so a sweep
+        cannot reach a mass of zero or an efficiency above one.
+        """
         values = dict(zip(self.p_names, self.p_values))
-        unknown = set(overrides) - set(values)
-        if unknown:
-            raise KeyError(f"unknown parameter(s) {sorted(unknown)}")
-        values.update(overrides)
+        for name, value in overrides.items():
+            if name not in values:
+                close = difflib.get_close_matches(name, list(values), n=1)
+                hint = f" Did you mean {close[0]!r}?" if close else ""
+                raise EveryCalcError(f"{name!r} is not a parameter of {self.name}.{hint}")
+            check = self.p_checks.get(name)
+            values[name] = check.validate(name.rsplit(".", 1)[0], value) if check else float(value)
         return np.array([values[n] for n in self.p_names], dtype=float)
 
     def expr(self, name: str) -> ca.SX:
@@ -80,17 +91,6 @@ class Dae:
     @cached_property
     def algs(self) -> ca.SX:
         return ca.vertcat(*self.alg) if self.alg else ca.SX(0, 1)
-
-    def function(self, name: str, outputs: list[str]) -> ca.Function:
-        """A CasADi Function (x, z, p) -> the named variables, stacked."""
-        out = ca.vertcat(*[self.expr(n) for n in outputs])
-        return ca.Function(name, [self.xs, self.zs, self.ps], [out], ["x", "z", "p"], ["y"])
-
-    def dae_dict(self) -> dict:
-        d = {"x": self.xs, "p": self.ps, "ode": self.odes}
-        if self.z:
-            d.update(z=self.zs, alg=self.algs)
-        return d
 
     # -- for people ----------------------------------------------------------
     def describe(self) -> dict:

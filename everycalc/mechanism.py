@@ -171,23 +171,17 @@ def _drive_train(spec: dict, s: System):
     missing = [k for k in FIGURES if k not in figures and k != "nominal_voltage"]
     if missing:
         raise EveryCalcError(f"[motor] needs name (a library motor) or {', '.join(missing)}.")
-    count = _positive(spec, "motor", "count", default=1.0)
-    if count != int(count):
-        raise EveryCalcError(f"motor.count must be a whole number of motors, got {count:g}.")
+    # Ranges (a whole motor count, efficiency in (0, 1], duty in [-1, 1], resistance >= 0)
+    # are the components' Param checks, which name the file's keys: the sections are
+    # the components' names.
+    count = spec["motor"].get("count", 1.0)
     g = spec["gearbox"]
     if "ratio" in g and "stages" in g:
         raise EveryCalcError("[gearbox] has both ratio and stages; keep one.")
     ratio = _positive(spec, "gearbox", "ratio" if "stages" not in g else "stages")
     eff = g.get("efficiency", 1.0)
-    if not 0 < eff <= 1:
-        raise EveryCalcError(f"gearbox.efficiency must be in (0, 1], got {eff:g}.")
     b = spec["battery"]
-    if b.get("resistance", 0.0) < 0:
-        raise EveryCalcError(f"battery.resistance must be 0 or more, got {b['resistance']:g}.")
-    ctl = spec["controller"]
-    duty = ctl.get("duty", 1.0)
-    if not 0 < duty <= 1:
-        raise EveryCalcError(f"controller.duty must be in (0, 1], got {duty:g}.")
+    duty = spec["controller"].get("duty", 1.0)
 
     bat = s.add(c.Battery("battery", **{k: b[k] for k in ("voltage", "resistance") if k in b}))
     gnd = s.add(c.Ground("ground"))
@@ -235,7 +229,7 @@ def _target(spec: dict, allowed: tuple[str, ...], kind: str) -> Target:
     return Target("speed" if key == "speed" else "position", value, key)
 
 
-def _common(spec, written, system, kind, target, position, speed, effort, free_speed, traction):
+def _common(spec, written, system, *, kind, target, position, speed, effort, free_speed, traction):
     return Mechanism(
         name=spec[""]["name"], kind=kind, system=system, target=target,
         position=position, speed=speed, effort=effort, free_speed_expr=free_speed,
@@ -276,8 +270,9 @@ def _build_linear(spec: dict, written: dict) -> Mechanism:
         node.append(spring.flange)
     s.connect(*node)
     free = mot.free_speed / gb.ratio * wheel.radius
-    return _common(spec, written, s, "linear", _target(spec, ("distance", "speed"), "linear"),
-                   "load.s", "load.v", "drive.flange_b.f", free, traction)
+    return _common(spec, written, s, kind="linear", target=_target(spec, ("distance", "speed"), "linear"),
+                   position="load.s", speed="load.v", effort="drive.flange_b.f", free_speed=free,
+                   traction=traction)
 
 
 def _build_rotary(spec: dict, written: dict) -> Mechanism:
@@ -309,8 +304,9 @@ def _build_rotary(spec: dict, written: dict) -> Mechanism:
         node.append(arm.flange)
     s.connect(*node)
     effort = "traction.flange_b.tau" if traction else "gearbox.flange_b.tau"
-    return _common(spec, written, s, "rotary", _target(spec, ("angle", "speed"), "rotary"),
-                   "load.phi", "load.w", effort, mot.free_speed / gb.ratio, traction)
+    return _common(spec, written, s, kind="rotary", target=_target(spec, ("angle", "speed"), "rotary"),
+                   position="load.phi", speed="load.w", effort=effort, free_speed=mot.free_speed / gb.ratio,
+                   traction=traction)
 
 
 def _display_units(kind: str, written: dict) -> dict:

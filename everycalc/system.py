@@ -86,7 +86,7 @@ def flatten(system: System) -> Dae:
     ders = ca.vertcat(*[v.der for v in states])
     params = [(c._param_syms[k], c.param_values[k]) for c in comps for k in c.param_values]
     positive = {f"{c.name}.{k}" for c in comps for k, p in c.params().items()
-                if p.check in ("positive", "fraction")}
+                if p.check in ("positive", "fraction", "count")}
 
     eqs = system.equations()
     observed: dict[str, ca.SX] = {}
@@ -184,6 +184,7 @@ def flatten(system: System) -> Dae:
         ode=ode,
         z=z_syms, alg=[e for e, _ in eqs], alg_origin=[o for _, o in eqs],
         p=[s for s, _ in params], p_values=[val for _, val in params],
+        p_checks={f"{c.name}.{k}": c.params()[k] for c in comps for k in c.param_values},
         observed=observed,
         units={v.name: v.unit for v in all_vars}
         | {f"{c.name}.{k}": p.unit for c in comps for k, p in c.params().items()},

@@ -20,7 +20,7 @@ class Param:
     """A symbolic parameter declared on a component class.
 
     ``check`` is "positive", "nonnegative", "fraction" (0 < x <= 1), "duty"
-    (-1 to 1) or None; it guards the values a user can give, in a file or in a
+    (-1 to 1), "count" (a whole number) or None; it guards the values a user can give, in a file or in a
     sweep, so the model never divides by zero.
     """
 
@@ -44,10 +44,11 @@ class Param:
             "nonnegative": value < 0,
             "fraction": not 0 < value <= 1,
             "duty": not -1 <= value <= 1,
+            "count": value < 1 or value != int(value),
         }.get(self.check, False)
         if bad or not math.isfinite(value):
-            need = {"positive": "greater than 0", "nonnegative": "0 or more",
-                    "fraction": "in (0, 1]", "duty": "in [-1, 1]"}.get(self.check, "a finite number")
+            need = {"positive": "greater than 0", "nonnegative": "0 or more", "fraction": "in (0, 1]",
+                    "duty": "in [-1, 1]", "count": "a whole number, 1 or more"}.get(self.check, "a finite number")
             raise EveryCalcError(f"{key} must be {need} ({self.unit}), got {value:g}.")
         return value
 

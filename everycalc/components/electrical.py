@@ -32,7 +32,7 @@ class MotorController(Component):
     take, so supply current = output current x terminal voltage / bus voltage.
     """
     duty = Param("1", "duty cycle, -1 to 1", 1.0, "duty")
-    count = Param("1", "controllers in parallel, one per motor", 1.0, "positive")
+    count = Param("1", "controllers in parallel, one per motor", 1.0, "count")
 
     def __init__(self, name, **values):
         super().__init__(name, **values)

@@ -14,7 +14,7 @@ class DCMotor(OnePort):
     stall_current = Param("A", "stall current at nominal voltage", None, "positive")
     free_current = Param("A", "free current at nominal voltage", None, "nonnegative")
     nominal_voltage = Param("V", "voltage the figures were measured at", 12.0, "positive")
-    count = Param("1", "identical motors on the same shaft", 1.0, "positive")
+    count = Param("1", "identical motors on the same shaft", 1.0, "count")
 
     def __init__(self, name, **values):
         super().__init__(name, **values)

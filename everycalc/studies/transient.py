@@ -31,7 +31,7 @@ GRID = 100              # output points per integration
 MAX_WINDOWS = 60        # time windows at most
 MAX_RETRIES = 8         # a window IDAS cannot finish is tried again 10x shorter, this often
 MAX_HORIZON = 50        # longest window, in units of the time to free speed
-SIGMA0 = 1e-6           # sigma where the distance-parametrised integration starts
+SIGMA0 = 1e-6           # sigma = sqrt(s / target) where the integration in distance starts
 ABSTOL_FRACTION = 1e-2  # absolute tolerance on scaled states, relative to rtol: early times are small
 REFINE_LEVELS = 2       # an extreme between grid points is re-integrated GRID times finer, twice
 
@@ -291,7 +291,8 @@ class Simulator:
             fine = [f for j in where if (f := self._refine(j, t, X, Z, p, scale)) is not None]
             if not fine:
                 break
-            order = np.argsort(t := np.concatenate([t] + [f[0] for f in fine]), kind="stable")
+            t = np.concatenate([t] + [f[0] for f in fine])
+            order = np.argsort(t, kind="stable")
             t = t[order]
             X = np.hstack([X] + [f[1] for f in fine])[:, order]
             Z = np.hstack([Z] + [f[2] for f in fine])[:, order]

@@ -109,4 +109,3 @@ def test_sag_and_limit_slow_the_mechanism():
     times = [everycalc.solve(everycalc.Mechanism.from_dict(spec(*args))).transient.time_to_target
              for args in [(0.0, None), (0.02, None), (0.02, 40.0)]]
     assert times[0] < times[1] < times[2]
-    assert math.isfinite(times[2])

@@ -72,7 +72,8 @@ def test_speed_above_the_running_speed_is_not_reached():
             "load": {"inertia": 0.003}, "target": {"speed": "13000 rpm"}}   # free speed 12760 rpm
     res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
     assert not res.transient.reached and "settles at" in res.transient.reason
-    assert res.transient.final_speed == pytest.approx(res.steady_state.loaded_speed, rel=1e-6)
+    # No load: it settles at the free speed, 6380 rpm / 0.5 (free current costs no torque).
+    assert res.transient.final_speed == pytest.approx(6380 * RPM / 0.5, rel=1e-6)
 
 
 def test_time_falls_as_voltage_rises_without_rebuilding():
@@ -94,7 +95,12 @@ def test_stall_load_scales_with_count_and_ratio(count, ratio):
 
 def test_case_a_starts_at_the_traction_limit():
     res = everycalc.solve(everycalc.load(MODELS / "case_a_drivetrain.toml"))
-    # The wheels slip from rest, so the starting current is the traction-limited one.
-    assert res.transient.peak_current == pytest.approx(res.steady_state.traction_limited_current, rel=1e-9)
+    # The wheels slip from rest, so the starting current is JVN's "pushing current":
+    # seed eq 2 at the torque mu*W*r / (N*G*eta) per motor.
+    ratio = 40 / 12 * 40 / 14 * 22 / 15
+    torque = 1.1 * 154 * 0.45359237 * G0 * 0.0508 / (2 * ratio * 0.9)
+    pushing = (131 - 2.7) * torque / 2.41 + 2.7
+    assert res.transient.peak_current == pytest.approx(pushing, rel=1e-6)
+    assert res.steady_state.traction_limited_current == pytest.approx(pushing, rel=1e-6)
     # Speed never falls, but for noise at the integrator tolerance (1e-8 of the free speed).
     assert np.all(np.diff(res.transient.traces["speed"]) >= -1e-8 * res.steady_state.free_speed)

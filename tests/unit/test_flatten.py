@@ -84,5 +84,25 @@ def test_parameters_are_overridden_by_name():
     p = dae.parameters(**{"gearbox.ratio": 50.0})
     assert p[dae.p_names.index("gearbox.ratio")] == 50.0
     assert np.count_nonzero(p != dae.parameters()) == 1
-    with pytest.raises(KeyError):
+    with pytest.raises(EveryCalcError, match="'gearbox.ratio'"):
         dae.parameters(**{"gearbox.ration": 1.0})
+    # Overrides get the file's checks: a sweep cannot reach an impossible mechanism.
+    for name, bad in (("gearbox.efficiency", 2.0), ("load.mass", 0.0), ("motor.count", 0.5),
+                      ("battery.resistance", -0.01), ("controller.duty", 1.5)):
+        with pytest.raises(EveryCalcError, match=name):
+            dae.parameters(**{name: bad})
+
+
+def test_one_motor_count_drives_the_controllers_too():
+    mech = everycalc.Mechanism.from_dict({
+        "name": "x", "kind": "linear", "motor": {"name": "NEO", "count": 2}, "gearbox": {"ratio": 10},
+        "controller": {"stator_current_limit": 40}, "drive": {"radius": 0.05}, "load": {"mass": 50},
+        "target": {"distance": 1}})
+    assert "controller.count" not in mech.dae.p_names
+    ev = Evaluator(mech)
+    p = mech.dae.parameters(**{"motor.count": 3})
+    out = ev.at(ev.state(), p, ev.z_at_rest(p))
+    # Each of the three motors at its limit, at the terminal voltage that draws 40 A at
+    # stall (40 A * 12 V / 105 A); the battery supplies their power at 12 V.
+    assert out["motor_current"] == pytest.approx(40.0, rel=1e-9)
+    assert out["supply_current"] == pytest.approx(3 * 40.0 * (40.0 * 12 / 105) / 12, rel=1e-9)

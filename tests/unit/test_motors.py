@@ -72,7 +72,9 @@ distance = "1 m"
     cim = motor_figures("CIM")
     assert p["motor.free_speed"] == pytest.approx(5330 * RPM, rel=1e-12)
     assert cim["free_speed"] == pytest.approx(5310 * RPM, rel=1e-12)   # the library is untouched
-    for k in ("stall_torque", "stall_current", "free_current", "nominal_voltage"):
-        assert p[f"motor.{k}"] == pytest.approx(cim[k], rel=1e-12), k
+    # The rest are WPILib's CIM figures, kept from the library.
+    for k, wpilib in (("stall_torque", 2.42), ("stall_current", 133.0), ("free_current", 2.7),
+                      ("nominal_voltage", 12.0)):
+        assert p[f"motor.{k}"] == pytest.approx(wpilib, rel=1e-12), k
     ss = everycalc.steady_state(mech)
     assert ss.free_speed == pytest.approx(5330 * RPM / 10 * 0.0508, rel=1e-9)

@@ -1,0 +1,123 @@
+"""Current limits braking, a collapsing bus, reversing motion: results with reasons, checked
+against closed forms, and never an exception."""
+import itertools
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import everycalc
+from everycalc.components.base import SOFTNESS
+from everycalc.studies.evaluate import Evaluator
+from tests.conftest import ROOT
+
+KRAKEN = dict(free_speed=6000 * 2 * math.pi / 60, stall_torque=7.09, stall_current=366.0, free_current=2.0)
+
+
+def drive(count=4, ratio=6.75, resistance=0.03, limit=80.0, target=None, **load):
+    return {"name": "drive", "kind": "linear", "motor": dict(KRAKEN, count=count), "gearbox": {"ratio": ratio},
+            "battery": {"resistance": resistance}, "controller": {"stator_current_limit": limit},
+            "drive": {"diameter": 0.1016}, "load": {"mass": 56.7} | load, "target": target or {"distance": 5.0}}
+
+
+def test_limited_start_picks_the_bus_voltage_near_the_battery_not_the_collapsed_one():
+    # At rest each motor holds 80 A at v_lim = 80 A * 12 V / 366 A.  The bus then solves
+    # v^2 - E v + R N I v_lim = 0: the high root is the operating point; the low root (and a
+    # full-duty state near 2.6 V) are the brownout the continuation from R = 0 avoids.
+    mech = everycalc.Mechanism.from_dict(drive())
+    ev, p = Evaluator(mech), mech.dae.parameters()
+    v_lim = 80 * 12 / 366
+    high = (12 + math.sqrt(144 - 4 * 0.03 * 4 * 80 * v_lim)) / 2
+    assert ev.at(ev.state(), p, ev.z_at_rest(p))["bus_voltage"] == pytest.approx(high, rel=1e-9)
+
+
+def test_bus_collapse_is_a_reason_at_the_fold():
+    # Under the limit the motors draw N*I*v_lim(w), rising with speed; past E^2/(4R) the
+    # battery cannot deliver it.  The fold: v_lim = E^2/(4 R N I), so
+    # w/w_free = (v_lim*I_s/V_nom - I) / (I_s - I_f).
+    res = everycalc.solve(everycalc.Mechanism.from_dict(drive()))
+    assert not res.transient.reached and "collapses" in res.transient.reason
+    v_fold_lim = 144 / (4 * 0.03 * 4 * 80)
+    w_rel = (v_fold_lim * 366 / 12 - 80) / (366 - 2)
+    fold = w_rel * KRAKEN["free_speed"] / 6.75 * 0.0508
+    free = KRAKEN["free_speed"] / 6.75 * 0.0508
+    last = res.transient.traces["speed"][-1]
+    assert fold - 0.015 * free <= last <= fold
+    assert res.steady_state.loaded_speed is None and "collapses" in res.steady_state.notes[0]
+
+
+def test_a_limit_cannot_hold_braking_current_beyond_the_bus_voltage():
+    # Back-driven faster than free speed, the motor's back-EMF exceeds the bus: holding -limit
+    # would need a terminal voltage above the bus, which an H-bridge cannot apply.  It stops
+    # at the bus voltage, and the current is what the motor draws there (seed eq 17).
+    mech = everycalc.Mechanism.from_dict(drive(count=1, resistance=0.0, limit=20.0))
+    ev, p = Evaluator(mech), mech.dae.parameters()
+    v = 1.5 * KRAKEN["free_speed"] / 6.75 * 0.0508
+    out = ev.at(ev.state(speed=v), p, guess=ev.z_at_rest(p))
+    expected = 366 * 12 / 12 - (366 - 2) * 1.5
+    # The bound is rounded outward by SOFTNESS of the bus voltage: at most 1e-6 * 12 V more,
+    # which is 366 A / 12 V of current per volt.
+    assert out["motor_current"] == pytest.approx(expected, abs=366 / 12 * SOFTNESS * 12 * 1.01)
+    assert out["motor_current"] < -20
+
+
+@pytest.mark.parametrize("limit,rate", [(5, 200), (10, 2000), (40, 20000)])
+def test_spring_against_a_limited_drive_rests_at_the_limited_stall_force(limit, rate):
+    spec = {"name": "spring", "kind": "linear", "motor": dict(KRAKEN), "gearbox": {"ratio": 50},
+            "controller": {"stator_current_limit": limit}, "drive": {"diameter": 0.0508},
+            "load": {"mass": 5.0, "spring_rate": rate, "spring_preload": 10.0}, "target": {"distance": 1.0}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    # At stall under the limit: V = I*V_nom/I_s, torque = T_s*(I - I_f*V/V_nom)/(I_s - I_f).
+    v = limit * 12 / 366
+    stall = 50 * 7.09 * (limit - 2 * v / 12) / (366 - 2) / 0.0254
+    assert not res.transient.reached and "comes to rest" in res.transient.reason
+    assert res.transient.traces["position"][-1] == pytest.approx((stall - 10) / rate, rel=1e-5)
+
+
+def test_reversing_motion_with_traction_springs_and_limits_never_raises():
+    # Case A's drive against a spring: 19 of 24 of these crashed IDAS before the corners
+    # were rounded and the Newton scales matched.
+    for mu, rate, limit, target in itertools.product([0.3, 1.1], [500, 5000], [None, 40],
+                                                     [{"distance": 3.0}, {"speed": 1.0}]):
+        spec = {"name": "a", "kind": "linear", "motor": {"free_speed": "5330 rpm", "stall_torque": 2.41,
+                "stall_current": 131, "free_current": 2.7, "count": 2},
+                "gearbox": {"stages": [[12, 40], [14, 40], [15, 22]], "efficiency": 0.9},
+                "drive": {"diameter": "4 in"}, "load": {"mass": "154 lb", "spring_rate": rate},
+                "traction": {"friction_coefficient": mu}, "target": target}
+        if limit:
+            spec["controller"] = {"stator_current_limit": limit}
+        res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+        assert res.reached or res.reason, spec
+        assert np.all(np.isfinite(res.traces["speed"]))
+
+
+def test_a_periodic_motion_that_never_reaches_its_speed_ends_with_a_reason():
+    spec = {"name": "spin", "kind": "rotary", "motor": {"name": "NEO"}, "gearbox": {"ratio": 20},
+            "load": {"mass": 2.0, "cg_distance": 0.3, "gravity": True}, "target": {"speed": "300 rpm"}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    assert not res.reached and "not reached within" in res.reason
+
+
+def test_rotary_traction_caps_the_torque():
+    spec = {"name": "roller", "kind": "rotary", "motor": {"name": "NEO"}, "gearbox": {"ratio": 5},
+            "load": {"inertia": 0.01}, "traction": {"friction_coefficient": 0.5, "normal_force": 20.0,
+                                                     "radius": 0.05}, "target": {"speed": "1000 rpm"}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    assert res.steady_state.stall_load == pytest.approx(0.5 * 20 * 0.05, rel=1e-9)
+    # Slipping from rest at the cap: constant acceleration cap/J until the drive can follow.
+    t = res.transient.traces["time"]
+    early = t < 0.5 * res.transient.time_to_target
+    w = res.transient.traces["speed"][early]
+    assert w[-1] / t[early][-1] <= 0.5 / 0.01 * (1 + 1e-6)
+
+
+def test_the_command_line_reports_a_collapse_without_a_traceback(write_toml):
+    text = """name = "brownout"\nkind = "linear"\n[motor]\nname = "Kraken X60"\ncount = 4\n[gearbox]\nratio = 6.75
+[battery]\nresistance = "0.03 ohm"\n[controller]\nstator_current_limit = "80 A"\n[drive]\ndiameter = "4 in"
+[load]\nmass = "125 lb"\n[target]\ndistance = "5 m"\n"""
+    proc = subprocess.run([sys.executable, "-m", "everycalc.cli", "solve", write_toml(text)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr
+    assert "not reached: the bus voltage collapses" in proc.stdout
