@@ -49,7 +49,8 @@ class Param:
         if bad or not math.isfinite(value):
             need = {"positive": "greater than 0", "nonnegative": "0 or more", "fraction": "in (0, 1]",
                     "duty": "in [-1, 1]", "count": "a whole number, 1 or more"}.get(self.check, "a finite number")
-            raise EveryCalcError(f"{key} must be {need} ({self.unit}), got {value:g}.")
+            unit = f" ({self.unit})" if self.unit != "1" else ""
+            raise EveryCalcError(f"{key} must be {need}{unit}, got {value:g}.")
         return value
 
 

@@ -18,6 +18,8 @@ from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 
 ROOT_OPTS = {"abstol": 1e-12, "max_iter": 100}
+NO_OPERATING_POINT = ("the bus voltage collapses: the battery cannot deliver, through its resistance, "
+                      "the power the motors draw")
 
 
 class NoOperatingPoint(EveryCalcError):
@@ -90,8 +92,7 @@ class Evaluator:
             z = self.z_solver()(np.zeros(len(self.dae.z)), x, p * self.no_resistance)
             return np.array(self.z_solver()(z, x, p)).ravel()
         except RuntimeError:
-            raise NoOperatingPoint("the bus voltage collapses: the battery cannot deliver, through its "
-                                   "resistance, the power the motors draw") from None
+            raise NoOperatingPoint(NO_OPERATING_POINT) from None
 
     def at(self, x: np.ndarray, p: np.ndarray, z: np.ndarray | None = None,
            guess: np.ndarray | None = None) -> dict[str, float]:
@@ -100,7 +101,6 @@ class Evaluator:
             try:
                 z = np.array(self.z_solver()(np.zeros(len(self.dae.z)) if guess is None else guess, x, p)).ravel()
             except RuntimeError:
-                raise NoOperatingPoint("the bus voltage collapses: the battery cannot deliver, through its "
-                                       "resistance, the power the motors draw") from None
+                raise NoOperatingPoint(NO_OPERATING_POINT) from None
         vals = np.array(self.outputs_fn(x, z, p)).ravel()
         return dict(zip(self.OUTPUTS, vals.tolist())) | {"z": z}

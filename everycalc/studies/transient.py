@@ -25,7 +25,7 @@ import numpy as np
 
 from ..mechanism import Mechanism
 from ..units import from_si
-from .evaluate import Evaluator, NoOperatingPoint
+from .evaluate import NO_OPERATING_POINT, Evaluator, NoOperatingPoint
 
 GRID = 100              # output points per integration
 MAX_WINDOWS = 60        # time windows at most
@@ -145,11 +145,10 @@ class Simulator:
         p = self.dae.parameters() if p is None else np.asarray(p, dtype=float)
         x = ev.state()
         try:
-            z = ev.z_at_rest(p)
+            z, start, half, free, ode0 = self._probe(p)
         except NoOperatingPoint as e:
             return self._result(p, [np.zeros(1)], [x[:, None]], [np.zeros((len(self.dae.z), 1))], False, None,
-                                str(e))
-        start, half, free, ode0 = self._probe(p, z)
+                                f"{e} at rest")
         ts, xs, zs = [np.zeros(1)], [x[:, None]], [z[:, None]]
         if start["accel"] <= 0:
             return self._result(p, ts, xs, zs, False, None, (
@@ -240,27 +239,33 @@ class Simulator:
 
     # -- the start: one CasADi call ---------------------------------------------------
     def _probe_function(self) -> ca.Function:
-        """(p, z at rest) -> [outputs at rest; outputs at half free speed; free speed; ode at rest].
+        """p -> [z at rest; outputs at rest; outputs at half free speed; free speed; ode at rest].
 
-        One call instead of four: each CasADi call from Python costs tens of
-        microseconds, as much as the evaluation itself.  The half-speed point only
-        sizes the first window, so its solve may fail without harm (lenient).
+        One call instead of six: each CasADi call from Python costs tens of
+        microseconds, as much as the evaluation itself.  z at rest is continued
+        from zero battery resistance (see Evaluator.z_at_rest).  The half-speed
+        point only sizes the first window, so its solve may fail without harm.
         """
         ev, dae = self.ev, self.dae
-        p, z = ca.MX.sym("p", len(dae.p)), ca.MX.sym("z", len(dae.z))
+        p = ca.MX.sym("p", len(dae.p))
         free = ev.free_fn(p)
         rest = ca.DM(ev.state())
         half = rest + 0.5 * free * ca.DM([float(i == ev.i_speed) for i in range(len(dae.x))])
+        z = ev.z_solver()(ev.z_solver()(ca.DM.zeros(len(dae.z)), rest, p * ev.no_resistance), rest, p)
         z_half = ev.z_solver(strict=False)(z, half, p)
         ode = ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])
-        return ca.Function("probe", [p, z], [ca.vertcat(ev.outputs_fn(rest, z, p), ev.outputs_fn(half, z_half, p),
-                                                        free, ode(rest, z, p))])
+        return ca.Function("probe", [p], [ca.vertcat(z, ev.outputs_fn(rest, z, p), ev.outputs_fn(half, z_half, p),
+                                                     free, ode(rest, z, p))])
 
-    def _probe(self, p, z):
-        flat = self.probe(p, z).full().ravel()  # one conversion from CasADi to numpy
-        no = len(self.ev.OUTPUTS)
+    def _probe(self, p):
+        try:
+            flat = self.probe(p).full().ravel()  # one conversion from CasADi to numpy
+        except RuntimeError:
+            raise NoOperatingPoint(NO_OPERATING_POINT) from None
+        nz, no = len(self.dae.z), len(self.ev.OUTPUTS)
+        z, flat = flat[:nz], flat[nz:]
         start, half = dict(zip(self.ev.OUTPUTS, flat[:no])), dict(zip(self.ev.OUTPUTS, flat[no:2 * no]))
-        return start, half, float(flat[2 * no]), flat[2 * no + 1:]
+        return z, start, half, float(flat[2 * no]), flat[2 * no + 1:]
 
     def _first_horizon(self, free, accel0, accel_half) -> tuple[float, float]:
         """A window that most often just covers the target, and the time scale.
