@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+import casadi as ca
 import numpy as np
 
 from ..mechanism import Mechanism
@@ -60,6 +61,8 @@ def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | N
             loaded_current = ev.at(ev.state(speed=loaded), p, guess=z_rest)["motor_current"]
     except NoOperatingPoint as e:
         notes.append(f"no running speed: {e} before the load balances the drive")
+    if ca.depends_on(mech.dae.odes, mech.dae.expr(mech.position)):
+        notes.append("the load changes with position: loaded speed and current are at the start position")
     return SteadyState(free, adjusted, loaded, loaded_current, stall["effort"], traction_current, notes)
 
 
