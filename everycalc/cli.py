@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -69,13 +70,32 @@ def _solve(args) -> int:
             raise EveryCalcError(f"--plot {args.plot}: give a file name ending in .png.")
         if not out.parent.is_dir():
             raise EveryCalcError(f"--plot {args.plot}: folder {out.parent} does not exist.")
-    result = solve(load(args.file))
+    mech = load(args.file)
+    with _native_stderr_quiet():
+        result = solve(mech)
     print(json.dumps(to_json(result), indent=2) if args.json else table(result))
     if args.plot:
         if sys.stderr.isatty():
             print(f"writing {args.plot} ...", file=sys.stderr)
         plot(result, args.plot)
     return 0
+
+
+@contextlib.contextmanager
+def _native_stderr_quiet():
+    """CasADi's C++ core prints its diagnostics (a Newton iteration that failed on a
+    branch we then leave) straight to file descriptor 2; the study turns every such
+    failure into a reason, so on the command line they are noise.  Python's own
+    stderr is restored before anything is raised past here."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 2)
+    try:
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 def _inspect(args) -> int:

@@ -80,7 +80,7 @@ def table(result: Result) -> str:
     lines = [f"{m.name} ({m.kind})"]
     for k, v in rows:
         lines.append(k if v is None else f"  {k:<{width}}{v}")
-    lines += [f"  note: {n}" for n in ss.notes]
+    lines += [f"  note: {n}" for n in ss.notes + tr.notes]
     return "\n".join(lines)
 
 

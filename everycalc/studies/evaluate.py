@@ -17,7 +17,9 @@ import numpy as np
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 
-ROOT_OPTS = {"abstol": 1e-12, "max_iter": 100}
+# Residuals are torques, forces and currents of any size (a 14000:1 gearbox stalls at
+# 1e5 N*m), so convergence is on the step, with the residual test as a backstop.
+ROOT_OPTS = {"abstol": 1e-9, "abstolStep": 1e-12, "max_iter": 100}
 NO_OPERATING_POINT = ("the bus voltage collapses: the battery cannot deliver, through its resistance, "
                       "the power the motors draw")
 
@@ -38,8 +40,14 @@ class Evaluator:
         self.dae = dae = mech.dae
         self.i_pos = dae.x_names.index(mech.position)
         self.i_speed = dae.x_names.index(mech.speed)
-        # Zeroes the battery resistance, for the continuation at rest.
-        self.no_resistance = np.array([0.0 if n == "battery.resistance" else 1.0 for n in dae.p_names])
+        # Starting points for the continuation at rest: zero battery resistance (the
+        # branch a limit holds), and no current limit (the full-duty branch).
+        self.continuations = [np.array([0.0 if n == "battery.resistance" else 1.0 for n in dae.p_names])]
+        if "controller.current_limit" in dae.p_names:
+            # 1000x the limit is more than any motor draws (a limit of 1 A or more), yet
+            # small enough that the clamp's arithmetic keeps its precision.
+            self.continuations.append(np.array([1e3 if n == "controller.current_limit" else 1.0
+                                                for n in dae.p_names]))
 
     @cached_property
     def free_fn(self) -> ca.Function:
@@ -86,21 +94,33 @@ class Evaluator:
         return x
 
     def z_at_rest(self, p: np.ndarray) -> np.ndarray:
-        """The operating point at rest, continued from zero battery resistance."""
-        x = self.state()
-        try:
-            z = self.z_solver()(np.zeros(len(self.dae.z)), x, p * self.no_resistance)
-            return np.array(self.z_solver()(z, x, p)).ravel()
-        except RuntimeError:
-            raise NoOperatingPoint(NO_OPERATING_POINT) from None
+        """The operating point at rest, continued from zero battery resistance or,
+        if the battery cannot feed the limited motors, from full duty (a brownout)."""
+        return self.z_continued(self.state(), p)
+
+    def z_continued(self, x: np.ndarray, p: np.ndarray, skip: int = 0) -> np.ndarray:
+        """z at x, by the first continuation (after ``skip``) that converges."""
+        for start in self.continuations[skip:]:
+            try:
+                z = self.z_solver()(np.zeros(len(self.dae.z)), x, p * start)
+                return np.array(self.z_solver()(z, x, p)).ravel()
+            except RuntimeError:
+                continue
+        raise NoOperatingPoint(NO_OPERATING_POINT)
 
     def at(self, x: np.ndarray, p: np.ndarray, z: np.ndarray | None = None,
-           guess: np.ndarray | None = None) -> dict[str, float]:
-        """The study outputs at state x (solving z from ``guess`` unless z is given)."""
+           guess: np.ndarray | None = None, same_branch: bool = False) -> dict[str, float]:
+        """The study outputs at state x (solving z from ``guess`` unless z is given).
+
+        If the guess's branch has ended before x, another branch is sought, unless
+        ``same_branch`` (then NoOperatingPoint: the caller asks whether it ends).
+        """
         if z is None:
             try:
                 z = np.array(self.z_solver()(np.zeros(len(self.dae.z)) if guess is None else guess, x, p)).ravel()
             except RuntimeError:
-                raise NoOperatingPoint(NO_OPERATING_POINT) from None
+                if same_branch:
+                    raise NoOperatingPoint(NO_OPERATING_POINT) from None
+                z = self.z_continued(x, p)
         vals = np.array(self.outputs_fn(x, z, p)).ravel()
         return dict(zip(self.OUTPUTS, vals.tolist())) | {"z": z}

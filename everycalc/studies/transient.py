@@ -51,6 +51,7 @@ class Transient:
     peak_supply_current: float
     min_bus_voltage: float
     traces: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    notes: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in ("time_to_target", "reached", "reason", "final_speed",
@@ -71,8 +72,9 @@ class Simulator:
     def __init__(self, mech: Mechanism, rtol: float = 1e-8):
         self.mech, self.ev = mech, Evaluator(mech)
         dae = self.dae = mech.dae
+        # IDAS's own messages would repeat what a failed call reports as a reason.
         self.opts = {"reltol": rtol, "abstol": ABSTOL_FRACTION * rtol, "max_num_steps": 20000,
-                     "suppress_algebraic": True}
+                     "suppress_algebraic": True, "disable_internal_warnings": True}
         nx, nz = len(dae.x), len(dae.z)
         self.scale = ca.SX.sym("scale", nx + nz)
         xt, zt = ca.SX.sym("x_scaled", nx), ca.SX.sym("z_scaled", nz)
@@ -132,7 +134,7 @@ class Simulator:
         for step in (1e-3, 3e-3, 1e-2):  # of the free speed: close ahead, where IDAS is stuck
             ahead[self.ev.i_speed] = v + step * free
             try:
-                self.ev.at(ahead, p, guess=z)
+                self.ev.at(ahead, p, guess=z, same_branch=True)
             except NoOperatingPoint as e:
                 return _Stopped(f"{e} once the speed passes about {_show(self.mech, v, 'speed')}, "
                                 f"{t:.6g} s from the start", collapse=True)
@@ -142,6 +144,7 @@ class Simulator:
     # -- the run --------------------------------------------------------------------
     def run(self, p: np.ndarray | None = None) -> Transient:
         mech, ev, target = self.mech, self.ev, self.mech.target
+        self._notes = []  # what a person should know about this run (a brownout)
         p = self.dae.parameters() if p is None else np.asarray(p, dtype=float)
         x = ev.state()
         try:
@@ -170,11 +173,22 @@ class Simulator:
 
     def _windows(self, p, x, z, horizon, t_char, free, scale, ts, xs, zs) -> Transient:
         ev, target, k = self.ev, self.mech.target, self.target_index
-        t0, retries = 0.0, 0
+        t0, retries, notes = 0.0, 0, self._notes
         for _ in range(MAX_WINDOWS):
             try:
                 X, _, Z = self._call(self.window, x, z, [], [horizon], p, scale, t0)
             except _Stopped as stop:
+                if stop.collapse and not notes:
+                    z_other = self._brownout_branch(x, z, p)
+                    if z_other is not None:
+                        notes.append(f"at t = {t0:.4g} s the battery can no longer feed the motors at their "
+                                     f"current limit: the bus drops from {self._bus(x, z, p):.4g} V to "
+                                     f"{self._bus(x, z_other, p):.4g} V (brownout) and the controllers run "
+                                     "at full duty below the limit")
+                        z = z_other
+                        ts.append([t0]), xs.append(x[:, None]), zs.append(z[:, None])  # the jump, sampled
+                        retries = max(retries, 1)  # and the windows grow again from here, slowly
+                        continue
                 if stop.collapse or retries == MAX_RETRIES:
                     raise
                 horizon, retries = horizon / 10, retries + 1  # close in on where IDAS stops
@@ -211,6 +225,18 @@ class Simulator:
             horizon = min(grown, max(MAX_HORIZON * t_char, horizon))
         return self._result(p, ts, xs, zs, False, None, f"not reached within {t0:.6g} s of simulated time", scale)
 
+    def _brownout_branch(self, x, z, p):
+        """Where the limited branch folds, the other consistent state (full duty, the
+        bus low), if there is one."""
+        try:
+            z_other = self.ev.z_continued(x, p, skip=1)
+        except NoOperatingPoint:
+            return None
+        return z_other if np.max(np.abs(z_other - z) / (1 + np.abs(z))) > 1e-6 else None
+
+    def _bus(self, x, z, p) -> float:
+        return self.ev.at(x, p, z)["bus_voltage"]
+
     def _in_distance(self, p, x, z, ode0, accel0, horizon, scale, ts, xs, zs) -> Transient:
         """From rest to the target with sigma = sqrt(s / target) as independent variable.
 
@@ -243,25 +269,29 @@ class Simulator:
 
         One call instead of six: each CasADi call from Python costs tens of
         microseconds, as much as the evaluation itself.  z at rest is continued
-        from zero battery resistance (see Evaluator.z_at_rest).  The half-speed
+        from the parameters p * continue_from (see Evaluator.z_at_rest).  The half-speed
         point only sizes the first window, so its solve may fail without harm.
         """
         ev, dae = self.ev, self.dae
-        p = ca.MX.sym("p", len(dae.p))
+        p, start = ca.MX.sym("p", len(dae.p)), ca.MX.sym("continue_from", len(dae.p))
         free = ev.free_fn(p)
         rest = ca.DM(ev.state())
         half = rest + 0.5 * free * ca.DM([float(i == ev.i_speed) for i in range(len(dae.x))])
-        z = ev.z_solver()(ev.z_solver()(ca.DM.zeros(len(dae.z)), rest, p * ev.no_resistance), rest, p)
+        z = ev.z_solver()(ev.z_solver()(ca.DM.zeros(len(dae.z)), rest, p * start), rest, p)
         z_half = ev.z_solver(strict=False)(z, half, p)
         ode = ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])
-        return ca.Function("probe", [p], [ca.vertcat(z, ev.outputs_fn(rest, z, p), ev.outputs_fn(half, z_half, p),
-                                                     free, ode(rest, z, p))])
+        return ca.Function("probe", [p, start], [ca.vertcat(z, ev.outputs_fn(rest, z, p),
+                                                            ev.outputs_fn(half, z_half, p), free, ode(rest, z, p))])
 
     def _probe(self, p):
-        try:
-            flat = self.probe(p).full().ravel()  # one conversion from CasADi to numpy
-        except RuntimeError:
-            raise NoOperatingPoint(NO_OPERATING_POINT) from None
+        for start in self.ev.continuations:  # see Evaluator.z_at_rest
+            try:
+                flat = self.probe(p, start).full().ravel()  # one conversion from CasADi to numpy
+                break
+            except RuntimeError:
+                continue
+        else:
+            raise NoOperatingPoint(NO_OPERATING_POINT)
         nz, no = len(self.dae.z), len(self.ev.OUTPUTS)
         z, flat = flat[:nz], flat[nz:]
         start, half = dict(zip(self.ev.OUTPUTS, flat[:no])), dict(zip(self.ev.OUTPUTS, flat[no:2 * no]))
@@ -305,7 +335,8 @@ class Simulator:
         traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
                   "motor_current": Y[2], "supply_current": Y[3], "bus_voltage": Y[4]}
         return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]),
-                         float(np.max(np.abs(Y[2]))), float(np.max(np.abs(Y[3]))), float(np.min(Y[4])), traces)
+                         float(np.max(np.abs(Y[2]))), float(np.max(np.abs(Y[3]))), float(np.min(Y[4])), traces,
+                         list(getattr(self, "_notes", [])))
 
     @staticmethod
     def _interior_extreme(values) -> int | None:

@@ -33,19 +33,32 @@ def test_limited_start_picks_the_bus_voltage_near_the_battery_not_the_collapsed_
     assert ev.at(ev.state(), p, ev.z_at_rest(p))["bus_voltage"] == pytest.approx(high, rel=1e-9)
 
 
-def test_bus_collapse_is_a_reason_at_the_fold():
+def test_past_the_fold_the_bus_drops_to_the_full_duty_branch():
     # Under the limit the motors draw N*I*v_lim(w), rising with speed; past E^2/(4R) the
-    # battery cannot deliver it.  The fold: v_lim = E^2/(4 R N I), so
-    # w/w_free = (v_lim*I_s/V_nom - I) / (I_s - I_f).
-    res = everycalc.solve(everycalc.Mechanism.from_dict(drive()))
-    assert not res.transient.reached and "collapses" in res.transient.reason
-    v_fold_lim = 144 / (4 * 0.03 * 4 * 80)
-    w_rel = (v_fold_lim * 366 / 12 - 80) / (366 - 2)
-    fold = w_rel * KRAKEN["free_speed"] / 6.75 * 0.0508
+    # battery cannot deliver it: the fold is at v_lim = E^2/(4 R N I), so
+    # w/w_free = (v_lim*I_s/V_nom - I) / (I_s - I_f).  There the only consistent state is
+    # full duty below the limit with the bus low (seed eq 21 for N motors): a brownout.
+    res = everycalc.solve(everycalc.Mechanism.from_dict(drive())).transient
+    assert res.reached and "brownout" in res.notes[0]
     free = KRAKEN["free_speed"] / 6.75 * 0.0508
-    last = res.transient.traces["speed"][-1]
-    assert fold - 0.015 * free <= last <= fold
-    assert res.steady_state.loaded_speed is None and "collapses" in res.steady_state.notes[0]
+    w_rel_fold = (144 / (4 * 0.03 * 4 * 80) * 366 / 12 - 80) / (366 - 2)
+    bus, speed = res.traces["bus_voltage"], res.traces["speed"]
+    j = int(np.argmax(-np.diff(bus)))           # the jump
+    assert w_rel_fold * free - 0.015 * free <= speed[j + 1] <= w_rel_fold * free
+    w_rel = speed[j + 1] / free
+    full_duty = (12 + 0.03 * 4 * (366 - 2) * w_rel) / (1 + 0.03 * 4 * 366 / 12)
+    assert bus[j + 1] == pytest.approx(full_duty, rel=1e-6)
+    assert res.min_bus_voltage == pytest.approx(full_duty, rel=1e-6)
+
+
+def test_a_battery_that_cannot_feed_the_limit_at_rest_starts_in_brownout():
+    # 0.2 ohm: E^2/(4R) = 195 W is less than the 420 W the limit asks at rest, so the
+    # start is on the full-duty branch, bus at E / (1 + R*N*I_s/V_nom).
+    mech = everycalc.Mechanism.from_dict(drive(count=2, resistance=0.2))
+    ev, p = Evaluator(mech), mech.dae.parameters()
+    bus = ev.at(ev.state(), p, ev.z_at_rest(p))["bus_voltage"]
+    assert bus == pytest.approx(12 / (1 + 0.2 * 2 * 366 / 12), rel=1e-9)
+    assert everycalc.solve(mech).transient.reached
 
 
 def test_a_limit_cannot_hold_braking_current_beyond_the_bus_voltage():
@@ -113,11 +126,12 @@ def test_rotary_traction_caps_the_torque():
     assert w[-1] / t[early][-1] <= 0.5 / 0.01 * (1 + 1e-6)
 
 
-def test_the_command_line_reports_a_collapse_without_a_traceback(write_toml):
+def test_the_command_line_reports_a_brownout_quietly(write_toml):
     text = """name = "brownout"\nkind = "linear"\n[motor]\nname = "Kraken X60"\ncount = 4\n[gearbox]\nratio = 6.75
 [battery]\nresistance = "0.03 ohm"\n[controller]\nstator_current_limit = "80 A"\n[drive]\ndiameter = "4 in"
 [load]\nmass = "125 lb"\n[target]\ndistance = "5 m"\n"""
     proc = subprocess.run([sys.executable, "-m", "everycalc.cli", "solve", write_toml(text)],
                           capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0 and "Traceback" not in proc.stderr
-    assert "not reached: the bus voltage collapses" in proc.stdout
+    # The solver's failed Newton iterations on the folding branch are not the user's to read.
+    assert proc.returncode == 0 and proc.stderr == ""
+    assert "(brownout)" in proc.stdout
