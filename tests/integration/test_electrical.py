@@ -3,7 +3,6 @@
 The second method is the seed's equations written out by hand here and integrated
 with scipy's DOP853, independent of everycalc's components, flattening and IDAS.
 """
-import math
 
 import numpy as np
 import pytest

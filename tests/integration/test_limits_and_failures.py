@@ -11,7 +11,6 @@ import pytest
 import everycalc
 from everycalc.components.base import SOFTNESS
 from everycalc.studies.evaluate import Evaluator
-from tests.conftest import ROOT
 
 KRAKEN = dict(free_speed=6000 * 2 * math.pi / 60, stall_torque=7.09, stall_current=366.0, free_current=2.0)
 
