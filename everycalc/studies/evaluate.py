@@ -64,6 +64,18 @@ class Evaluator:
                           dae.expr(m.supply_current), dae.expr(m.bus_voltage), slip)
 
     @cached_property
+    def output_rates(self) -> ca.SX:
+        """d(outputs)/dt along the DAE: z follows x through 0 = alg, so
+        dz/dt = -(dg/dz)^-1 (dg/dx) f (the implicit function theorem)."""
+        dae, y = self.dae, self.output_exprs
+        f = dae.odes
+        ydot = ca.jtimes(y, dae.xs, f)
+        if dae.z:
+            zdot = -ca.solve(ca.jacobian(dae.algs, dae.zs), ca.jtimes(dae.algs, dae.xs, f))
+            ydot += ca.jtimes(y, dae.zs, zdot)
+        return ydot
+
+    @cached_property
     def outputs_fn(self) -> ca.Function:
         """(x, z, p) -> the OUTPUTS, stacked."""
         return ca.Function("outputs", [self.dae.xs, self.dae.zs, self.dae.ps], [self.output_exprs])

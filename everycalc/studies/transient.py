@@ -33,7 +33,7 @@ MAX_RETRIES = 8         # a window IDAS cannot finish is tried again 10x shorter
 MAX_HORIZON = 50        # longest window, in units of the time to free speed
 SIGMA0 = 1e-6           # sigma = sqrt(s / target) where the integration in distance starts
 ABSTOL_FRACTION = 1e-2  # absolute tolerance on scaled states, relative to rtol: early times are small
-REFINE_LEVELS = 2       # an extreme between grid points is re-integrated GRID times finer, twice
+REFINE_LEVELS = 3       # an extreme between grid points is re-integrated GRID times finer, 3 times
 
 
 @dataclass
@@ -173,7 +173,7 @@ class Simulator:
 
     def _windows(self, p, x, z, horizon, t_char, free, scale, ts, xs, zs) -> Transient:
         ev, target, k = self.ev, self.mech.target, self.target_index
-        t0, retries, notes = 0.0, 0, self._notes
+        t0, retries, notes, first_horizon = 0.0, 0, self._notes, horizon
         for _ in range(MAX_WINDOWS):
             try:
                 X, _, Z = self._call(self.window, x, z, [], [horizon], p, scale, t0)
@@ -222,7 +222,7 @@ class Simulator:
             # cycles of a periodic motion (an arm spinning) defeats IDAS's start.
             to_go = (target.value - x[ev.i_pos]) / x[ev.i_speed] if x[ev.i_speed] > 0 else 0.0
             grown = 2 * horizon if recovered else max(2 * horizon, 1.2 * to_go if target.kind == "position" else 0.0)
-            horizon = min(grown, max(MAX_HORIZON * t_char, horizon))
+            horizon = min(grown, max(MAX_HORIZON * t_char, 2 * first_horizon, horizon))
         return self._result(p, ts, xs, zs, False, None, f"not reached within {t0:.6g} s of simulated time", scale)
 
     def _brownout_branch(self, x, z, p):
@@ -280,8 +280,10 @@ class Simulator:
         z = ev.z_solver()(ev.z_solver()(ca.DM.zeros(len(dae.z)), rest, p * start), rest, p)
         z_half = ev.z_solver(strict=False)(z, half, p)
         ode = ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])
+        rates = ca.Function("rates", [dae.xs, dae.zs, dae.ps], [ev.output_rates])
         return ca.Function("probe", [p, start], [ca.vertcat(z, ev.outputs_fn(rest, z, p),
-                                                            ev.outputs_fn(half, z_half, p), free, ode(rest, z, p))])
+                                                            ev.outputs_fn(half, z_half, p), free,
+                                                            rates(rest, z, p), ode(rest, z, p))])
 
     def _probe(self, p):
         for start in self.ev.continuations:  # see Evaluator.z_at_rest
@@ -295,7 +297,8 @@ class Simulator:
         nz, no = len(self.dae.z), len(self.ev.OUTPUTS)
         z, flat = flat[:nz], flat[nz:]
         start, half = dict(zip(self.ev.OUTPUTS, flat[:no])), dict(zip(self.ev.OUTPUTS, flat[no:2 * no]))
-        return z, start, half, float(flat[2 * no]), flat[2 * no + 1:]
+        self._start_rates = flat[2 * no + 1:3 * no + 1]
+        return z, start, half, float(flat[2 * no]), flat[3 * no + 1:]
 
     def _first_horizon(self, free, accel0, accel_half) -> tuple[float, float]:
         """A window that most often just covers the target, and the time scale.
@@ -321,9 +324,15 @@ class Simulator:
         Y = self._outputs(X, Z, p)
         # An extreme strictly between grid points (a current limit letting go) is
         # re-integrated on finer grids, and those samples join the traces.
+        # At rest, a current that rises (under a limit, its peak comes when the limit
+        # lets go) or a bus that falls has its extreme after the start, maybe before the
+        # first grid point: that first interval is refined too.
+        r = getattr(self, "_start_rates", np.zeros(len(self.ev.OUTPUTS)))
+        leaves_start = [Y[2, 0] * r[2] > 0, Y[3, 0] * r[3] > 0, r[4] < 0]
         for _ in range(REFINE_LEVELS if scale is not None else 0):
-            where = {self._interior_extreme(v) for v in (np.abs(Y[2]), np.abs(Y[3]), -Y[4])} - {None}
-            fine = [f for j in where if (f := self._refine(j, t, X, Z, p, scale)) is not None]
+            where = {self._extreme_interval(v, first) for v, first in
+                     zip((np.abs(Y[2]), np.abs(Y[3]), -Y[4]), leaves_start)} - {None}
+            fine = [f for lo_hi in where if (f := self._refine(*lo_hi, t, X, Z, p, scale)) is not None]
             if not fine:
                 break
             t = np.concatenate([t] + [f[0] for f in fine])
@@ -339,21 +348,24 @@ class Simulator:
                          list(getattr(self, "_notes", [])))
 
     @staticmethod
-    def _interior_extreme(values) -> int | None:
-        """Index of the largest value when it stands above both neighbours."""
+    def _extreme_interval(values, leaves_start: bool) -> tuple[int, int] | None:
+        """The grid points around the largest value when it stands above both
+        neighbours, or the first interval when the value rises away from the start."""
         j = int(np.argmax(values))
         if 0 < j < len(values) - 1 and values[j] - max(values[j - 1], values[j + 1]) > 1e-12 * (1 + abs(values[j])):
-            return j
+            return j - 1, j + 1
+        if j == 0 and leaves_start and len(values) > 1:
+            return 0, 1
         return None
 
-    def _refine(self, j, t, X, Z, p, scale):
-        """GRID samples between grid points j-1 and j+1 (None if IDAS gives up there)."""
-        horizon = t[j + 1] - t[j - 1]
+    def _refine(self, lo, hi, t, X, Z, p, scale):
+        """GRID samples between grid points lo and hi (None if IDAS gives up there)."""
+        horizon = t[hi] - t[lo]
         try:
-            Xf, _, Zf = self._call(self.window, X[:, j - 1], Z[:, j - 1], [], [horizon], p, scale, t[j - 1])
+            Xf, _, Zf = self._call(self.window, X[:, lo], Z[:, lo], [], [horizon], p, scale, t[lo])
         except _Stopped:
             return None
-        return t[j - 1] + horizon * np.linspace(0, 1, GRID + 1)[1:-1], Xf[:, :-1], Zf[:, :-1]
+        return t[lo] + horizon * np.linspace(0, 1, GRID + 1)[1:-1], Xf[:, :-1], Zf[:, :-1]
 
     def _outputs(self, X, Z, p) -> np.ndarray:
         n = X.shape[1]

@@ -134,3 +134,16 @@ def test_the_command_line_reports_a_brownout_quietly(write_toml):
     # The solver's failed Newton iterations on the folding branch are not the user's to read.
     assert proc.returncode == 0 and proc.stderr == ""
     assert "(brownout)" in proc.stdout
+
+
+@pytest.mark.parametrize("ratio", [10.0, 100.0])
+def test_the_peak_when_a_limit_lets_go_is_found_even_between_the_first_grid_points(ratio):
+    # Under the limit the supply current N*I*v_out/v_bus rises with speed until v_out
+    # reaches v_bus: there it is N*I exactly, and the bus is at its lowest, E - R*N*I.
+    # A fast, light mechanism lets go long before the first output point.
+    spec = drive(count=2, ratio=ratio, resistance=0.02, limit=80.0, target={"distance": 1.0})
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    # Sampled on grids refined 1e6-fold around the kink: a V-shaped peak is met to 1e-3.
+    assert res.peak_supply_current == pytest.approx(2 * 80, rel=1e-3)
+    assert res.min_bus_voltage == pytest.approx(12 - 0.02 * 2 * 80, rel=1e-3)
+    assert res.peak_supply_current <= 2 * 80 * (1 + 1e-6)
