@@ -131,7 +131,7 @@ class Simulator:
     def _why_stopped(self, x, z, p, t, code) -> _Stopped:
         """The usual cause first: a little faster, the algebraic loop has no solution."""
         ahead, v, free = x.copy(), x[self.ev.i_speed], float(self.ev.free_fn(p))
-        for step in (1e-3, 3e-3, 1e-2):  # of the free speed: close ahead, where IDAS is stuck
+        for step in (1e-4, 1e-3):  # of the free speed: just ahead, where IDAS is stuck
             ahead[self.ev.i_speed] = v + step * free
             try:
                 self.ev.at(ahead, p, guess=z, same_branch=True)
@@ -286,9 +286,12 @@ class Simulator:
                                                             rates(rest, z, p), ode(rest, z, p))])
 
     def _probe(self, p):
-        for start in self.ev.continuations:  # see Evaluator.z_at_rest
+        for n, start in enumerate(self.ev.continuations):  # see Evaluator.z_at_rest
             try:
                 flat = self.probe(p, start).full().ravel()  # one conversion from CasADi to numpy
+                if n:
+                    self._notes.append("at rest the battery cannot feed the motors at their current limit "
+                                       "through its resistance: the run starts in brownout, at full duty")
                 break
             except RuntimeError:
                 continue
