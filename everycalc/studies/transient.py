@@ -73,8 +73,11 @@ class Simulator:
         self.mech, self.ev = mech, Evaluator(mech)
         dae = self.dae = mech.dae
         # IDAS's own messages would repeat what a failed call reports as a reason.
+        # Every call starts from a consistent z (a Newton solve or IDAS's own output), so
+        # IDACalcIC is skipped: its line search failed on states that were consistent
+        # already (an arm regenerating, where the battery current crosses zero).
         self.opts = {"reltol": rtol, "abstol": ABSTOL_FRACTION * rtol, "max_num_steps": 20000,
-                     "suppress_algebraic": True, "disable_internal_warnings": True}
+                     "suppress_algebraic": True, "calc_ic": False, "disable_internal_warnings": True}
         nx, nz = len(dae.x), len(dae.z)
         self.scale = ca.SX.sym("scale", nx + nz)
         xt, zt = ca.SX.sym("x_scaled", nx), ca.SX.sym("z_scaled", nz)

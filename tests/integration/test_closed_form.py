@@ -2,7 +2,8 @@
 
 Then m*dv/dt = A - B*v exactly, so v = v_ss*(1 - exp(-t/tau)) and
 x = v_ss*(t - tau*(1 - exp(-t/tau))), with A and B written out here from the seed's
-eqs 3 and 15 (not from everycalc).  Time to target must agree to 1e-7 relative.
+eqs 3 and 15 (not from everycalc).  Time to target must agree to 1e-7 relative (the issue); with
+IDAS at rtol 1e-8 it agrees to 1e-8, positions to 2e-9 and speeds to 5e-8 (asserted).
 """
 import math
 
@@ -56,15 +57,15 @@ def test_distance_time_and_traces(case):
     x = lambda t: v_ss * (t - tau * (1 - math.exp(-t / tau)))  # noqa: E731
     v = lambda t: v_ss * (1 - math.exp(-t / tau))               # noqa: E731
     t_star = newton(lambda t: x(t) - 0.3, v, 0.3 / v_ss + tau)
-    assert res.transient.time_to_target == pytest.approx(t_star, rel=1e-7)
+    assert res.transient.time_to_target == pytest.approx(t_star, rel=1e-8)
 
     tr = res.transient.traces
     t = tr["time"]
     assert len(t) > 50
     x_cf = np.array([x(ti) for ti in t])
     v_cf = np.array([v(ti) for ti in t])
-    assert np.max(np.abs(tr["position"] - x_cf)) <= 1e-7 * 0.3
-    assert np.max(np.abs(tr["speed"] - v_cf)) <= 1e-7 * v_ss
+    assert np.max(np.abs(tr["position"] - x_cf)) <= 2e-9 * 0.3
+    assert np.max(np.abs(tr["speed"] - v_cf)) <= 5e-8 * v_ss
     # Current per motor follows the motor torque (seed eq 16 at V = duty*12 V).
     ratio, radius, duty = spec["gearbox"]["ratio"], spec["drive"]["radius"], spec["controller"]["duty"]
     torque_frac = duty - ratio * v_cf / (radius * MOTOR["free_speed"])
@@ -79,7 +80,7 @@ def test_speed_target():
     res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
     a, b = coefficients(100.0, 0.8, 0.0254, 1, 1.0, 400.0)
     v_ss, tau = a / b, spec["load"]["mass"] / b
-    assert res.transient.time_to_target == pytest.approx(-tau * math.log(1 - 0.1 / v_ss), rel=1e-7)
+    assert res.transient.time_to_target == pytest.approx(-tau * math.log(1 - 0.1 / v_ss), rel=1e-8)
     assert res.transient.final_speed == pytest.approx(0.1, rel=1e-9)
 
 
@@ -93,4 +94,4 @@ def test_rotary_angle_with_load_torque():
     w_ss, tau = a / b, 0.01 / b
     phi = lambda t: w_ss * (t - tau * (1 - math.exp(-t / tau)))  # noqa: E731
     t_star = newton(lambda t: phi(t) - 50.0, lambda t: w_ss * (1 - math.exp(-t / tau)), 50 / w_ss + tau)
-    assert res.transient.time_to_target == pytest.approx(t_star, rel=1e-7)
+    assert res.transient.time_to_target == pytest.approx(t_star, rel=1e-8)

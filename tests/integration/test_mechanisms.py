@@ -19,17 +19,29 @@ def arm(start_deg=-30.0, target_deg=120.0, mass=5.0, cg=0.4, ratio=60.0, count=2
             | load, "target": {"angle": math.radians(target_deg)}}
 
 
-def test_arm_time_to_angle_matches_scipy():
-    res = everycalc.solve(everycalc.Mechanism.from_dict(arm()))
+@pytest.mark.parametrize("start_deg,target_deg", [(-30.0, 120.0), (-120.0, 400.0)])
+def test_arm_time_to_angle_matches_scipy(start_deg, target_deg):
+    # The second swings over the top and on round: past the top gravity drives the arm
+    # above the motors' free speed, and the current changes sign (regenerating).
+    res = everycalc.solve(everycalc.Mechanism.from_dict(arm(start_deg, target_deg)))
     j, stall, wf = 5.0 * 0.4**2, 2 * 60 * 0.9 * 2.6, NEO["free_speed"]
 
     def rhs(t, y):  # y = (angle travelled, speed); default inertia m*d^2
         drive = stall * (1 - 60 * y[1] / wf)
-        return [y[1], (drive - 5.0 * G0 * 0.4 * math.cos(math.radians(-30) + y[0])) / j]
-    hit = lambda t, y: y[0] - math.radians(120)  # noqa: E731
+        return [y[1], (drive - 5.0 * G0 * 0.4 * math.cos(math.radians(start_deg) + y[0])) / j]
+    hit = lambda t, y: y[0] - math.radians(target_deg)  # noqa: E731
     hit.terminal = True
     ref = solve_ivp(rhs, (0, 10), [0, 0], method="DOP853", rtol=1e-12, atol=1e-12, events=hit).t_events[0][0]
     assert res.transient.time_to_target == pytest.approx(ref, rel=1e-7)
+
+
+def test_a_limited_arm_on_a_sagging_battery_swings_on_round_through_regeneration():
+    # models/arm_neo.toml (2 NEOs, 0.02 ohm, 40 A limit) started lower and sent 400 deg:
+    # IDAS's consistent-initialisation step used to fail where the current crosses zero.
+    spec = arm(-120.0, 400.0) | {"battery": {"resistance": 0.02}, "controller": {"stator_current_limit": 40.0}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    assert res.reached, res.reason
+    assert min(res.traces["motor_current"]) < 0 < max(res.traces["motor_current"])
 
 
 def test_arm_too_weak_comes_to_rest_where_gravity_equals_stall():
