@@ -29,11 +29,14 @@ from .evaluate import NO_OPERATING_POINT, Evaluator, NoOperatingPoint
 
 GRID = 100              # output points per integration
 MAX_WINDOWS = 60        # time windows at most
-MAX_RETRIES = 8         # a window IDAS cannot finish is tried again 10x shorter, this often
+MAX_FOLDS = 4           # brownouts followed in one run
+FOLD_RTOL = 1e-9        # a brownout is located to this fraction of its time
+FOLD_STEPS = 200        # IDAS steps for one step towards it: near the fold IDAS crawls
 MAX_HORIZON = 50        # longest window, in units of the time to free speed
 SIGMA0 = 1e-6           # sigma = sqrt(s / target) where the integration in distance starts
 ABSTOL_FRACTION = 1e-2  # absolute tolerance on scaled states, relative to rtol: early times are small
-REFINE_LEVELS = 3       # an extreme between grid points is re-integrated GRID times finer, 3 times
+REFINE_LEVELS = 20      # an extreme between grid points is re-integrated GRID/2 times finer, at most this often
+REFINE_RTOL = 1e-9      # until the extreme stands less than this above its neighbours, relative
 
 
 @dataclass
@@ -77,7 +80,7 @@ class Simulator:
         # IDACalcIC is skipped: its line search failed on states that were consistent
         # already (an arm regenerating, where the battery current crosses zero).
         self.opts = {"reltol": rtol, "abstol": ABSTOL_FRACTION * rtol, "max_num_steps": 20000,
-                     "suppress_algebraic": True, "calc_ic": False, "disable_internal_warnings": True}
+                     "suppress_algebraic": True, "calc_ic": True, "first_time": 1e-6, "disable_internal_warnings": True}
         nx, nz = len(dae.x), len(dae.z)
         self.scale = ca.SX.sym("scale", nx + nz)
         xt, zt = ca.SX.sym("x_scaled", nx), ca.SX.sym("z_scaled", nz)
@@ -91,16 +94,23 @@ class Simulator:
         self._maps: dict[int, ca.Function] = {}
 
     # -- integrators --------------------------------------------------------------
-    def _integrator(self, name, extra_x, extra_p, ode, t0, grid, t=None):
+    def _integrator(self, name, extra_x, extra_p, ode, t0, grid, t=None, **opts):
         dae = {**self.base, "x": ca.vertcat(self.xt, *extra_x), "p": ca.vertcat(self.dae.ps, self.scale, *extra_p),
                "ode": ode} | ({"t": t} if t is not None else {})
-        return ca.integrator(name, "idas", dae, t0, grid, self.opts)
+        return ca.integrator(name, "idas", dae, t0, grid, self.opts | opts)
 
     @cached_property
     def window(self) -> ca.Function:
         """Time from t0 over a horizon (a parameter), on GRID output points."""
         h = ca.SX.sym("horizon")
         return self._integrator("window", [], [h], h * self.ode, 0.0, list(np.linspace(0, 1, GRID + 1)[1:]))
+
+    @cached_property
+    def short_window(self) -> ca.Function:
+        """A window on a budget of IDAS steps, for closing in on a fold."""
+        h = ca.SX.sym("horizon")
+        return self._integrator("short_window", [], [h], h * self.ode, 0.0, list(np.linspace(0, 1, GRID + 1)[1:]),
+                                max_num_steps=FOLD_STEPS)
 
     @cached_property
     def last(self) -> ca.Function:
@@ -176,27 +186,29 @@ class Simulator:
 
     def _windows(self, p, x, z, horizon, t_char, free, scale, ts, xs, zs) -> Transient:
         ev, target, k = self.ev, self.mech.target, self.target_index
-        t0, retries, notes, first_horizon = 0.0, 0, self._notes, horizon
+        t0, notes, first_horizon, folds, recovered = 0.0, self._notes, horizon, 0, False
         for _ in range(MAX_WINDOWS):
             try:
                 X, _, Z = self._call(self.window, x, z, [], [horizon], p, scale, t0)
-            except _Stopped as stop:
-                if stop.collapse and not notes:
-                    z_other = self._brownout_branch(x, z, p)
-                    if z_other is not None:
-                        notes.append(f"at t = {t0:.4g} s the battery can no longer feed the motors at their "
-                                     f"current limit: the bus drops from {self._bus(x, z, p):.4g} V to "
-                                     f"{self._bus(x, z_other, p):.4g} V (brownout) and the controllers run "
-                                     "at full duty below the limit")
-                        z = z_other
-                        ts.append([t0]), xs.append(x[:, None]), zs.append(z[:, None])  # the jump, sampled
-                        retries = max(retries, 1)  # and the windows grow again from here, slowly
-                        continue
-                if stop.collapse or retries == MAX_RETRIES:
-                    raise
-                horizon, retries = horizon / 10, retries + 1  # close in on where IDAS stops
+            except _Stopped:
+                # Where IDAS stops, march on in steps halved at each failure: either
+                # the window gets covered after all (a sharp corner), or the steps
+                # vanish, and then the limited branch has ended (a brownout) or the
+                # model cannot be followed.
+                x, z, t0, stop = self._march(x, z, t0, horizon, p, scale, ts, xs, zs)
+                recovered = True
+                if stop is None:
+                    continue
+                z_other = self._brownout_branch(x, z, p) if stop.collapse and folds < MAX_FOLDS else None
+                if z_other is None:
+                    raise stop from None
+                notes.append(f"at t = {t0:.6g} s the battery can no longer feed the motors at their "
+                             f"current limit: the bus drops from {self._bus(x, z, p):.4g} V to "
+                             f"{self._bus(x, z_other, p):.4g} V (brownout) and the controllers run "
+                             "at full duty below the limit")
+                z, folds = z_other, folds + 1
+                ts.append([t0]), xs.append(x[:, None]), zs.append(z[:, None])  # the jump, sampled
                 continue
-            recovered, retries = retries > 0, 0
             grid = t0 + horizon * np.linspace(0, 1, GRID + 1)[1:]
             hit = np.flatnonzero(X[k] >= target.value)
             if hit.size and hit[0] == 0 and x[ev.i_speed] <= 0:
@@ -225,8 +237,28 @@ class Simulator:
             # cycles of a periodic motion (an arm spinning) defeats IDAS's start.
             to_go = (target.value - x[ev.i_pos]) / x[ev.i_speed] if x[ev.i_speed] > 0 else 0.0
             grown = 2 * horizon if recovered else max(2 * horizon, 1.2 * to_go if target.kind == "position" else 0.0)
+            recovered = False
             horizon = min(grown, max(MAX_HORIZON * t_char, 2 * first_horizon, horizon))
         return self._result(p, ts, xs, zs, False, None, f"not reached within {t0:.6g} s of simulated time", scale)
+
+    def _march(self, x, z, t0, horizon, p, scale, ts, xs, zs):
+        """Cover [t0, t0 + horizon] in windows that halve whenever IDAS fails and
+        double when it succeeds, on a budget of IDAS steps each (failing near a fold,
+        IDAS crawls).  Returns the state reached and None, or, where the step falls
+        below FOLD_RTOL of the time (a fold is then located to that), why it stops."""
+        end, h, stop = t0 + horizon, horizon / GRID, None
+        while t0 < end * (1 - FOLD_RTOL):
+            h = min(h, end - t0)
+            if h <= FOLD_RTOL * t0:
+                return x, z, t0, stop
+            try:
+                X, _, Z = self._call(self.short_window, x, z, [], [h], p, scale, t0)
+            except _Stopped as failed:
+                h, stop = h / 2, failed
+                continue
+            ts.append(t0 + h * np.linspace(0, 1, GRID + 1)[1:]), xs.append(X), zs.append(Z)
+            x, z, t0, h = X[:, -1], Z[:, -1], t0 + h, 2 * h
+        return x, z, t0, None
 
     def _brownout_branch(self, x, z, p):
         """Where the limited branch folds, the other consistent state (full duty, the
@@ -336,11 +368,16 @@ class Simulator:
         r = getattr(self, "_start_rates", np.zeros(len(self.ev.OUTPUTS)))
         leaves_start = [Y[2, 0] * r[2] > 0, Y[3, 0] * r[3] > 0, r[4] < 0]
         for _ in range(REFINE_LEVELS if scale is not None else 0):
-            where = {self._extreme_interval(v, first) for v, first in
+            where = {self._extreme_interval(v, first, t) for v, first in
                      zip((np.abs(Y[2]), np.abs(Y[3]), -Y[4]), leaves_start)} - {None}
             fine = [f for lo_hi in where if (f := self._refine(*lo_hi, t, X, Z, p, scale)) is not None]
             if not fine:
                 break
+            # A fine sample on top of a grid point (the middle of lo..hi) would tie with
+            # it and hide the extreme from the next level: the grid point stays.
+            fine = [(tf[keep], Xf[:, keep], Zf[:, keep]) for tf, Xf, Zf in fine
+                    if (keep := np.abs(tf - t[np.clip(np.searchsorted(t, tf), 0, len(t) - 1)])
+                        > 1e-13 * np.abs(tf)).any()]
             t = np.concatenate([t] + [f[0] for f in fine])
             order = np.argsort(t, kind="stable")
             t = t[order]
@@ -354,13 +391,15 @@ class Simulator:
                          list(getattr(self, "_notes", [])))
 
     @staticmethod
-    def _extreme_interval(values, leaves_start: bool) -> tuple[int, int] | None:
-        """The grid points around the largest value when it stands above both
-        neighbours, or the first interval when the value rises away from the start."""
+    def _extreme_interval(values, leaves_start: bool, t) -> tuple[int, int] | None:
+        """The grid points around the largest value while it stands above both
+        neighbours by more than REFINE_RTOL (a kink, a limit letting go, closes in
+        ~50x a level; a smooth extreme faster), or the first interval when the value rises away from the start
+        (down to 1e-15 of the run: double precision in time)."""
         j = int(np.argmax(values))
-        if 0 < j < len(values) - 1 and values[j] - max(values[j - 1], values[j + 1]) > 1e-12 * (1 + abs(values[j])):
+        if 0 < j < len(values) - 1 and values[j] - max(values[j - 1], values[j + 1]) > REFINE_RTOL * (1 + abs(values[j])):
             return j - 1, j + 1
-        if j == 0 and leaves_start and len(values) > 1:
+        if j == 0 and leaves_start and len(values) > 1 and t[1] > 1e-15 * t[-1]:
             return 0, 1
         return None
 

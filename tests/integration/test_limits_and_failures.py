@@ -11,6 +11,7 @@ import pytest
 import everycalc
 from everycalc.components.base import SOFTNESS
 from everycalc.studies.evaluate import Evaluator
+from tests.conftest import MODELS
 
 KRAKEN = dict(free_speed=6000 * 2 * math.pi / 60, stall_torque=7.09, stall_current=366.0, free_current=2.0)
 
@@ -42,12 +43,35 @@ def test_past_the_fold_the_bus_drops_to_the_full_duty_branch():
     free = KRAKEN["free_speed"] / 6.75 * 0.0508
     w_rel_fold = (144 / (4 * 0.03 * 4 * 80) * 366 / 12 - 80) / (366 - 2)
     bus, speed = res.traces["bus_voltage"], res.traces["speed"]
-    j = int(np.argmax(-np.diff(bus)))           # the jump
-    assert w_rel_fold * free - 0.015 * free <= speed[j + 1] <= w_rel_fold * free
+    j = int(np.argmax(-np.diff(bus)))           # the jump: two samples at one time
+    assert res.traces["time"][j] == res.traces["time"][j + 1]
+    # Located to 1e-9 of its time: the speed there is the fold's, and the bus just
+    # before is at the battery's maximum-power point E/2 (it falls as sqrt(t_fold - t)).
+    assert speed[j + 1] == pytest.approx(w_rel_fold * free, rel=1e-6)
+    assert bus[j] == pytest.approx(12 / 2, rel=1e-3)
     w_rel = speed[j + 1] / free
     full_duty = (12 + 0.03 * 4 * (366 - 2) * w_rel) / (1 + 0.03 * 4 * 366 / 12)
-    assert bus[j + 1] == pytest.approx(full_duty, rel=1e-6)
-    assert res.min_bus_voltage == pytest.approx(full_duty, rel=1e-6)
+    assert bus[j + 1] == pytest.approx(full_duty, rel=1e-9)
+    assert res.min_bus_voltage == pytest.approx(full_duty, rel=1e-9)
+    assert f"bus drops from {6:.4g} V to {full_duty:.4g} V" in res.notes[0]
+
+
+@pytest.mark.parametrize("resistance", [0.05, 0.08])
+def test_a_brownout_after_the_start_sets_the_minimum_bus_and_peak_battery_current(resistance):
+    # models/elevator_kraken.toml on a worse battery: the limited branch folds soon after
+    # the start (the figures printed used to be the limited branch's, 7.4 V and 102 A at
+    # 0.05 ohm, with no word of a brownout).  At the fold the motors need
+    # v_lim = E^2 / (4 R N I); the full-duty state there has, by eq 21 for N motors,
+    # bus (E + R N (I_s - I_f) w_rel) / (1 + R N I_s / V_nom) and draws N (bus - e)/R_m.
+    mech = everycalc.load(MODELS / "elevator_kraken.toml")
+    res = everycalc.solve(mech, **{"battery.resistance": resistance}).transient
+    i_s, i_f, e_nom, n, lim, vb = 366.0, 2.0, 12.0, 2, 80.0, 12.5   # Kraken X60 (WPILib), the file
+    v_lim = vb**2 / (4 * resistance * n * lim)
+    w_rel = (v_lim * i_s / e_nom - lim) / (i_s - i_f)               # seed eq 17 at I = limit
+    bus = (vb + resistance * n * (i_s - i_f) * w_rel) / (1 + resistance * n * i_s / e_nom)
+    assert res.reached and "brownout" in res.notes[0]
+    assert res.min_bus_voltage == pytest.approx(bus, rel=1e-6)
+    assert res.peak_supply_current == pytest.approx((vb - bus) / resistance, rel=1e-6)
 
 
 def test_a_battery_that_cannot_feed_the_limit_at_rest_starts_in_brownout():
@@ -136,14 +160,25 @@ def test_the_command_line_reports_a_brownout_quietly(write_toml):
     assert "(brownout)" in proc.stdout
 
 
-@pytest.mark.parametrize("ratio", [10.0, 100.0])
+@pytest.mark.parametrize("ratio", [10.0, 100.0, 1e5])
 def test_the_peak_when_a_limit_lets_go_is_found_even_between_the_first_grid_points(ratio):
     # Under the limit the supply current N*I*v_out/v_bus rises with speed until v_out
     # reaches v_bus: there it is N*I exactly, and the bus is at its lowest, E - R*N*I.
-    # A fast, light mechanism lets go long before the first output point.
+    # A fast, light mechanism lets go long before the first output point; at 1e5:1
+    # it lets go 1e-10 s into a run of hours.
     spec = drive(count=2, ratio=ratio, resistance=0.02, limit=80.0, target={"distance": 1.0})
     res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
-    # Sampled on grids refined 1e6-fold around the kink: a V-shaped peak is met to 1e-3.
-    assert res.peak_supply_current == pytest.approx(2 * 80, rel=1e-3)
-    assert res.min_bus_voltage == pytest.approx(12 - 0.02 * 2 * 80, rel=1e-3)
-    assert res.peak_supply_current <= 2 * 80 * (1 + 1e-6)
+    # A kink, met on grids refined ~50x a level, rounded by SOFTNESS (1e-6) in the model.
+    assert res.peak_supply_current == pytest.approx(2 * 80, rel=2 * SOFTNESS)
+    assert res.min_bus_voltage == pytest.approx(12 - 0.02 * 2 * 80, rel=2 * SOFTNESS)
+    assert res.peak_supply_current <= 2 * 80 * (1 + 1e-9)
+
+
+def test_the_peak_of_a_slow_limited_arm_is_the_limit_letting_go():
+    # models/arm_neo.toml at 60000:1: the limit lets go 4e-8 s into a 213 s swing
+    # (the peak printed was 63.1 A, where the true one is N*I = 80 A).
+    mech = everycalc.load(MODELS / "arm_neo.toml")
+    res = everycalc.solve(mech, **{"gearbox.ratio": 6e4}).transient
+    assert res.reached
+    assert res.peak_supply_current == pytest.approx(2 * 40, rel=2 * SOFTNESS)
+    assert res.min_bus_voltage == pytest.approx(12 - 0.02 * 2 * 40, rel=2 * SOFTNESS)
