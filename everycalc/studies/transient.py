@@ -76,11 +76,8 @@ class Simulator:
         self.mech, self.ev = mech, Evaluator(mech)
         dae = self.dae = mech.dae
         # IDAS's own messages would repeat what a failed call reports as a reason.
-        # Every call starts from a consistent z (a Newton solve or IDAS's own output), so
-        # IDACalcIC is skipped: its line search failed on states that were consistent
-        # already (an arm regenerating, where the battery current crosses zero).
         self.opts = {"reltol": rtol, "abstol": ABSTOL_FRACTION * rtol, "max_num_steps": 20000,
-                     "suppress_algebraic": True, "calc_ic": True, "first_time": 1e-6, "disable_internal_warnings": True}
+                     "suppress_algebraic": True, "disable_internal_warnings": True}
         nx, nz = len(dae.x), len(dae.z)
         self.scale = ca.SX.sym("scale", nx + nz)
         xt, zt = ca.SX.sym("x_scaled", nx), ca.SX.sym("z_scaled", nz)
@@ -97,7 +94,12 @@ class Simulator:
     def _integrator(self, name, extra_x, extra_p, ode, t0, grid, t=None, **opts):
         dae = {**self.base, "x": ca.vertcat(self.xt, *extra_x), "p": ca.vertcat(self.dae.ps, self.scale, *extra_p),
                "ode": ode} | ({"t": t} if t is not None else {})
-        return ca.integrator(name, "idas", dae, t0, grid, self.opts | opts)
+        # IDACalcIC aims at first_time: just past t0 (every interval here is about 1
+        # long).  Aiming at the first grid point, its line search failed on states that
+        # were consistent already (an arm regenerating), and its long first step could
+        # carry z onto another branch (past a fold, silently: a missed brownout).
+        # Skipping it (calc_ic False) fails stiff starts: IDAS then begins from xdot = 0.
+        return ca.integrator(name, "idas", dae, t0, grid, self.opts | {"first_time": t0 + 1e-6} | opts)
 
     @cached_property
     def window(self) -> ca.Function:
@@ -359,7 +361,7 @@ class Simulator:
     def _result(self, p, ts, xs, zs, reached, t_hit, reason, scale=None) -> Transient:
         ev = self.ev
         t, X, Z = np.concatenate(ts), np.hstack(xs), np.hstack(zs)
-        Y = self._outputs(X, Z, p)
+        Z, Y = self._outputs(X, Z, p)
         # An extreme strictly between grid points (a current limit letting go) is
         # re-integrated on finer grids, and those samples join the traces.
         # At rest, a current that rises (under a limit, its peak comes when the limit
@@ -383,7 +385,7 @@ class Simulator:
             t = t[order]
             X = np.hstack([X] + [f[1] for f in fine])[:, order]
             Z = np.hstack([Z] + [f[2] for f in fine])[:, order]
-            Y = self._outputs(X, Z, p)
+            Z, Y = self._outputs(X, Z, p)
         traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
                   "motor_current": Y[2], "supply_current": Y[3], "bus_voltage": Y[4]}
         return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]),
@@ -412,11 +414,29 @@ class Simulator:
             return None
         return t[lo] + horizon * np.linspace(0, 1, GRID + 1)[1:-1], Xf[:, :-1], Zf[:, :-1]
 
-    def _outputs(self, X, Z, p) -> np.ndarray:
+    @cached_property
+    def _consistent(self) -> ca.Function:
+        """(z, x, p) -> (z solved again from z, outputs).  IDAS interpolates z to the
+        output times, and near a corner (a limit letting go) the interpolant misses
+        the algebraic equations by 1e-4: the figures come from z solved at x."""
+        # Two Newton steps, written out: from 1e-4 they reach rounding, at a fraction
+        # of a rootfinder call's cost per sample.
+        dae = self.dae
+        g = ca.Function("g", [dae.zs, dae.xs, dae.ps], [dae.algs, ca.jacobian(dae.algs, dae.zs)])
+        zg, x, p = ca.SX.sym("z", len(dae.z)), ca.SX.sym("x", len(dae.x)), ca.SX.sym("p", len(dae.p))
+        z = zg
+        for _ in range(2 if dae.z else 0):
+            r, jac = g(z, x, p)
+            z = z - ca.solve(jac, r)
+        return ca.Function("consistent", [zg, x, p], [z, self.ev.outputs_fn(x, z, p)])
+
+    def _outputs(self, X, Z, p) -> tuple[np.ndarray, np.ndarray]:
+        """Z made consistent with X, and the outputs there, for every sample."""
         n = X.shape[1]
         if n not in self._maps:  # p is shared by every column, not repeated
-            self._maps[n] = self.ev.outputs_fn.map("traces", "serial", n, [2], [])
-        return np.array(self._maps[n](X, Z, p))
+            self._maps[n] = self._consistent.map("traces", "serial", n, [2], [])
+        Z, Y = self._maps[n](Z, X, p)
+        return np.array(Z), np.array(Y)
 
 
 def _show(mech: Mechanism, si_value: float, what: str) -> str:
