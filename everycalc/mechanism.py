@@ -201,14 +201,18 @@ def _drive_train(spec: dict, s: System):
     return mot, gb
 
 
-def _traction(spec: dict, s: System, mot, gb, radius: float, normal_default: float | None):
-    """Insert the friction clamp after the gearbox when [traction] is given."""
+def _traction(spec: dict, s: System, mot, gb, radius: float, weight=None):
+    """Insert the friction clamp after the gearbox when [traction] is given.
+
+    The normal force defaults to ``weight``, an expression of the body's
+    parameters, so a sweep over the mass moves the traction limit with it."""
     t = spec["traction"]
     flange = gb.flange_b
     if not t:
         return flange, False
     mu = _positive(spec, "traction", "friction_coefficient")
-    normal = _positive(spec, "traction", "normal_force", default=normal_default)
+    normal = _positive(spec, "traction", "normal_force", required=weight is None)
+    normal = weight if normal is None else normal
     slope = mot.count * gb.ratio**2 * gb.efficiency * mot.stall_torque / mot.free_speed
     clamp = s.add(c.FrictionClamp("traction", friction_coefficient=mu, normal_force=normal, radius=radius,
                                   slope_scale=slope))
@@ -257,9 +261,9 @@ def _build_linear(spec: dict, written: dict) -> Mechanism:
     ld = spec["load"]
     s = System(spec[""]["name"])
     mot, gb = _drive_train(spec, s)
-    out, traction = _traction(spec, s, mot, gb, radius, mass * G)
-    wheel = s.add(c.Wheel("drive", radius=radius))
     body = s.add(c.Mass("load", mass=mass, gravity=G if ld.get("gravity") else 0.0))
+    out, traction = _traction(spec, s, mot, gb, radius, body.mass * G)
+    wheel = s.add(c.Wheel("drive", radius=radius))
     resist = s.add(c.ConstantForce("resist", force=ld.get("force", 0.0)))
     s.connect(out, wheel.flange_a)
     node = [wheel.flange_b, body.flange, resist.flange]
@@ -286,22 +290,19 @@ def _build_rotary(spec: dict, written: dict) -> Mechanism:
     if gravity:
         mass = _positive(spec, "load", "mass")
         cg = _positive(spec, "load", "cg_distance")
-    inertia = ld.get("inertia")
-    if inertia is None:
-        if not gravity:
-            raise EveryCalcError("[load] needs inertia (kg*m^2 about the output axis).")
-        inertia = mass * cg**2  # a point mass at the centre of gravity
-    inertia = _positive({"load": {"inertia": inertia}}, "load", "inertia")
+    if "inertia" not in ld and not gravity:
+        raise EveryCalcError("[load] needs inertia (kg*m^2 about the output axis).")
     s = System(spec[""]["name"])
     mot, gb = _drive_train(spec, s)
     radius = _positive(spec, "traction", "radius") if spec["traction"] else None
-    out, traction = _traction(spec, s, mot, gb, radius, None)
-    body = s.add(c.Inertia("load", inertia=inertia))
+    out, traction = _traction(spec, s, mot, gb, radius)
+    arm = c.ArmGravity("arm", mass=mass, cg_distance=cg, start_angle=ld.get("start_angle", 0.0)) if gravity else None
+    # By default a point mass at the centre of gravity, bound to the arm's parameters
+    # so that a sweep over the mass or the distance moves the inertia with them.
+    inertia = _positive(spec, "load", "inertia") if "inertia" in ld else arm.mass * arm.cg_distance**2
+    body = s.add(c.Inertia("load", inertia=inertia))  # first: its angle names the merged state
     resist = s.add(c.ConstantTorque("resist", torque=ld.get("torque", 0.0)))
-    node = [out, body.flange, resist.flange]
-    if gravity:
-        arm = s.add(c.ArmGravity("arm", mass=mass, cg_distance=cg, start_angle=ld.get("start_angle", 0.0)))
-        node.append(arm.flange)
+    node = [out, body.flange, resist.flange] + ([s.add(arm).flange] if arm else [])
     s.connect(*node)
     effort = "traction.flange_b.tau" if traction else "gearbox.flange_b.tau"
     return _common(spec, written, s, kind="rotary", target=_target(spec, ("angle", "speed"), "rotary"),

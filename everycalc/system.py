@@ -57,7 +57,7 @@ class System:
 
 def _surely_nonzero(e, positive: set[str]) -> bool:
     """True when e is built only from nonzero constants and parameters checked
-    positive, by products, quotients and negation: then no parameter value a
+    positive, by products, quotients, squares and negation: then no parameter value a
     user may give makes it zero, and dividing by it is safe in every sweep."""
     if e.is_constant():
         return float(e) != 0.0
@@ -65,7 +65,7 @@ def _surely_nonzero(e, positive: set[str]) -> bool:
         return e.name() in positive
     if e.op() in (ca.OP_MUL, ca.OP_DIV):
         return _surely_nonzero(e.dep(0), positive) and _surely_nonzero(e.dep(1), positive)
-    if e.op() == ca.OP_NEG:
+    if e.op() in (ca.OP_NEG, ca.OP_SQ):
         return _surely_nonzero(e.dep(0), positive)
     return False
 

@@ -56,22 +56,34 @@ def test_past_the_fold_the_bus_drops_to_the_full_duty_branch():
     assert f"bus drops from {6:.4g} V to {full_duty:.4g} V" in res.notes[0]
 
 
-@pytest.mark.parametrize("resistance", [0.05, 0.08])
-def test_a_brownout_after_the_start_sets_the_minimum_bus_and_peak_battery_current(resistance):
-    # models/elevator_kraken.toml on a worse battery: the limited branch folds soon after
-    # the start (the figures printed used to be the limited branch's, 7.4 V and 102 A at
-    # 0.05 ohm, with no word of a brownout).  At the fold the motors need
-    # v_lim = E^2 / (4 R N I); the full-duty state there has, by eq 21 for N motors,
-    # bus (E + R N (I_s - I_f) w_rel) / (1 + R N I_s / V_nom) and draws N (bus - e)/R_m.
+@pytest.mark.parametrize("resistance", [0.01, 0.03, 0.038, 0.04, 0.05, 0.08, 0.09, 0.1, 0.15])
+def test_lowest_bus_and_peak_battery_current_over_battery_resistance(resistance):
+    # models/elevator_kraken.toml (2 Kraken X60, 80 A limit, E = 12.5 V) on worse
+    # batteries.  Under the limit the motors need v_lim(w) = (I + (I_s - I_f) w_rel) V_nom/I_s
+    # and the bus is the high root of v^2 - E v + R N I v_lim = 0.  The limit lets go
+    # where v_lim reaches the bus, at E - R N I, if that is above E/2 (R N I < E/2);
+    # otherwise the root folds first, at v_lim = E^2/(4 R N I): a brownout to full duty,
+    # bus (E + R N (I_s - I_f) w_rel)/(1 + R N I_s/V_nom) (eq 21 for N motors).  Past
+    # R = E^2/(4 N I v_lim(0)) = 0.093 ohm the limit cannot be fed even at rest.
+    # (At 0.05 and 0.08 ohm the figures printed were the limited branch's, 7.4 V and
+    # 102 A, 7.7 V and 60 A, with no word of a brownout.)
     mech = everycalc.load(MODELS / "elevator_kraken.toml")
     res = everycalc.solve(mech, **{"battery.resistance": resistance}).transient
-    i_s, i_f, e_nom, n, lim, vb = 366.0, 2.0, 12.0, 2, 80.0, 12.5   # Kraken X60 (WPILib), the file
-    v_lim = vb**2 / (4 * resistance * n * lim)
-    w_rel = (v_lim * i_s / e_nom - lim) / (i_s - i_f)               # seed eq 17 at I = limit
-    bus = (vb + resistance * n * (i_s - i_f) * w_rel) / (1 + resistance * n * i_s / e_nom)
-    assert res.reached and "brownout" in res.notes[0]
-    assert res.min_bus_voltage == pytest.approx(bus, rel=1e-6)
-    assert res.peak_supply_current == pytest.approx((vb - bus) / resistance, rel=1e-6)
+    i_s, i_f, v_nom, n, lim, e = 366.0, 2.0, 12.0, 2, 80.0, 12.5   # Kraken X60 (WPILib), the file
+    full_duty = lambda w_rel: (e + resistance * n * (i_s - i_f) * w_rel) / (1 + resistance * n * i_s / v_nom)  # noqa: E731
+    if resistance * n * lim < e / 2:
+        bus = e - resistance * n * lim
+        assert not res.notes
+    elif e**2 >= 4 * resistance * n * lim * lim * v_nom / i_s:
+        w_rel = (e**2 / (4 * resistance * n * lim) * i_s / v_nom - lim) / (i_s - i_f)
+        bus = full_duty(w_rel)
+        assert "brownout" in res.notes[0] and f"from {e / 2:.4g} V to {bus:.4g} V" in res.notes[0]
+    else:
+        bus = full_duty(0.0)
+        assert "starts in brownout" in res.notes[0]
+    assert res.reached
+    assert res.min_bus_voltage == pytest.approx(bus, rel=2 * SOFTNESS)
+    assert res.peak_supply_current == pytest.approx((e - bus) / resistance, rel=2 * SOFTNESS)
 
 
 def test_a_battery_that_cannot_feed_the_limit_at_rest_starts_in_brownout():

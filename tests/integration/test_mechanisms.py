@@ -116,3 +116,32 @@ def test_case_a_starts_at_the_traction_limit():
     assert res.steady_state.traction_limited_current == pytest.approx(pushing, rel=1e-6)
     # Speed never falls, but for noise at the integrator tolerance (1e-8 of the free speed).
     assert np.all(np.diff(res.transient.traces["speed"]) >= -1e-8 * res.steady_state.free_speed)
+
+
+def test_a_mass_override_moves_the_traction_limit_with_the_weight():
+    # Case A's normal force defaults to the robot's weight, bound to load.mass.  At the
+    # traction limit each motor gives tau = mu*m*g*r / (N*ratio*eff) and draws, by seed
+    # eq 16, I = (I_s - I_f)*tau/tau_s + I_f.
+    mech = everycalc.load(MODELS / "case_a_drivetrain.toml")
+    ratio = (40 / 12) * (40 / 14) * (22 / 15)
+    for mass in (35.0, 69.85, 90.0):
+        tau = 1.1 * mass * G0 * 0.0508 / (2 * ratio * 0.9)
+        expected = (131 - 2.7) * tau / 2.41 + 2.7
+        ss = everycalc.solve(mech, **{"load.mass": mass}).steady_state
+        assert ss.traction_limited_current == pytest.approx(expected, rel=1e-9)
+
+
+def test_a_mass_override_moves_an_arms_default_inertia_with_it():
+    # The arm's inertia defaults to m*d^2, bound to arm.mass and arm.cg_distance.
+    mech = everycalc.Mechanism.from_dict(arm())
+    for mass, cg in ((3.0, 0.4), (5.0, 0.55)):
+        res = everycalc.solve(mech, **{"arm.mass": mass, "arm.cg_distance": cg})
+        stall, wf = 2 * 60 * 0.9 * 2.6, NEO["free_speed"]
+
+        def rhs(t, y, m=mass, d=cg):
+            drive = stall * (1 - 60 * y[1] / wf)
+            return [y[1], (drive - m * G0 * d * math.cos(math.radians(-30) + y[0])) / (m * d**2)]
+        hit = lambda t, y: y[0] - math.radians(120)  # noqa: E731
+        hit.terminal = True
+        ref = solve_ivp(rhs, (0, 10), [0, 0], method="DOP853", rtol=1e-12, atol=1e-12, events=hit).t_events[0][0]
+        assert res.transient.time_to_target == pytest.approx(ref, rel=1e-7)
