@@ -32,6 +32,7 @@ MAX_WINDOWS = 60        # time windows at most
 MAX_FOLDS = 4           # brownouts followed in one run
 FOLD_RTOL = 1e-9        # a brownout is located to this fraction of its time
 FOLD_STEPS = 200        # IDAS steps for one step towards it: near the fold IDAS crawls
+SENSITIVE = 100         # d(ln time)/d(ln target) above which a result says the time is sensitive
 MAX_HORIZON = 50        # longest window, in units of the time to free speed
 SIGMA0 = 1e-6           # sigma = sqrt(s / target) where the integration in distance starts
 ABSTOL_FRACTION = 1e-2  # absolute tolerance on scaled states, relative to rtol: early times are small
@@ -189,6 +190,7 @@ class Simulator:
     def _windows(self, p, x, z, horizon, t_char, free, scale, ts, xs, zs) -> Transient:
         ev, target, k = self.ev, self.mech.target, self.target_index
         t0, notes, first_horizon, folds, recovered = 0.0, self._notes, horizon, 0, False
+        tail = (np.array([t0]), x[:, None], z[:, None])  # the last samples before the window
         for _ in range(MAX_WINDOWS):
             try:
                 X, _, Z = self._call(self.window, x, z, [], [horizon], p, scale, t0)
@@ -216,6 +218,17 @@ class Simulator:
             if hit.size and hit[0] == 0 and x[ev.i_speed] <= 0:
                 horizon /= GRID  # crossed in the first interval from rest: look closer
                 continue
+            touched = None if hit.size else self._touched(tail, grid, X, Z, p, scale)
+            if touched is not None:  # passed and left between two samples
+                tt, XX, ZZ = touched
+                before = ts[-1] <= tt[-1]  # a crossing just before t0 leaves the tail's last sample after it
+                ts[-1], xs[-1], zs[-1] = np.atleast_1d(ts[-1])[before], xs[-1][:, before], zs[-1][:, before]
+                keep, new = grid < tt[0], tt > t0
+                ts.append(np.concatenate([grid[keep], tt[new]]))
+                xs.append(np.hstack([X[:, keep], XX[:, new]])), zs.append(np.hstack([Z[:, keep], ZZ[:, new]]))
+                t_hit, x_hit, z_hit = self._last_stretch(XX[:, -1], ZZ[:, -1], tt[-1], p, scale)
+                ts.append([t_hit]), xs.append(x_hit[:, None]), zs.append(z_hit[:, None])
+                return self._result(p, ts, xs, zs, True, t_hit, None, scale)
             if hit.size:
                 j = hit[0]
                 x_prev, z_prev, t_prev = (X[:, j - 1], Z[:, j - 1], grid[j - 1]) if j else (x, z, t0)
@@ -224,6 +237,7 @@ class Simulator:
                 ts.append([t_hit]), xs.append(x_hit[:, None]), zs.append(z_hit[:, None])
                 return self._result(p, ts, xs, zs, True, t_hit, None, scale)
             ts.append(grid), xs.append(X), zs.append(Z)
+            tail = (grid[-2:], X[:, -2:], Z[:, -2:])
             x, z, t0 = X[:, -1], Z[:, -1], grid[-1]
             accel = ev.at(x, p, z)["accel"]
             settled = abs(accel) * t_char < 1e-9 * free
@@ -242,6 +256,31 @@ class Simulator:
             recovered = False
             horizon = min(grown, max(MAX_HORIZON * t_char, 2 * first_horizon, horizon))
         return self._result(p, ts, xs, zs, False, None, f"not reached within {t0:.6g} s of simulated time", scale)
+
+    def _touched(self, tail, grid, X, Z, p, scale):
+        """Where the target quantity peaks between samples close enough below the
+        target that it may pass it and fall back in between (an arm swinging just
+        past its angle), look closer, GRID/2 times finer a level.  The fine samples
+        from the peak's lower neighbour to the last one short of the target, or None."""
+        k, goal = self.target_index, self.mech.target.value
+        t, Xa, Za = np.concatenate([tail[0], grid]), np.hstack([tail[1], X]), np.hstack([tail[2], Z])
+        for _ in range(REFINE_LEVELS):
+            g = Xa[k]
+            # A smooth peak stands above its highest sample by less than that sample's
+            # rise from its lower neighbour: twice that is the margin.
+            peaks = [j for j in range(1, len(g) - 1) if g[j - 1] <= g[j] >= g[j + 1]
+                     and g[j] + 2 * (g[j] - min(g[j - 1], g[j + 1])) >= goal]
+            fine = self._refine(peaks[0] - 1, peaks[0] + 1, t, Xa, Za, p, scale) if peaks else None
+            if fine is None:
+                return None
+            lo, hi = peaks[0] - 1, peaks[0] + 1
+            t, Xa, Za = (np.concatenate([t[lo:lo + 1], fine[0], t[hi:hi + 1]]),
+                         np.hstack([Xa[:, lo:lo + 1], fine[1], Xa[:, hi:hi + 1]]),
+                         np.hstack([Za[:, lo:lo + 1], fine[2], Za[:, hi:hi + 1]]))
+            past = np.flatnonzero(Xa[k] >= goal)
+            if past.size:  # from a sample already known (lo) to the last one short of the target
+                return t[:past[0]], Xa[:, :past[0]], Za[:, :past[0]]
+        return None
 
     def _march(self, x, z, t0, horizon, p, scale, ts, xs, zs):
         """Cover [t0, t0 + horizon] in windows that halve whenever IDAS fails and
@@ -388,9 +427,26 @@ class Simulator:
             Z, Y = self._outputs(X, Z, p)
         traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
                   "motor_current": Y[2], "supply_current": Y[3], "bus_voltage": Y[4]}
+        notes = list(getattr(self, "_notes", []))
+        if reached:
+            notes += self._sensitivity(t_hit, X[ev.i_speed, -1] if self.mech.target.kind == "position" else Y[0, -1])
         return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]),
                          float(np.max(np.abs(Y[2]))), float(np.max(np.abs(Y[3]))), float(np.min(Y[4])), traces,
-                         list(getattr(self, "_notes", [])))
+                         notes)
+
+    def _sensitivity(self, t_hit: float, rate: float) -> list[str]:
+        """A target the motion only creeps up to (just below a peak, or the speed it
+        settles at) makes the time ill-conditioned: d(ln t)/d(ln target) =
+        target / (rate * t).  Past SENSITIVE, say so: the figure moves with any change
+        in the model (and carries kappa times the integrator's relative error)."""
+        target = self.mech.target
+        kappa = target.value / (rate * t_hit) if rate > 0 and t_hit > 0 else np.inf
+        if kappa <= SENSITIVE:
+            return []
+        rate_shown = _show(self.mech, rate, "speed") + ("" if target.kind == "position" else " per s")
+        return [f"the {target.key} only creeps up to the target ({rate_shown} there): the time is "
+                f"ill-conditioned, d(ln time)/d(ln target) = {kappa:.3g}, so it carries that many times "
+                "any relative error in the model's figures"]
 
     @staticmethod
     def _extreme_interval(values, leaves_start: bool, t) -> tuple[int, int] | None:

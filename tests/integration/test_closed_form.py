@@ -82,6 +82,23 @@ def test_speed_target():
     v_ss, tau = a / b, spec["load"]["mass"] / b
     assert res.transient.time_to_target == pytest.approx(-tau * math.log(1 - 0.1 / v_ss), rel=1e-8)
     assert res.transient.final_speed == pytest.approx(0.1, rel=1e-9)
+    assert res.transient.notes == []
+
+
+@pytest.mark.parametrize("fraction", [0.99, 0.9999, 0.999999])
+def test_speed_target_near_the_settling_speed_is_flagged_as_sensitive(fraction):
+    # t = -tau*ln(1 - f): d(ln t)/d(ln v) = f / ((1 - f) * -ln(1 - f)) = kappa, 22 to 7e4
+    # here; a speed error e becomes a time error kappa*e, and speeds agree to 5e-8 (above).
+    a, b = coefficients(100.0, 0.8, 0.0254, 1, 1.0, 400.0)
+    v_ss, tau = a / b, 69.85 / b
+    res = everycalc.solve(everycalc.Mechanism.from_dict(linear(target={"speed": fraction * v_ss}))).transient
+    t_exact = -tau * math.log(1 - fraction)
+    kappa = fraction / ((1 - fraction) * -math.log(1 - fraction))
+    assert res.time_to_target == pytest.approx(t_exact, rel=max(1e-8, 5e-8 * kappa))
+    flagged = [n for n in res.notes if "creeps up to the target" in n]
+    assert bool(flagged) == (kappa > 100)
+    if flagged:
+        assert f"d(ln time)/d(ln target) = {kappa:.3g}," in flagged[0]
 
 
 def test_rotary_angle_with_load_torque():

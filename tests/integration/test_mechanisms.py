@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
 import everycalc
 from tests.conftest import MODELS, RPM
@@ -145,3 +146,41 @@ def test_a_mass_override_moves_an_arms_default_inertia_with_it():
         hit.terminal = True
         ref = solve_ivp(rhs, (0, 10), [0, 0], method="DOP853", rtol=1e-12, atol=1e-12, events=hit).t_events[0][0]
         assert res.transient.time_to_target == pytest.approx(ref, rel=1e-7)
+
+
+@pytest.fixture(scope="module")
+def swing():
+    """One NEO lifting a 40 kg arm from hanging: it swings past its balance angle, peaks
+    and falls back to rest.  The reference peak and crossing come from DOP853's dense
+    output at rtol 1e-13 (its own event search misses a crossing so near a peak)."""
+    def rhs(t, y):
+        drive = 60 * 0.9 * 2.6 * (1 - 60 * y[1] / NEO["free_speed"])
+        return [y[1], (drive - 40 * G0 * 0.5 * math.cos(math.radians(-90) + y[0])) / (40 * 0.5**2)]
+    top = lambda t, y: y[1]  # noqa: E731
+    top.terminal, top.direction = True, -1
+    sol = solve_ivp(rhs, (0, 20), [0, 0], method="DOP853", rtol=1e-13, atol=1e-13, events=top, dense_output=True)
+    return sol, sol.t_events[0][0], sol.y_events[0][0][0]
+
+
+@pytest.mark.parametrize("below", [1e-4, 1e-6, 1e-8])
+def test_a_target_just_below_a_swings_peak_is_reached_between_samples(swing, below):
+    # Passed and left again within one output interval: sampled, the swing never reaches it.
+    sol, t_top, peak = swing
+    target = peak - below
+    spec = arm(-90.0, 0.0, mass=40.0, cg=0.5, count=1) | {"target": {"angle": target}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    t_ref = brentq(lambda t: sol.sol(t)[0] - target, 0, t_top, xtol=1e-15)
+    w = sol.sol(t_ref)[1]
+    assert res.reached, res.reason
+    # Near the peak the angle creeps: an angle error e moves the time by e/w.  IDAS at
+    # rtol 1e-8 keeps e near 1.3e-8 of the angle.
+    assert abs(res.time_to_target - t_ref) <= 2e-8 * peak / w
+    kappa = target / (w * t_ref)
+    assert ("creeps up to the target" in " ".join(res.notes)) == (kappa > 100)
+
+
+def test_a_target_just_above_a_swings_peak_is_not_reached(swing):
+    _, _, peak = swing
+    spec = arm(-90.0, 0.0, mass=40.0, cg=0.5, count=1) | {"target": {"angle": peak + 1e-6}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    assert not res.reached and "comes to rest" in res.reason
