@@ -255,7 +255,12 @@ class Simulator:
             grown = 2 * horizon if recovered else max(2 * horizon, 1.2 * to_go if target.kind == "position" else 0.0)
             recovered = False
             horizon = min(grown, max(MAX_HORIZON * t_char, 2 * first_horizon, horizon))
-        return self._result(p, ts, xs, zs, False, None, f"not reached within {t0:.6g} s of simulated time", scale)
+        g = np.concatenate([X_[self.target_index] for X_ in xs])
+        swings = int(np.sum((g[1:-1] > g[:-2]) & (g[1:-1] >= g[2:])))  # sampled peaks: an oscillation
+        motion = f"oscillating {swings} times, " if swings >= 3 else ""
+        return self._result(p, ts, xs, zs, False, None, (
+            f"not reached within {t0:.6g} s of simulated time: {motion}the {target.key} got to "
+            f"{_show(self.mech, g.max(), 'position' if target.kind == 'position' else 'speed')} at most"), scale)
 
     def _touched(self, tail, grid, X, Z, p, scale):
         """Where the target quantity peaks between samples close enough below the
