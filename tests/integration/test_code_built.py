@@ -1,4 +1,8 @@
-"""A mechanism built from components in Python, as the docs show, agrees with the file."""
+"""A mechanism built from components in Python, as the docs show, against the closed form.
+
+Case B has no battery resistance, no limit and a constant load, so m*dv/dt = A - B*v with
+A = ratio*eff*tau_s/r - F and B = ratio^2*eff*tau_s/(r^2*w_free) (seed eqs 3, 11-15).
+"""
 import math
 
 import pytest
@@ -6,7 +10,8 @@ import pytest
 import everycalc
 from everycalc import Mechanism, System, Target
 from everycalc import components as c
-from tests.conftest import LBF, MODELS, POUND, RPM
+from tests.conftest import LBF, POUND, RPM
+from tests.integration.test_closed_form import newton
 
 
 def build_case_b() -> Mechanism:
@@ -31,10 +36,14 @@ def build_case_b() -> Mechanism:
                      free_speed_expr=mot.free_speed / gb.ratio * wheel.radius)
 
 
-def test_code_built_case_b_matches_the_file_and_the_seed():
+def test_code_built_case_b_matches_the_closed_form_and_the_seed():
     coded = everycalc.solve(build_case_b())
-    filed = everycalc.solve(everycalc.load(MODELS / "case_b_elevator.toml"))
-    assert coded.transient.time_to_target == pytest.approx(filed.transient.time_to_target, rel=1e-12)
-    assert coded.transient.time_to_target == pytest.approx(1.777, abs=0.0005)
-    assert coded.steady_state.stall_load == pytest.approx(100 * 0.8 * 0.43 / 0.0254, rel=1e-12)
-    assert math.isclose(coded.steady_state.loaded_speed, filed.steady_state.loaded_speed, rel_tol=1e-12)
+    ratio, eff, ts, r, wf, m, f = 100.0, 0.8, 0.43, 0.0254, 13180 * RPM, 154 * POUND, 154 * LBF
+    a, b = ratio * eff * ts / r - f, ratio**2 * eff * ts / (r**2 * wf)
+    v_ss, tau = a / b, m / b
+    t_star = newton(lambda t: v_ss * (t - tau * (1 - math.exp(-t / tau))) - 12 * 0.0254,
+                    lambda t: v_ss * (1 - math.exp(-t / tau)), 1.0)
+    assert coded.transient.time_to_target == pytest.approx(t_star, rel=1e-8)
+    assert coded.transient.time_to_target == pytest.approx(1.777, abs=0.0005)   # the seed's table
+    assert coded.steady_state.stall_load == pytest.approx(ratio * eff * ts / r, rel=1e-12)
+    assert coded.steady_state.loaded_speed == pytest.approx(v_ss, rel=1e-10)

@@ -124,9 +124,14 @@ def test_spring_against_a_limited_drive_rests_at_the_limited_stall_force(limit, 
     assert res.transient.traces["position"][-1] == pytest.approx((stall - 10) / rate, rel=1e-5)
 
 
-def test_reversing_motion_with_traction_springs_and_limits_never_raises():
+def test_reversing_motion_with_traction_springs_and_limits_obeys_force_and_energy_bounds():
     # Case A's drive against a spring: 19 of 24 of these crashed IDAS before the corners
-    # were rounded and the Newton scales matched.
+    # were rounded and the Newton scales matched.  The drive force never exceeds
+    # F = min(stall force under the limit, mu*m*g); at stall under a limit the terminal
+    # voltage is I*V_nom/I_s, so the stall force is N*ratio*eff*tau_s*min(1, I/I_s)/r
+    # (seed eq 15 at w = 0).  From rest against a spring k: rest at F/k, and by energy
+    # s <= 2F/k and v <= F/sqrt(k*m) on the way.
+    ratio, r, m = (40 / 12) * (40 / 14) * (22 / 15), 0.0508, 154 * 0.45359237
     for mu, rate, limit, target in itertools.product([0.3, 1.1], [500, 5000], [None, 40],
                                                      [{"distance": 3.0}, {"speed": 1.0}]):
         spec = {"name": "a", "kind": "linear", "motor": {"free_speed": "5330 rpm", "stall_torque": 2.41,
@@ -137,8 +142,16 @@ def test_reversing_motion_with_traction_springs_and_limits_never_raises():
         if limit:
             spec["controller"] = {"stator_current_limit": limit}
         res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
-        assert res.reached or res.reason, spec
-        assert np.all(np.isfinite(res.traces["speed"]))
+        force = min(2 * ratio * 0.9 * 2.41 * min(1.0, (limit or 131) / 131) / r, mu * m * 9.80665)
+        s, v = res.traces["position"], res.traces["speed"]
+        assert np.all(np.isfinite(v)), spec
+        assert s.max() <= 2 * force / rate * (1 + 1e-6) and v.max() <= force / math.sqrt(rate * m) * (1 + 1e-6)
+        if res.reached:
+            assert "speed" in target and res.final_speed == pytest.approx(1.0, rel=1e-9)
+        elif "comes to rest" in res.reason or "settles" in res.reason:
+            assert s[-1] == pytest.approx(force / rate, rel=1e-6), spec
+        else:
+            assert "oscillating" in res.reason, (spec, res.reason)
 
 
 def test_a_periodic_motion_that_never_reaches_its_speed_ends_with_a_reason():
