@@ -44,6 +44,8 @@ def to_json(result: Result) -> dict:
         "target": {m.target.key: m.target.value},
         "steady_state": clean(result.steady_state.as_dict()),
         "transient": clean(result.transient.as_dict()),
+        # What the figures alone do not say: a brownout, an ill-conditioned time.
+        "notes": list(result.steady_state.notes) + list(result.transient.notes),
     }
 
 

@@ -173,7 +173,8 @@ def test_case_b_json_schema_and_agreement_with_table(case_b_runs):
     table_proc, proc = case_b_runs
     assert proc.returncode == 0, proc.stderr
     d = json.loads(proc.stdout)
-    assert set(d) == {"name", "kind", "units", "target", "steady_state", "transient"}
+    assert set(d) == {"name", "kind", "units", "target", "steady_state", "transient", "notes"}
+    assert d["notes"] == []
     assert set(d["steady_state"]) == {"free_speed", "adjusted_speed", "loaded_speed",
                                       "loaded_current", "stall_load", "traction_limited_current"}
     assert set(d["transient"]) == {"time_to_target", "reached", "reason", "final_speed",

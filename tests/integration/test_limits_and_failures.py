@@ -1,6 +1,7 @@
 """Current limits braking, a collapsing bus, reversing motion: results with reasons, checked
 against closed forms, and never an exception."""
 import itertools
+import json
 import math
 import subprocess
 import sys
@@ -183,6 +184,9 @@ def test_the_command_line_reports_a_brownout_quietly(write_toml):
     # The solver's failed Newton iterations on the folding branch are not the user's to read.
     assert proc.returncode == 0 and proc.stderr == ""
     assert "(brownout)" in proc.stdout
+    as_json = subprocess.run([sys.executable, "-m", "everycalc.cli", "solve", "--json", write_toml(text)],
+                             capture_output=True, text=True, timeout=60)
+    assert any("(brownout)" in n for n in json.loads(as_json.stdout)["notes"])
 
 
 @pytest.mark.parametrize("ratio", [10.0, 100.0, 1e5])
