@@ -111,10 +111,18 @@ class Evaluator:
         return self.z_continued(self.state(), p)
 
     def z_continued(self, x: np.ndarray, p: np.ndarray, skip: int = 0) -> np.ndarray:
-        """z at x, by the first continuation (after ``skip``) that converges."""
+        """z at x, by the first continuation (after ``skip``) that converges.
+
+        Each goes from its start to p through the start with zero battery
+        resistance: there the bus is the battery's EMF and the loop is all but
+        linear, so Newton converges from z = 0 even at speed, where it may not
+        with the resistance in (a brownout found mid-run)."""
+        no_r = self.continuations[0]
         for start in self.continuations[skip:]:
             try:
-                z = self.z_solver()(np.zeros(len(self.dae.z)), x, p * start)
+                z = np.zeros(len(self.dae.z))
+                for point in (start * no_r, start):
+                    z = self.z_solver()(z, x, p * point)
                 return np.array(self.z_solver()(z, x, p)).ravel()
             except RuntimeError:
                 continue

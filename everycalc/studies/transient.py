@@ -62,6 +62,10 @@ class Transient:
                                                 "peak_current", "peak_supply_current", "min_bus_voltage")}
 
 
+BROWNOUT_AT_REST = ("at rest the battery cannot feed the motors at their current limit through its "
+                    "resistance: the run starts in brownout, at full duty")
+
+
 class _Stopped(Exception):
     """IDAS gave up; carries the reason for the result, and whether the bus collapses."""
 
@@ -192,33 +196,22 @@ class Simulator:
         t0, notes, first_horizon, folds, recovered = 0.0, self._notes, horizon, 0, False
         tail = (np.array([t0]), x[:, None], z[:, None])  # the last samples before the window
         for _ in range(MAX_WINDOWS):
+            stop = None
             try:
                 X, _, Z = self._call(self.window, x, z, [], [horizon], p, scale, t0)
+                grid = t0 + horizon * np.linspace(0, 1, GRID + 1)[1:]
             except _Stopped:
                 # Where IDAS stops, march on in steps halved at each failure: either
                 # the window gets covered after all (a sharp corner), or the steps
                 # vanish, and then the limited branch has ended (a brownout) or the
-                # model cannot be followed.
-                x, z, t0, stop = self._march(x, z, t0, horizon, p, scale, ts, xs, zs)
+                # model cannot be followed.  Its samples are checked like a window's.
+                grid, X, Z, stop = self._march(x, z, t0, horizon, p, scale)
                 recovered = True
-                if stop is None:
-                    continue
-                z_other = self._brownout_branch(x, z, p) if stop.collapse and folds < MAX_FOLDS else None
-                if z_other is None:
-                    raise stop from None
-                notes.append(f"at t = {t0:.6g} s the battery can no longer feed the motors at their "
-                             f"current limit: the bus drops from {self._bus(x, z, p):.4g} V to "
-                             f"{self._bus(x, z_other, p):.4g} V (brownout) and the controllers run "
-                             "at full duty below the limit")
-                z, folds = z_other, folds + 1
-                ts.append([t0]), xs.append(x[:, None]), zs.append(z[:, None])  # the jump, sampled
-                continue
-            grid = t0 + horizon * np.linspace(0, 1, GRID + 1)[1:]
             hit = np.flatnonzero(X[k] >= target.value)
-            if hit.size and hit[0] == 0 and x[ev.i_speed] <= 0:
+            if hit.size and hit[0] == 0 and x[ev.i_speed] <= 0 and stop is None and not recovered:
                 horizon /= GRID  # crossed in the first interval from rest: look closer
                 continue
-            touched = None if hit.size else self._touched(tail, grid, X, Z, p, scale)
+            touched = None if hit.size or not grid.size else self._touched(tail, grid, X, Z, p, scale)
             if touched is not None:  # passed and left between two samples
                 tt, XX, ZZ = touched
                 before = ts[-1] <= tt[-1]  # a crossing just before t0 leaves the tail's last sample after it
@@ -236,9 +229,23 @@ class Simulator:
                 t_hit, x_hit, z_hit = self._last_stretch(x_prev, z_prev, t_prev, p, scale)
                 ts.append([t_hit]), xs.append(x_hit[:, None]), zs.append(z_hit[:, None])
                 return self._result(p, ts, xs, zs, True, t_hit, None, scale)
-            ts.append(grid), xs.append(X), zs.append(Z)
-            tail = (grid[-2:], X[:, -2:], Z[:, -2:])
-            x, z, t0 = X[:, -1], Z[:, -1], grid[-1]
+            if grid.size:
+                ts.append(grid), xs.append(X), zs.append(Z)
+                tail = (np.concatenate([tail[0], grid])[-2:], np.hstack([tail[1], X])[:, -2:],
+                        np.hstack([tail[2], Z])[:, -2:])
+                x, z, t0 = X[:, -1], Z[:, -1], grid[-1]
+            if stop is not None:
+                z_other = self._brownout_branch(x, z, p) if stop.collapse and folds < MAX_FOLDS else None
+                if z_other is None:
+                    raise stop from None
+                notes.append(f"at t = {t0:.6g} s the battery can no longer feed the motors at their "
+                             f"current limit: the bus drops from {self._bus(x, z, p):.4g} V to "
+                             f"{self._bus(x, z_other, p):.4g} V (brownout) and the controllers run "
+                             "at full duty below the limit")
+                z, folds = z_other, folds + 1
+                ts.append([t0]), xs.append(x[:, None]), zs.append(z[:, None])  # the jump, sampled
+                tail = (np.array([t0]), x[:, None], z[:, None])
+                continue
             accel = ev.at(x, p, z)["accel"]
             settled = abs(accel) * t_char < 1e-9 * free
             if target.kind == "position":  # still moving forward: it gets there
@@ -287,24 +294,29 @@ class Simulator:
                 return t[:past[0]], Xa[:, :past[0]], Za[:, :past[0]]
         return None
 
-    def _march(self, x, z, t0, horizon, p, scale, ts, xs, zs):
+    def _march(self, x, z, t0, horizon, p, scale):
         """Cover [t0, t0 + horizon] in windows that halve whenever IDAS fails and
         double when it succeeds, on a budget of IDAS steps each (failing near a fold,
-        IDAS crawls).  Returns the state reached and None, or, where the step falls
-        below FOLD_RTOL of the time (a fold is then located to that), why it stops."""
+        IDAS crawls), stopping early once the target is passed.  Returns the samples
+        and None, or, where the step falls below FOLD_RTOL of the time (a fold is
+        then located to that), why it stops."""
+        k, goal = self.target_index, self.mech.target.value
         end, h, stop = t0 + horizon, horizon / GRID, None
+        ts, xs, zs = [np.zeros(0)], [np.zeros((len(x), 0))], [np.zeros((len(z), 0))]
         while t0 < end * (1 - FOLD_RTOL):
             h = min(h, end - t0)
             if h <= FOLD_RTOL * t0:
-                return x, z, t0, stop
+                break
             try:
                 X, _, Z = self._call(self.short_window, x, z, [], [h], p, scale, t0)
             except _Stopped as failed:
                 h, stop = h / 2, failed
                 continue
             ts.append(t0 + h * np.linspace(0, 1, GRID + 1)[1:]), xs.append(X), zs.append(Z)
-            x, z, t0, h = X[:, -1], Z[:, -1], t0 + h, 2 * h
-        return x, z, t0, None
+            x, z, t0, h, stop = X[:, -1], Z[:, -1], t0 + h, 2 * h, None
+            if np.any(X[k] >= goal):
+                break
+        return np.concatenate(ts), np.hstack(xs), np.hstack(zs), stop
 
     def _brownout_branch(self, x, z, p):
         """Where the limited branch folds, the other consistent state (full duty, the
@@ -358,21 +370,22 @@ class Simulator:
         free = ev.free_fn(p)
         rest = ca.DM(ev.state())
         half = rest + 0.5 * free * ca.DM([float(i == ev.i_speed) for i in range(len(dae.x))])
-        z = ev.z_solver()(ev.z_solver()(ca.DM.zeros(len(dae.z)), rest, p * start), rest, p)
+        z_start = ev.z_solver()(ca.DM.zeros(len(dae.z)), rest, p * start)
+        z = ev.z_solver()(z_start, rest, p)
         z_half = ev.z_solver(strict=False)(z, half, p)
         ode = ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])
         rates = ca.Function("rates", [dae.xs, dae.zs, dae.ps], [ev.output_rates])
         return ca.Function("probe", [p, start], [ca.vertcat(z, ev.outputs_fn(rest, z, p),
                                                             ev.outputs_fn(half, z_half, p), free,
-                                                            rates(rest, z, p), ode(rest, z, p))])
+                                                            rates(rest, z, p), ode(rest, z, p),
+                                                            ev.outputs_fn(rest, z_start, p * start)[2])])
 
     def _probe(self, p):
         for n, start in enumerate(self.ev.continuations):  # see Evaluator.z_at_rest
             try:
                 flat = self.probe(p, start).full().ravel()  # one conversion from CasADi to numpy
                 if n:
-                    self._notes.append("at rest the battery cannot feed the motors at their current limit "
-                                       "through its resistance: the run starts in brownout, at full duty")
+                    self._notes.append(BROWNOUT_AT_REST)
                 break
             except RuntimeError:
                 continue
@@ -382,7 +395,19 @@ class Simulator:
         z, flat = flat[:nz], flat[nz:]
         start, half = dict(zip(self.ev.OUTPUTS, flat[:no])), dict(zip(self.ev.OUTPUTS, flat[no:2 * no]))
         self._start_rates = flat[2 * no + 1:3 * no + 1]
-        return z, start, half, float(flat[2 * no]), flat[3 * no + 1:]
+        if not n and self._lost_the_limit(p, start["motor_current"], flat[-1]):
+            self._notes.append(BROWNOUT_AT_REST)
+        return z, start, half, float(flat[2 * no]), flat[3 * no + 1:-1]
+
+    def _lost_the_limit(self, p, current, current_without_resistance) -> bool:
+        """The limit holds the motors at rest with no battery resistance but not with
+        it: the limited state does not exist there (Newton from the first went on
+        to the full-duty one, the brownout), so say so as for the other start."""
+        names = self.dae.p_names
+        if "controller.current_limit" not in names:
+            return False
+        limit = p[names.index("controller.current_limit")]
+        return abs(current_without_resistance) >= limit * (1 - 1e-6) > abs(current) / (1 - 1e-4)
 
     def _first_horizon(self, free, accel0, accel_half) -> tuple[float, float]:
         """A window that most often just covers the target, and the time scale.
@@ -413,19 +438,24 @@ class Simulator:
         # first grid point: that first interval is refined too.
         r = getattr(self, "_start_rates", np.zeros(len(self.ev.OUTPUTS)))
         leaves_start = [Y[2, 0] * r[2] > 0, Y[3, 0] * r[3] > 0, r[4] < 0]
-        for _ in range(REFINE_LEVELS if scale is not None else 0):
-            where = {self._extreme_interval(v, first, t) for v, first in
-                     zip((np.abs(Y[2]), np.abs(Y[3]), -Y[4]), leaves_start)} - {None}
-            fine = [f for lo_hi in where if (f := self._refine(*lo_hi, t, X, Z, p, scale)) is not None]
+        for level in range(REFINE_LEVELS if scale is not None else 0):
+            where = {lo_hi for v, first in zip((np.abs(Y[2]), np.abs(Y[3]), -Y[4]), leaves_start)
+                     for lo_hi in self._extreme_intervals(v, first and level == 0, first, t)}
+            # Not across a brownout's jump (two samples at one time): its extreme is
+            # sampled exactly, at the fold, and IDAS cannot integrate through it.
+            fine = [f for lo, hi in where if np.all(np.diff(t[lo:hi + 1]) > 0)
+                    and (f := self._refine(lo, hi, t, X, Z, p, scale)) is not None]
             if not fine:
                 break
-            # A fine sample on top of a grid point (the middle of lo..hi) would tie with
-            # it and hide the extreme from the next level: the grid point stays.
-            fine = [(tf[keep], Xf[:, keep], Zf[:, keep]) for tf, Xf, Zf in fine
-                    if (keep := np.abs(tf - t[np.clip(np.searchsorted(t, tf), 0, len(t) - 1)])
-                        > 1e-13 * np.abs(tf)).any()]
+            # A fine sample on top of another (a grid point, the middle of lo..hi, or one
+            # of an overlapping bracket) would tie with it and hide the extreme from the
+            # next level: the first stays (two samples at one time in the run itself,
+            # a brownout's jump, both stay).
+            new = np.concatenate([np.zeros(len(t), bool)] + [np.ones(len(f[0]), bool) for f in fine])
             t = np.concatenate([t] + [f[0] for f in fine])
             order = np.argsort(t, kind="stable")
+            tie = np.concatenate([[False], np.diff(t[order]) <= 1e-13 * np.abs(t[order][1:])])
+            order = order[~(tie & new[order])]
             t = t[order]
             X = np.hstack([X] + [f[1] for f in fine])[:, order]
             Z = np.hstack([Z] + [f[2] for f in fine])[:, order]
@@ -454,25 +484,33 @@ class Simulator:
                 "any relative error in the model's figures"]
 
     @staticmethod
-    def _extreme_interval(values, leaves_start: bool, t) -> tuple[int, int] | None:
-        """The grid points around the largest value while it stands above both
-        neighbours by more than REFINE_RTOL (a kink, a limit letting go, closes in
-        ~50x a level; a smooth extreme faster), or the first interval when the value rises away from the start
-        (down to 1e-15 of the run: double precision in time)."""
-        j = int(np.argmax(values))
-        if 0 < j < len(values) - 1 and values[j] - max(values[j - 1], values[j + 1]) > REFINE_RTOL * (1 + abs(values[j])):
-            return j - 1, j + 1
-        if j == 0 and leaves_start and len(values) > 1 and t[1] > 1e-15 * t[-1]:
-            return 0, 1
-        return None
+    def _extreme_intervals(values, first_look: bool, leaves_start: bool, t) -> list[tuple[int, int]]:
+        """Brackets that may hide the largest value: around each peak that stands
+        above both neighbours by more than REFINE_RTOL and might, by twice its rise
+        over its lower neighbour, pass the largest sample (three at most; a kink, a
+        limit letting go, closes in ~50x a level, a smooth peak faster); and the
+        first interval, where the value rises away from the start: once, and again
+        while the start stands above the next sample (down to 1e-15 of the run)."""
+        top, out = values.max(), []
+        j = np.flatnonzero((values[1:-1] - np.maximum(values[:-2], values[2:]) > REFINE_RTOL * (1 + np.abs(values[1:-1])))
+                           & (3 * values[1:-1] - 2 * np.minimum(values[:-2], values[2:]) >= top)) + 1
+        out += [(i - 1, i + 1) for i in j[np.argsort(-values[j])][:3]]
+        if (leaves_start and len(values) > 1 and t[1] > 1e-15 * t[-1]
+                and (first_look or values[0] >= values[1])):
+            out.append((0, 1))
+        return out
 
     def _refine(self, lo, hi, t, X, Z, p, scale):
-        """GRID samples between grid points lo and hi (None if IDAS gives up there)."""
+        """GRID samples between grid points lo and hi, or, where IDAS cannot cross
+        the stretch in one go (a limit letting go just as the bus reaches E/2, a
+        cusp), the samples of a march up to where it stops (None if there are none)."""
         horizon = t[hi] - t[lo]
         try:
             Xf, _, Zf = self._call(self.window, X[:, lo], Z[:, lo], [], [horizon], p, scale, t[lo])
         except _Stopped:
-            return None
+            tf, Xf, Zf, _ = self._march(X[:, lo], Z[:, lo], t[lo], horizon, p, scale)
+            inside = tf < t[hi] * (1 - 1e-13)
+            return (tf[inside], Xf[:, inside], Zf[:, inside]) if inside.any() else None
         return t[lo] + horizon * np.linspace(0, 1, GRID + 1)[1:-1], Xf[:, :-1], Zf[:, :-1]
 
     @cached_property

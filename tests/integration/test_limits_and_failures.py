@@ -211,3 +211,75 @@ def test_the_peak_of_a_slow_limited_arm_is_the_limit_letting_go():
     assert res.reached
     assert res.peak_supply_current == pytest.approx(2 * 40, rel=2 * SOFTNESS)
     assert res.min_bus_voltage == pytest.approx(12 - 0.02 * 2 * 40, rel=2 * SOFTNESS)
+
+
+# Cases from the third review's sweep against its own reference (a branch state machine in
+# scipy), each a figure that used to be wrong with no warning.
+
+def test_a_speed_target_under_the_limit_is_the_closed_form_even_with_a_fold_ahead():
+    # Under the limit I each motor gives tau = (tau_s/I_s)*(I - I_f*w/w_free) (seed eqs 15-17
+    # at I): with a lift's weight, m dv/dt = a0*m - b*m*v, so t = -ln(1 - b v*/a0)/b.  The
+    # battery (0.2 ohm) folds just after the target; marching up to the fold once ran past
+    # the target and the time came out 7% early.
+    n, g, eta, r, m, lim = 2, 10.0, 0.85, 0.022225, 30.0, 40.0
+    ts, i_s, i_f, wf = KRAKEN["stall_torque"], KRAKEN["stall_current"], KRAKEN["free_current"], KRAKEN["free_speed"]
+    spec = {"name": "lift", "kind": "linear", "motor": dict(KRAKEN, count=n), "gearbox": {"ratio": g, "efficiency": eta},
+            "battery": {"voltage": 12.5, "resistance": 0.2}, "controller": {"stator_current_limit": lim},
+            "drive": {"radius": r}, "load": {"mass": m, "gravity": True}, "target": {"speed": 0.12787296}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    a0 = n * g * eta * ts * lim / (i_s * r * m) - 9.80665
+    b = n * g * eta * ts * i_f * g / (i_s * r**2 * wf * m)
+    assert res.reached and res.notes == []
+    assert np.all(np.abs(res.traces["motor_current"] - lim) <= 1e-6 * lim)   # limited all the way
+    assert res.time_to_target == pytest.approx(-math.log(1 - b * 0.12787296 / a0) / b, rel=1e-8)
+    assert np.all(np.diff(res.traces["time"]) >= 0) and res.traces["time"][-1] == res.time_to_target
+
+
+@pytest.mark.parametrize("ratio,distance", [(3.0, 40.0), (5.0, 15.0), (7.5, 3.0)])
+def test_a_brownout_at_speed_finds_the_full_duty_state(ratio, distance):
+    # Seed Case C's combined CIMs on a 0.2 ohm battery with a 20 A limit: the limited
+    # branch folds at speed, where Newton from z = 0 on the full battery resistance
+    # diverged, and the run stopped as "the bus voltage collapses".
+    mc = dict(free_speed=556.0619, stall_torque=4.86, stall_current=266.0, free_current=5.4)
+    spec = {"name": "sprint", "kind": "linear", "motor": dict(mc, count=2), "gearbox": {"ratio": ratio, "efficiency": 0.9},
+            "battery": {"resistance": 0.2}, "controller": {"stator_current_limit": 20.0},
+            "drive": {"radius": 0.0635}, "load": {"mass": 150.0}, "target": {"distance": distance}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    n, e, rr, lim, i_s, i_f = 2, 12.0, 0.2, 20.0, 266.0, 5.4
+    w_rel = (e**2 / (4 * rr * n * lim) * i_s / 12 - lim) / (i_s - i_f)
+    bus = (e + rr * n * (i_s - i_f) * w_rel) / (1 + rr * n * i_s / 12)
+    assert res.reached, res.reason
+    assert "brownout" in res.notes[0] and f"from {e / 2:.4g} V to {bus:.4g} V" in res.notes[0]
+    assert res.min_bus_voltage == pytest.approx(bus, rel=2 * SOFTNESS)
+
+
+def test_a_limit_letting_go_inside_the_first_interval_is_found_though_a_later_sample_is_higher():
+    # 200:1 lift on a spring, no battery resistance: the limit lets go 6.5e-5 s in (supply
+    # N*I = 80 A there), and the spring makes the current rise again later, above the start.
+    spec = {"name": "lift", "kind": "linear", "motor": dict(KRAKEN, count=2), "gearbox": {"ratio": 200.0, "efficiency": 0.85},
+            "battery": {"voltage": 12.5}, "controller": {"stator_current_limit": 40.0}, "drive": {"radius": 0.022225},
+            "load": {"mass": 11.34, "gravity": True, "spring_rate": 5000.0}, "target": {"distance": 0.2}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    assert res.peak_supply_current == pytest.approx(2 * 40.0, rel=2 * SOFTNESS)
+
+
+def test_a_limit_letting_go_just_as_the_bus_reaches_half_the_emf():
+    # R*N*I = E/2 exactly: release and fold coincide, a cusp IDAS cannot cross in one go.
+    spec = {"name": "a", "kind": "linear", "motor": {"free_speed": "5330 rpm", "stall_torque": 2.41,
+            "stall_current": 131, "free_current": 2.7, "count": 2}, "gearbox": {"ratio": 1396.8, "efficiency": 0.9},
+            "battery": {"resistance": 0.05}, "controller": {"stator_current_limit": 60.0},
+            "drive": {"diameter": "4 in"}, "load": {"mass": 69.85}, "target": {"distance": 0.5}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    assert res.peak_supply_current == pytest.approx(120.0, rel=1e-5)
+    assert res.min_bus_voltage == pytest.approx(6.0, rel=1e-5)
+
+
+def test_a_brownout_at_rest_is_noted_though_newton_lands_on_full_duty_directly():
+    # E^2 = 144 < 4 R N I v_lim = 4*0.12*2*60*(60*12/131): no limited state at rest.
+    spec = {"name": "a", "kind": "linear", "motor": {"free_speed": "5330 rpm", "stall_torque": 2.41,
+            "stall_current": 131, "free_current": 2.7, "count": 2}, "gearbox": {"ratio": 69.84, "efficiency": 0.9},
+            "battery": {"resistance": 0.12}, "controller": {"stator_current_limit": 60.0},
+            "drive": {"diameter": "4 in"}, "load": {"mass": 30.0}, "target": {"distance": 0.5}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    assert any("starts in brownout" in n for n in res.notes)
+    assert res.min_bus_voltage == pytest.approx(12 / (1 + 0.12 * 2 * 131 / 12), rel=1e-9)
