@@ -63,7 +63,8 @@ class Transient:
 
 
 BROWNOUT_AT_REST = ("at rest the battery cannot feed the motors at their current limit through its "
-                    "resistance: the run starts in brownout, at full duty")
+                    "resistance: the run starts in brownout, at full duty below the limit, with the bus "
+                    "at {bus:.4g} V (under half the battery's EMF)")
 
 
 class _Stopped(Exception):
@@ -384,8 +385,6 @@ class Simulator:
         for n, start in enumerate(self.ev.continuations):  # see Evaluator.z_at_rest
             try:
                 flat = self.probe(p, start).full().ravel()  # one conversion from CasADi to numpy
-                if n:
-                    self._notes.append(BROWNOUT_AT_REST)
                 break
             except RuntimeError:
                 continue
@@ -395,19 +394,23 @@ class Simulator:
         z, flat = flat[:nz], flat[nz:]
         start, half = dict(zip(self.ev.OUTPUTS, flat[:no])), dict(zip(self.ev.OUTPUTS, flat[no:2 * no]))
         self._start_rates = flat[2 * no + 1:3 * no + 1]
-        if not n and self._lost_the_limit(p, start["motor_current"], flat[-1]):
-            self._notes.append(BROWNOUT_AT_REST)
+        if self._browned_out(p, n, start, flat[-1]):
+            self._notes.append(BROWNOUT_AT_REST.format(bus=start["bus_voltage"]))
         return z, start, half, float(flat[2 * no]), flat[3 * no + 1:-1]
 
-    def _lost_the_limit(self, p, current, current_without_resistance) -> bool:
-        """The limit holds the motors at rest with no battery resistance but not with
-        it: the limited state does not exist there (Newton from the first went on
-        to the full-duty one, the brownout), so say so as for the other start."""
+    def _browned_out(self, p, continuation, start, current_without_resistance) -> bool:
+        """At rest the bus is below half the EMF, past the battery's maximum-power
+        point, because the limited state does not exist: the limit holds at zero
+        resistance but not at the battery's (however Newton got there: from zero
+        resistance straight to the full-duty state, or by the second continuation).
+        Below the limit above E/2 is plain sag, the limit out of reach."""
         names = self.dae.p_names
         if "controller.current_limit" not in names:
             return False
-        limit = p[names.index("controller.current_limit")]
-        return abs(current_without_resistance) >= limit * (1 - 1e-6) > abs(current) / (1 - 1e-4)
+        limit, emf = p[names.index("controller.current_limit")], p[names.index("battery.voltage")]
+        lost = continuation > 0 or abs(current_without_resistance) >= limit * (1 - 1e-6) > abs(
+            start["motor_current"]) / (1 - 1e-4)
+        return lost and start["bus_voltage"] < emf / 2
 
     def _first_horizon(self, free, accel0, accel_half) -> tuple[float, float]:
         """A window that most often just covers the target, and the time scale.

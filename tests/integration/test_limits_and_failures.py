@@ -283,3 +283,13 @@ def test_a_brownout_at_rest_is_noted_though_newton_lands_on_full_duty_directly()
     res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
     assert any("starts in brownout" in n for n in res.notes)
     assert res.min_bus_voltage == pytest.approx(12 / (1 + 0.12 * 2 * 131 / 12), rel=1e-9)
+
+
+def test_a_limit_out_of_reach_through_plain_sag_is_not_a_brownout():
+    # models/arm_neo.toml with a 100 A limit: stalled at full duty the two NEOs would draw
+    # 105 A each at 12 V, but the sag (bus E/(1 + R N I_s/V_nom) = 8.89 V, above E/2) keeps
+    # them at 78 A, under the limit: ordinary sag, no brownout note.
+    mech = everycalc.load(MODELS / "arm_neo.toml")
+    res = everycalc.solve(mech, **{"controller.current_limit": 100.0}).transient
+    assert res.reached and res.notes == []
+    assert res.min_bus_voltage == pytest.approx(12 / (1 + 0.02 * 2 * 105 / 12), rel=1e-9)
