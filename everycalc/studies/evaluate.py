@@ -121,7 +121,7 @@ class Evaluator:
         for start in self.continuations[skip:]:
             try:
                 z = np.zeros(len(self.dae.z))
-                for point in (start * no_r, start):
+                for point in (start * no_r, start) if np.any(start != start * no_r) else (start,):
                     z = self.z_solver()(z, x, p * point)
                 return np.array(self.z_solver()(z, x, p)).ravel()
             except RuntimeError:

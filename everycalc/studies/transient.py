@@ -209,15 +209,18 @@ class Simulator:
                 grid, X, Z, stop = self._march(x, z, t0, horizon, p, scale)
                 recovered = True
             hit = np.flatnonzero(X[k] >= target.value)
-            if hit.size and hit[0] == 0 and x[ev.i_speed] <= 0 and stop is None and not recovered:
-                horizon /= GRID  # crossed in the first interval from rest: look closer
+            if hit.size and hit[0] == 0 and x[ev.i_speed] <= 0 and t0 == 0:
+                horizon /= GRID  # crossed in the first interval from rest: look closer (nothing kept yet)
                 continue
-            touched = None if hit.size or not grid.size else self._touched(tail, grid, X, Z, p, scale)
-            if touched is not None:  # passed and left between two samples
+            # Passed and left between two samples before the first sampled hit?
+            upto = hit[0] + 1 if hit.size else len(grid)
+            touched = self._touched(tail, grid[:upto], X[:, :upto], Z[:, :upto], p, scale) if grid.size else None
+            if touched is not None:
                 tt, XX, ZZ = touched
                 before = ts[-1] <= tt[-1]  # a crossing just before t0 leaves the tail's last sample after it
                 ts[-1], xs[-1], zs[-1] = np.atleast_1d(ts[-1])[before], xs[-1][:, before], zs[-1][:, before]
-                keep, new = grid < tt[0], tt > t0
+                kept = np.concatenate([np.atleast_1d(a) for a in ts])[-1]
+                keep, new = grid < tt[0], tt > kept
                 ts.append(np.concatenate([grid[keep], tt[new]]))
                 xs.append(np.hstack([X[:, keep], XX[:, new]])), zs.append(np.hstack([Z[:, keep], ZZ[:, new]]))
                 t_hit, x_hit, z_hit = self._last_stretch(XX[:, -1], ZZ[:, -1], tt[-1], p, scale)
@@ -273,26 +276,42 @@ class Simulator:
     def _touched(self, tail, grid, X, Z, p, scale):
         """Where the target quantity peaks between samples close enough below the
         target that it may pass it and fall back in between (an arm swinging just
-        past its angle), look closer, GRID/2 times finer a level.  The fine samples
-        from the peak's lower neighbour to the last one short of the target, or None."""
-        k, goal = self.target_index, self.mech.target.value
+        past its angle), look closer, GRID/2 times finer a level, peak after peak in
+        time order.  The fine samples from the first crossing peak's lower neighbour
+        to the last one short of the target, or None."""
         t, Xa, Za = np.concatenate([tail[0], grid]), np.hstack([tail[1], X]), np.hstack([tail[2], Z])
+        for j in self._near_peaks(Xa[self.target_index]):
+            crossing = self._zoom(j, t, Xa, Za, p, scale)
+            if crossing is not None:
+                return crossing
+        return None
+
+    def _near_peaks(self, g) -> list[int]:
+        """Samples where g peaks within reach of the target: a smooth peak stands
+        above its highest sample by less than that sample's rise from its lower
+        neighbour, and twice that is the margin."""
+        goal = self.mech.target.value
+        return [j for j in range(1, len(g) - 1) if g[j - 1] <= g[j] >= g[j + 1]
+                and g[j] + 2 * (g[j] - min(g[j - 1], g[j + 1])) >= goal]
+
+    def _zoom(self, j, t, Xa, Za, p, scale):
+        """Refine around the peak at j until the target is crossed (the samples up
+        to there, from j - 1) or the peak is resolved short of it (None)."""
+        k, goal = self.target_index, self.mech.target.value
         for _ in range(REFINE_LEVELS):
-            g = Xa[k]
-            # A smooth peak stands above its highest sample by less than that sample's
-            # rise from its lower neighbour: twice that is the margin.
-            peaks = [j for j in range(1, len(g) - 1) if g[j - 1] <= g[j] >= g[j + 1]
-                     and g[j] + 2 * (g[j] - min(g[j - 1], g[j + 1])) >= goal]
-            fine = self._refine(peaks[0] - 1, peaks[0] + 1, t, Xa, Za, p, scale) if peaks else None
+            fine = self._refine(j - 1, j + 1, t, Xa, Za, p, scale)
             if fine is None:
                 return None
-            lo, hi = peaks[0] - 1, peaks[0] + 1
-            t, Xa, Za = (np.concatenate([t[lo:lo + 1], fine[0], t[hi:hi + 1]]),
-                         np.hstack([Xa[:, lo:lo + 1], fine[1], Xa[:, hi:hi + 1]]),
-                         np.hstack([Za[:, lo:lo + 1], fine[2], Za[:, hi:hi + 1]]))
+            t, Xa, Za = (np.concatenate([t[j - 1:j], fine[0], t[j + 1:j + 2]]),
+                         np.hstack([Xa[:, j - 1:j], fine[1], Xa[:, j + 1:j + 2]]),
+                         np.hstack([Za[:, j - 1:j], fine[2], Za[:, j + 1:j + 2]]))
             past = np.flatnonzero(Xa[k] >= goal)
-            if past.size:  # from a sample already known (lo) to the last one short of the target
+            if past.size:  # from a sample already known (j - 1) to the last one short of the target
                 return t[:past[0]], Xa[:, :past[0]], Za[:, :past[0]]
+            peaks = self._near_peaks(Xa[k])
+            if not peaks:
+                return None
+            j = peaks[0]
         return None
 
     def _march(self, x, z, t0, horizon, p, scale):
@@ -306,7 +325,7 @@ class Simulator:
         ts, xs, zs = [np.zeros(0)], [np.zeros((len(x), 0))], [np.zeros((len(z), 0))]
         while t0 < end * (1 - FOLD_RTOL):
             h = min(h, end - t0)
-            if h <= FOLD_RTOL * t0:
+            if h <= FOLD_RTOL * max(t0, 1e-6 * horizon):  # from rest, 1e-15 of the stretch
                 break
             try:
                 X, _, Z = self._call(self.short_window, x, z, [], [h], p, scale, t0)
@@ -408,8 +427,9 @@ class Simulator:
         if "controller.current_limit" not in names:
             return False
         limit, emf = p[names.index("controller.current_limit")], p[names.index("battery.voltage")]
-        lost = continuation > 0 or abs(current_without_resistance) >= limit * (1 - 1e-6) > abs(
-            start["motor_current"]) / (1 - 1e-4)
+        held_without_resistance = abs(current_without_resistance) >= limit * (1 - 1e-6)
+        held = abs(start["motor_current"]) >= limit * (1 - 1e-6) * (1 - 1e-4)
+        lost = continuation > 0 or (held_without_resistance and not held)
         return lost and start["bus_voltage"] < emf / 2
 
     def _first_horizon(self, free, accel0, accel_half) -> tuple[float, float]:

@@ -49,7 +49,7 @@ def test_past_the_fold_the_bus_drops_to_the_full_duty_branch():
     # Located to 1e-9 of its time: the speed there is the fold's, and the bus just
     # before is at the battery's maximum-power point E/2 (it falls as sqrt(t_fold - t)).
     assert speed[j + 1] == pytest.approx(w_rel_fold * free, rel=1e-6)
-    assert bus[j] == pytest.approx(12 / 2, rel=1e-3)
+    assert bus[j] == pytest.approx(12 / 2, rel=1e-4)
     w_rel = speed[j + 1] / free
     full_duty = (12 + 0.03 * 4 * (366 - 2) * w_rel) / (1 + 0.03 * 4 * 366 / 12)
     assert bus[j + 1] == pytest.approx(full_duty, rel=1e-9)
@@ -270,8 +270,8 @@ def test_a_limit_letting_go_just_as_the_bus_reaches_half_the_emf():
             "battery": {"resistance": 0.05}, "controller": {"stator_current_limit": 60.0},
             "drive": {"diameter": "4 in"}, "load": {"mass": 69.85}, "target": {"distance": 0.5}}
     res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
-    assert res.peak_supply_current == pytest.approx(120.0, rel=1e-5)
-    assert res.min_bus_voltage == pytest.approx(6.0, rel=1e-5)
+    assert res.peak_supply_current == pytest.approx(120.0, rel=2 * SOFTNESS)
+    assert res.min_bus_voltage == pytest.approx(6.0, rel=2 * SOFTNESS)
 
 
 def test_a_brownout_at_rest_is_noted_though_newton_lands_on_full_duty_directly():

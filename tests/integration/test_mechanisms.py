@@ -8,6 +8,7 @@ from scipy.optimize import brentq
 
 import everycalc
 from tests.conftest import MODELS, RPM
+from tests.integration.test_electrical import hand_model
 
 G0 = 9.80665
 NEO = dict(free_speed=5676 * RPM, stall_torque=2.6, stall_current=105.0, free_current=1.8)
@@ -39,10 +40,21 @@ def test_arm_time_to_angle_matches_scipy(start_deg, target_deg):
 def test_a_limited_arm_on_a_sagging_battery_swings_on_round_through_regeneration():
     # models/arm_neo.toml (2 NEOs, 0.02 ohm, 40 A limit) started lower and sent 400 deg:
     # IDAS's consistent-initialisation step used to fail where the current crosses zero.
+    # Reference: the seed's electrical equations by hand (tests/integration/test_electrical.py,
+    # with r = 1 so that its "speed" is the output's angular speed) and DOP853.
     spec = arm(-120.0, 400.0) | {"battery": {"resistance": 0.02}, "controller": {"stator_current_limit": 40.0}}
     res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    _, electrical = hand_model(0.02, 40.0, 2, vb=12.0, ratio=60.0, eff=0.9, r=1.0)
+
+    def rhs(t, y):
+        tau = electrical(y[1])[3]
+        return [y[1], (2 * 60 * 0.9 * tau - 5.0 * G0 * 0.4 * math.cos(math.radians(-120) + y[0])) / (5.0 * 0.4**2)]
+    hit = lambda t, y: y[0] - math.radians(400)  # noqa: E731
+    hit.terminal = True
+    ref = solve_ivp(rhs, (0, 10), [0, 0], method="DOP853", rtol=1e-12, atol=1e-12, events=hit).t_events[0][0]
     assert res.reached, res.reason
     assert min(res.traces["motor_current"]) < 0 < max(res.traces["motor_current"])
+    assert res.time_to_target == pytest.approx(ref, rel=1e-7)
 
 
 def test_arm_too_weak_comes_to_rest_where_gravity_equals_stall():
@@ -184,3 +196,47 @@ def test_a_target_just_above_a_swings_peak_is_not_reached(swing):
     spec = arm(-90.0, 0.0, mass=40.0, cg=0.5, count=1) | {"target": {"angle": peak + 1e-6}}
     res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
     assert not res.reached and "comes to rest" in res.reason
+
+
+@pytest.fixture(scope="module")
+def spin():
+    """One NEO spinning a 2 kg arm round from horizontal: its speed swings, the peaks
+    rising towards 30.766 rad/s.  Reference: DOP853 at rtol 1e-12, dense output, with
+    the peaks located as events (the acceleration falling through zero)."""
+    j, stall, wf = 2.0 * 0.3**2, 20 * 0.9 * 2.6, NEO["free_speed"]
+
+    def rhs(t, y):
+        return [y[1], (stall * (1 - 20 * y[1] / wf) - 2.0 * G0 * 0.3 * math.cos(y[0])) / j]
+    peak = lambda t, y: rhs(t, y)[1]  # noqa: E731
+    peak.direction = -1
+    sol = solve_ivp(rhs, (0, 3), [0, 0], method="DOP853", rtol=1e-12, atol=1e-12, events=peak, dense_output=True)
+    return sol, sol.t_events[0]
+
+
+@pytest.mark.parametrize("target", [30.752223, 30.762331])
+def test_a_speed_passed_between_samples_at_one_swing_of_several_is_found(spin, target):
+    # Each window holds several swings; the first peak above the target may be neither
+    # the first sampled peak nor before a later sampled hit.
+    sol, peaks = spin
+    first = next(tp for tp in peaks if sol.sol(tp)[1] >= target)
+    t_ref = brentq(lambda t: sol.sol(t)[1] - target, first - 0.1, first, xtol=1e-14)
+    spec = {"name": "spin", "kind": "rotary", "motor": dict(NEO, count=1), "gearbox": {"ratio": 20.0, "efficiency": 0.9},
+            "load": {"mass": 2.0, "cg_distance": 0.3, "gravity": True}, "target": {"speed": target}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    assert res.reached and res.time_to_target == pytest.approx(t_ref, rel=1e-6)
+
+
+def test_a_tiny_angle_is_reached_even_when_the_first_window_needs_a_march():
+    # A battery just short of the limit's fold at rest: the first window fails and is
+    # marched; the target (1e-10 rad) lies inside the first march step.  Under the limit
+    # from rest the arm starts at a0 = (N*G*eta*tau(40 A) - m*g*d*cos(-30 deg)) / J, so
+    # angle = a0 t^2 / 2.  So near rest the speed (2e-4 rad/s) is far below its scale, the
+    # free speed, whose absolute tolerance (1e-10 of it, 5e-6 of the speed there) bounds
+    # the accuracy: 2.4e-5 measured.
+    r_fold = 12**2 / (4 * 2 * 40 * (40 * 12 / 105))
+    spec = arm() | {"battery": {"resistance": 0.99 * r_fold}, "controller": {"stator_current_limit": 40.0},
+                    "target": {"angle": 1e-10}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    a0 = (2 * 60 * 0.9 * 2.6 * 40 / 105 - 5.0 * G0 * 0.4 * math.cos(math.radians(-30))) / (5.0 * 0.4**2)
+    assert res.reached, res.reason
+    assert res.time_to_target == pytest.approx(math.sqrt(2e-10 / a0), rel=5e-5)
