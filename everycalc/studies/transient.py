@@ -94,6 +94,9 @@ class Simulator:
         self.in_distance = mech.target.kind == "position" and not ca.depends_on(
             ca.vertcat(dae.odes, dae.algs), dae.x[self.ev.i_pos])
         self.probe = self._probe_function()
+        names = dae.p_names
+        self._i_limit = names.index("controller.current_limit") if "controller.current_limit" in names else None
+        self._i_emf = names.index("battery.voltage")
         self._maps: dict[int, ca.Function] = {}
 
     # -- integrators --------------------------------------------------------------
@@ -423,10 +426,9 @@ class Simulator:
         resistance but not at the battery's (however Newton got there: from zero
         resistance straight to the full-duty state, or by the second continuation).
         Below the limit above E/2 is plain sag, the limit out of reach."""
-        names = self.dae.p_names
-        if "controller.current_limit" not in names:
+        if self._i_limit is None:
             return False
-        limit, emf = p[names.index("controller.current_limit")], p[names.index("battery.voltage")]
+        limit, emf = p[self._i_limit], p[self._i_emf]
         held_without_resistance = abs(current_without_resistance) >= limit * (1 - 1e-6)
         held = abs(start["motor_current"]) >= limit * (1 - 1e-6) * (1 - 1e-4)
         lost = continuation > 0 or (held_without_resistance and not held)
@@ -462,8 +464,8 @@ class Simulator:
         r = getattr(self, "_start_rates", np.zeros(len(self.ev.OUTPUTS)))
         leaves_start = [Y[2, 0] * r[2] > 0, Y[3, 0] * r[3] > 0, r[4] < 0]
         for level in range(REFINE_LEVELS if scale is not None else 0):
-            where = {lo_hi for v, first in zip((np.abs(Y[2]), np.abs(Y[3]), -Y[4]), leaves_start)
-                     for lo_hi in self._extreme_intervals(v, first and level == 0, first, t)}
+            where = self._extreme_intervals(np.vstack([np.abs(Y[2]), np.abs(Y[3]), -Y[4]]), level == 0,
+                                            leaves_start, t)
             # Not across a brownout's jump (two samples at one time): its extreme is
             # sampled exactly, at the fold, and IDAS cannot integrate through it.
             fine = [f for lo, hi in where if np.all(np.diff(t[lo:hi + 1]) > 0)
@@ -507,20 +509,24 @@ class Simulator:
                 "any relative error in the model's figures"]
 
     @staticmethod
-    def _extreme_intervals(values, first_look: bool, leaves_start: bool, t) -> list[tuple[int, int]]:
-        """Brackets that may hide the largest value: around each peak that stands
-        above both neighbours by more than REFINE_RTOL and might, by twice its rise
-        over its lower neighbour, pass the largest sample (three at most; a kink, a
-        limit letting go, closes in ~50x a level, a smooth peak faster); and the
-        first interval, where the value rises away from the start: once, and again
-        while the start stands above the next sample (down to 1e-15 of the run)."""
-        top, out = values.max(), []
-        j = np.flatnonzero((values[1:-1] - np.maximum(values[:-2], values[2:]) > REFINE_RTOL * (1 + np.abs(values[1:-1])))
-                           & (3 * values[1:-1] - 2 * np.minimum(values[:-2], values[2:]) >= top)) + 1
-        out += [(i - 1, i + 1) for i in j[np.argsort(-values[j])][:3]]
-        if (leaves_start and len(values) > 1 and t[1] > 1e-15 * t[-1]
-                and (first_look or values[0] >= values[1])):
-            out.append((0, 1))
+    def _extreme_intervals(values, first_look: bool, leaves_start, t) -> set[tuple[int, int]]:
+        """Brackets that may hide the largest value of a row of ``values``: around
+        each peak that stands above both neighbours by more than REFINE_RTOL and
+        might, by twice its rise over its lower neighbour, pass the row's largest
+        sample (three at most a row; a kink, a limit letting go, closes in ~50x a
+        level, a smooth peak faster); and the first interval, where the value rises
+        away from the start: once, and again while the start stands above the next
+        sample (down to 1e-15 of the run).  All rows at once: this runs every solve."""
+        mid, lo_n, hi_n = values[:, 1:-1], np.minimum(values[:, :-2], values[:, 2:]), np.maximum(values[:, :-2],
+                                                                                                 values[:, 2:])
+        peak = (mid - hi_n > REFINE_RTOL * (1 + np.abs(mid))) & (3 * mid - 2 * lo_n >= values.max(axis=1)[:, None])
+        out = set()
+        for row in np.flatnonzero(peak.any(axis=1)):
+            j = np.flatnonzero(peak[row]) + 1
+            out |= {(i - 1, i + 1) for i in j[np.argsort(-values[row, j])][:3]}
+        if len(t) > 1 and t[1] > 1e-15 * t[-1]:
+            if any(rises and (first_look or row[0] >= row[1]) for rises, row in zip(leaves_start, values)):
+                out.add((0, 1))
         return out
 
     def _refine(self, lo, hi, t, X, Z, p, scale):
