@@ -517,10 +517,14 @@ class Simulator:
         level, a smooth peak faster); and the first interval, where the value rises
         away from the start: once, and again while the start stands above the next
         sample (down to 1e-15 of the run).  All rows at once: this runs every solve."""
-        mid, lo_n, hi_n = values[:, 1:-1], np.minimum(values[:, :-2], values[:, 2:]), np.maximum(values[:, :-2],
-                                                                                                 values[:, 2:])
-        peak = (mid - hi_n > REFINE_RTOL * (1 + np.abs(mid))) & (3 * mid - 2 * lo_n >= values.max(axis=1)[:, None])
         out = set()
+        d = np.diff(values, axis=1)
+        if ((d[:, :-1] > 0) & (d[:, 1:] < 0)).any():  # a peak at all? (most runs: none)
+            mid, lo_n, hi_n = values[:, 1:-1], np.minimum(values[:, :-2], values[:, 2:]), np.maximum(
+                values[:, :-2], values[:, 2:])
+            peak = (mid - hi_n > REFINE_RTOL * (1 + np.abs(mid))) & (3 * mid - 2 * lo_n >= values.max(axis=1)[:, None])
+        else:
+            peak = np.zeros((len(values), 0), bool)
         for row in np.flatnonzero(peak.any(axis=1)):
             j = np.flatnonzero(peak[row]) + 1
             out |= {(i - 1, i + 1) for i in j[np.argsort(-values[row, j])][:3]}
