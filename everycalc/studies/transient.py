@@ -464,8 +464,9 @@ class Simulator:
         r = getattr(self, "_start_rates", np.zeros(len(self.ev.OUTPUTS)))
         leaves_start = [Y[2, 0] * r[2] > 0, Y[3, 0] * r[3] > 0, r[4] < 0]
         for level in range(REFINE_LEVELS if scale is not None else 0):
-            where = self._extreme_intervals(np.vstack([np.abs(Y[2]), np.abs(Y[3]), -Y[4]]), level == 0,
-                                            leaves_start, t)
+            values = np.abs(Y[2:5])
+            values[2] = -Y[4]  # the bus: its lowest
+            where = self._extreme_intervals(values, level == 0, leaves_start, t)
             # Not across a brownout's jump (two samples at one time): its extreme is
             # sampled exactly, at the fold, and IDAS cannot integrate through it.
             fine = [f for lo, hi in where if np.all(np.diff(t[lo:hi + 1]) > 0)
@@ -518,16 +519,14 @@ class Simulator:
         away from the start: once, and again while the start stands above the next
         sample (down to 1e-15 of the run).  All rows at once: this runs every solve."""
         out = set()
-        d = np.diff(values, axis=1)
+        d = values[:, 1:] - values[:, :-1]
         if ((d[:, :-1] > 0) & (d[:, 1:] < 0)).any():  # a peak at all? (most runs: none)
             mid, lo_n, hi_n = values[:, 1:-1], np.minimum(values[:, :-2], values[:, 2:]), np.maximum(
                 values[:, :-2], values[:, 2:])
             peak = (mid - hi_n > REFINE_RTOL * (1 + np.abs(mid))) & (3 * mid - 2 * lo_n >= values.max(axis=1)[:, None])
-        else:
-            peak = np.zeros((len(values), 0), bool)
-        for row in np.flatnonzero(peak.any(axis=1)):
-            j = np.flatnonzero(peak[row]) + 1
-            out |= {(i - 1, i + 1) for i in j[np.argsort(-values[row, j])][:3]}
+            for row in np.flatnonzero(peak.any(axis=1)):
+                j = np.flatnonzero(peak[row]) + 1
+                out |= {(i - 1, i + 1) for i in j[np.argsort(-values[row, j])][:3]}
         if len(t) > 1 and t[1] > 1e-15 * t[-1]:
             if any(rises and (first_look or row[0] >= row[1]) for rises, row in zip(leaves_start, values)):
                 out.add((0, 1))
