@@ -188,7 +188,7 @@ class Simulator:
         try:
             if self.in_distance:
                 try:
-                    return self._in_distance(p, x, z, ode0, start["accel"], horizon, scale, ts, xs, zs)
+                    return self._in_distance(p, x, z, ode0, start, horizon, scale, ts, xs, zs)
                 except _Stopped:
                     pass  # the time windows find where and why, and keep the traces up to there
             return self._windows(p, x, z, horizon, t_char, free, scale, ts, xs, zs)
@@ -353,22 +353,44 @@ class Simulator:
     def _bus(self, x, z, p) -> float:
         return self.ev.at(x, p, z)["bus_voltage"]
 
-    def _in_distance(self, p, x, z, ode0, accel0, horizon, scale, ts, xs, zs) -> Transient:
+    def _in_distance(self, p, x, z, ode0, start, horizon, scale, ts, xs, zs) -> Transient:
         """From rest to the target with sigma = sqrt(s / target) as independent variable.
 
         dt/dsigma = 2*sigma*target/v tends to a finite limit as s and v vanish
         together; the first sigma0 of the way is the series s = a0*t^2/2,
         v = a0*t, whose error is O(t0/tau) of a t0 that is 1e-6 of the time scale.
         """
-        ev, target = self.ev, self.mech.target
+        ev, target, accel0 = self.ev, self.mech.target, start["accel"]
         s0 = SIGMA0**2 * target.value
         t0 = np.sqrt(2 * s0 / accel0)
         x0 = x + ode0 * t0
         x0[ev.i_pos], x0[ev.i_speed] = s0, accel0 * t0
-        X, T, Z = self._call(self.sweep, x0, z, [t0 / horizon], [target.value, horizon], p, scale, 0.0)
+        nx = len(x)
+        try:  # the integration and its samples' figures in one CasADi call: this is the hot path
+            X, T, Z, Y = (a.full() for a in self.sweep_traces(
+                np.append(x0 / scale[:nx], t0 / horizon), z / scale[nx:],
+                np.concatenate([p, scale, [target.value, horizon]])))
+        except RuntimeError as e:
+            code = re.search(r"IDA_[A-Z_]+", str(e))
+            raise self._why_stopped(x0, z, p, 0.0, code.group(0) if code else "an error") from None
         t = T[0] * horizon
         ts.append(t), xs.append(X), zs.append(Z)
-        return self._result(p, ts, xs, zs, True, float(t[-1]), None, scale)
+        y0 = np.array([start[k] for k in self.ev.OUTPUTS])[:, None]
+        return self._result(p, ts, xs, zs, True, float(t[-1]), None, scale,
+                            known=(np.hstack([zs[0], Z]), np.hstack([y0, Y])))
+
+    @cached_property
+    def sweep_traces(self) -> ca.Function:
+        """The integration in distance and, at its output points, z solved again and
+        the outputs (see _consistent), as one Function: one call from Python."""
+        nx, nz, n_p = len(self.dae.x), len(self.dae.z), len(self.dae.p)
+        x0, z0, pp = ca.MX.sym("x0", nx + 1), ca.MX.sym("z0", nz), ca.MX.sym("p", n_p + nx + nz + 2)
+        out = self.sweep(x0=x0, z0=z0, p=pp)
+        scale = pp[n_p:n_p + nx + nz]
+        X = out["xf"][:nx, :] * ca.repmat(scale[:nx], 1, GRID)
+        Z = out["zf"] * ca.repmat(scale[nx:], 1, GRID) if nz else ca.MX(0, GRID)
+        Zc, Y = self._trace_map(GRID)(Z, X, pp[:n_p])
+        return ca.Function("sweep_traces", [x0, z0, pp], [X, out["xf"][nx, :], Zc, Y])
 
     def _last_stretch(self, x, z, t, p, scale):
         target, k = self.mech.target, self.target_index
@@ -452,10 +474,11 @@ class Simulator:
         return 5 * tau, tau
 
     # -- results --------------------------------------------------------------------
-    def _result(self, p, ts, xs, zs, reached, t_hit, reason, scale=None) -> Transient:
+    def _result(self, p, ts, xs, zs, reached, t_hit, reason, scale=None, known=None) -> Transient:
+        """The result from the samples; ``known``: their consistent z and outputs, if at hand."""
         ev = self.ev
         t, X, Z = np.concatenate(ts), np.hstack(xs), np.hstack(zs)
-        Z, Y = self._outputs(X, Z, p)
+        Z, Y = known if known is not None else self._outputs(X, Z, p)
         # An extreme strictly between grid points (a current limit letting go) is
         # re-integrated on finer grids, and those samples join the traces.
         # At rest, a current that rises (under a limit, its peak comes when the limit
@@ -561,12 +584,14 @@ class Simulator:
             z = z - ca.solve(jac, r)
         return ca.Function("consistent", [zg, x, p], [z, self.ev.outputs_fn(x, z, p)])
 
-    def _outputs(self, X, Z, p) -> tuple[np.ndarray, np.ndarray]:
-        """Z made consistent with X, and the outputs there, for every sample."""
-        n = X.shape[1]
+    def _trace_map(self, n: int) -> ca.Function:
         if n not in self._maps:  # p is shared by every column, not repeated
             self._maps[n] = self._consistent.map("traces", "serial", n, [2], [])
-        Z, Y = self._maps[n](Z, X, p)
+        return self._maps[n]
+
+    def _outputs(self, X, Z, p) -> tuple[np.ndarray, np.ndarray]:
+        """Z made consistent with X, and the outputs there, for every sample."""
+        Z, Y = self._trace_map(X.shape[1])(Z, X, p)
         return np.array(Z), np.array(Y)
 
 
