@@ -263,24 +263,24 @@ def test_a_limit_letting_go_inside_the_first_interval_is_found_though_a_later_sa
     assert res.peak_supply_current == pytest.approx(2 * 40.0, rel=2 * SOFTNESS)
 
 
+def case_a_drive(ratio, resistance, mass):
+    """Seed Case A's CIMs behind a 60 A limit, 0.5 m to go."""
+    return {"name": "a", "kind": "linear", "motor": {"free_speed": "5330 rpm", "stall_torque": 2.41,
+            "stall_current": 131, "free_current": 2.7, "count": 2}, "gearbox": {"ratio": ratio, "efficiency": 0.9},
+            "battery": {"resistance": resistance}, "controller": {"stator_current_limit": 60.0},
+            "drive": {"diameter": "4 in"}, "load": {"mass": mass}, "target": {"distance": 0.5}}
+
+
 def test_a_limit_letting_go_just_as_the_bus_reaches_half_the_emf():
     # R*N*I = E/2 exactly: release and fold coincide, a cusp IDAS cannot cross in one go.
-    spec = {"name": "a", "kind": "linear", "motor": {"free_speed": "5330 rpm", "stall_torque": 2.41,
-            "stall_current": 131, "free_current": 2.7, "count": 2}, "gearbox": {"ratio": 1396.8, "efficiency": 0.9},
-            "battery": {"resistance": 0.05}, "controller": {"stator_current_limit": 60.0},
-            "drive": {"diameter": "4 in"}, "load": {"mass": 69.85}, "target": {"distance": 0.5}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(case_a_drive(1396.8, 0.05, 69.85))).transient
     assert res.peak_supply_current == pytest.approx(120.0, rel=2 * SOFTNESS)
     assert res.min_bus_voltage == pytest.approx(6.0, rel=2 * SOFTNESS)
 
 
 def test_a_brownout_at_rest_is_noted_though_newton_lands_on_full_duty_directly():
     # E^2 = 144 < 4 R N I v_lim = 4*0.12*2*60*(60*12/131): no limited state at rest.
-    spec = {"name": "a", "kind": "linear", "motor": {"free_speed": "5330 rpm", "stall_torque": 2.41,
-            "stall_current": 131, "free_current": 2.7, "count": 2}, "gearbox": {"ratio": 69.84, "efficiency": 0.9},
-            "battery": {"resistance": 0.12}, "controller": {"stator_current_limit": 60.0},
-            "drive": {"diameter": "4 in"}, "load": {"mass": 30.0}, "target": {"distance": 0.5}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(case_a_drive(69.84, 0.12, 30.0))).transient
     assert any("starts in brownout" in n for n in res.notes)
     assert res.min_bus_voltage == pytest.approx(12 / (1 + 0.12 * 2 * 131 / 12), rel=1e-9)
 
