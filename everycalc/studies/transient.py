@@ -197,7 +197,7 @@ class Simulator:
 
     def _windows(self, p, x, z, horizon, t_char, free, scale, ts, xs, zs) -> Transient:
         ev, target, k = self.ev, self.mech.target, self.target_index
-        t0, notes, first_horizon, folds, recovered = 0.0, self._notes, horizon, 0, False
+        t0, first_horizon, folds, recovered = 0.0, horizon, 0, False
         tail = (np.array([t0]), x[:, None], z[:, None])  # the last samples before the window
         for _ in range(MAX_WINDOWS):
             stop = None
@@ -241,15 +241,8 @@ class Simulator:
                 tail = (np.concatenate([tail[0], grid])[-2:], np.hstack([tail[1], X])[:, -2:],
                         np.hstack([tail[2], Z])[:, -2:])
                 x, z, t0 = X[:, -1], Z[:, -1], grid[-1]
-            if stop is not None:
-                z_other = self._brownout_branch(x, z, p) if stop.collapse and folds < MAX_FOLDS else None
-                if z_other is None:
-                    raise stop from None
-                notes.append(f"at t = {t0:.6g} s the battery can no longer feed the motors at their "
-                             f"current limit: the bus drops from {self._bus(x, z, p):.4g} V to "
-                             f"{self._bus(x, z_other, p):.4g} V (brownout) and the controllers run "
-                             "at full duty below the limit")
-                z, folds = z_other, folds + 1
+            if stop is not None:  # the march ended where IDAS cannot go on
+                z, folds = self._brownout(stop, x, z, t0, p, folds), folds + 1
                 ts.append([t0]), xs.append(x[:, None]), zs.append(z[:, None])  # the jump, sampled
                 tail = (np.array([t0]), x[:, None], z[:, None])
                 continue
@@ -340,6 +333,18 @@ class Simulator:
             if np.any(X[k] >= goal):
                 break
         return np.concatenate(ts), np.hstack(xs), np.hstack(zs), stop
+
+    def _brownout(self, stop: _Stopped, x, z, t0, p, folds: int) -> np.ndarray:
+        """Where the limited branch has ended: the full-duty state there, with a note;
+        anything else that stops IDAS is the run's end (``stop`` is raised)."""
+        z_other = self._brownout_branch(x, z, p) if stop.collapse and folds < MAX_FOLDS else None
+        if z_other is None:
+            raise stop
+        self._notes.append(f"at t = {t0:.6g} s the battery can no longer feed the motors at their "
+                           f"current limit: the bus drops from {self._bus(x, z, p):.4g} V to "
+                           f"{self._bus(x, z_other, p):.4g} V (brownout) and the controllers run "
+                           "at full duty below the limit")
+        return z_other
 
     def _brownout_branch(self, x, z, p):
         """Where the limited branch folds, the other consistent state (full duty, the
