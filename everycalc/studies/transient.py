@@ -147,13 +147,14 @@ class Simulator:
             out = integrator(np.append(x / scale[:nx], extra_x), z / scale[nx:],
                              np.concatenate([p, scale, extra_p]), 0, 0, 0, 0)
         except RuntimeError as e:
-            code = re.search(r"IDA_[A-Z_]+", str(e))
-            raise self._why_stopped(x, z, p, t_at, code.group(0) if code else "an error") from None
+            raise self._why_stopped(x, z, p, t_at, e) from None
         X, Z = np.array(out[0]), np.array(out[1]).reshape(len(z), -1)
         return X[:nx] * scale[:nx, None], X[nx:], Z * scale[nx:, None]
 
-    def _why_stopped(self, x, z, p, t, code) -> _Stopped:
+    def _why_stopped(self, x, z, p, t, error: RuntimeError) -> _Stopped:
         """The usual cause first: a little faster, the algebraic loop has no solution."""
+        found = re.search(r"IDA_[A-Z_]+", str(error))
+        code = found.group(0) if found else "an error"
         ahead, v, free = x.copy(), x[self.ev.i_speed], float(self.ev.free_fn(p))
         for step in (1e-4, 1e-3):  # of the free speed: just ahead, where IDAS is stuck
             ahead[self.ev.i_speed] = v + step * free
@@ -376,8 +377,7 @@ class Simulator:
                 np.append(x0 / scale[:nx], t0 / horizon), z / scale[nx:],
                 np.concatenate([p, scale, [target.value, horizon]])))
         except RuntimeError as e:
-            code = re.search(r"IDA_[A-Z_]+", str(e))
-            raise self._why_stopped(x0, z, p, 0.0, code.group(0) if code else "an error") from None
+            raise self._why_stopped(x0, z, p, 0.0, e) from None
         t = T[0] * horizon
         ts.append(t), xs.append(X), zs.append(Z)
         y0 = np.array([start[k] for k in self.ev.OUTPUTS])[:, None]
