@@ -1,0 +1,57 @@
+"""The ``everycalc`` command: parse arguments, call the API, print.  Nothing else.
+
+One module a command (``solve``, ``inspect``, ``motors``, ...), each with
+``add_parser(subparsers)`` and ``run(args) -> exit code``; this module only
+assembles them and turns an EveryCalcError into one line and exit code 2.
+Commands import the API lazily, so ``everycalc --help`` stays quick.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from ..errors import EveryCalcError
+from . import inspect, motors, solve
+
+# In the order ``everycalc --help`` lists them.
+COMMANDS = [solve, inspect, motors]
+
+DESCRIPTION = """\
+EveryCalc: how fast, how much current, and how long until a motor-driven
+mechanism (drivetrain, elevator, arm, flywheel) reaches its target.
+
+A mechanism file (TOML) names the motor, gearbox, battery, load and target;
+quantities are unit strings such as "12 in", "154 lbf" or "13180 rpm".
+Examples are in the models/ folder.
+"""
+
+EXAMPLES = """\
+examples:
+  everycalc solve models/case_b_elevator.toml              table in the file's units
+  everycalc solve models/case_b_elevator.toml --json       SI figures as JSON
+  everycalc solve models/case_b_elevator.toml --plot b.png the transient as a figure
+  everycalc inspect models/case_b_elevator.toml            the flat model's equations
+  everycalc motors                                         the motor library
+"""
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="everycalc", description=DESCRIPTION, epilog=EXAMPLES,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for command in COMMANDS:
+        command.add_parser(sub).set_defaults(run=command.run)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except EveryCalcError as e:
+        print(f"everycalc: error: {e}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # `everycalc inspect ... | head`: the reader left, nothing is wrong
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0

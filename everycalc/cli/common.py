@@ -1,0 +1,38 @@
+"""What several commands share: checking an output path before any work, quieting
+CasADi's native diagnostics."""
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from pathlib import Path
+
+from ..errors import EveryCalcError
+
+
+def check_output_path(option: str, value: str, suffix: str) -> Path:
+    """An output file the command will write: checked before the work starts, so a
+    typo costs nothing and nothing is half-written."""
+    out = Path(value)
+    if out.suffix.lower() != suffix:
+        raise EveryCalcError(f"{option} {value!r}: give a file name ending in {suffix}.")
+    if not out.parent.is_dir():
+        raise EveryCalcError(f"{option} {value!r}: folder {str(out.parent)!r} does not exist.")
+    return out
+
+
+@contextlib.contextmanager
+def native_stderr_quiet():
+    """CasADi's C++ core prints its diagnostics (a Newton iteration that failed on a
+    branch we then leave) straight to file descriptor 2; the study turns every such
+    failure into a reason, so on the command line they are noise.  Python's own
+    stderr is restored before anything is raised past here."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 2)
+    try:
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
