@@ -1,0 +1,187 @@
+"""The IDAS integrators of one mechanism, on scaled states, and one run's calls to them.
+
+States and algebraic unknowns are scaled by parameters (the target, the free
+speed, their size at rest), so one tolerance means the same for metres, volts and
+amps, and one integrator serves every run and every window: time is scaled by a
+horizon parameter, so a window of any length is the same Function.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from ..mechanism import Mechanism
+from ..units import from_si
+from .evaluate import Evaluator, NoOperatingPoint
+
+GRID = 100              # output points per integration
+SIGMA0 = 1e-6           # sigma = sqrt(s / target) where the integration in distance starts
+ABSTOL_FRACTION = 1e-2  # absolute tolerance on scaled states, relative to rtol: early times are small
+FOLD_STEPS = 200        # IDAS steps for one step of a march: near a fold IDAS crawls
+
+
+class Stopped(Exception):
+    """IDAS gave up; carries the reason for the result, and whether the bus collapses."""
+
+    def __init__(self, reason: str, collapse: bool = False):
+        super().__init__(reason)
+        self.collapse = collapse
+
+
+def show(mech: Mechanism, si_value: float, what: str) -> str:
+    """A figure in the mechanism file's own units, for a reason a person reads."""
+    unit = mech.display_units[what]
+    return f"{from_si(si_value, unit):.5g} {unit}"
+
+
+class Integrators:
+    """The IDAS integrators and the traces' point solves, built on first use."""
+
+    def __init__(self, mech: Mechanism, ev: Evaluator, rtol: float):
+        self.mech, self.ev = mech, ev
+        dae = self.dae = mech.dae
+        # IDAS's own messages would repeat what a failed call reports as a reason.
+        self.opts = {"reltol": rtol, "abstol": ABSTOL_FRACTION * rtol, "max_num_steps": 20000,
+                     "suppress_algebraic": True, "disable_internal_warnings": True}
+        nx, nz = len(dae.x), len(dae.z)
+        self.scale = ca.SX.sym("scale", nx + nz)
+        xt, zt = ca.SX.sym("x_scaled", nx), ca.SX.sym("z_scaled", nz)
+        unscale = lambda e: ca.substitute(e, ca.vertcat(dae.xs, dae.zs), self.scale * ca.vertcat(xt, zt))  # noqa: E731
+        self.xt, self.ode = xt, unscale(dae.odes) / self.scale[:nx]
+        self.base = {"x": xt, "ode": self.ode} | ({"z": zt, "alg": unscale(dae.algs)} if nz else {})
+        self.target_index = ev.i_speed if mech.target.kind == "speed" else ev.i_pos
+        self._maps: dict[int, ca.Function] = {}
+
+    def _integrator(self, name, extra_x, extra_p, ode, t0, grid, t=None, **opts):
+        dae = {**self.base, "x": ca.vertcat(self.xt, *extra_x), "p": ca.vertcat(self.dae.ps, self.scale, *extra_p),
+               "ode": ode} | ({"t": t} if t is not None else {})
+        # IDACalcIC aims at first_time: just past t0 (every interval here is about 1
+        # long).  Aiming at the first grid point, its line search failed on states that
+        # were consistent already (an arm regenerating), and its long first step could
+        # carry z onto another branch (past a fold, silently: a missed brownout).
+        # Skipping it (calc_ic False) fails stiff starts: IDAS then begins from xdot = 0.
+        return ca.integrator(name, "idas", dae, t0, grid, self.opts | {"first_time": t0 + 1e-6} | opts)
+
+    @cached_property
+    def window(self) -> ca.Function:
+        """Time from t0 over a horizon (a parameter), on GRID output points."""
+        h = ca.SX.sym("horizon")
+        return self._integrator("window", [], [h], h * self.ode, 0.0, list(np.linspace(0, 1, GRID + 1)[1:]))
+
+    @cached_property
+    def short_window(self) -> ca.Function:
+        """A window on a budget of IDAS steps, for closing in on a fold."""
+        h = ca.SX.sym("horizon")
+        return self._integrator("short_window", [], [h], h * self.ode, 0.0, list(np.linspace(0, 1, GRID + 1)[1:]),
+                                max_num_steps=FOLD_STEPS)
+
+    @cached_property
+    def last(self) -> ca.Function:
+        """The last stretch, in sigma in [0, 1] with g = g0 + sigma * dg."""
+        t, dg = ca.SX.sym("t"), ca.SX.sym("dg")
+        rate = self.ode[self.target_index]  # d(x_k / scale_k)/dt
+        return self._integrator("last_stretch", [t], [dg], ca.vertcat(dg * self.ode / rate, dg / rate), 0.0, 1.0)
+
+    @cached_property
+    def in_distance(self) -> ca.Function:
+        """From rest to the target in sigma = sqrt(distance travelled / target)."""
+        sigma, dist, t_scale, t = (ca.SX.sym(n) for n in ("sigma", "distance", "t_scale", "t"))
+        i = self.ev.i_speed
+        dt_dsigma = 2 * sigma * dist / (self.scale[i] * self.xt[i])  # s = sigma^2 * distance
+        return self._integrator("in_distance", [t], [dist, t_scale],
+                                ca.vertcat(self.ode * dt_dsigma, dt_dsigma / t_scale),
+                                SIGMA0, list(np.linspace(SIGMA0, 1, GRID + 1)[1:]), t=sigma)
+
+    @cached_property
+    def in_distance_traces(self) -> ca.Function:
+        """The integration in distance and, at its output points, z solved again and
+        the outputs (see consistent), as one Function: one call from Python."""
+        nx, nz, n_p = len(self.dae.x), len(self.dae.z), len(self.dae.p)
+        x0, z0, pp = ca.MX.sym("x0", nx + 1), ca.MX.sym("z0", nz), ca.MX.sym("p", n_p + nx + nz + 2)
+        out = self.in_distance(x0=x0, z0=z0, p=pp)
+        scale = pp[n_p:n_p + nx + nz]
+        X = out["xf"][:nx, :] * ca.repmat(scale[:nx], 1, GRID)
+        Z = out["zf"] * ca.repmat(scale[nx:], 1, GRID) if nz else ca.MX(0, GRID)
+        Zc, Y = self.trace_map(GRID)(Z, X, pp[:n_p])
+        return ca.Function("in_distance_traces", [x0, z0, pp], [X, out["xf"][nx, :], Zc, Y])
+
+    @cached_property
+    def consistent(self) -> ca.Function:
+        """(z, x, p) -> (z solved again from z, outputs).  IDAS interpolates z to the
+        output times, and near a corner (a limit letting go) the interpolant misses
+        the algebraic equations by 1e-4: the figures come from z solved at x."""
+        # Two Newton steps, written out: from 1e-4 they reach rounding, at a fraction
+        # of a rootfinder call's cost per sample.
+        dae = self.dae
+        g = ca.Function("g", [dae.zs, dae.xs, dae.ps], [dae.algs, ca.jacobian(dae.algs, dae.zs)])
+        zg, x, p = ca.SX.sym("z", len(dae.z)), ca.SX.sym("x", len(dae.x)), ca.SX.sym("p", len(dae.p))
+        z = zg
+        for _ in range(2 if dae.z else 0):
+            r, jac = g(z, x, p)
+            z = z - ca.solve(jac, r)
+        return ca.Function("consistent", [zg, x, p], [z, self.ev.outputs_fn(x, z, p)])
+
+    def trace_map(self, n: int) -> ca.Function:
+        if n not in self._maps:  # p is shared by every column, not repeated
+            self._maps[n] = self.consistent.map("traces", "serial", n, [2], [])
+        return self._maps[n]
+
+    def outputs(self, X, Z, p) -> tuple[np.ndarray, np.ndarray]:
+        """Z made consistent with X, and the outputs there, for every sample."""
+        Z, Y = self.trace_map(X.shape[1])(Z, X, p)
+        return np.array(Z), np.array(Y)
+
+
+@dataclass
+class Run:
+    """One run's parameters, scales and findings: what its integrator calls share.
+
+    Kept apart from the Simulator, so a Simulator can run again (or be shared)
+    without one run's notes leaking into the next."""
+    integrators: Integrators
+    p: np.ndarray
+    scale: np.ndarray | None = None
+    notes: list[str] = field(default_factory=list)  # what a person should know (a brownout)
+    start_rates: np.ndarray | None = None           # d(outputs)/dt at rest
+
+    @property
+    def mech(self) -> Mechanism:
+        return self.integrators.mech
+
+    @property
+    def ev(self) -> Evaluator:
+        return self.integrators.ev
+
+    def call(self, integrator, x, z, extra_x, extra_p, t_at):
+        """One integrator call in physical units; IDAS failing becomes Stopped."""
+        nx, scale = len(x), self.scale
+        try:
+            out = integrator(np.append(x / scale[:nx], extra_x), z / scale[nx:],
+                             np.concatenate([self.p, scale, extra_p]), 0, 0, 0, 0)
+        except RuntimeError as e:
+            raise self.why_stopped(x, z, t_at, e) from None
+        X, Z = np.array(out[0]), np.array(out[1]).reshape(len(z), -1)
+        return X[:nx] * scale[:nx, None], X[nx:], Z * scale[nx:, None]
+
+    def why_stopped(self, x, z, t, error: RuntimeError) -> Stopped:
+        """The usual cause first: a little faster, the algebraic loop has no solution."""
+        found = re.search(r"IDA_[A-Z_]+", str(error))
+        code = found.group(0) if found else "an error"
+        ev, p = self.ev, self.p
+        ahead, v, free = x.copy(), x[ev.i_speed], float(ev.free_fn(p))
+        for step in (1e-4, 1e-3):  # of the free speed: just ahead, where IDAS is stuck
+            ahead[ev.i_speed] = v + step * free
+            try:
+                ev.at(ahead, p, guess=z, same_branch=True)
+            except NoOperatingPoint as e:
+                return Stopped(f"{e} once the speed passes about {show(self.mech, v, 'speed')}, "
+                               f"{t:.6g} s from the start", collapse=True)
+        return Stopped(f"the integrator could not continue after t = {t:.6g} s ({code}); "
+                       "the model changes too sharply there")
+
+    def outputs(self, X, Z):
+        return self.integrators.outputs(X, Z, self.p)

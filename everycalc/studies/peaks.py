@@ -1,0 +1,70 @@
+"""Peaks of the currents and the lowest bus voltage, refined where they fall between
+samples (a current limit letting go, a kink), so the figures are the model's, not
+the output grid's."""
+from __future__ import annotations
+
+import numpy as np
+
+from .crossings import REFINE_LEVELS
+from .integrators import Run
+from .marching import refine
+
+REFINE_RTOL = 1e-9      # until the extreme stands less than this above its neighbours, relative
+
+
+def refine_extremes(run: Run, t, X, Z, Y):
+    """The samples with finer ones added around every extreme that may lie between
+    two of them, until none does; (t, X, Z, Y) with Z consistent and Y its outputs.
+
+    At rest, a current that rises (under a limit, its peak comes when the limit
+    lets go) or a bus that falls has its extreme after the start, maybe before the
+    first grid point: that first interval is refined too."""
+    r = run.start_rates if run.start_rates is not None else np.zeros(len(run.ev.OUTPUTS))
+    leaves_start = [Y[2, 0] * r[2] > 0, Y[3, 0] * r[3] > 0, r[4] < 0]
+    for level in range(REFINE_LEVELS if run.scale is not None else 0):
+        values = np.abs(Y[2:5])
+        values[2] = -Y[4]  # the bus: its lowest
+        where = _extreme_intervals(values, level == 0, leaves_start, t)
+        # Not across a brownout's jump (two samples at one time): its extreme is
+        # sampled exactly, at the fold, and IDAS cannot integrate through it.
+        fine = [f for lo, hi in where if np.all(np.diff(t[lo:hi + 1]) > 0)
+                and (f := refine(run, lo, hi, t, X, Z)) is not None]
+        if not fine:
+            break
+        # A fine sample on top of another (a grid point, the middle of lo..hi, or one
+        # of an overlapping bracket) would tie with it and hide the extreme from the
+        # next level: the first stays (two samples at one time in the run itself,
+        # a brownout's jump, both stay).
+        new = np.concatenate([np.zeros(len(t), bool)] + [np.ones(len(f[0]), bool) for f in fine])
+        t = np.concatenate([t] + [f[0] for f in fine])
+        order = np.argsort(t, kind="stable")
+        tie = np.concatenate([[False], np.diff(t[order]) <= 1e-13 * np.abs(t[order][1:])])
+        order = order[~(tie & new[order])]
+        t = t[order]
+        X = np.hstack([X] + [f[1] for f in fine])[:, order]
+        Z = np.hstack([Z] + [f[2] for f in fine])[:, order]
+        Z, Y = run.outputs(X, Z)
+    return t, X, Z, Y
+
+
+def _extreme_intervals(values, first_look: bool, leaves_start, t) -> set[tuple[int, int]]:
+    """Brackets that may hide the largest value of a row of ``values``: around
+    each peak that stands above both neighbours by more than REFINE_RTOL and
+    might, by twice its rise over its lower neighbour, pass the row's largest
+    sample (three at most a row; a kink, a limit letting go, closes in ~50x a
+    level, a smooth peak faster); and the first interval, where the value rises
+    away from the start: once, and again while the start stands above the next
+    sample (down to 1e-15 of the run).  All rows at once: this runs every solve."""
+    out = set()
+    d = values[:, 1:] - values[:, :-1]
+    if ((d[:, :-1] > 0) & (d[:, 1:] < 0)).any():  # a peak at all? (most runs: none)
+        mid, lo_n, hi_n = values[:, 1:-1], np.minimum(values[:, :-2], values[:, 2:]), np.maximum(
+            values[:, :-2], values[:, 2:])
+        peak = (mid - hi_n > REFINE_RTOL * (1 + np.abs(mid))) & (3 * mid - 2 * lo_n >= values.max(axis=1)[:, None])
+        for row in np.flatnonzero(peak.any(axis=1)):
+            j = np.flatnonzero(peak[row]) + 1
+            out |= {(i - 1, i + 1) for i in j[np.argsort(-values[row, j])][:3]}
+    if len(t) > 1 and t[1] > 1e-15 * t[-1]:
+        if any(rises and (first_look or row[0] >= row[1]) for rises, row in zip(leaves_start, values)):
+            out.add((0, 1))
+    return out

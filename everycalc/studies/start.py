@@ -1,0 +1,111 @@
+"""The start of a run: the operating point at rest, in one CasADi call, and the
+time scales that size the first window."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..mechanism import Target
+from .evaluate import NO_OPERATING_POINT, Evaluator, NoOperatingPoint
+
+BROWNOUT_AT_REST = ("at rest the battery cannot feed the motors at their current limit through its "
+                    "resistance: the run starts in brownout, at full duty below the limit, with the bus "
+                    "at {bus:.4g} V (under half the battery's EMF)")
+
+
+@dataclass
+class Start:
+    """The state at rest: z, the outputs there and at half the free speed, the free
+    speed, d(outputs)/dt and d(x)/dt at rest, and a brownout note if it starts in one."""
+    z: np.ndarray
+    outputs: dict[str, float]
+    half: dict[str, float]
+    free: float
+    rates: np.ndarray
+    ode: np.ndarray
+    note: str | None
+
+
+class Prober:
+    """p -> the Start of a run, in one call to one CasADi Function."""
+
+    def __init__(self, ev: Evaluator):
+        self.ev = ev
+        self.function = self._function()
+        names = ev.dae.p_names
+        self._i_limit = names.index("controller.current_limit") if "controller.current_limit" in names else None
+        self._i_emf = names.index("battery.voltage")
+
+    def _function(self) -> ca.Function:
+        """p -> [z at rest; outputs at rest; outputs at half free speed; free speed; rates at rest;
+        ode at rest; motor current at the continuation's start].
+
+        One call instead of six: each CasADi call from Python costs tens of
+        microseconds, as much as the evaluation itself.  z at rest is continued
+        from the parameters p * continue_from (see Evaluator.z_at_rest).  The half-speed
+        point only sizes the first window, so its solve may fail without harm.
+        """
+        ev, dae = self.ev, self.ev.dae
+        p, start = ca.MX.sym("p", len(dae.p)), ca.MX.sym("continue_from", len(dae.p))
+        free = ev.free_fn(p)
+        rest = ca.DM(ev.state())
+        half = rest + 0.5 * free * ca.DM([float(i == ev.i_speed) for i in range(len(dae.x))])
+        z_start = ev.z_solver()(ca.DM.zeros(len(dae.z)), rest, p * start)
+        z = ev.z_solver()(z_start, rest, p)
+        z_half = ev.z_solver(strict=False)(z, half, p)
+        ode = ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])
+        rates = ca.Function("rates", [dae.xs, dae.zs, dae.ps], [ev.output_rates])
+        return ca.Function("probe", [p, start], [ca.vertcat(z, ev.outputs_fn(rest, z, p),
+                                                            ev.outputs_fn(half, z_half, p), free,
+                                                            rates(rest, z, p), ode(rest, z, p),
+                                                            ev.outputs_fn(rest, z_start, p * start)[2])])
+
+    def __call__(self, p) -> Start:
+        for n, start in enumerate(self.ev.continuations):  # see Evaluator.z_at_rest
+            try:
+                flat = self.function(p, start).full().ravel()  # one conversion from CasADi to numpy
+                break
+            except RuntimeError:
+                continue
+        else:
+            raise NoOperatingPoint(NO_OPERATING_POINT)
+        outputs = self.ev.OUTPUTS
+        nz, no = len(self.ev.dae.z), len(outputs)
+        z, flat = flat[:nz], flat[nz:]
+        at_rest, half = dict(zip(outputs, flat[:no])), dict(zip(outputs, flat[no:2 * no]))
+        note = (BROWNOUT_AT_REST.format(bus=at_rest["bus_voltage"])
+                if self._browned_out(p, n, at_rest, flat[-1]) else None)
+        return Start(z, at_rest, half, float(flat[2 * no]), flat[2 * no + 1:3 * no + 1], flat[3 * no + 1:-1], note)
+
+    def _browned_out(self, p, continuation, start, current_without_resistance) -> bool:
+        """At rest the bus is below half the EMF, past the battery's maximum-power
+        point, because the limited state does not exist: the limit holds at zero
+        resistance but not at the battery's (however Newton got there: from zero
+        resistance straight to the full-duty state, or by the second continuation).
+        Below the limit above E/2 is plain sag, the limit out of reach."""
+        if self._i_limit is None:
+            return False
+        limit, emf = p[self._i_limit], p[self._i_emf]
+        held_without_resistance = abs(current_without_resistance) >= limit * (1 - 1e-6)
+        held = abs(start["motor_current"]) >= limit * (1 - 1e-6) * (1 - 1e-4)
+        lost = continuation > 0 or (held_without_resistance and not held)
+        return lost and start["bus_voltage"] < emf / 2
+
+
+def first_horizon(target: Target, free, accel0, accel_half) -> tuple[float, float]:
+    """A window that most often just covers the target, and the time scale.
+
+    The accelerations at rest and at half the free speed give a straight-line
+    estimate of the running speed and the time constant (exact for the seed's
+    model with a constant load); later windows correct a poor guess.
+    """
+    slope = (accel0 - accel_half) / (0.5 * free)
+    v_run = accel0 / slope if np.isfinite(slope) and slope > 0 and accel0 / slope < 10 * free else free
+    tau = v_run / accel0
+    if target.kind == "position":
+        return 1.1 * (target.value / v_run + tau), tau
+    if target.value < v_run:
+        return -1.1 * tau * np.log1p(-target.value / v_run), tau
+    return 5 * tau, tau
