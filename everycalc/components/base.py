@@ -182,16 +182,26 @@ class TwoFlange(Component):
 
 # A kink in a DAE (a limit engaging) makes IDAS's Newton iteration fail with the
 # step size driven to zero.  These clamps are smooth within ``SOFTNESS`` of the
-# bound's size and exact to (SOFTNESS*size)^2/(4*distance) away from it: a 1e-6
-# relative rounding at the corner, and nothing anyone can measure elsewhere.
+# bound's size and exact outside that band: a 1e-6 relative rounding at the
+# corner, and nothing anywhere else, however far the bound is from the signal
+# (a sqrt-rounded clamp is off by SOFTNESS^2 of the bound everywhere, which for a
+# traction cap of 1e12 times the drive's torque is more than the torque itself).
 SOFTNESS = 1e-6
 
 
+def _round_below(x, hi, w):
+    """min(x, hi) with the corner rounded over hi +- w: x - w*phi((x - hi)/w), where
+    phi(u) = (u + 1)^3 (3 - u) / 16 joins 0 (u <= -1) to u (u >= 1) with matching
+    first and second derivatives, so IDAS sees a C2 residual."""
+    u = (x - hi) / w
+    return ca.if_else(u <= -1, x, ca.if_else(u >= 1, hi, x - w * (u + 1) ** 3 * (3 - u) / 16))
+
+
 def smooth_clamp(x, lo, hi, size):
-    """clamp(x, lo, hi) with the corners rounded over SOFTNESS * size."""
-    w2 = (SOFTNESS * size) ** 2
-    above_lo = (x + lo + ca.sqrt((x - lo) ** 2 + w2)) / 2
-    return (above_lo + hi - ca.sqrt((above_lo - hi) ** 2 + w2)) / 2
+    """clamp(x, lo, hi), exact but within SOFTNESS * size of either bound, where its
+    corners are rounded (C2)."""
+    w = SOFTNESS * size
+    return -_round_below(-_round_below(x, hi, w), -lo, w)
 
 
 def soft_bound(x, lo, hi, size):
