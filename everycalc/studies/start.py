@@ -9,6 +9,7 @@ import numpy as np
 
 from ..mechanism import Target
 from .evaluate import NO_OPERATING_POINT, Evaluator, NoOperatingPoint
+from .rounding import rounding_noise
 
 BROWNOUT_AT_REST = ("at rest the battery cannot feed the motors at their current limit through its "
                     "resistance: the run starts in brownout, at full duty below the limit, with the bus "
@@ -25,6 +26,7 @@ class Start:
     free: float
     rates: np.ndarray
     ode: np.ndarray
+    resolution: np.ndarray  # how finely rounding lets each z be solved: see Prober._function
     note: str | None
 
 
@@ -40,12 +42,19 @@ class Prober:
 
     def _function(self) -> ca.Function:
         """p -> [z at rest; outputs at rest; outputs at half free speed; free speed; rates at rest;
-        ode at rest; motor current at the continuation's start].
+        ode at rest; resolution of z; motor current at the continuation's start].
 
         One call instead of six: each CasADi call from Python costs tens of
         microseconds, as much as the evaluation itself.  z at rest is continued
         from the parameters p * continue_from (see Evaluator.z_at_rest).  The half-speed
         point only sizes the first window, so its solve may fail without harm.
+
+        The resolution of z: rounding leaves each residual nonzero by its rounding
+        error (rounding.py), so z can be solved no finer than |g_z^-1| times that.
+        A tolerance on z below it (a 1 g body's traction force, 1e-2 N, balanced
+        against a drive's 2600 N*m and so resolved to 1e-10 N) fails IDAS's
+        consistency test at the start, whose Newton steps must fall well inside the
+        tolerance.
         """
         ev, dae = self.ev, self.ev.dae
         p, start = ca.MX.sym("p", len(dae.p)), ca.MX.sym("continue_from", len(dae.p))
@@ -57,9 +66,13 @@ class Prober:
         z_half = ev.z_solver(strict=False)(z, half, p)
         ode = ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])
         rates = ca.Function("rates", [dae.xs, dae.zs, dae.ps], [ev.output_rates])
+        args = [dae.xs, dae.zs, dae.ps]
+        noise = rounding_noise(ca.Function("alg", args, [dae.algs]))(*args) * np.finfo(float).eps
+        resolution = ca.Function("resolution", args, [ca.mtimes(ca.fabs(ca.inv(ca.jacobian(dae.algs, dae.zs))), noise)
+                                                      if dae.z else ca.SX(0, 1)])
         return ca.Function("probe", [p, start], [ca.vertcat(z, ev.outputs_fn(rest, z, p),
                                                             ev.outputs_fn(half, z_half, p), free,
-                                                            rates(rest, z, p), ode(rest, z, p),
+                                                            rates(rest, z, p), ode(rest, z, p), resolution(rest, z, p),
                                                             ev.outputs_fn(rest, z_start, p * start)[2])])
 
     def __call__(self, p) -> Start:
@@ -71,13 +84,13 @@ class Prober:
                 continue
         else:
             raise NoOperatingPoint(NO_OPERATING_POINT)
-        outputs = self.ev.OUTPUTS
-        nz, no = len(self.ev.dae.z), len(outputs)
-        z, flat = flat[:nz], flat[nz:]
-        at_rest, half = dict(zip(outputs, flat[:no])), dict(zip(outputs, flat[no:2 * no]))
+        outputs, dae = self.ev.OUTPUTS, self.ev.dae
+        sizes = [len(dae.z), len(outputs), len(outputs), 1, len(outputs), len(dae.x), len(dae.z)]
+        z, at_rest, half, free, rates, ode, resolution, current = np.split(flat, np.cumsum(sizes))
+        at_rest, half = dict(zip(outputs, at_rest)), dict(zip(outputs, half))
         note = (BROWNOUT_AT_REST.format(bus=at_rest["bus_voltage"])
-                if self._browned_out(p, n, at_rest, flat[-1]) else None)
-        return Start(z, at_rest, half, float(flat[2 * no]), flat[2 * no + 1:3 * no + 1], flat[3 * no + 1:-1], note)
+                if self._browned_out(p, n, at_rest, current[0]) else None)
+        return Start(z, at_rest, half, float(free[0]), rates, ode, resolution, note)
 
     def _browned_out(self, p, continuation, start, current_without_resistance) -> bool:
         """At rest the bus is below half the EMF, past the battery's maximum-power

@@ -29,6 +29,9 @@ from .peaks import refine_extremes
 from .start import Prober, first_horizon
 from .windows import windows
 
+Z_RESOLUTION = 1e3      # z scaled so that its absolute tolerance is this times its resolution
+                        # (Prober._function): IDAS's consistency test at each start stops at 0.0033
+                        # of the tolerance, so it then asks no more of z than rounding allows
 SENSITIVE = 100         # d(ln time)/d(ln target) above which a result says the time is sensitive
 
 
@@ -85,7 +88,9 @@ class Simulator:
                 f"the mechanism cannot start: at rest the drive gives "
                 f"{show(mech, start.outputs['effort'], 'force')}, not more than the load"))
         horizon, t_char = first_horizon(target, free, start.outputs["accel"], start.half["accel"])
-        scale = np.concatenate([np.ones(len(x)), np.maximum(np.abs(z), 1.0)])
+        abstol = self.integrators.opts["abstol"]
+        scale = np.concatenate([np.ones(len(x)), np.maximum.reduce([np.abs(z), np.ones(len(z)),
+                                                                    Z_RESOLUTION * start.resolution / abstol])])
         scale[ev.i_speed] = free
         scale[ev.i_pos] = target.value if target.kind == "position" else free * t_char
         run.scale = scale
