@@ -19,7 +19,7 @@ def last_stretch(run: Run, x, z, t):
     if rate <= 0:
         raise Stopped(f"the {target.key} crosses the target while it is not increasing, "
                       f"near t = {t:.6g} s; time to target is not defined for this motion")
-    X, T, Z = run.call(run.integrators.last, x, z, [t], [(target.value - x[k]) / run.scale[k]], t)
+    X, T, Z = run.call(run.integrators.last, x, z, [t], [(target.value - x[k]) / run.scale[k]], t, budgeted=False)
     return float(T[0, -1]), X[:, -1], Z[:, -1]
 
 

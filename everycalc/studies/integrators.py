@@ -8,6 +8,7 @@ horizon parameter, so a window of any length is the same Function.
 from __future__ import annotations
 
 import re
+import time
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -22,14 +23,22 @@ GRID = 100              # output points per integration
 SIGMA0 = 1e-6           # sigma = sqrt(s / target) where the integration in distance starts
 ABSTOL_FRACTION = 1e-2  # absolute tolerance on scaled states, relative to rtol: early times are small
 FOLD_STEPS = 200        # IDAS steps for one step of a march: near a fold IDAS crawls
+MAX_STEPS_PER_INTERVAL = 1000  # IDAS steps between two output points; more, and the window is too long
+MAX_STEPS = 300_000     # IDAS steps for one run (about a second here): every solve ends
+MAX_SECONDS = 4.0       # and, whatever the steps cost, this much wall time at most
 
 
 class Stopped(Exception):
-    """IDAS gave up; carries the reason for the result, and whether the bus collapses."""
+    """IDAS gave up; carries the reason for the result, IDAS's code, and whether the
+    bus collapses."""
 
-    def __init__(self, reason: str, collapse: bool = False):
+    def __init__(self, reason: str, collapse: bool = False, code: str | None = None):
         super().__init__(reason)
-        self.collapse = collapse
+        self.collapse, self.code = collapse, code
+
+
+class OutOfWork(Stopped):
+    """The run's work budget is spent: it ends where it got to, with that as its reason."""
 
 
 def show(mech: Mechanism, si_value: float, what: str) -> str:
@@ -45,7 +54,7 @@ class Integrators:
         self.mech, self.ev = mech, ev
         dae = self.dae = mech.dae
         # IDAS's own messages would repeat what a failed call reports as a reason.
-        self.opts = {"reltol": rtol, "abstol": ABSTOL_FRACTION * rtol, "max_num_steps": 20000,
+        self.opts = {"reltol": rtol, "abstol": ABSTOL_FRACTION * rtol, "max_num_steps": MAX_STEPS_PER_INTERVAL,
                      "suppress_algebraic": True, "disable_internal_warnings": True}
         nx, nz = len(dae.x), len(dae.z)
         self.scale = ca.SX.sym("scale", nx + nz)
@@ -147,6 +156,9 @@ class Run:
     scale: np.ndarray | None = None
     notes: list[str] = field(default_factory=list)  # what a person should know (a brownout)
     start_rates: np.ndarray | None = None           # d(outputs)/dt at rest
+    steps: int = 0                                  # IDAS steps taken so far
+    deadline: float = field(default_factory=lambda: time.monotonic() + MAX_SECONDS)
+    out_of_work: bool = False
 
     @property
     def mech(self) -> Mechanism:
@@ -156,16 +168,28 @@ class Run:
     def ev(self) -> Evaluator:
         return self.integrators.ev
 
-    def call(self, integrator, x, z, extra_x, extra_p, t_at):
-        """One integrator call in physical units; IDAS failing becomes Stopped."""
+    def call(self, integrator, x, z, extra_x, extra_p, t_at, budgeted=True):
+        """One integrator call in physical units; IDAS failing, or the run's work
+        budget spent before the call (unless not ``budgeted``: the last stretch onto
+        a target already passed), becomes Stopped."""
+        if budgeted:
+            self.check_budget(t_at)
         nx, scale = len(x), self.scale
         try:
             out = integrator(np.append(x / scale[:nx], extra_x), z / scale[nx:],
                              np.concatenate([self.p, scale, extra_p]), 0, 0, 0, 0)
         except RuntimeError as e:
             raise self.why_stopped(x, z, t_at, e) from None
+        finally:
+            self.steps += int(integrator.stats().get("nsteps", 0))
         X, Z = np.array(out[0]), np.array(out[1]).reshape(len(z), -1)
         return X[:nx] * scale[:nx, None], X[nx:], Z * scale[nx:, None]
+
+    def check_budget(self, t_at):
+        if self.steps > MAX_STEPS or time.monotonic() > self.deadline:
+            self.out_of_work = True
+            spent = f"{self.steps} integrator steps" if self.steps > MAX_STEPS else f"{MAX_SECONDS:g} s of computing"
+            raise OutOfWork(f"the work budget ({spent}) ran out there")
 
     def why_stopped(self, x, z, t, error: RuntimeError) -> Stopped:
         """The usual cause first: a little faster, the algebraic loop has no solution."""
@@ -181,7 +205,7 @@ class Run:
                 return Stopped(f"{e} once the speed passes about {show(self.mech, v, 'speed')}, "
                                f"{t:.6g} s from the start", collapse=True)
         return Stopped(f"the integrator could not continue after t = {t:.6g} s ({code}); "
-                       "the model changes too sharply there")
+                       "the model changes too sharply there", code=code)
 
     def outputs(self, X, Z):
         return self.integrators.outputs(X, Z, self.p)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .integrators import GRID, Run, Stopped
+from .integrators import GRID, OutOfWork, Run, Stopped
 
 FOLD_RTOL = 1e-9        # a brownout is located to this fraction of its time
 
@@ -24,6 +24,9 @@ def march(run: Run, x, z, t0, horizon):
             break
         try:
             X, _, Z = run.call(run.integrators.short_window, x, z, [], [h], t0)
+        except OutOfWork as spent:
+            stop = spent
+            break
         except Stopped as failed:
             h, stop = h / 2, failed
             continue
@@ -41,6 +44,8 @@ def refine(run: Run, lo, hi, t, X, Z):
     horizon = t[hi] - t[lo]
     try:
         Xf, _, Zf = run.call(run.integrators.window, X[:, lo], Z[:, lo], [], [horizon], t[lo])
+    except OutOfWork:
+        return None
     except Stopped:
         tf, Xf, Zf, _ = march(run, X[:, lo], Z[:, lo], t[lo], horizon)
         inside = tf < t[hi] * (1 - 1e-13)

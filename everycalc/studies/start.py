@@ -107,8 +107,9 @@ class Prober:
         return lost and start["bus_voltage"] < emf / 2
 
 
-def first_horizon(target: Target, free, accel0, accel_half) -> tuple[float, float]:
-    """A window that most often just covers the target, and the time scale.
+def first_horizon(target: Target, free, accel0, accel_half) -> tuple[float, float, float]:
+    """A window that most often just covers the target, the time scale, and an
+    estimate of the running speed.
 
     The accelerations at rest and at half the free speed give a straight-line
     estimate of the running speed and the time constant (exact for the seed's
@@ -118,7 +119,7 @@ def first_horizon(target: Target, free, accel0, accel_half) -> tuple[float, floa
     v_run = accel0 / slope if np.isfinite(slope) and slope > 0 and accel0 / slope < 10 * free else free
     tau = v_run / accel0
     if target.kind == "position":
-        return 1.1 * (target.value / v_run + tau), tau
+        return 1.1 * (target.value / v_run + tau), tau, v_run
     if target.value < v_run:
-        return -1.1 * tau * np.log1p(-target.value / v_run), tau
-    return 5 * tau, tau
+        return -1.1 * tau * np.log1p(-target.value / v_run), tau, v_run
+    return 5 * tau, tau, v_run

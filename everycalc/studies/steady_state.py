@@ -52,7 +52,7 @@ def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | N
 
     loaded, loaded_current = None, None
     try:
-        loaded = _loaded_speed(ev, p, free, stall["accel"], z_rest)
+        loaded = running_speed(ev, p, free, stall["accel"], z_rest)
         if loaded is None:
             notes.append("the load keeps accelerating the mechanism: no running speed")
         elif loaded == 0.0:
@@ -66,7 +66,7 @@ def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | N
     return SteadyState(free, adjusted, loaded, loaded_current, stall["effort"], traction_current, notes)
 
 
-def _loaded_speed(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float, z_rest) -> float | None:
+def running_speed(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float, z_rest) -> float | None:
     """Running speed: where the acceleration at the start position falls to zero.
 
     The drive's output falls with speed (motor curve, flat at a current limit or

@@ -27,11 +27,14 @@ from .evaluate import Evaluator, NoOperatingPoint
 from .integrators import SIGMA0, Integrators, Run, Stopped, show
 from .peaks import refine_extremes
 from .start import Prober, first_horizon
+from .steady_state import running_speed
 from .windows import windows
 
 Z_RESOLUTION = 1e3      # z scaled so that its absolute tolerance is this times its resolution
                         # (Prober._function): IDAS's consistency test at each start stops at 0.0033
                         # of the tolerance, so it then asks no more of z than rounding allows
+CREEP = 1e-4           # a running speed under this fraction of the free speed: the load is that close to
+                        # stall, and the motion creeps (see Simulator._creeps)
 SENSITIVE = 100         # d(ln time)/d(ln target) above which a result says the time is sensitive
 
 
@@ -87,7 +90,11 @@ class Simulator:
             return self._result(run, ts, xs, zs, None, (
                 f"the mechanism cannot start: at rest the drive gives "
                 f"{show(mech, start.outputs['effort'], 'force')}, not more than the load"))
-        horizon, t_char = first_horizon(target, free, start.outputs["accel"], start.half["accel"])
+        horizon, t_char, v_run = first_horizon(target, free, start.outputs["accel"], start.half["accel"])
+        if self.in_distance and v_run < 100 * CREEP * free:  # a straight-line estimate: check it
+            creeping = self._creeps(run, start)
+            if creeping:
+                return self._result(run, ts, xs, zs, None, creeping)
         abstol = self.integrators.opts["abstol"]
         scale = np.concatenate([np.ones(len(x)), np.maximum.reduce([np.abs(z), np.ones(len(z)),
                                                                     Z_RESOLUTION * start.resolution / abstol])])
@@ -104,6 +111,20 @@ class Simulator:
         except Stopped as stop:
             t_hit, reason = None, str(stop)
         return self._result(run, ts, xs, zs, t_hit, reason)
+
+    def _creeps(self, run: Run, start) -> str | None:
+        """Why the target is not worth integrating to, if the running speed is under
+        CREEP of the free speed: the load is then within CREEP of the drive's stall
+        load, the time is 1/CREEP times the time at free speed or more, and it moves
+        with the load's last digits (a load 1e-10 under stall: a year to 1 rad)."""
+        free, accel0 = start.free, start.outputs["accel"]
+        v_run = running_speed(self.ev, run.p, free, accel0, start.z)
+        if v_run is None or v_run >= CREEP * free:
+            return None
+        tau, target = v_run / accel0, self.mech.target.value
+        return (f"the mechanism creeps: its running speed, {show(self.mech, v_run, 'speed')}, is under {CREEP:g} "
+                f"of its free speed, so the target would take about {target / v_run + tau:.3g} s to reach; "
+                "not integrated")
 
     def _in_distance(self, run: Run, x, start, horizon, ts, xs, zs) -> Transient:
         """From rest to the target with sigma = sqrt(s / target) as independent variable.
@@ -125,6 +146,10 @@ class Simulator:
         except RuntimeError as e:
             raise run.why_stopped(x0, start.z, 0.0, e) from None
         t = T[0] * horizon
+        if not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0) and np.all(X[ev.i_speed] > 0)):
+            # Time must run forward and the speed stay positive all the way: if not, the
+            # tolerances did not resolve the motion (the windows then say how it goes).
+            raise Stopped("the integration in distance did not resolve the motion")
         ts.append(t), xs.append(X), zs.append(Z)
         y0 = np.array([start.outputs[k] for k in ev.OUTPUTS])[:, None]
         return self._result(run, ts, xs, zs, float(t[-1]), None, known=(np.hstack([zs[0], Z]), np.hstack([y0, Y])))
@@ -139,6 +164,9 @@ class Simulator:
                   "motor_current": Y[2], "supply_current": Y[3], "bus_voltage": Y[4]}
         reached = t_hit is not None
         notes = list(run.notes)
+        if run.out_of_work and reached:
+            notes.append("the work budget ran out while the peaks were being resolved: the peak currents "
+                         "and the lowest bus voltage are those of the samples taken")
         if reached:
             notes += _conditioning(self.mech, t_hit,
                                    X[ev.i_speed, -1] if self.mech.target.kind == "position" else Y[0, -1])

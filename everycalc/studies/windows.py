@@ -7,7 +7,7 @@ import numpy as np
 
 from .crossings import last_stretch, touched
 from .evaluate import NoOperatingPoint
-from .integrators import GRID, Run, Stopped, show
+from .integrators import GRID, OutOfWork, Run, Stopped, show
 from .marching import march
 
 MAX_WINDOWS = 60        # time windows at most
@@ -19,6 +19,14 @@ def windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs) -> tuple[float | 
     """Window after window from (x, z) at t = 0, appending the samples to ts, xs, zs;
     returns (time to target, None) or (None, why it is not reached).  Raises
     Stopped where the integrator cannot go on."""
+    state = {"t0": 0.0}
+    try:
+        return _windows(run, x, z, horizon, t_char, free, ts, xs, zs, state)
+    except OutOfWork as spent:
+        return None, _how_far(run, state["t0"], xs, f"; {spent}")
+
+
+def _windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs, state):
     ev, target, k = run.ev, run.mech.target, run.integrators.target_index
     t0, first_horizon, folds, recovered = 0.0, horizon, 0, False
     tail = (np.array([t0]), x[:, None], z[:, None])  # the last samples before the window
@@ -27,7 +35,14 @@ def windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs) -> tuple[float | 
         try:
             X, _, Z = run.call(run.integrators.window, x, z, [], [horizon], t0)
             grid = t0 + horizon * np.linspace(0, 1, GRID + 1)[1:]
-        except Stopped:
+        except OutOfWork:
+            raise
+        except Stopped as failed:
+            if failed.code == "IDA_TOO_MUCH_WORK":
+                # The window spans more than IDAS's steps can follow (an arm swinging
+                # thousands of times in it): a shorter one, not a march.
+                horizon /= 10
+                continue
             # Where IDAS stops, march on in steps halved at each failure: either
             # the window gets covered after all (a sharp corner), or the steps
             # vanish, and then the limited branch has ended (a brownout) or the
@@ -61,6 +76,7 @@ def windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs) -> tuple[float | 
             tail = (np.concatenate([tail[0], grid])[-2:], np.hstack([tail[1], X])[:, -2:],
                     np.hstack([tail[2], Z])[:, -2:])
             x, z, t0 = X[:, -1], Z[:, -1], grid[-1]
+            state["t0"] = t0
         if stop is not None:  # the march ended where IDAS cannot go on
             z, folds = _brownout(run, stop, x, z, t0, folds), folds + 1
             ts.append(np.array([t0])), xs.append(x[:, None]), zs.append(z[:, None])  # the jump, sampled
@@ -82,11 +98,20 @@ def windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs) -> tuple[float | 
         grown = 2 * horizon if recovered else max(2 * horizon, 1.2 * to_go if target.kind == "position" else 0.0)
         recovered = False
         horizon = min(grown, max(MAX_HORIZON * t_char, 2 * first_horizon, horizon))
+    return None, _how_far(run, t0, xs, "")
+
+
+def _how_far(run: Run, t0, xs, why: str) -> str:
+    """Why a run that never got there ends: how far the target quantity got, and
+    whether it swings."""
+    target, k = run.mech.target, run.integrators.target_index
     g = np.concatenate([X_[k] for X_ in xs])
     swings = int(np.sum((g[1:-1] > g[:-2]) & (g[1:-1] >= g[2:])))  # sampled peaks: an oscillation
     motion = f"oscillating {swings} times, " if swings >= 3 else ""
-    return None, (f"not reached within {t0:.6g} s of simulated time: {motion}the {target.key} got to "
-                  f"{show(run.mech, g.max(), 'position' if target.kind == 'position' else 'speed')} at most")
+    return (f"not reached within {t0:.6g} s of simulated time{why}: {motion}the {target.key} got to "
+            f"{show(run.mech, g.max(), 'position' if target.kind == 'position' else 'speed')} at most")
+
+
 
 
 def _hit(run: Run, x, z, t, ts, xs, zs) -> float:
