@@ -9,6 +9,9 @@ solution a real system reaches as the current builds up.
 """
 from __future__ import annotations
 
+import contextlib
+import functools
+import sys
 from functools import cached_property
 
 import casadi as ca
@@ -22,6 +25,27 @@ from ..mechanism import Mechanism
 ROOT_OPTS = {"abstol": 1e-9, "abstolStep": 1e-12, "max_iter": 100}
 NO_OPERATING_POINT = ("the bus voltage collapses: the battery cannot deliver, through its resistance, "
                       "the power the motors draw")
+
+
+class _Discard:
+    def write(self, text):
+        return len(text)
+
+    def flush(self):
+        pass
+
+
+def quiet(study):
+    """Run ``study`` with CasADi's diagnostics discarded.  CasADi reports every failed
+    Newton or IDAS call on Python's sys.stderr ("The linesearch algorithm failed ...",
+    the inputs of the call), dozens a run; every such failure is handled here (a
+    branch left, a window shortened, a reason given), so to a user they are noise.
+    Python's stderr is restored before anything is raised past the study."""
+    @functools.wraps(study)
+    def quieted(*args, **kwargs):
+        with contextlib.redirect_stderr(_Discard()):
+            return study(*args, **kwargs)
+    return quieted
 
 
 class NoOperatingPoint(EveryCalcError):

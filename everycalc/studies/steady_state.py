@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 
 from ..mechanism import Mechanism
-from .evaluate import Evaluator, NoOperatingPoint
+from .evaluate import Evaluator, NoOperatingPoint, quiet
 
 
 @dataclass
@@ -32,6 +32,7 @@ class SteadyState:
         return d
 
 
+@quiet
 def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | None = None) -> SteadyState:
     ev = ev or Evaluator(mech)
     p = mech.dae.parameters() if p is None else p

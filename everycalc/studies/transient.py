@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from ..mechanism import Mechanism
-from .evaluate import Evaluator, NoOperatingPoint
+from .evaluate import Evaluator, NoOperatingPoint, quiet
 from .integrators import SIGMA0, Integrators, Run, Stopped, show
 from .peaks import refine_extremes
 from .start import Prober, first_horizon
@@ -71,6 +71,7 @@ class Simulator:
             ca.vertcat(dae.odes, dae.algs), dae.x[self.ev.i_pos])
         self.probe = Prober(self.ev)
 
+    @quiet
     def run(self, p: np.ndarray | None = None) -> Transient:
         """From rest to the target at parameters p (``dae.parameters(...)``; the file's by default)."""
         mech, ev, target = self.mech, self.ev, self.mech.target
@@ -160,6 +161,9 @@ class Simulator:
         t, X, Z = np.concatenate(ts), np.hstack(xs), np.hstack(zs)
         Z, Y = known if known is not None else run.outputs(X, Z)
         t, X, Z, Y = refine_extremes(run, t, X, Z, Y)
+        bad, unphysical = _unphysical(t, X, Y)
+        if unphysical:  # never a figure from states the model cannot be in: the run ends before them
+            t_hit, reason, t, X, Y = None, unphysical, t[:bad], X[:, :bad], Y[:, :bad]
         traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
                   "motor_current": Y[2], "supply_current": Y[3], "bus_voltage": Y[4]}
         reached = t_hit is not None
@@ -173,6 +177,18 @@ class Simulator:
         return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]),
                          float(np.max(np.abs(Y[2]))), float(np.max(np.abs(Y[3]))), float(np.min(Y[4])), traces,
                          notes)
+
+
+def _unphysical(t, X, Y) -> tuple[int, str | None]:
+    """The first sample no solution of the model can have, and why: figures that are
+    not finite, a bus at or below zero volts (the spurious root of the controller's
+    power balance, v_bus * i_bus = v_out * i_out, when regenerating)."""
+    bad = np.flatnonzero(~np.all(np.isfinite(np.vstack([X, Y])), axis=0) | (Y[4] <= 0))
+    if not bad.size:
+        return len(t), None
+    first = max(int(bad[0]), 1)  # the start is a solution (the probe's): keep it
+    return first, (f"the integrator left the model's physical states at t = {t[bad[0]]:.6g} s (bus voltage "
+                   f"{Y[4, bad[0]]:.4g} V): the solver cannot follow this model there")
 
 
 def _conditioning(mech: Mechanism, t_hit: float, rate: float) -> list[str]:
