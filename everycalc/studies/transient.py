@@ -43,15 +43,16 @@ class Transient:
     """SI results; currents per motor except ``peak_supply_current`` (battery total).
 
     Peaks and the minimum bus voltage are taken over the output grid, refined
-    around an extreme that falls between grid points.
+    around an extreme that falls between grid points; None where there is no
+    physical state to take them from (the model has none at rest).
     """
     time_to_target: float | None
     reached: bool
     reason: str | None
-    final_speed: float
-    peak_current: float
-    peak_supply_current: float
-    min_bus_voltage: float
+    final_speed: float | None
+    peak_current: float | None
+    peak_supply_current: float | None
+    min_bus_voltage: float | None
     traces: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     notes: list[str] = field(default_factory=list)
 
@@ -99,7 +100,12 @@ class Simulator:
         abstol = self.integrators.opts["abstol"]
         scale = np.concatenate([np.ones(len(x)), np.maximum.reduce([np.abs(z), np.ones(len(z)),
                                                                     Z_RESOLUTION * start.resolution / abstol])])
-        scale[ev.i_speed] = free
+        # The speed is scaled by the most it will reach: the free speed, or less where the
+        # target comes first.  Where the dynamics do not depend on the position, the
+        # acceleration only falls as the speed rises, so v^2 <= 2*a0*s on the way; scaled by
+        # the free speed, a 5600 m/s drive reaching 17 m/s carried 2e-8 errors.
+        reach = np.sqrt(2 * start.outputs["accel"] * target.value) if self.in_distance else free
+        scale[ev.i_speed] = min(free, reach)
         scale[ev.i_pos] = target.value if target.kind == "position" else free * t_char
         run.scale = scale
         try:
@@ -174,6 +180,8 @@ class Simulator:
         if reached:
             notes += _conditioning(self.mech, t_hit,
                                    X[ev.i_speed, -1] if self.mech.target.kind == "position" else Y[0, -1])
+        if not t.size:
+            return Transient(None, False, reason, None, None, None, None, traces, notes)
         return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]),
                          float(np.max(np.abs(Y[2]))), float(np.max(np.abs(Y[3]))), float(np.min(Y[4])), traces,
                          notes)
@@ -186,8 +194,9 @@ def _unphysical(t, X, Y) -> tuple[int, str | None]:
     bad = np.flatnonzero(~np.all(np.isfinite(np.vstack([X, Y])), axis=0) | (Y[4] <= 0))
     if not bad.size:
         return len(t), None
-    first = max(int(bad[0]), 1)  # the start is a solution (the probe's): keep it
-    return first, (f"the integrator left the model's physical states at t = {t[bad[0]]:.6g} s (bus voltage "
+    if bad[0] == 0:
+        return 0, "the model has no finite state at rest with these figures"
+    return int(bad[0]), (f"the integrator left the model's physical states at t = {t[bad[0]]:.6g} s (bus voltage "
                    f"{Y[4, bad[0]]:.4g} V): the solver cannot follow this model there")
 
 

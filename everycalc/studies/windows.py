@@ -107,7 +107,7 @@ def _how_far(run: Run, t0, xs, why: str) -> str:
     target, k = run.mech.target, run.integrators.target_index
     g = np.concatenate([X_[k] for X_ in xs])
     swings = int(np.sum((g[1:-1] > g[:-2]) & (g[1:-1] >= g[2:])))  # sampled peaks: an oscillation
-    motion = f"oscillating {swings} times, " if swings >= 3 else ""
+    motion = f"oscillating ({swings} swings sampled), " if swings >= 3 else ""
     return (f"not reached within {t0:.6g} s of simulated time{why}: {motion}the {target.key} got to "
             f"{show(run.mech, g.max(), 'position' if target.kind == 'position' else 'speed')} at most")
 

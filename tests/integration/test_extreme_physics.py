@@ -1,0 +1,165 @@
+"""Valid but extreme physics (issue 9): every solve ends quickly with a correct figure, or
+with ``reached: false`` and a reason that says how far it got; never a wrong "reached".
+
+The expected figures are closed forms written out here from the seed's equations (3, 5,
+11-16), independent of everycalc; the motor figures are WPILib's, as in motors.toml.
+"""
+import math
+import time
+
+import pytest
+
+import everycalc
+
+G = 9.80665
+RPM = 2 * math.pi / 60
+NEO = dict(free_speed=5676 * RPM, stall_torque=2.6, stall_current=105.0, free_current=1.8)
+BAG = dict(free_speed=13180 * RPM, stall_torque=0.43, stall_current=53.0, free_current=1.8)
+CIM2 = dict(free_speed=5330 * RPM, stall_torque=2.41, stall_current=131.0, free_current=2.7, count=2)
+VORTEX = dict(free_speed=6784 * RPM, stall_torque=3.6, stall_current=211.0, free_current=3.6)
+SLOW = 15.0  # s: a hang guard, far above what these take (the benchmark times them)
+
+
+def solve(spec):
+    started = time.perf_counter()
+    result = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    assert time.perf_counter() - started < SLOW
+    return result
+
+
+def first_order_time(target, v_ss, tau):
+    """x(t) = v_ss (t - tau (1 - exp(-t/tau))) = target, by bisection; for t << tau the
+    bracket is summed as its series, u^2/2 - u^3/6 + ..., which the difference loses."""
+    def x(t):
+        u = t / tau
+        bracket = sum((-u) ** k / math.factorial(k) for k in range(2, 12)) if u < 1e-2 else u + math.expm1(-u)
+        return v_ss * tau * bracket
+    lo, hi = 0.0, target / v_ss + tau + math.sqrt(2 * target * tau / v_ss)
+    while hi - lo > 1e-15 * hi:
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if x(mid) < target else (lo, mid)
+    return (lo + hi) / 2
+
+
+def flywheel(load_torque, ratio=2.0, inertia=5e-5, target=1.0, duty=1.0, motor=NEO, count=1):
+    return {"name": "flywheel", "kind": "rotary", "motor": dict(motor, count=count), "gearbox": {"ratio": ratio},
+            "controller": {"duty": duty}, "load": {"inertia": inertia, "torque": load_torque},
+            "target": {"angle": target}}
+
+
+def test_a_flywheel_1e_10_under_stall_creeps_and_says_so_with_its_time():
+    # Stall torque 2 * 2.6 = 5.2 N*m.  At 1e-10 under it the running speed is 1e-10 of the free
+    # speed, 3e-8 rad/s: a year to 1 rad.  Before, IDAS's speed tolerance (1e-10 of the free
+    # speed) could not hold it, the speed went below zero, and the target was "reached" in
+    # 0.74 s at -350 rad/s with 226 A per motor.
+    res = solve(flywheel(5.2 * (1 - 1e-10)))
+    tr = res.transient
+    assert not tr.reached and tr.time_to_target is None
+    assert "creeps" in tr.reason
+    w_free = NEO["free_speed"] / 2
+    v_run = w_free * (1 - 5.2 * (1 - 1e-10) / 5.2)
+    assert res.steady_state.loaded_speed == pytest.approx(v_run, rel=1e-4)  # the load's last digits: ~1e-6
+    estimate = float(tr.reason.split("about ")[1].split(" s")[0])
+    assert estimate == pytest.approx(1.0 / v_run, rel=1e-2)  # printed to 3 digits
+
+
+def test_case_b_a_hair_under_its_stall_load_creeps():
+    # 1354.3307 N is the stall load; 1e-12 under it, it was "reached" in 186.8 s at -55.3 ft/s.
+    spec = {"name": "B", "kind": "linear", "motor": BAG, "gearbox": {"ratio": 100, "efficiency": 0.8},
+            "drive": {"diameter": 2 * 0.0254}, "load": {"mass": 154 * 0.45359237, "force": 1354.330708660063},
+            "target": {"distance": 12 * 0.0254}}
+    tr = solve(spec).transient
+    assert not tr.reached and "creeps" in tr.reason
+
+
+def test_a_load_1e_4_above_creep_is_integrated_to_the_closed_form():
+    # Just inside the creep threshold (running speed 2e-4 of free): integrated, 1e-8.
+    ratio, eff, r, m = 100.0, 0.8, 0.0254, 69.85
+    stall = ratio * eff * BAG["stall_torque"] / r
+    force = stall * (1 - 2e-4)
+    spec = {"name": "B", "kind": "linear", "motor": BAG, "gearbox": {"ratio": ratio, "efficiency": eff},
+            "drive": {"radius": r}, "load": {"mass": m, "force": force}, "target": {"distance": 0.01}}
+    b = ratio**2 * eff * BAG["stall_torque"] / (r**2 * BAG["free_speed"])
+    t_star = first_order_time(0.01, (stall - force) / b, m / b)
+    assert solve(spec).transient.time_to_target == pytest.approx(t_star, rel=1e-8)
+
+
+def test_a_1_gram_body_on_a_1000_to_1_neo_with_traction_reaches_its_target():
+    # The drive slips from rest: the body accelerates at mu*g until the drive's speed, then
+    # rides at the free speed (the stuck drive's time constant is 6e-13 s).  Before, IDAS's
+    # consistency test failed at t = 0 (the traction force, 1e-2 N, balanced against the
+    # drive's 2600 N*m, cannot be solved to the 1e-10 N it asked for).
+    ratio, r, m, mu = 1000.0, 0.05, 0.001, 1.0
+    spec = {"name": "light", "kind": "linear", "motor": NEO, "gearbox": {"ratio": ratio},
+            "drive": {"radius": r}, "load": {"mass": m}, "traction": {"friction_coefficient": mu},
+            "target": {"distance": 1.0}}
+    res = solve(spec)
+    v_free = NEO["free_speed"] / ratio * r
+    drive_stall = ratio * NEO["stall_torque"] / r
+    v_stick = v_free * (1 - mu * m * G / drive_stall)  # the drive's speed where its force is the cap
+    a = mu * G
+    t_star = v_stick / a + (1.0 - v_stick**2 / (2 * a)) / v_free
+    assert res.transient.reached
+    assert res.transient.time_to_target == pytest.approx(t_star, rel=1e-8)
+    assert res.steady_state.loaded_speed == pytest.approx(v_free, rel=1e-12)
+
+
+def test_a_traction_cap_of_mu_1e12_leaves_case_a_as_without_traction():
+    # Before, the clamp's rounding (1e-12 of a 3e13 N*m cap) put the loaded speed above the free
+    # speed.  Case A has no resisting force: the closed form with A = N G eta T_s / r, B = ...
+    ratio, eff, r, m = 40 / 12 * 40 / 14 * 22 / 15, 0.9, 2 * 0.0254, 154 * 0.45359237
+    spec = {"name": "A", "kind": "linear", "motor": CIM2, "gearbox": {"ratio": ratio, "efficiency": eff},
+            "drive": {"radius": r}, "load": {"mass": m}, "traction": {"friction_coefficient": 1e12},
+            "target": {"distance": 20 * 0.3048}}
+    res = solve(spec)
+    v_free = CIM2["free_speed"] / ratio * r
+    b = 2 * ratio**2 * eff * CIM2["stall_torque"] / (r**2 * CIM2["free_speed"])
+    assert res.steady_state.loaded_speed == pytest.approx(v_free, rel=1e-12)
+    assert res.steady_state.loaded_speed <= v_free * (1 + 1e-15)
+    assert res.transient.time_to_target == pytest.approx(first_order_time(20 * 0.3048, v_free, m / b), rel=1e-8)
+
+
+def test_an_arm_swinging_thousands_of_times_ends_quickly_with_how_far_it_got():
+    # Twelve NEO Vortex at 0.01:1 with duty 0 brake almost nothing (1e-6 N*m*s/rad at the arm):
+    # released 10.5 deg past the top, it swings through the bottom to the mirror point, 339 deg
+    # on, and back, for ever.  Its first window was 17,500 s long (the free speed's time scale):
+    # IDAS then marched through 13,000 swings and the solve never returned.
+    spec = {"name": "arm", "kind": "rotary", "motor": dict(VORTEX, count=12), "gearbox": {"ratio": 0.01},
+            "battery": {"voltage": 100.0}, "controller": {"duty": 0.0},
+            "load": {"mass": 5.0, "cg_distance": 0.4, "gravity": True, "start_angle": math.radians(100.5)},
+            "target": {"angle": 200.0}}
+    tr = solve(spec).transient
+    assert not tr.reached and "oscillating" in tr.reason
+    swing = math.radians(339.0)  # energy: no higher than the mirror of the start
+    got = float(tr.reason.split("got to ")[1].split(" rad")[0])
+    assert swing * (1 - 1e-3) <= got <= swing * (1 + 1e-4)
+
+
+def test_a_flywheel_at_duty_1e_9_creeps():
+    tr = solve(flywheel(0.0, ratio=179.0, inertia=0.005, target=10.0, duty=1e-9,
+                        motor=dict(free_speed=18730 * RPM, stall_torque=0.71, stall_current=134.0,
+                                   free_current=0.7), count=6)).transient
+    assert not tr.reached and "creeps" in tr.reason
+
+
+def test_a_neo_at_0_0027_to_1_is_integrated_to_the_closed_form():
+    # Free speed 5,600 m/s, time constant 4e5 s: the whole run is the start of the exponential.
+    ratio, r, m = 0.0027, 0.0254, 20.0
+    spec = {"name": "fast", "kind": "linear", "motor": NEO, "gearbox": {"ratio": ratio},
+            "drive": {"radius": r}, "load": {"mass": m}, "target": {"distance": 10000.0}}
+    b = ratio**2 * NEO["stall_torque"] / (r**2 * NEO["free_speed"])
+    v_free = NEO["free_speed"] / ratio * r
+    tr = solve(spec).transient
+    assert tr.time_to_target == pytest.approx(first_order_time(10000.0, v_free, m / b), rel=1e-8)
+
+
+def test_a_spring_and_traction_lift_with_a_10_km_target_ends_with_its_reason():
+    # The spring balances the traction cap (98 N) at 0.49 m; the drive slips and sticks, and
+    # the body rides a stick-slip oscillation short of 0.49 + 98/200 m.
+    spec = {"name": "spring", "kind": "linear", "motor": NEO, "gearbox": {"ratio": 20},
+            "drive": {"diameter": 2 * 0.0254}, "load": {"mass": 10.0, "spring_rate": 200.0},
+            "traction": {"friction_coefficient": 1.0}, "target": {"distance": 10000.0}}
+    tr = solve(spec).transient
+    assert not tr.reached
+    got = float(tr.reason.split("got to ")[1].split(" m")[0])
+    assert 0.49 < got <= 2 * 10 * G / 200 * (1 + 1e-6)  # past the balance, never past twice it
