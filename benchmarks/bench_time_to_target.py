@@ -5,7 +5,9 @@ Measures, for seed Case B (models/case_b_elevator.toml, a BAG-motor elevator):
      hand-written ``scipy.integrate.solve_ivp`` (RK45) script, each one's error
      against the closed-form time to target, and the ratio scipy / EveryCalc;
   2. the median wall time of ``everycalc solve models/case_b_elevator.toml --json``
-     versus ``python -c "import casadi, numpy"``, and their ratio.
+     versus ``python -c "import casadi, numpy"``, and their ratio;
+  3. the wall time of ``everycalc.solve`` on issue 9's extreme-but-valid mechanisms
+     (each once hung or ran for minutes), against the goal of under 5 s each.
 
 Run:  python benchmarks/bench_time_to_target.py   (from any folder)
 
@@ -99,6 +101,44 @@ def median_wall(cmd) -> float:
     return statistics.median(walls)
 
 
+# Issue 9's extreme-but-valid physics: (label, mechanism as Mechanism.from_dict takes it).
+NEO = {"name": "NEO"}
+EXTREME = [
+    ("flywheel 1e-10 under stall", {"kind": "rotary", "motor": NEO, "gearbox": {"ratio": 2},
+                                    "load": {"inertia": 5e-5, "torque": 5.2 * (1 - 1e-10)}, "target": {"angle": 1.0}}),
+    ("arm of 12 Vortex, ratio 0.01, duty 0", {
+        "kind": "rotary", "motor": {"name": "NEO Vortex", "count": 12}, "gearbox": {"ratio": 0.01},
+        "battery": {"voltage": 100.0}, "controller": {"duty": 0.0},
+        "load": {"mass": 5.0, "cg_distance": 0.4, "gravity": True, "start_angle": math.radians(100.5)},
+        "target": {"angle": 200.0}}),
+    ("6 x 775pro flywheel, duty 1e-9", {"kind": "rotary", "motor": {"name": "775pro", "count": 6},
+                                        "gearbox": {"ratio": 179}, "controller": {"duty": 1e-9},
+                                        "load": {"inertia": 0.005}, "target": {"angle": 10.0}}),
+    ("NEO linear drive, ratio 0.0027", {"kind": "linear", "motor": NEO, "gearbox": {"ratio": 0.0027},
+                                        "drive": {"radius": 0.0254}, "load": {"mass": 20.0},
+                                        "target": {"distance": 10000.0}}),
+    ("spring and traction lift, 10 km", {"kind": "linear", "motor": NEO, "gearbox": {"ratio": 20},
+                                         "drive": {"radius": 0.0254}, "load": {"mass": 10.0, "spring_rate": 200.0},
+                                         "traction": {"friction_coefficient": 1.0}, "target": {"distance": 1e4}}),
+    ("1 g on a 1000:1 NEO with traction", {"kind": "linear", "motor": NEO, "gearbox": {"ratio": 1000},
+                                           "drive": {"radius": 0.05}, "load": {"mass": 0.001},
+                                           "traction": {"friction_coefficient": 1.0}, "target": {"distance": 1.0}}),
+]
+
+
+def extreme_cases(everycalc) -> None:
+    print("\nExtreme-but-valid mechanisms (issue 9): everycalc.solve wall time, median of 3; goal under 5 s each")
+    for label, spec in EXTREME:
+        walls = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            res = everycalc.solve(everycalc.Mechanism.from_dict({"name": label} | spec))
+            walls.append(time.perf_counter() - t0)
+        wall, tr = statistics.median(walls), res.transient
+        outcome = f"reached in {tr.time_to_target:.6g} s" if tr.reached else f"not reached: {tr.reason[:60]}..."
+        print(f"  {label:<38}{wall:7.2f} s  {'MET' if wall < 5 else 'NOT MET'}  {outcome}")
+
+
 def main() -> None:
     import everycalc
 
@@ -148,6 +188,8 @@ def main() -> None:
               f"goal under 2.5x: {'MET' if r < 2.5 else 'NOT MET'}")
     if script:
         print(f"  (console script: {script})")
+
+    extreme_cases(everycalc)
 
 
 if __name__ == "__main__":
