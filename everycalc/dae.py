@@ -17,6 +17,22 @@ from .errors import EveryCalcError
 
 
 @dataclass
+class Derivation:
+    """How flattening got from the equations as written to this DAE (for inspection).
+
+    ``equations`` are the components' and connections' residuals, untouched, with
+    their origin; the indices below point into that list.
+    """
+    equations: list[tuple[ca.SX, str]]
+    variables: list[str]              # every variable, in declaration order
+    eliminated: list[tuple[str, int]]  # (unknown, the equation that gave it), in elimination order
+    ode: dict[str, int]               # state (kept or merged) -> its derivative equation
+    alg: list[int]                    # one per residual of ``Dae.alg``
+    merged: dict[str, str]            # state -> the state it was merged into (the same integral)
+    bound: dict[str, ca.SX]           # parameter bound to an expression of others -> that expression
+
+
+@dataclass
 class Dae:
     name: str
     x: list[ca.SX]
@@ -31,6 +47,7 @@ class Dae:
     observed: dict[str, ca.SX]
     p_checks: dict = field(default_factory=dict)   # name -> Param: the ranges a value may take
     units: dict[str, str] = field(default_factory=dict)
+    derivation: Derivation | None = None
 
     # -- names -----------------------------------------------------------
     @property
@@ -94,13 +111,9 @@ class Dae:
 
     # -- for people ----------------------------------------------------------
     def describe(self) -> dict:
-        """The flat model as readable equations (the ``inspect`` command)."""
-        return {
-            "states": [{"name": n, "unit": u, "start": s} for n, u, s in
-                       zip(self.x_names, self.x_units, self.x0)],
-            "algebraic": [{"name": n, "unit": self.units.get(n, "")} for n in self.z_names],
-            "parameters": {n: v for n, v in zip(self.p_names, self.p_values)},
-            "equations": [f"der({n}) = {e}" for n, e in zip(self.x_names, self.ode)]
-            + [f"0 = {e}    # {o}" for e, o in zip(self.alg, self.alg_origin)],
-            "observed": {n: str(e) for n, e in self.observed.items()},
-        }
+        """The flat model as readable equations (``inspect --json`` without the components):
+        states, algebraic unknowns, parameters, the eliminated variables as assignments in a
+        computing order, the derivatives and residuals, and each observed variable in x, z, p."""
+        from .inspection.equations import flat_json, readable
+
+        return flat_json(self, readable(self))

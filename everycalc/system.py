@@ -16,7 +16,7 @@ from __future__ import annotations
 import casadi as ca
 
 from .components.base import Component, Port
-from .dae import Dae
+from .dae import Dae, Derivation
 from .errors import EveryCalcError
 
 
@@ -90,6 +90,11 @@ def flatten(system: System) -> Dae:
 
     eqs = system.equations()
     observed: dict[str, ca.SX] = {}
+    # For inspection: which equation as written each residual still is, and which
+    # equation determined each eliminated unknown, in the order of elimination.
+    written = list(eqs)
+    eq_ids = list(range(len(eqs)))
+    eliminated: list[tuple[str, int]] = []
 
     def substitute(names_syms, exprs):
         nonlocal eqs
@@ -120,6 +125,7 @@ def flatten(system: System) -> Dae:
                 if expr is not None:
                     eqs.pop(idx)
                     has_der.pop(idx)
+                    eliminated.append((s.name(), eq_ids.pop(idx)))
                     del unknowns[s.name()]
                     observed[s.name()] = expr
                     substitute([s], [expr])
@@ -138,11 +144,13 @@ def flatten(system: System) -> Dae:
 
     # Derivative equations: one per state, each affine in its own derivative.
     ode_of: dict[str, ca.SX] = {}
-    rest = []
-    for res, origin in eqs:
+    ode_eq: dict[str, int] = {}
+    rest, rest_ids = [], []
+    for (res, origin), eq_id in zip(eqs, eq_ids):
         present = [v for v in states if ca.depends_on(res, v.der)]
         if not present:
             rest.append((res, origin))
+            rest_ids.append(eq_id)
             continue
         if len(present) > 1 or ca.depends_on(ca.jacobian(res, present[0].der), ders):
             raise EveryCalcError(
@@ -150,6 +158,7 @@ def flatten(system: System) -> Dae:
                 f"{', '.join(v.name for v in present)}; two storage elements are rigidly "
                 "connected, so combine them into one body.")
         v = present[0]
+        ode_eq[v.name] = eq_id
         ode_of[v.name] = _solve_affine(res, v.der, positive)
         if ode_of[v.name] is None:
             raise EveryCalcError(f"{origin}: cannot solve for der({v.name}); its coefficient "
@@ -160,7 +169,7 @@ def flatten(system: System) -> Dae:
         raise EveryCalcError(f"no equation gives the derivative of {', '.join(missing)}.")
 
     # Merge states that integrate the same expression from the same start.
-    kept = []
+    kept, merged = [], {}
     for v in states:
         twin = next((k for k in kept if k.start == v.start
                      and ca.is_equal(ca.simplify(ode_of[k.name]), ca.simplify(ode_of[v.name]), 20)), None)
@@ -168,6 +177,7 @@ def flatten(system: System) -> Dae:
             kept.append(v)
         else:
             observed[v.name] = twin.sym
+            merged[v.name] = twin.name
             substitute([v.sym], [twin.sym])
             ode_of = {n: ca.substitute(e, v.sym, twin.sym) for n, e in ode_of.items()}
     ode = [ode_of[v.name] for v in kept]
@@ -188,6 +198,9 @@ def flatten(system: System) -> Dae:
         observed=observed,
         units={v.name: v.unit for v in all_vars}
         | {f"{c.name}.{k}": p.unit for c in comps for k, p in c.params().items()},
+        derivation=Derivation(written, [v.name for v in all_vars], eliminated, ode_eq, rest_ids, merged,
+                              {f"{c.name}.{k}": c._param_syms[k] for c in comps for k in c.params()
+                               if k not in c.param_values}),
     )
 
 

@@ -186,12 +186,33 @@ class TwoFlange(Component):
 # relative rounding at the corner, and nothing anyone can measure elsewhere.
 SOFTNESS = 1e-6
 
+# So that inspection can print clamp(x, lo, hi) and bound(x, lo, hi) rather than
+# their smooth expansions: the node each call returns (CasADi's element_hash, its
+# address) -> (function, x, lo, hi, size).  An entry holds its node, so the address
+# is not reused while it is listed; the oldest go first past _NAMED_MAX.
+_NAMED: dict[int, tuple] = {}
+_NAMED_MAX = 100_000
+
+
+def _record(fn: str, out, x, lo, hi, size):
+    if isinstance(out, ca.SX) and out.is_scalar() and not out.is_constant():
+        if len(_NAMED) >= _NAMED_MAX:
+            del _NAMED[next(iter(_NAMED))]
+        _NAMED[out.element_hash()] = (out, fn, *(ca.SX(a) for a in (x, lo, hi, size)))
+    return out
+
+
+def named_node(e) -> tuple | None:
+    """(function, x, lo, hi, size) if e is the node a smooth_clamp or soft_bound returned."""
+    entry = _NAMED.get(e.element_hash())
+    return entry[1:] if entry is not None else None
+
 
 def smooth_clamp(x, lo, hi, size):
     """clamp(x, lo, hi) with the corners rounded over SOFTNESS * size."""
     w2 = (SOFTNESS * size) ** 2
     above_lo = (x + lo + ca.sqrt((x - lo) ** 2 + w2)) / 2
-    return (above_lo + hi - ca.sqrt((above_lo - hi) ** 2 + w2)) / 2
+    return _record("clamp", (above_lo + hi - ca.sqrt((above_lo - hi) ** 2 + w2)) / 2, x, lo, hi, size)
 
 
 def soft_bound(x, lo, hi, size):
@@ -200,5 +221,6 @@ def soft_bound(x, lo, hi, size):
     terminal voltage at full duty), where smooth_clamp would be off by half the
     rounding all the time."""
     w = SOFTNESS * size
-    return ca.if_else(x > hi, hi + w * ca.tanh((x - hi) / w),
-                      ca.if_else(x < lo, lo + w * ca.tanh((x - lo) / w), x))
+    return _record("bound", ca.if_else(x > hi, hi + w * ca.tanh((x - hi) / w),
+                                       ca.if_else(x < lo, lo + w * ca.tanh((x - lo) / w), x)),
+                   x, lo, hi, size)

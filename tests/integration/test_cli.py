@@ -223,7 +223,7 @@ def test_inspect_json_case_b():
     proc = run("inspect", MODELS / "case_b_elevator.toml", "--json")
     assert proc.returncode == 0, proc.stderr
     d = json.loads(proc.stdout)
-    assert set(d) == {"states", "algebraic", "parameters", "equations", "observed"}
+    assert set(d) >= {"states", "algebraic", "parameters", "equations", "observed"}
     assert [s["name"] for s in d["states"]] == ["load.s", "load.v"]
     assert [s["unit"] for s in d["states"]] == ["m", "m/s"]
     assert len(d["algebraic"]) == 1
