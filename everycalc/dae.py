@@ -117,3 +117,13 @@ class Dae:
         from .inspection.equations import flat_json, readable
 
         return flat_json(self, readable(self))
+
+    def _repr_latex_(self) -> str:
+        from .inspection.latex import dae_latex
+
+        return "$$" + dae_latex(self) + "$$"
+
+    def _repr_html_(self) -> str:
+        from .inspection.equations import flat_html
+
+        return flat_html(self)

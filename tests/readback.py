@@ -27,7 +27,8 @@ def bound(x, lo, hi):
 
 OPERATORS = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
              ast.Div: lambda a, b: a / b, ast.Pow: lambda a, b: a ** b}
-FUNCTIONS = {"clamp": clamp, "bound": bound, "cos": math.cos, "sin": math.sin, "sqrt": math.sqrt}
+FUNCTIONS = {"clamp": clamp, "bound": bound, "cos": math.cos, "sin": math.sin, "sqrt": math.sqrt,
+             "tanh": math.tanh, "exp": math.exp, "log": math.log}
 
 
 def dotted(node) -> str:
@@ -86,8 +87,8 @@ def terms_scale(expr: str, env: dict) -> float:
 def statements(text: str) -> dict[str, list[str]]:
     """Section -> its statements, continuation lines joined and comments dropped.
 
-    In the components section, a line with a comment is a parameter (kept apart) and
-    the rest are the equations as written."""
+    In the components section, a line with a comment or a ``:=`` is a parameter (kept
+    apart) and the rest are the equations as written."""
     out, section, sub = {}, None, None
     for line in text.splitlines():
         indent = len(line) - len(line.lstrip())
@@ -103,7 +104,7 @@ def statements(text: str) -> dict[str, list[str]]:
             continue
         key = sub or section
         if section == "components" and indent == 4:
-            key = ("parameters" if "    # " in line else "variables" if body.startswith("variables:")
+            key = ("parameters" if "    # " in line or " := " in body else "variables" if body.startswith("variables:")
                    else "components")
         if indent == (2 if section == "connections" else 4):
             out.setdefault(key, []).append(body)

@@ -23,14 +23,14 @@ from .expr import Expr, from_sx, inline, name, solve, split, text, wrap_line
 
 # Printed with the flat system: the definitions of the named functions, exact for
 # the smooth versions in components/base.py (in every use the size is hi).
-LEGEND = [
-    "clamp(x, lo, hi) = (a + hi - sqrt((a - hi)^2 + w^2))/2, a = (x + lo + sqrt((x - lo)^2 + w^2))/2, "
-    "w = 1e-6*hi",
-    "  (x limited to [lo, hi], its corners rounded over 1e-6 of hi)",
-    "bound(x, lo, hi) = hi + w*tanh((x - hi)/w) if x > hi; lo + w*tanh((x - lo)/w) if x < lo; x otherwise; "
-    "w = 1e-6*hi",
-    "  (x exactly inside [lo, hi]; beyond, within 1e-6 of hi of the bound)",
-]
+LEGEND = {
+    "clamp": ["clamp(x, lo, hi) = (a + hi - sqrt((a - hi)^2 + w^2))/2, a = (x + lo + sqrt((x - lo)^2 + w^2))/2, "
+              "w = 1e-6*hi",
+              "  (x limited to [lo, hi], its corners rounded over 1e-6 of hi)"],
+    "bound": ["bound(x, lo, hi) = hi + w*tanh((x - hi)/w) if x > hi; lo + w*tanh((x - lo)/w) if x < lo; "
+              "x otherwise; w = 1e-6*hi",
+              "  (x exactly inside [lo, hi]; beyond, within 1e-6 of hi of the bound)"],
+}
 
 
 @dataclass
@@ -232,9 +232,10 @@ def flat_lines(dae: Dae, r: Readable, width: int = 159) -> list[str]:
     if r.residuals:
         out.append(f"  residuals, driven to zero by the algebraic unknowns ({', '.join(dae.z_names)}):")
         out += [s for line in r.residuals for s in line.lines(width=width)]
-    if any(e.name in ("clamp", "bound") for e in _calls(r)):
+    used = [fn for fn in LEGEND if any(e.name == fn for e in _calls(r))]
+    if used:
         out.append("  functions:")
-        out += ["    " + s for s in LEGEND]
+        out += ["    " + s for fn in used for s in LEGEND[fn]]
     return out
 
 

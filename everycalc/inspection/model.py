@@ -92,7 +92,8 @@ def lines(mech, path: str | Path | None = None, width: int = 159) -> list[str]:
                 note = p["doc"] + (f"; {p['written']}" if "written" in p else "")
             else:
                 head, note = f"    {full} := {p['bound']}", f"{p['doc']} (bound)"
-            out += wrap_line(f"{head:<44}", "", width, f"    # {note}")
+            one = f"{head:<44}    # {note}"
+            out += [one] if len(one) <= width else wrap_line(f"    {full} := ", p["bound"], width) + [f"{'':8}# {note}"]
         if comp["variables"]:
             out += wrap_line("    variables: ", ", ".join(f"{v['name']} [{v['unit']}]"
                                                           for v in comp["variables"]), width)

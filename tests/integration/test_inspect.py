@@ -7,6 +7,8 @@ documented definitions) and evaluated at random states, algebraic unknowns and
 parameters; the flat DAE's residuals, evaluated by CasADi at the same point, must
 come out the same to 1e-12 relative.
 """
+import json
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -120,3 +122,27 @@ def test_json_observed_are_the_flat_daes(path):
     want = np.array(ca.Function("obs", [dae.xs, dae.zs, dae.ps], [ca.vertcat(*dae.observed.values())])(x, z, p)).ravel()
     for n, w in zip(names, want):
         assert close(evaluate(observed[n], env), w, terms_scale(observed[n], env)), (n, observed[n])
+
+
+@pytest.mark.parametrize("path", BUNDLED, ids=lambda p: p.stem)
+def test_no_casadi_temporaries_and_functions_by_name(path, capsys):
+    """Text and JSON: no ``@n`` anywhere, no line of 160 characters or more, and the
+    smooth limits appear as clamp and bound, never as their expansions."""
+    from everycalc.cli import main
+
+    assert main(["inspect", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert main(["inspect", str(path), "--json"]) == 0
+    raw = capsys.readouterr().out
+    d = json.loads(raw)
+    assert "@" not in text and "@" not in raw
+    assert max(len(line) for line in text.splitlines()) < 160
+    assert "tanh" not in text.split("  functions:")[0] and "sqrt" not in text.split("  functions:")[0]
+    names = {c["name"] for c in d["components"]}
+    limited, traction = "controller.current_limit" in d["parameters"], "traction" in names
+    assert ("clamp(" in text) == (limited or traction)
+    assert ("bound(" in text) == limited
+    assert set(d) >= {"states", "algebraic", "parameters", "equations", "components", "connections",
+                      "assignments", "residuals", "observed"}
+    assert len(d["components"]) == len(names) == len(everycalc.load(path).system.components)
+    assert all(" := " in a for a in d["assignments"]) and all(r.startswith("0 = ") for r in d["residuals"])
