@@ -21,11 +21,13 @@ class Derivation:
     """How flattening got from the equations as written to this DAE (for inspection).
 
     ``equations`` are the components' and connections' residuals, untouched, with
-    their origin; the indices below point into that list.
+    their origin; the indices below point into that list.  Which equation gives which
+    eliminated unknown is left to inspection (equations.py), which matches them on the
+    equations as written: flattening's own order pairs an unknown with an equation it
+    entered only by substitution.
     """
     equations: list[tuple[ca.SX, str]]
     variables: list[str]              # every variable, in declaration order
-    eliminated: list[tuple[str, int]]  # (unknown, the equation that gave it), in elimination order
     ode: dict[str, int]               # state (kept or merged) -> its derivative equation
     alg: list[int]                    # one per residual of ``Dae.alg``
     merged: dict[str, str]            # state -> the state it was merged into (the same integral)

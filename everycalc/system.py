@@ -90,11 +90,9 @@ def flatten(system: System) -> Dae:
 
     eqs = system.equations()
     observed: dict[str, ca.SX] = {}
-    # For inspection: which equation as written each residual still is, and which
-    # equation determined each eliminated unknown, in the order of elimination.
+    # For inspection: the equations as written, and which of them each residual still is.
     written = list(eqs)
     eq_ids = list(range(len(eqs)))
-    eliminated: list[tuple[str, int]] = []
 
     def substitute(names_syms, exprs):
         nonlocal eqs
@@ -125,7 +123,7 @@ def flatten(system: System) -> Dae:
                 if expr is not None:
                     eqs.pop(idx)
                     has_der.pop(idx)
-                    eliminated.append((s.name(), eq_ids.pop(idx)))
+                    eq_ids.pop(idx)
                     del unknowns[s.name()]
                     observed[s.name()] = expr
                     substitute([s], [expr])
@@ -198,7 +196,7 @@ def flatten(system: System) -> Dae:
         observed=observed,
         units={v.name: v.unit for v in all_vars}
         | {f"{c.name}.{k}": p.unit for c in comps for k, p in c.params().items()},
-        derivation=Derivation(written, [v.name for v in all_vars], eliminated, ode_eq, rest_ids, merged,
+        derivation=Derivation(written, [v.name for v in all_vars], ode_eq, rest_ids, merged,
                               {f"{c.name}.{k}": c._param_syms[k] for c in comps for k in c.params()
                                if k not in c.param_values}),
     )

@@ -12,10 +12,10 @@ import os
 import sys
 
 from ..errors import EveryCalcError
-from . import inspect, motors, solve
+from . import inspect, linearize, motors, solve
 
 # In the order ``everycalc --help`` lists them.
-COMMANDS = [solve, inspect, motors]
+COMMANDS = [solve, inspect, linearize, motors]
 
 DESCRIPTION = """\
 EveryCalc: how fast, how much current, and how long until a motor-driven
@@ -31,7 +31,8 @@ examples:
   everycalc solve models/case_b_elevator.toml              table in the file's units
   everycalc solve models/case_b_elevator.toml --json       SI figures as JSON
   everycalc solve models/case_b_elevator.toml --plot b.png the transient as a figure
-  everycalc inspect models/case_b_elevator.toml            the flat model's equations
+  everycalc inspect models/case_b_elevator.toml            the model's equations, as written and flat
+  everycalc linearize models/case_b_elevator.toml          A, B, C, D and the feedforward constants
   everycalc motors                                         the motor library
 """
 

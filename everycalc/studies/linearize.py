@@ -1,0 +1,230 @@
+"""The linear model around an operating point, and WPILib's feedforward constants.
+
+Around (x0, u0), with the input u the duty cycle (the parameter ``controller.duty``)
+and z eliminated through the implicit function theorem on 0 = g(x, z, u),
+dz/dx = -(g_z)^-1 g_x and dz/du = -(g_z)^-1 g_u, so
+    A = f_x + f_z dz/dx,   B = f_u + f_z dz/du,
+    C = h_x + h_z dz/dx,   D = h_u + h_z dz/du,
+every partial by CasADi's AD of the flat DAE, with h the outputs position, speed,
+motor current (per motor), supply current and bus voltage.  ``B_volts`` is B per
+volt of the commanded terminal voltage duty x bus, the bus held at its value at the
+point: B divided by that bus voltage (the battery's sag under the change is in B).
+
+A limit that holds (a current limit at rest, traction slipping) makes some entries
+exactly zero in the seed's kinked model; the smooth corner leaves them at ~1e-14
+of their size.  Each entry is compared with the same entry with the limits lifted
+(their parameters x1000): below 1e-6 of it, it is the limit's zero and is reported
+as 0, with a note saying which limit holds.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from ..errors import EveryCalcError
+from ..mechanism import Mechanism
+from .evaluate import Evaluator
+
+INPUT = "controller.duty"
+TERMINAL = "controller.v_out"           # the terminal voltage the controller applies
+LIMITS = {"controller.current_limit": "the current limit holds the motor current",
+          "traction.friction_coefficient": "the wheels slip at the traction limit"}
+LIFT, ZERO_BELOW = 1e3, 1e-6
+
+
+@dataclass
+class LinearModel:
+    """d(dx)/dt = A dx + B du, dy = C dx + D du around one operating point (SI)."""
+    label: str
+    at: dict[str, float]
+    states: list[str]
+    outputs: list[str]
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    bus_voltage: float
+    xdot: np.ndarray                    # der(x) at the point: zero only at an equilibrium
+    notes: list[str] = field(default_factory=list)
+    inputs: tuple[str, ...] = ("duty_cycle",)
+
+    @property
+    def B_volts(self) -> np.ndarray:
+        return self.B / self.bus_voltage
+
+    @property
+    def D_volts(self) -> np.ndarray:
+        return self.D / self.bus_voltage
+
+    @property
+    def eigenvalues(self) -> np.ndarray:
+        return np.linalg.eigvals(self.A)
+
+    @property
+    def time_constants(self) -> list[float | None]:
+        """-1/Re(lambda) for each decaying mode; None for one that does not decay."""
+        return [float(-1 / ev.real) if ev.real < 0 else None for ev in self.eigenvalues]
+
+    @property
+    def input_has_no_effect(self) -> bool:
+        return not np.any(self.B)
+
+
+class Linearizer:
+    """The Jacobians of a mechanism's flat DAE, built once; numbers at any point."""
+
+    def __init__(self, mech: Mechanism):
+        dae = mech.dae
+        if INPUT not in dae.p_names:
+            raise EveryCalcError(f"{mech.name} has no {INPUT} parameter to linearize in.")
+        self.mech, self.dae, self.ev = mech, dae, Evaluator(mech)
+        self.outputs = [mech.position, mech.speed, mech.motor_current, mech.supply_current, mech.bus_voltage]
+        self.k_input = dae.p_names.index(INPUT)
+
+    @cached_property
+    def jacobians(self) -> ca.Function:
+        """(x, z, p) -> f_x, f_z, f_u, g_x, g_z, g_u, h_x, h_z, h_u, h, der(x); h ends with the
+        terminal voltage (for the feedforward), after the outputs."""
+        dae = self.dae
+        u = dae.p[self.k_input]
+        h = ca.vertcat(*[dae.expr(n) for n in self.outputs + [TERMINAL]])
+        parts = []
+        for e in (dae.odes, dae.algs, h):
+            parts += [ca.jacobian(e, dae.xs), ca.jacobian(e, dae.zs), ca.jacobian(e, u)]
+        return ca.Function("lin", [dae.xs, dae.zs, dae.ps], parts + [h, dae.odes])
+
+    def raw(self, x: np.ndarray, p: np.ndarray, z: np.ndarray | None = None):
+        """A, B, C, D (C and D with the terminal voltage's row last), h and der(x) at (x, p)."""
+        z = self.ev.z_continued(x, p) if z is None else z
+        fx, fz, fu, gx, gz, gu, hx, hz, hu, h, xdot = (np.array(m, dtype=float) for m in self.jacobians(x, z, p))
+        if self.dae.z:
+            dzdx, dzdu = -np.linalg.solve(gz, gx), -np.linalg.solve(gz, gu)
+        else:
+            dzdx, dzdu = np.zeros((0, len(x))), np.zeros((0, 1))
+        return fx + fz @ dzdx, fu + fz @ dzdu, hx + hz @ dzdx, hu + hz @ dzdu, h.ravel(), xdot.ravel()
+
+    def lifted(self, p: np.ndarray, which: list[str] | None = None) -> np.ndarray:
+        """p with the limits (all, or ``which``) lifted out of reach."""
+        q = p.copy()
+        for name in which if which is not None else LIMITS:
+            if name in self.dae.p_names:
+                q[self.dae.p_names.index(name)] *= LIFT
+        return q
+
+    def at(self, position: float = 0.0, speed: float = 0.0, p: np.ndarray | None = None,
+           label: str = "") -> LinearModel:
+        p = self.dae.parameters() if p is None else p
+        x = self.ev.state(position, speed)
+        A, B, C, D, h, xdot = self.raw(x, p)
+        mats, notes = [A, B, C[:-1], D[:-1]], []
+        for name, why in LIMITS.items():
+            if name not in self.dae.p_names:
+                continue
+            fa, fb, fc, fd = self.raw(x, self.lifted(p, [name]))[:4]
+            ref = [fa, fb, fc[:-1], fd[:-1]]
+            held = [np.abs(m) < ZERO_BELOW * np.abs(r) for m, r in zip(mats, ref)]
+            if any(k.any() for k in held):
+                mats = [np.where(k, 0.0, m) for m, k in zip(mats, held)]
+                notes.append(f"{why} here: entries it makes zero are 0 (below {ZERO_BELOW:g} of their "
+                             "value with the limit lifted)")
+        model = LinearModel(label, {"position": position, "speed": speed}, self.dae.x_names, self.outputs,
+                            *mats, bus_voltage=float(h[4]), xdot=xdot, notes=notes)
+        duty = p[self.k_input]
+        if abs(duty) == 1 and not model.input_has_no_effect:
+            model.notes.append(f"the duty cycle is at its limit {duty:g}: B and D are for a move back from it "
+                               "(the terminal voltage cannot pass the bus voltage)")
+        if model.input_has_no_effect:
+            model.notes.append("the duty cycle has no effect on the motion here: B = 0")
+        k = self.dae.x_names.index(self.mech.speed)
+        free = float(self.ev.free_fn(p))
+        if abs(xdot[k]) > 1e-9 * (abs(A[k, k]) * free + abs(B[k, 0])):
+            model.notes.append(f"the mechanism accelerates here (der({self.mech.speed}) = {xdot[k]:.6g}): "
+                               "the model is of deviations along that motion")
+        return model
+
+
+def default_points(mech: Mechanism) -> list[tuple[str, float, float]]:
+    """At rest at the start, and at the loaded speed (when the mechanism has one)."""
+    from .steady_state import steady_state
+
+    points = [("at rest at the start", 0.0, 0.0)]
+    loaded = steady_state(mech).loaded_speed
+    if loaded:
+        points.append(("at the loaded speed", 0.0, loaded))
+    return points
+
+
+def linearize(mech: Mechanism, points: list[tuple[str, float, float]] | None = None,
+              p: np.ndarray | None = None) -> list[LinearModel]:
+    """The linear model at each (label, position, speed); by default ``default_points``."""
+    lin = Linearizer(mech)
+    return [lin.at(pos, speed, p, label) for label, pos, speed in (points or default_points(mech))]
+
+
+@dataclass
+class Feedforward:
+    """WPILib's feedforward constants: V = kS*sgn(v) + kG [* cos(angle) for an arm] + kV*v + kA*a."""
+    kind: str            # "simple", "elevator" (a constant load: gravity, a resisting force) or "arm"
+    kS: float
+    kV: float            # V per m/s or per rad/s
+    kA: float            # V per m/s^2 or per rad/s^2
+    kG: float            # V
+    units: dict[str, str]
+    notes: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {"kind": self.kind, "kS": self.kS, "kV": self.kV, "kA": self.kA, "kG": self.kG,
+                "units": self.units, "notes": self.notes}
+
+
+CONVENTION = ("the gearbox efficiency multiplies the whole output torque (seed eq 3), the back-EMF part "
+              "too, so kV = V_nom*G/(r*w_free) carries no 1/eta; kA and kG do")
+
+
+def feedforward(mech: Mechanism, p: np.ndarray | None = None) -> Feedforward:
+    """The voltage the motors need, from the model: with a = (V - kG - kV*v)/kA at the terminal
+    voltage V, kA = 1/(da/dV) and kV = -kA*(da/dv at constant V), each from the linearization
+    in the duty cycle (the battery's sag cancels: both derivatives carry it); kG is the voltage
+    that holds the load at rest (for an arm, the cos coefficient: held horizontal minus held
+    vertical).  The limits are lifted: the constants describe the motors and the mechanism."""
+    lin = Linearizer(mech)
+    dae = mech.dae
+    p = lin.lifted(dae.parameters() if p is None else p)
+    k = dae.x_names.index(mech.speed)
+
+    def at_rest(position: float) -> tuple[float, float, float]:
+        A, B, C, D, h, xdot = lin.raw(lin.ev.state(position, 0.0), p)
+        a_v, a_d, v_v, v_d = A[k, k], B[k, 0], C[-1, k], D[-1, 0]
+        k_a = v_d / a_d
+        return k_a, -(a_v * v_d - a_d * v_v) / a_d, h[-1] - k_a * xdot[k]
+
+    v_scale = abs(lin.raw(lin.ev.state(), p)[4][-1])
+
+    def volts(v: float) -> float:
+        """Below 1e-9 of the terminal voltage, a hold voltage is the smooth limits' rounding."""
+        return 0.0 if abs(v) <= 1e-9 * v_scale else float(v)
+
+    k_a, k_v, hold = at_rest(0.0)
+    hold = volts(hold)
+    rotary = mech.kind == "rotary"
+    units = {"kS": "V", "kV": "V*s/rad" if rotary else "V*s/m", "kA": "V*s^2/rad" if rotary else "V*s^2/m",
+             "kG": "V"}
+    notes = [CONVENTION]
+    if "arm" in mech.system.components:
+        start = p[dae.p_names.index("arm.start_angle")]
+        horizontal, vertical = volts(at_rest(-start)[2]), volts(at_rest(np.pi / 2 - start)[2])
+        if vertical:
+            notes.append(f"a constant resisting torque needs {vertical:.6g} V at every angle; ArmFeedforward has "
+                         "no term for it (add it to kS for motion forwards)")
+        return Feedforward("arm", 0.0, float(k_v), float(k_a), horizontal - vertical, units, notes)
+    if "spring" in mech.system.components:
+        notes.append("the spring's force changes with position: kG is the voltage that holds the start position")
+    if hold == 0.0 or rotary:
+        if rotary and hold:
+            notes.append(f"a constant resisting torque needs {hold:.6g} V at any speed; SimpleMotorFeedforward "
+                         "has no term for it (add it to kS for motion forwards)")
+        return Feedforward("simple", 0.0, float(k_v), float(k_a), 0.0, units, notes)
+    return Feedforward("elevator", 0.0, float(k_v), float(k_a), hold, units, notes)
