@@ -3,6 +3,7 @@ feedforward constants (kS, kV, kA, kG) in WPILib's conventions."""
 from __future__ import annotations
 
 import json
+import textwrap
 
 from ..errors import EveryCalcError
 from .common import native_stderr_quiet
@@ -68,14 +69,18 @@ def text(mech, models, ff) -> list[str]:
                        ["duty_cycle", "per volt"])
         eig = ", ".join(f"{e.real:.6g}" if e.imag == 0 else f"{e.real:.6g}{e.imag:+.6g}j" for e in m.eigenvalues)
         tc = ", ".join("-" if t is None else f"{t:.6g} s" for t in m.time_constants)
-        out += [f"  eigenvalues: {eig} (1/s); time constants: {tc}"] + [f"  note: {n}" for n in m.notes]
+        out += [f"  eigenvalues: {eig} (1/s); time constants: {tc}"] + _notes(m.notes)
     classes = {"simple": "SimpleMotorFeedforward", "elevator": "ElevatorFeedforward", "arm": "ArmFeedforward"}
     u = ff.units
     out += ["", f"feedforward ({classes[ff.kind]}; V = kS*sgn(v) + kG{'*cos(angle)' if ff.kind == 'arm' else ''}"
                 " + kV*v + kA*a):",
             f"  kS = {ff.kS:.6g} {u['kS']}   kG = {ff.kG:.6g} {u['kG']}   kV = {ff.kV:.6g} {u['kV']}   "
             f"kA = {ff.kA:.6g} {u['kA']}"]
-    return out + [f"  note: {n}" for n in ff.notes]
+    return out + _notes(ff.notes)
+
+
+def _notes(notes: list[str]) -> list[str]:
+    return [s for n in notes for s in textwrap.wrap(n, 150, initial_indent="  note: ", subsequent_indent="        ")]
 
 
 def _json(models, ff) -> dict:

@@ -94,7 +94,8 @@ def draw(mech):
             ax.plot(*hub, "o", color=colour, markersize=4)
             segments = [(e, hub, p) for e, p in zip(ends, ports)]
         for (x0, y0), (x1, y1), p in segments:
-            ax.add_line(Line2D([x0, x1], [y0, y1], color=colour, linewidth=1.6, gid=f"connection:{k}:{p.owner}.{p.name}"))
+            ax.add_line(Line2D([x0, x1], [y0, y1], color=colour, linewidth=1.6,
+                               gid=f"connection:{k}:{p.owner}.{p.name}"))
         for p, (x, y) in zip(ports, ends):
             ax.text(x, y + 0.08, p.name, fontsize=6, ha="center", va="bottom", color=colour)
     present = {ports[0].kind for ports in system.connections}

@@ -223,32 +223,63 @@ def _level(e: Expr) -> int:
     return 5
 
 
-def text(e: Expr) -> str:
-    """Plain text with the usual precedence; powers as ``^``."""
-    def wrap(a: Expr, least: int) -> str:
-        s = text(a)
-        return f"({s})" if _level(a) < least else s
+class Style:
+    """How ``render`` spells each piece; plain text here, LaTeX in latex.py."""
+    times = "*"
+
+    def name(self, n: str) -> str:
+        return n
+
+    def number(self, v: float) -> str:
+        return _number(v)
+
+    def call(self, fn: str, args: list[str]) -> str:
+        return f"{fn}({', '.join(args)})"
+
+    def paren(self, s: str) -> str:
+        return f"({s})"
+
+    def divide(self, a: Expr, b: Expr, go) -> str:
+        return f"{go(a, 2)}/{go(b, 4)}"
+
+    def power(self, a: Expr, b: Expr, go) -> str:
+        return f"{go(a, 5)}^{go(b, 5)}"
+
+
+def render(e: Expr, style: Style) -> str:
+    """e with the usual precedence: parentheses only where the tree needs them."""
+    def go(a: Expr, least: int) -> str:
+        s = render(a, style)
+        return style.paren(s) if _level(a) < least else s
 
     if e.op == "name":
-        return e.name
+        return style.name(e.name)
     if e.op == "num":
-        return _number(e.value)
+        return style.number(e.value)
     if e.op == "call":
-        return f"{e.name}({', '.join(text(a) for a in e.args)})"
+        return style.call(e.name, [render(a, style) for a in e.args])
     if e.op == "neg":
-        return "-" + wrap(e.args[0], 2)
+        return "-" + go(e.args[0], 2)
     a, b = e.args
     if e.op == "+":
         if b.op == "neg":
-            return f"{wrap(a, 1)} - {wrap(b.args[0], 2)}"
-        return f"{wrap(a, 1)} + {wrap(b, 1)}" if _level(b) != 3 else f"{wrap(a, 1)} + ({text(b)})"
+            return f"{go(a, 1)} - {go(b.args[0], 2)}"
+        return f"{go(a, 1)} + {go(b, 1) if _level(b) != 3 else style.paren(render(b, style))}"
     if e.op == "-":
-        return f"{wrap(a, 1)} - {wrap(b, 2)}"
+        return f"{go(a, 1)} - {go(b, 2)}"
     if e.op == "*":
-        return f"{wrap(a, 2)}*{wrap(b, 4)}" if _level(b) == 3 else f"{wrap(a, 2)}*{wrap(b, 2)}"
+        return f"{go(a, 2)}{style.times}{go(b, 4) if _level(b) == 3 else go(b, 2)}"
     if e.op == "/":
-        return f"{wrap(a, 2)}/{wrap(b, 4)}"
-    return f"{wrap(a, 5)}^{wrap(b, 5)}"
+        return style.divide(a, b, go)
+    return style.power(a, b, go)
+
+
+TEXT = Style()
+
+
+def text(e: Expr) -> str:
+    """Plain text with the usual precedence; powers as ``^``."""
+    return render(e, TEXT)
 
 
 def wrap_line(head: str, body: str, width: int = 159, tail: str = "") -> list[str]:

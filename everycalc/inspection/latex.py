@@ -8,7 +8,7 @@ and each renders on its own in matplotlib's mathtext (the tests check it).
 from __future__ import annotations
 
 from .equations import Readable, readable
-from .expr import ZERO, Expr, _level, split
+from .expr import ZERO, Expr, Style, _number, render, split
 
 GREEK = {"tau": r"\tau", "phi": r"\varphi", "w": r"\omega", "mu": r"\mu", "eta": r"\eta"}
 FUNCTIONS = {"cos": r"\cos", "sin": r"\sin", "tan": r"\tan", "exp": r"\exp", "log": r"\log", "tanh": r"\tanh"}
@@ -33,44 +33,40 @@ def name_latex(n: str) -> str:
     return symbol + (f"_{{{_rm(sub)}}}" if sub else "")
 
 
-def _number(v: float) -> str:
-    s = repr(float(v)) if v != int(v) or abs(v) >= 1e15 else str(int(v))
-    if "e" in s:
-        mant, exp = s.split("e")
-        return (rf"{mant} \times " if mant not in ("1", "1.0") else "") + f"10^{{{int(exp)}}}"
-    return s
+class LatexStyle(Style):
+    times = r" \, "
+
+    def name(self, n: str) -> str:
+        return name_latex(n)
+
+    def number(self, v: float) -> str:
+        s = _number(v)
+        if "e" in s:
+            mant, exp = s.split("e")
+            return (rf"{mant} \times " if mant != "1" else "") + f"10^{{{int(exp)}}}"
+        return s
+
+    def call(self, fn: str, args: list[str]) -> str:
+        if fn == "sqrt":
+            return rf"\sqrt{{{', '.join(args)}}}"
+        head = FUNCTIONS.get(fn, r"\operatorname{" + fn + "}")
+        return head + r"\left(" + ", ".join(args) + r"\right)"
+
+    def paren(self, s: str) -> str:
+        return rf"\left({s}\right)"
+
+    def divide(self, a: Expr, b: Expr, go) -> str:
+        return rf"\frac{{{go(a, 0)}}}{{{go(b, 0)}}}"
+
+    def power(self, a: Expr, b: Expr, go) -> str:
+        return f"{{{go(a, 5)}}}^{{{go(b, 0)}}}"
+
+
+LATEX = LatexStyle()
 
 
 def latex(e: Expr) -> str:
-    def wrap(a: Expr, least: int) -> str:
-        s = latex(a)
-        return rf"\left({s}\right)" if _level(a) < least else s
-
-    if e.op == "name":
-        return name_latex(e.name)
-    if e.op == "num":
-        return _number(e.value)
-    if e.op == "call":
-        args = ", ".join(latex(a) for a in e.args)
-        if e.name == "sqrt":
-            return rf"\sqrt{{{args}}}"
-        fn = FUNCTIONS.get(e.name, rf"\operatorname{{{e.name}}}")
-        return rf"{fn}\left({args}\right)"
-    if e.op == "neg":
-        return "-" + wrap(e.args[0], 2)
-    a, b = e.args
-    if e.op == "+":
-        if b.op == "neg":
-            return f"{latex(a)} - {wrap(b.args[0], 2)}"
-        return f"{latex(a)} + {wrap(b, 1) if _level(b) != 3 else latex(b)}"
-    if e.op == "-":
-        return f"{latex(a)} - {wrap(b, 2)}"
-    if e.op == "*":
-        return rf"{wrap(a, 2)} \, {wrap(b, 4) if _level(b) == 3 else wrap(b, 2)}"
-    if e.op == "/":
-        return rf"\frac{{{latex(a)}}}{{{latex(b)}}}"
-    base = wrap(a, 5)
-    return f"{{{base}}}^{{{latex(b)}}}"
+    return render(e, LATEX)
 
 
 def equation_latex(res: Expr) -> str:

@@ -79,7 +79,7 @@ def structure_lines(dae, s: dict) -> list[str]:
     for i in range(len(eqs)):
         row = " ".join(f"{'*' if (i, j) in marks else '.':<4}" for j in range(len(unk)))
         known = " ".join(f"{'*' if (i, k) in read else '.':<{len(n)}}" for k, n in enumerate(dae.x_names))
-        out.append(f"  e{i + 1:<3} {row} | {known}")
+        out.append(f"  e{i + 1:<3} {row} | {known}".rstrip())
     out.append("block-triangular order (each block solved after those above it):")
     for k, b in enumerate(s["blocks"]):
         what = (f"algebraic loop of {len(b['unknowns'])}" if not b["unknowns"][0].startswith("der(")

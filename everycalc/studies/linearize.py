@@ -181,7 +181,7 @@ class Feedforward:
 
 
 CONVENTION = ("the gearbox efficiency multiplies the whole output torque (seed eq 3), the back-EMF part "
-              "too, so kV = V_nom*G/(r*w_free) carries no 1/eta; kA and kG do")
+              "too, so kV = {kv} carries no 1/eta; kA and kG do")
 
 
 def feedforward(mech: Mechanism, p: np.ndarray | None = None) -> Feedforward:
@@ -212,7 +212,7 @@ def feedforward(mech: Mechanism, p: np.ndarray | None = None) -> Feedforward:
     rotary = mech.kind == "rotary"
     units = {"kS": "V", "kV": "V*s/rad" if rotary else "V*s/m", "kA": "V*s^2/rad" if rotary else "V*s^2/m",
              "kG": "V"}
-    notes = [CONVENTION]
+    notes = [CONVENTION.format(kv="V_nom*G/w_free" if rotary else "V_nom*G/(r*w_free)")]
     if "arm" in mech.system.components:
         start = p[dae.p_names.index("arm.start_angle")]
         horizontal, vertical = volts(at_rest(-start)[2]), volts(at_rest(np.pi / 2 - start)[2])
