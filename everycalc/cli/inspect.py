@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 from ..errors import EveryCalcError
 from .common import check_output_path
@@ -42,6 +43,7 @@ def run(args) -> int:
         print(json.dumps(s, indent=2) if args.json else "\n".join(structure_lines(mech.dae, s)))
         if args.plot:
             from ..inspection.structure import spy_plot
+            _writing(args.plot)
             spy_plot(mech.dae, s, args.plot)
     elif args.latex:
         from ..inspection.latex import mechanism_latex
@@ -54,6 +56,7 @@ def run(args) -> int:
         print("\n".join(lines(mech, args.file)))
     if args.diagram:
         from ..inspection.diagram import save_diagram
+        _writing(args.diagram)
         save_diagram(mech, args.diagram)
     return 0
 
@@ -71,3 +74,8 @@ def _z_at_start(mech):
             return Evaluator(mech).z_at_rest(mech.dae.parameters())
     except NoOperatingPoint:
         return None
+
+
+def _writing(path: str) -> None:
+    if sys.stderr.isatty():
+        print(f"writing {path} ...", file=sys.stderr)

@@ -94,7 +94,7 @@ def test_structure_text_and_index_zero_without_algebraic_unknowns(capsys):
     assert main(["inspect", str(MODELS / "elevator_kraken.toml"), "--structure"]) == 0
     out = capsys.readouterr().out
     assert "block 1" in out and "algebraic loop of 2" in out and "differential index: 1" in out
-    assert max(len(s) for s in out.splitlines()) < 160
+    assert max(len(s) for s in out.splitlines()) < 160 and "@" not in out
     # A bare inertia driven through no algebraic loop: flatten a code-built ODE.
     from everycalc import components as c
     sys_ = everycalc.System("ode")
