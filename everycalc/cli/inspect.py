@@ -1,44 +1,81 @@
-"""``everycalc inspect FILE``: the flat model the solver sees."""
+"""``everycalc inspect FILE``: the model as a person reads it, its structure, LaTeX, a diagram."""
 from __future__ import annotations
 
 import json
+import sys
+
+from ..errors import EveryCalcError
+from .common import check_output_path
 
 
 def add_parser(sub):
-    p = sub.add_parser("inspect", help="print the flattened model's equations",
-                       description="The flat DAE the solver sees: states, algebraic variables, "
-                                   "parameters with their values, and the equations.")
+    p = sub.add_parser("inspect", help="print the model's equations, structure, LaTeX or a diagram",
+                       description="The model the solver sees: the components with their parameters and "
+                                   "equations as written, the connections, and the flat system (states, "
+                                   "algebraic unknowns, the eliminated variables as assignments in a computing "
+                                   "order, the derivatives and the residuals).")
     p.add_argument("file", help="mechanism file (.toml)")
     p.add_argument("--json", action="store_true", help="print as JSON")
+    p.add_argument("--structure", action="store_true",
+                   help="the flat system's structure: incidence, block-triangular order, differential index")
+    p.add_argument("--plot", metavar="PNG", help="with --structure: write a spy plot of the incidence in BLT order")
+    p.add_argument("--latex", action="store_true", help="print the equations as LaTeX (an aligned environment)")
+    p.add_argument("--diagram", metavar="PNG", help="write a diagram of the components and connections")
     return p
 
 
 def run(args) -> int:
     from .. import load
 
+    if args.plot and not args.structure:
+        raise EveryCalcError("--plot draws the structure: give --structure with it "
+                             "(for the component diagram, use --diagram PNG).")
+    if args.latex and (args.json or args.structure):
+        raise EveryCalcError("--latex prints the equations alone; leave out --json and --structure.")
+    for option, value in (("--plot", args.plot), ("--diagram", args.diagram)):
+        if value:
+            check_output_path(option, value, ".png")
     mech = load(args.file)
-    d = mech.dae.describe()
-    if args.json:
-        print(json.dumps(d, indent=2))
-        return 0
-    units = mech.dae.units
-    print(f"{mech.name}: {len(d['states'])} states, {len(d['algebraic'])} algebraic, "
-          f"{len(d['parameters'])} parameters")
-    print("states:")
-    for s in d["states"]:
-        print(f"  {s['name']} [{s['unit']}], start {s['start']:g}")
-    print("algebraic:")
-    for a in d["algebraic"]:
-        print(f"  {a['name']} [{a['unit']}]")
-    print("parameters (SI):")
-    for name, value in d["parameters"].items():
-        print(f"  {name} = {value:.10g} [{units.get(name, '')}]")
-    print("equations:")
-    for e in d["equations"]:
-        print(f"  {e}")
-    own = {n: e for n, e in d["observed"].items() if n.count(".") == 1}
-    print(f"observed (eliminated, computed from the above; {len(d['observed']) - len(own)} port "
-          "aliases more with --json):")
-    for name, e in own.items():
-        print(f"  {name} [{units.get(name, '')}] = {e}")
+    if args.structure:
+        from ..inspection.structure import structure, structure_lines
+
+        s = structure(mech.dae, _z_at_start(mech))
+        print(json.dumps(s, indent=2) if args.json else "\n".join(structure_lines(mech.dae, s)))
+        if args.plot:
+            from ..inspection.structure import spy_plot
+            _writing(args.plot)
+            spy_plot(mech.dae, s, args.plot)
+    elif args.latex:
+        from ..inspection.latex import mechanism_latex
+        print(mechanism_latex(mech))
+    elif args.json:
+        from ..inspection.model import describe
+        print(json.dumps(describe(mech, args.file), indent=2))
+    else:
+        from ..inspection.model import lines
+        print("\n".join(lines(mech, args.file)))
+    if args.diagram:
+        from ..inspection.diagram import save_diagram
+        _writing(args.diagram)
+        save_diagram(mech, args.diagram)
     return 0
+
+
+def _z_at_start(mech):
+    """The algebraic unknowns at the start, for d(alg)/dz's values there (None if the bus
+    collapses at rest: the structure is printed all the same)."""
+    from ..studies.evaluate import Evaluator, NoOperatingPoint
+    from .common import native_stderr_quiet
+
+    if not mech.dae.z:
+        return None
+    try:
+        with native_stderr_quiet():
+            return Evaluator(mech).z_at_rest(mech.dae.parameters())
+    except NoOperatingPoint:
+        return None
+
+
+def _writing(path: str) -> None:
+    if sys.stderr.isatty():
+        print(f"writing {path} ...", file=sys.stderr)

@@ -188,20 +188,42 @@ class TwoFlange(Component):
 # traction cap of 1e12 times the drive's torque is more than the torque itself).
 SOFTNESS = 1e-6
 
+# So that inspection can print clamp(x, lo, hi) and bound(x, lo, hi) rather than
+# their smooth expansions: the node each call returns (CasADi's element_hash, its
+# address) -> (function, x, lo, hi, size).  An entry holds its node, so the address
+# is not reused while it is listed; the oldest go first past _NAMED_MAX.
+_NAMED: dict[int, tuple] = {}
+_NAMED_MAX = 100_000
 
-def _round_below(x, hi, w):
-    """min(x, hi) with the corner rounded over hi +- w: x - w*phi((x - hi)/w), where
-    phi(u) = (u + 1)^3 (3 - u) / 16 joins 0 (u <= -1) to u (u >= 1) with matching
-    first and second derivatives, so IDAS sees a C2 residual."""
-    u = (x - hi) / w
-    return ca.if_else(u <= -1, x, ca.if_else(u >= 1, hi, x - w * (u + 1) ** 3 * (3 - u) / 16))
+
+def _record(fn: str, out, x, lo, hi, size):
+    if isinstance(out, ca.SX) and out.is_scalar() and not out.is_constant():
+        if len(_NAMED) >= _NAMED_MAX:
+            del _NAMED[next(iter(_NAMED))]
+        _NAMED[out.element_hash()] = (out, fn, *(ca.SX(a) for a in (x, lo, hi, size)))
+    return out
+
+
+def named_node(e) -> tuple | None:
+    """(function, x, lo, hi, size) if e is the node a smooth_clamp or soft_bound returned."""
+    entry = _NAMED.get(e.element_hash())
+    return entry[1:] if entry is not None else None
+
+
+def _phi(u):
+    """0 for u <= -1, u for u >= 1, and (u + 1)^3 (3 - u) / 16 between: the two joined with
+    matching first and second derivatives, so a rounded corner leaves IDAS a C2 residual."""
+    return ca.if_else(u <= -1, 0, ca.if_else(u >= 1, u, (u + 1) ** 3 * (3 - u) / 16))
 
 
 def smooth_clamp(x, lo, hi, size):
-    """clamp(x, lo, hi), exact but within SOFTNESS * size of either bound, where its
-    corners are rounded (C2)."""
+    """clamp(x, lo, hi), exact but within w = SOFTNESS * size of either bound, where its
+    corners are rounded: min(x, hi) as x - w*phi((x - hi)/w), then max(., lo) as
+    y + w*phi((lo - y)/w).  (No negation on top: CasADi folds a - (-b) into a + b, and the
+    clamp's node would vanish from the equation that uses it, and from its printing.)"""
     w = SOFTNESS * size
-    return -_round_below(-_round_below(x, hi, w), -lo, w)
+    below_hi = x - w * _phi((x - hi) / w)
+    return _record("clamp", below_hi + w * _phi((lo - below_hi) / w), x, lo, hi, size)
 
 
 def soft_bound(x, lo, hi, size):
@@ -210,5 +232,6 @@ def soft_bound(x, lo, hi, size):
     terminal voltage at full duty), where smooth_clamp would be off by half the
     rounding all the time."""
     w = SOFTNESS * size
-    return ca.if_else(x > hi, hi + w * ca.tanh((x - hi) / w),
-                      ca.if_else(x < lo, lo + w * ca.tanh((x - lo) / w), x))
+    return _record("bound", ca.if_else(x > hi, hi + w * ca.tanh((x - hi) / w),
+                                       ca.if_else(x < lo, lo + w * ca.tanh((x - lo) / w), x)),
+                   x, lo, hi, size)
