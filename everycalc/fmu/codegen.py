@@ -1,0 +1,78 @@
+"""The per-model C sources: CasADi's generated code and the filled-in config.h.
+
+Three plain C functions of (x, z, p), generated from the same SX expressions
+the studies use: the loop's residual with its Jacobian in z (for the FMU's
+Newton solve; CasADi 3.8 cannot generate its own Newton rootfinder), the
+states' derivatives, and the outputs with the calculated parameters.
+"""
+from __future__ import annotations
+
+import importlib.resources
+import string
+from pathlib import Path
+
+import casadi as ca
+
+from .interface import DUTY, Interface
+
+GENERATED = "model_functions"
+
+
+def source_files() -> Path:
+    """The folder of the shipped generic sources (``fmu/`` in the repository)."""
+    return Path(str(importlib.resources.files("everycalc.fmu_sources")))
+
+
+def casadi_functions(iface: Interface) -> list[ca.Function]:
+    dae = iface.dae
+    args = [dae.xs, dae.zs, dae.ps]
+    empty = ca.SX(0, 1)
+    return [
+        ca.Function("ec_residual", args, [dae.algs, ca.densify(ca.jacobian(dae.algs, dae.zs))]),
+        ca.Function("ec_derivatives", args, [dae.odes]),
+        ca.Function("ec_outputs", args, [ca.vertcat(*iface.outputs),
+                                         ca.vertcat(*iface.calculated) if iface.calculated else empty]),
+    ]
+
+
+def write_generated(iface: Interface, folder: Path) -> None:
+    gen = ca.CodeGenerator(f"{GENERATED}.c", {"with_header": True})
+    for f in casadi_functions(iface):
+        gen.add(f)
+    gen.generate(str(folder) + "/")
+
+
+def _c_list(values, fmt=repr) -> str:
+    return ", ".join(fmt(v) for v in values)
+
+
+def _c_string(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def config_header(iface: Interface, model_identifier: str, token: str) -> str:
+    dae = iface.dae
+    template = (source_files() / "templates" / "config.h.in").read_text()
+    p_units = [dae.units.get(n, "1") for n in dae.p_names]
+    return string.Template(template).substitute(
+        model_name=iface.mech.name.replace("*/", "* /"),
+        model_identifier=model_identifier, token=token,
+        nx=len(dae.x), nz=len(dae.z), np=len(dae.p), ny=len(iface.outputs), nc=len(iface.calculated),
+        i_duty=iface.index(DUTY), i_resistance=iface.index("battery.resistance"),
+        i_limit=iface.index("controller.current_limit"),
+        x_start=_c_list(map(float, dae.x0)), x_nominal=_c_list(map(float, iface.x_nominal)),
+        p_start=_c_list(map(float, dae.p_values)), p_check=_c_list(iface.p_checks, str),
+        p_unit=_c_list(p_units, _c_string),
+        var_name=_c_list([v.name for v in iface.variables], _c_string),
+    )
+
+
+def write_sources(iface: Interface, folder: Path, model_identifier: str, token: str, fmi_version: int) -> list[str]:
+    """Every C source of the FMU into ``folder``; returns the names of the files to compile."""
+    src = source_files() / "src"
+    wrapper = f"fmi{fmi_version}_functions.c"
+    for name in ("model.h", "model.c", "solver.h", "solver.c", wrapper):
+        (folder / name).write_text((src / name).read_text())
+    (folder / "config.h").write_text(config_header(iface, model_identifier, token))
+    write_generated(iface, folder)
+    return [wrapper, "model.c", "solver.c", f"{GENERATED}.c"]

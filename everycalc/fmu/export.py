@@ -1,0 +1,130 @@
+"""Mechanism -> one FMU file: Model Exchange and Co-Simulation, FMI 3.0 or 2.0.
+
+The FMU carries its C sources (with ``buildDescription.xml`` for FMI 3, the
+source list in ``modelDescription.xml`` for FMI 2) and a binary compiled here
+with the system's C compiler.  It is built in a temporary folder, zipped to a
+temporary file beside the target, validated with fmpy, and only then renamed
+into place: a failure leaves no file behind and raises one EveryCalcError line.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+
+from ..errors import EveryCalcError
+from ..mechanism import Mechanism
+from .codegen import write_sources
+from .interface import describe
+from .model_description import build_description, model_description, model_identifier
+
+CFLAGS = ["-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-DDISABLE_PREFIX"]
+
+
+def _fmpy():
+    try:
+        import fmpy  # noqa: F401
+        import fmpy.validation
+    except ImportError:
+        raise EveryCalcError("FMU export needs fmpy (its FMI headers and validation): "
+                             "pip install \"everycalc[fmu]\".") from None
+    return fmpy
+
+
+def _platform(fmi_version: int) -> tuple[str, str]:
+    """(binaries/ folder name, shared-library suffix) for this machine."""
+    machine = {"amd64": "x86_64", "arm64": "aarch64"}.get(platform.machine().lower(), platform.machine().lower())
+    system = {"linux": "linux", "darwin": "darwin"}.get(sys.platform)
+    if system is None or machine not in ("x86_64", "aarch64"):
+        raise EveryCalcError(f"FMU export compiles for Linux or macOS on x86_64 or aarch64; this is "
+                             f"{sys.platform} on {platform.machine()}.")
+    suffix = ".so" if system == "linux" else ".dylib"
+    if fmi_version == 3:
+        return f"{machine}-{system}", suffix
+    if machine != "x86_64":
+        raise EveryCalcError(f"FMI 2.0 names no binary folder for {machine}; export with --fmi-version 3.")
+    return f"{system}64", suffix
+
+
+def _compiler() -> str:
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        raise EveryCalcError("FMU export compiles C: install a C compiler (gcc or cc) or set CC.")
+    return cc
+
+
+def _compile(sources: Path, files: list[str], out: Path, headers: Path) -> None:
+    cmd = [_compiler(), *CFLAGS, f"-I{headers}", f"-I{sources}", *[str(sources / f) for f in files],
+           "-o", str(out), "-lm"]
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    if run.returncode != 0:
+        first = next((line for line in run.stderr.splitlines() if "error" in line), run.stderr.strip()[:300])
+        raise EveryCalcError(f"compiling the FMU failed: {first.strip()}")
+
+
+def _stop_time(mech: Mechanism) -> float:
+    """The default experiment runs to the target, as ``everycalc solve`` does."""
+    from ..studies.transient import Simulator
+
+    run = Simulator(mech).run()
+    if run.reached and run.time_to_target:
+        return float(f"{run.time_to_target * 1.05:.3g}")
+    return float(f"{max(float(run.traces['time'][-1]), 1.0):.3g}") if len(run.traces.get("time", [])) else 1.0
+
+
+def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
+    """Write ``path`` (an .fmu): both interfaces, sources and this platform's binary."""
+    path = Path(path)
+    if path.suffix.lower() != ".fmu":
+        raise EveryCalcError(f"{path}: give a file name ending in .fmu.")
+    if not path.parent.is_dir():
+        raise EveryCalcError(f"{path}: folder {str(path.parent)!r} does not exist.")
+    if fmi_version not in (2, 3):
+        raise EveryCalcError(f"fmi_version must be 3 or 2, got {fmi_version!r}.")
+    fmpy = _fmpy()
+    binaries, suffix = _platform(fmi_version)
+    ident = model_identifier(path.stem)
+    iface = describe(mech)
+    if iface.index("battery.resistance") < 0:
+        raise EveryCalcError(f"{mech.name}: an FMU needs the battery's resistance in the flat DAE.")
+    with tempfile.TemporaryDirectory(prefix="everycalc-fmu-") as tmp:
+        root = Path(tmp)
+        src = root / "sources"
+        src.mkdir()
+        token = _token(iface, ident, fmi_version)
+        files = write_sources(iface, src, ident, token, fmi_version)
+        xml = model_description(iface, ident, token, fmi_version, _stop_time(mech))
+        (root / "modelDescription.xml").write_bytes(xml)
+        if fmi_version == 3:
+            (src / "buildDescription.xml").write_bytes(build_description(ident))
+        lib = root / "binaries" / binaries / f"{ident}{suffix}"
+        lib.parent.mkdir(parents=True)
+        _compile(src, files, lib, Path(fmpy.__file__).parent / "c-code")
+        fd, partial = tempfile.mkstemp(suffix=".fmu.partial", dir=path.parent)
+        os.close(fd)
+        try:
+            with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
+                for f in sorted(p for p in root.rglob("*") if p.is_file()):
+                    zf.write(f, f.relative_to(root).as_posix())
+            problems = fmpy.validation.validate_fmu(partial)
+            if problems:
+                raise EveryCalcError(f"the exported FMU does not validate: {problems[0]}")
+            os.replace(partial, path)
+        finally:
+            if os.path.exists(partial):
+                os.remove(partial)
+    return path
+
+
+def _token(iface, ident: str, fmi_version: int) -> str:
+    """The same model exported twice gets the same token; any change, another."""
+    text = repr([(v.name, v.start, v.unit) for v in iface.variables]) + str(iface.dae.describe()["equations"])
+    digest = hashlib.sha256(f"{ident}:{fmi_version}:{text}".encode()).hexdigest()
+    return "{" + str(uuid.UUID(digest[:32])) + "}"

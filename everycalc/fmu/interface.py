@@ -1,0 +1,155 @@
+"""What an exported FMU shows of a mechanism: its variables, in value-reference order.
+
+The flat DAE (``everycalc/dae.py``) becomes: the input ``duty_cycle`` (the
+DAE's ``controller.duty``), five outputs, the states with settable starts, their
+derivatives, the algebraic unknowns (solved inside the FMU), every parameter
+under the name ``everycalc inspect`` gives it, and the defaults bound to other
+parameters (a traction normal force of ``load.mass*g``) as calculated
+parameters.  The block order is the one ``fmu/templates/config.h.in`` assumes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+
+from ..mechanism import Mechanism
+
+DUTY = "controller.duty"
+INPUT = "duty_cycle"
+
+# (name, mechanism attribute naming its DAE variable, description)
+OUTPUTS = [
+    ("position", "position", "travel of the output from the start (m linear, rad rotary)"),
+    ("speed", "speed", "speed of the output (m/s linear, rad/s rotary)"),
+    ("motor_current", "motor_current", "current of one motor"),
+    ("supply_current", "supply_current", "current drawn from the battery, all motors"),
+    ("bus_voltage", "bus_voltage", "voltage at the motor controllers' input"),
+]
+
+# Param.check -> (min, max) in the model description; the FMU's own check (the
+# same sentence as the Python side's) also refuses a bound that is excluded.
+CHECK_RANGE = {"positive": (0.0, None), "nonnegative": (0.0, None), "fraction": (0.0, 1.0),
+               "duty": (-1.0, 1.0), "count": (1.0, None)}
+CHECK_CODE = {None: 0, "positive": 1, "nonnegative": 2, "fraction": 3, "duty": 4, "count": 5}
+
+
+@dataclass
+class Variable:
+    name: str
+    vr: int
+    causality: str           # independent, input, output, local, parameter, calculatedParameter
+    variability: str         # continuous or fixed
+    description: str
+    unit: str = "1"
+    initial: str | None = None
+    start: float | None = None
+    derivative: int | None = None   # value reference of the state this is the derivative of
+    nominal: float | None = None
+    min: float | None = None
+    max: float | None = None
+    expr: ca.SX | None = field(default=None, repr=False)   # in (x, z, p), for the dependencies
+
+
+@dataclass
+class Interface:
+    """The variables and everything code generation needs to know about them."""
+    mech: Mechanism
+    variables: list[Variable]
+    outputs: list[ca.SX]
+    calculated: list[ca.SX]
+    x_nominal: list[float]
+    p_checks: list[int]
+
+    @property
+    def dae(self):
+        return self.mech.dae
+
+    def by_causality(self, *causalities: str) -> list[Variable]:
+        return [v for v in self.variables if v.causality in causalities]
+
+    def index(self, name: str) -> int:
+        names = self.dae.p_names
+        return names.index(name) if name in names else -1
+
+
+def bound_parameters(mech: Mechanism) -> list[tuple[str, ca.SX, object]]:
+    """Component parameters bound to expressions of others (not in the DAE's p):
+    (name, expression in p, Param), as the Python API derives them."""
+    out = []
+    for comp in mech.system.components.values():
+        for key, param in comp.params().items():
+            if key not in comp.param_values:
+                out.append((f"{comp.name}.{key}", comp._param_syms[key], param))
+    return out
+
+
+def _docs(mech: Mechanism) -> dict[str, str]:
+    return {f"{c.name}.{k}": v.doc for c in mech.system.components.values() for k, v in c.vars.items()}
+
+
+def _nominals(mech: Mechanism, p_values: dict[str, float]) -> dict[str, float]:
+    """Sizes of the states, for CVode's absolute tolerance (rtol x nominal) and ours:
+    the target for a position, the free speed for a speed."""
+    free = float(ca.Function("free", [mech.dae.ps], [mech.free_speed_expr])(mech.dae.p_values))
+    target = mech.target.value if mech.target.kind == "position" else free
+    return {mech.position: target, mech.speed: free}
+
+
+def describe(mech: Mechanism) -> Interface:
+    dae = mech.dae
+    if DUTY not in dae.p_names:
+        raise ValueError(f"{mech.name}: the flat DAE has no {DUTY}, the FMU's input")
+    units, docs = dae.units, _docs(mech)
+    values = dict(zip(dae.p_names, dae.p_values))
+    nominal = _nominals(mech, values)
+    vs: list[Variable] = []
+
+    def add(**kw) -> Variable:
+        vs.append(Variable(vr=len(vs), **kw))
+        return vs[-1]
+
+    add(name="time", causality="independent", variability="continuous", description="simulation time", unit="s")
+    duty_param = dae.p_checks[DUTY]
+    add(name=INPUT, causality="input", variability="continuous", unit="1", start=values[DUTY],
+        description="motor command: " + duty_param.doc, min=-1.0, max=1.0, expr=dae.expr(DUTY))
+    outputs = []
+    for name, attr, doc in OUTPUTS:
+        source = getattr(mech, attr)
+        outputs.append(dae.expr(source))
+        add(name=name, causality="output", variability="continuous", initial="calculated",
+            unit=units.get(source, "1"), description=f"{doc} ({source})", expr=outputs[-1])
+    x_nominal = []
+    for sym, unit, start in zip(dae.x, dae.x_units, dae.x0):
+        x_nominal.append(nominal.get(sym.name(), 1.0))
+        add(name=sym.name(), causality="local", variability="continuous", initial="exact", start=start,
+            unit=unit, nominal=x_nominal[-1], description=docs.get(sym.name(), "state") + " (start settable)",
+            expr=sym)
+    first_state = vs[-1].vr - len(dae.x) + 1
+    for i, (sym, unit, ode) in enumerate(zip(dae.x, dae.x_units, dae.ode)):
+        add(name=f"der({sym.name()})", causality="local", variability="continuous", initial="calculated",
+            unit=_per_second(unit), derivative=first_state + i, description=f"time derivative of {sym.name()}",
+            expr=ode)
+    for sym in dae.z:
+        add(name=sym.name(), causality="local", variability="continuous", initial="calculated",
+            unit=units.get(sym.name(), "1"),
+            description=docs.get(sym.name(), "algebraic unknown") + " (solved inside the FMU)", expr=sym)
+    for sym, value in zip(dae.p, dae.p_values):
+        name = sym.name()
+        if name == DUTY:
+            continue
+        param = dae.p_checks.get(name)
+        lo, hi = CHECK_RANGE.get(param.check if param else None, (None, None))
+        add(name=name, causality="parameter", variability="fixed", initial="exact", start=value,
+            unit=units.get(name, "1"), description=param.doc if param else "parameter", min=lo, max=hi, expr=sym)
+    calculated = []
+    for name, expr, param in bound_parameters(mech):
+        calculated.append(expr)
+        add(name=name, causality="calculatedParameter", variability="fixed", initial="calculated",
+            unit=param.unit, description=f"{param.doc}, bound to {expr}", expr=expr)
+    checks = [CHECK_CODE[dae.p_checks[n].check if n in dae.p_checks else None] for n in dae.p_names]
+    return Interface(mech, vs, outputs, calculated, x_nominal, checks)
+
+
+def _per_second(unit: str) -> str:
+    return {"m": "m/s", "rad": "rad/s", "m/s": "m/s^2", "rad/s": "rad/s^2"}.get(unit, f"{unit}/s")

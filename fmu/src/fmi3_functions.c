@@ -1,0 +1,511 @@
+/* FMI 3.0 on the generic model core: Model Exchange and Co-Simulation in one
+ * binary.  Every fmi3* function is exported (fmpy looks each one up); those
+ * that do not apply to a mechanism (clocks, other types, scheduled execution)
+ * return fmi3Error with a message. */
+#include <math.h>
+#include <string.h>
+
+#include "model.h"
+#include "solver.h"
+
+/* A source-code FMU's functions carry the model identifier as prefix; the
+ * exporter builds the binary with DISABLE_PREFIX. */
+#if !defined(DISABLE_PREFIX) && !defined(FMI3_FUNCTION_PREFIX)
+#define PASTE_(a, b) a##b
+#define PASTE(a, b) PASTE_(a, b)
+#define FMI3_FUNCTION_PREFIX PASTE(MODEL_IDENTIFIER, _)
+#endif
+#include "fmi3Functions.h"
+
+#define INSTANCE(f)                                                 \
+    Instance *S = (Instance *)instance;                             \
+    if (!S) return fmi3Error;                                       \
+    static const char *const fn_name = f;                           \
+    (void)fn_name
+
+/* Masks of the modes a call is allowed in. */
+#define M(mode) (1u << (mode))
+#define BEFORE_INIT (M(MODE_INSTANTIATED) | M(MODE_INITIALIZATION))
+#define RUNNING (M(MODE_INITIALIZATION) | M(MODE_EVENT) | M(MODE_CONTINUOUS_TIME) | M(MODE_STEP))
+#define ANY (~0u)
+
+static int allowed(Instance *S, const char *fn, unsigned mask) {
+    if (mask & M(S->d.mode)) return 1;
+    static const char *const names[] = {"Instantiated", "Initialization Mode", "Event Mode",
+                                        "Continuous-Time Mode", "Step Mode", "Terminated"};
+    model_log(S, ST_ERROR, "%s must not be called in %s.", fn, names[S->d.mode]);
+    return 0;
+}
+#define REQUIRE(mask) if (!allowed(S, fn_name, (mask))) return fmi3Error
+
+static void log3(Instance *S, int status, const char *category, const char *message) {
+    fmi3LogMessageCallback cb = (fmi3LogMessageCallback)S->log_message;
+    if (cb) cb(S->environment, (fmi3Status)status, category, message);
+}
+
+static fmi3Status unsupported(fmi3Instance instance, const char *what) {
+    Instance *S = (Instance *)instance;
+    if (S) model_log(S, ST_ERROR, "This FMU has no %s.", what);
+    return fmi3Error;
+}
+
+const char *fmi3GetVersion(void) { return fmi3Version; }
+
+fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
+                               const fmi3String categories[]) {
+    INSTANCE("fmi3SetDebugLogging");
+    (void)nCategories; (void)categories;
+    S->logging_on = loggingOn;
+    return fmi3OK;
+}
+
+static Instance *instantiate(fmi3String name, fmi3String token, int cs, fmi3Boolean loggingOn,
+                             fmi3InstanceEnvironment env, fmi3LogMessageCallback logMessage) {
+    Instance probe = {0};  /* logs through the callback before an instance exists */
+    probe.log = log3; probe.environment = env; probe.log_message = (void (*)(void))logMessage;
+    if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
+        model_log(&probe, ST_ERROR, "The instantiation token %s is not this FMU's (%s).", token ? token : "(null)",
+                  INSTANTIATION_TOKEN);
+        return NULL;
+    }
+    Instance *S = model_new(name ? name : "", cs, loggingOn, log3);
+    if (!S) {
+        model_log(&probe, ST_ERROR, "Out of memory for a new instance.");
+        return NULL;
+    }
+    S->environment = env;
+    S->log_message = (void (*)(void))logMessage;
+    return S;
+}
+
+fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
+                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                          fmi3InstanceEnvironment instanceEnvironment,
+                                          fmi3LogMessageCallback logMessage) {
+    (void)resourcePath; (void)visible;
+    return instantiate(instanceName, instantiationToken, 0, loggingOn, instanceEnvironment, logMessage);
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
+                                         fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                         fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
+                                         const fmi3ValueReference requiredIntermediateVariables[],
+                                         size_t nRequiredIntermediateVariables,
+                                         fmi3InstanceEnvironment instanceEnvironment,
+                                         fmi3LogMessageCallback logMessage,
+                                         fmi3IntermediateUpdateCallback intermediateUpdate) {
+    (void)resourcePath; (void)visible; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
+    (void)nRequiredIntermediateVariables; (void)intermediateUpdate;
+    Instance *S = instantiate(instanceName, instantiationToken, 1, loggingOn, instanceEnvironment, logMessage);
+    if (S && eventModeUsed) {
+        model_log(S, ST_ERROR, "This FMU has no event mode in Co-Simulation (hasEventMode is false).");
+        model_free(S);
+        return NULL;
+    }
+    return S;
+}
+
+fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
+                                               fmi3String resourcePath, fmi3Boolean visible,
+                                               fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+                                               fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
+                                               fmi3LockPreemptionCallback lockPreemption,
+                                               fmi3UnlockPreemptionCallback unlockPreemption) {
+    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
+    (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
+    Instance probe = {0};
+    probe.log = log3; probe.environment = instanceEnvironment; probe.log_message = (void (*)(void))logMessage;
+    model_log(&probe, ST_ERROR, "This FMU has no Scheduled Execution interface.");
+    return NULL;
+}
+
+void fmi3FreeInstance(fmi3Instance instance) { model_free((Instance *)instance); }
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
+                                       fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
+    INSTANCE("fmi3EnterInitializationMode");
+    REQUIRE(M(MODE_INSTANTIATED));
+    (void)stopTimeDefined; (void)stopTime;
+    if (toleranceDefined && tolerance > 0) S->d.rtol = tolerance;
+    S->d.time = startTime;
+    S->d.mode = MODE_INITIALIZATION;
+    return fmi3OK;
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
+    INSTANCE("fmi3ExitInitializationMode");
+    REQUIRE(M(MODE_INITIALIZATION));
+    fmi3Status status = (fmi3Status)model_initialize(S);
+    S->d.mode = S->co_simulation ? MODE_STEP : MODE_EVENT;
+    return status;
+}
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    INSTANCE("fmi3EnterEventMode");
+    if (S->co_simulation) return unsupported(instance, "event mode in Co-Simulation");
+    REQUIRE(M(MODE_CONTINUOUS_TIME) | M(MODE_EVENT));
+    S->d.mode = MODE_EVENT;
+    return fmi3OK;
+}
+
+fmi3Status fmi3Terminate(fmi3Instance instance) {
+    INSTANCE("fmi3Terminate");
+    REQUIRE(M(MODE_EVENT) | M(MODE_CONTINUOUS_TIME) | M(MODE_STEP));
+    S->d.mode = MODE_TERMINATED;
+    return fmi3OK;
+}
+
+fmi3Status fmi3Reset(fmi3Instance instance) {
+    INSTANCE("fmi3Reset");
+    model_reset(S);
+    return fmi3OK;
+}
+
+/* -- values ------------------------------------------------------------------ */
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
+    INSTANCE("fmi3GetFloat64");
+    if (nValues != nValueReferences) {
+        model_log(S, ST_ERROR, "fmi3GetFloat64: every variable is a scalar, so nValues must be %zu, got %zu.",
+                  nValueReferences, nValues);
+        return fmi3Error;
+    }
+    for (size_t i = 0; i < nValueReferences; i++) {
+        int status = model_get(S, valueReferences[i], &values[i]);
+        if (status != ST_OK) return (fmi3Status)status;
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, const fmi3Float64 values[], size_t nValues) {
+    INSTANCE("fmi3SetFloat64");
+    REQUIRE(BEFORE_INIT | RUNNING);
+    if (nValues != nValueReferences) {
+        model_log(S, ST_ERROR, "fmi3SetFloat64: every variable is a scalar, so nValues must be %zu, got %zu.",
+                  nValueReferences, nValues);
+        return fmi3Error;
+    }
+    for (size_t i = 0; i < nValueReferences; i++) {
+        int status = model_set(S, valueReferences[i], values[i]);
+        if (status != ST_OK) return (fmi3Status)status;
+    }
+    return fmi3OK;
+}
+
+/* Every variable is a Float64: the other types have nothing to get or set. */
+#define OTHER_TYPE(Name, T, CONST)                                                                          \
+    fmi3Status fmi3Get##Name(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, T values[], \
+                             size_t nValues) {                                                              \
+        (void)vr; (void)values; (void)nValues;                                                              \
+        return nvr == 0 ? fmi3OK : unsupported(instance, "variables of type " #Name);                       \
+    }                                                                                                       \
+    fmi3Status fmi3Set##Name(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,             \
+                             CONST T values[], size_t nValues) {                                            \
+        (void)vr; (void)values; (void)nValues;                                                              \
+        return nvr == 0 ? fmi3OK : unsupported(instance, "variables of type " #Name);                       \
+    }
+OTHER_TYPE(Float32, fmi3Float32, const)
+OTHER_TYPE(Int8, fmi3Int8, const)
+OTHER_TYPE(UInt8, fmi3UInt8, const)
+OTHER_TYPE(Int16, fmi3Int16, const)
+OTHER_TYPE(UInt16, fmi3UInt16, const)
+OTHER_TYPE(Int32, fmi3Int32, const)
+OTHER_TYPE(UInt32, fmi3UInt32, const)
+OTHER_TYPE(Int64, fmi3Int64, const)
+OTHER_TYPE(UInt64, fmi3UInt64, const)
+OTHER_TYPE(Boolean, fmi3Boolean, const)
+OTHER_TYPE(String, fmi3String, const)
+
+fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, size_t valueSizes[],
+                         fmi3Binary values[], size_t nValues) {
+    (void)vr; (void)valueSizes; (void)values; (void)nValues;
+    return nvr == 0 ? fmi3OK : unsupported(instance, "variables of type Binary");
+}
+
+fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         const size_t valueSizes[], const fmi3Binary values[], size_t nValues) {
+    (void)vr; (void)valueSizes; (void)values; (void)nValues;
+    return nvr == 0 ? fmi3OK : unsupported(instance, "variables of type Binary");
+}
+
+fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[]) {
+    (void)vr; (void)values;
+    return nvr == 0 ? fmi3OK : unsupported(instance, "clocks");
+}
+
+fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        const fmi3Clock values[]) {
+    (void)vr; (void)values;
+    return nvr == 0 ? fmi3OK : unsupported(instance, "clocks");
+}
+
+fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
+                                               size_t *nDependencies) {
+    (void)valueReference; (void)nDependencies;
+    return unsupported(instance, "dependency functions (the model description lists the dependencies)");
+}
+
+fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
+                                       size_t elementIndicesOfDependent[], fmi3ValueReference independents[],
+                                       size_t elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[],
+                                       size_t nDependencies) {
+    (void)dependent; (void)elementIndicesOfDependent; (void)independents; (void)elementIndicesOfIndependents;
+    (void)dependencyKinds; (void)nDependencies;
+    return unsupported(instance, "dependency functions (the model description lists the dependencies)");
+}
+
+/* -- FMU state ---------------------------------------------------------------- */
+
+fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    INSTANCE("fmi3GetFMUState");
+    return (fmi3Status)model_get_state(S, FMUState);
+}
+
+fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
+    INSTANCE("fmi3SetFMUState");
+    return (fmi3Status)model_set_state(S, FMUState);
+}
+
+fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    (void)instance;
+    if (FMUState) model_free_state(FMUState);
+    return fmi3OK;
+}
+
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
+    (void)instance; (void)FMUState;
+    *size = model_serialized_size();
+    return fmi3OK;
+}
+
+fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
+                                 size_t size) {
+    INSTANCE("fmi3SerializeFMUState");
+    return (fmi3Status)model_serialize(S, FMUState, serializedState, size);
+}
+
+fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
+                                   fmi3FMUState *FMUState) {
+    INSTANCE("fmi3DeserializeFMUState");
+    return (fmi3Status)model_deserialize(S, serializedState, size, FMUState);
+}
+
+/* -- what a mechanism does not have --------------------------------------------- */
+
+fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
+                                        const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
+                                        size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
+    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
+    (void)nSensitivity;
+    return unsupported(instance, "directional derivatives");
+}
+
+fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
+                                    const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
+                                    size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
+    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
+    (void)nSensitivity;
+    return unsupported(instance, "adjoint derivatives");
+}
+
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) { return unsupported(instance, "structural parameters"); }
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) { return unsupported(instance, "structural parameters"); }
+
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                  fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]) {
+    (void)vr; (void)nvr; (void)intervals; (void)qualifiers;
+    return unsupported(instance, "clocks");
+}
+
+fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                   fmi3UInt64 counters[], fmi3UInt64 resolutions[],
+                                   fmi3IntervalQualifier qualifiers[]) {
+    (void)vr; (void)nvr; (void)counters; (void)resolutions; (void)qualifiers;
+    return unsupported(instance, "clocks");
+}
+
+fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                               fmi3Float64 shifts[]) {
+    (void)vr; (void)nvr; (void)shifts;
+    return unsupported(instance, "clocks");
+}
+
+fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                fmi3UInt64 counters[], fmi3UInt64 resolutions[]) {
+    (void)vr; (void)nvr; (void)counters; (void)resolutions;
+    return unsupported(instance, "clocks");
+}
+
+fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                  const fmi3Float64 intervals[]) {
+    (void)vr; (void)nvr; (void)intervals;
+    return unsupported(instance, "clocks");
+}
+
+fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                   const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
+    (void)vr; (void)nvr; (void)counters; (void)resolutions;
+    return unsupported(instance, "clocks");
+}
+
+fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                               const fmi3Float64 shifts[]) {
+    (void)vr; (void)nvr; (void)shifts;
+    return unsupported(instance, "clocks");
+}
+
+fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
+    (void)vr; (void)nvr; (void)counters; (void)resolutions;
+    return unsupported(instance, "clocks");
+}
+
+fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
+    INSTANCE("fmi3EvaluateDiscreteStates");
+    (void)S;
+    return fmi3OK;  /* there are none */
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime) {
+    INSTANCE("fmi3UpdateDiscreteStates");
+    REQUIRE(M(MODE_EVENT) | M(MODE_STEP));
+    *discreteStatesNeedUpdate = fmi3False;
+    *terminateSimulation = fmi3False;
+    *nominalsOfContinuousStatesChanged = fmi3False;
+    *valuesOfContinuousStatesChanged = fmi3False;
+    *nextEventTimeDefined = fmi3False;
+    *nextEventTime = 0;
+    return fmi3OK;
+}
+
+/* -- Model Exchange -------------------------------------------------------------- */
+
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
+    INSTANCE("fmi3EnterContinuousTimeMode");
+    REQUIRE(M(MODE_EVENT));
+    S->d.mode = MODE_CONTINUOUS_TIME;
+    return fmi3OK;
+}
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {
+    INSTANCE("fmi3CompletedIntegratorStep");
+    REQUIRE(M(MODE_CONTINUOUS_TIME));
+    (void)noSetFMUStatePriorToCurrentPoint;
+    *enterEventMode = fmi3False;
+    *terminateSimulation = fmi3False;
+    fmi3Status status = (fmi3Status)model_update(S);
+    model_accept(S);  /* the integrator keeps this point: the next Newton starts from its z */
+    return status;
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
+    INSTANCE("fmi3SetTime");
+    REQUIRE(M(MODE_EVENT) | M(MODE_CONTINUOUS_TIME));
+    S->d.time = time;  /* autonomous: nothing depends on time itself */
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates) {
+    INSTANCE("fmi3SetContinuousStates");
+    REQUIRE(M(MODE_CONTINUOUS_TIME));
+    if (nContinuousStates != NX) return unsupported(instance, "such number of continuous states");
+    model_set_states(S, continuousStates);
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
+                                             size_t nContinuousStates) {
+    INSTANCE("fmi3GetContinuousStateDerivatives");
+    REQUIRE(RUNNING | M(MODE_TERMINATED));
+    if (nContinuousStates != NX) return unsupported(instance, "such number of continuous states");
+    int status = model_update(S);
+    if (status != ST_OK) return (fmi3Status)status;
+    memcpy(derivatives, S->d.dx, sizeof S->d.dx);
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators) {
+    (void)eventIndicators;
+    return nEventIndicators == 0 ? fmi3OK : unsupported(instance, "event indicators");
+}
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates) {
+    INSTANCE("fmi3GetContinuousStates");
+    if (nContinuousStates != NX) return unsupported(instance, "such number of continuous states");
+    memcpy(continuousStates, S->d.x, sizeof S->d.x);
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates) {
+    INSTANCE("fmi3GetNominalsOfContinuousStates");
+    if (nContinuousStates != NX) return unsupported(instance, "such number of continuous states");
+    memcpy(nominals, X_NOMINAL, sizeof X_NOMINAL);
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
+    INSTANCE("fmi3GetNumberOfEventIndicators");
+    *nEventIndicators = 0;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
+    INSTANCE("fmi3GetNumberOfContinuousStates");
+    *nContinuousStates = NX;
+    return fmi3OK;
+}
+
+/* -- Co-Simulation ------------------------------------------------------------------ */
+
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    INSTANCE("fmi3EnterStepMode");
+    REQUIRE(M(MODE_INITIALIZATION) | M(MODE_EVENT) | M(MODE_STEP));
+    S->d.mode = MODE_STEP;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                    size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[],
+                                    size_t nValues) {
+    (void)valueReferences; (void)orders; (void)values; (void)nValues;
+    return nValueReferences == 0 ? fmi3OK : unsupported(instance, "output derivatives");
+}
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize,
+                      fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *eventHandlingNeeded,
+                      fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
+    INSTANCE("fmi3DoStep");
+    REQUIRE(M(MODE_STEP));
+    (void)noSetFMUStatePriorToCurrentPoint;
+    *eventHandlingNeeded = fmi3False;
+    *terminateSimulation = fmi3False;
+    *earlyReturn = fmi3False;
+    *lastSuccessfulTime = S->d.time;
+    if (!(communicationStepSize > 0)) {
+        model_log(S, ST_ERROR, "fmi3DoStep: the communication step must be greater than 0, got %g s.",
+                  communicationStepSize);
+        return fmi3Error;
+    }
+    if (fabs(currentCommunicationPoint - S->d.time) > 1e-9 * fmax(1.0, fabs(S->d.time))) {
+        model_log(S, ST_ERROR, "fmi3DoStep: the communication point %.12g s is not the FMU's time, %.12g s.",
+                  currentCommunicationPoint, S->d.time);
+        return fmi3Error;
+    }
+    S->d.time = currentCommunicationPoint;
+    fmi3Status status = (fmi3Status)solver_advance(S, currentCommunicationPoint + communicationStepSize);
+    *lastSuccessfulTime = S->d.time;
+    return status;
+}
+
+fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
+                                      fmi3Float64 activationTime) {
+    (void)clockReference; (void)activationTime;
+    return unsupported(instance, "model partitions");
+}

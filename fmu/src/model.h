@@ -1,0 +1,99 @@
+/* The generic model core of every EveryCalc FMU, written once for FMI 2 and 3.
+ *
+ * A mechanism is the flat DAE  der(x) = f(x, z, p),  0 = g(x, z, p)  of
+ * everycalc/dae.py.  The per-model parts are generated at export: config.h
+ * (sizes, value references, start values, parameter checks) and
+ * model_functions.c (CasADi's C code for g and dg/dz, f, and the outputs).
+ * Everything here works on those through the names below, for any model.
+ *
+ * The algebraic loop (bus voltage through the battery resistance, a current
+ * limit, a slipping clamp) is solved here at every evaluation, by Newton's
+ * method from the last accepted solution, so an importer that knows nothing of
+ * algebraic variables still gets the right answer.
+ */
+#ifndef EVERYCALC_MODEL_H
+#define EVERYCALC_MODEL_H
+
+#include <stddef.h>
+#include "config.h"
+
+/* Arrays of zero length are not C: a model without algebraic unknowns or
+ * calculated parameters still gets one slot. */
+#define ALLOC(n) ((n) > 0 ? (n) : 1)
+
+/* FMI 2 and FMI 3 number their statuses alike: OK, Warning, Discard, Error, Fatal. */
+enum { ST_OK = 0, ST_WARNING = 1, ST_DISCARD = 2, ST_ERROR = 3, ST_FATAL = 4 };
+
+/* Where an instance is in the FMI state machine (both versions' names). */
+typedef enum {
+    MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_EVENT, MODE_CONTINUOUS_TIME,
+    MODE_STEP, MODE_TERMINATED
+} Mode;
+
+/* Everything a saved FMU state holds: plain data, copied and serialized whole,
+ * so restoring it and stepping again repeats the continuation bit for bit. */
+typedef struct {
+    double time;
+    double x[NX];
+    double p[NP];            /* every parameter of the flat DAE, the duty included */
+    double z[ALLOC(NZ)];     /* the algebraic unknowns at (x, p), when valid */
+    double anchor[ALLOC(NZ)];/* z at the last accepted point: where Newton starts */
+    double dx[NX];           /* der(x) at (x, z, p), when valid */
+    double y[NY];            /* outputs, when valid */
+    double c[ALLOC(NC)];     /* calculated parameters, when valid */
+    double h;                /* the Co-Simulation solver's next step (0: not yet chosen) */
+    double rtol;             /* the solver's relative tolerance */
+    int valid;               /* z, dx, y, c belong to the current x, p */
+    int initialized;         /* exitInitializationMode has run */
+    Mode mode;
+} ModelData;
+
+typedef struct Instance Instance;
+
+/* The version-specific layer supplies how to log (FMI 2's variadic logger,
+ * FMI 3's plain one). */
+typedef void (*LogFn)(Instance *S, int status, const char *category, const char *message);
+
+struct Instance {
+    ModelData d;
+    int co_simulation;       /* 1: Co-Simulation, 0: Model Exchange */
+    int logging_on;
+    char *name;
+    LogFn log;
+    const void *callbacks;   /* FMI 2: the fmi2CallbackFunctions */
+    void *environment;       /* FMI 3: the instance environment */
+    void (*log_message)(void); /* FMI 3: the fmi3LogMessageCallback */
+};
+
+Instance *model_new(const char *name, int co_simulation, int logging_on, LogFn log);
+void model_free(Instance *S);
+void model_reset(Instance *S);
+void model_log(Instance *S, int status, const char *format, ...);
+
+/* Values by reference; these check the value, the mode, and that the reference exists. */
+int model_set(Instance *S, unsigned int vr, double value);
+int model_get(Instance *S, unsigned int vr, double *value);
+
+/* Initialization: z by continuation from zero battery resistance, as the Python
+ * side finds the operating point, so both land on the same root. */
+int model_initialize(Instance *S);
+/* z, der(x), outputs and calculated parameters at the current x, p. */
+int model_update(Instance *S);
+/* The current point is accepted (an integrator step completed): Newton starts here next. */
+void model_accept(Instance *S);
+/* der(x) at a trial state x, z solved from the anchor; z receives the solution. */
+int model_rhs(Instance *S, const double *x, double *z, double *dx);
+void model_set_states(Instance *S, const double *x);
+
+/* FMU states, for both versions: a copy of ModelData; serialized with a header
+ * that names the model, so a state from another FMU is refused. */
+int model_get_state(Instance *S, void **state);
+int model_set_state(Instance *S, const void *state);
+void model_free_state(void **state);
+size_t model_serialized_size(void);
+int model_serialize(Instance *S, const void *state, unsigned char *bytes, size_t size);
+int model_deserialize(Instance *S, const unsigned char *bytes, size_t size, void **state);
+
+extern const double X_NOMINAL[NX];
+
+#endif

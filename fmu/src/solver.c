@@ -1,0 +1,126 @@
+/* Dormand-Prince 5(4) (Hairer, Norsett and Wanner, Solving ODEs I, II.5) for
+ * der(x) = f(x, z(x), p), z from the algebraic loop at each stage.
+ *
+ * Why an explicit pair: the flat DAE has no electrical time constant (the
+ * motors have no inductance), so it is not stiff; its only sharp features are
+ * the limits' corners, rounded over 1e-6 of their size, which error control
+ * crosses with a few short steps.  The step size is carried from one
+ * communication step to the next, so a 1 ms master costs one or two steps per
+ * call and a 100 ms master the steps the accuracy needs.
+ */
+#include "solver.h"
+
+#include <math.h>
+#include <string.h>
+
+#define SAFETY 0.9
+#define GROW_MAX 5.0
+#define SHRINK_MIN 0.2
+#define MAX_STEPS 500000
+
+static const double C[7] = {0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1, 1};
+static const double A[7][6] = {
+    {0},
+    {1.0 / 5},
+    {3.0 / 40, 9.0 / 40},
+    {44.0 / 45, -56.0 / 15, 32.0 / 9},
+    {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729},
+    {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656},
+    {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84},
+};
+/* The fifth-order solution minus the embedded fourth-order one. */
+static const double E[7] = {71.0 / 57600, 0, -71.0 / 16695, 71.0 / 1920, -17253.0 / 339200, 22.0 / 525, -1.0 / 40};
+
+/* Weights: the absolute tolerance is the relative one times each state's
+ * nominal value, as CVode's is in fmpy, so metres and radians weigh alike. */
+static double weighted_norm(const Instance *S, const double *v, const double *x0, const double *x1) {
+    double sum = 0;
+    for (int i = 0; i < NX; i++) {
+        double scale = S->d.rtol * (X_NOMINAL[i] + fmax(fabs(x0[i]), x1 ? fabs(x1[i]) : 0));
+        sum += (v[i] / scale) * (v[i] / scale);
+    }
+    return sqrt(sum / NX);
+}
+
+/* Hairer's starting step from the derivative and its change over a trial step. */
+static double initial_step(Instance *S, const double *f0, double remaining) {
+    double d0 = weighted_norm(S, S->d.x, S->d.x, NULL), d1 = weighted_norm(S, f0, S->d.x, NULL);
+    double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    h0 = fmin(h0, remaining);
+    double x1[NX], f1[NX], z[ALLOC(NZ)], df[NX];
+    for (int i = 0; i < NX; i++) x1[i] = S->d.x[i] + h0 * f0[i];
+    if (model_rhs(S, x1, z, f1) != ST_OK) return h0 * 1e-3;
+    for (int i = 0; i < NX; i++) df[i] = f1[i] - f0[i];
+    double d2 = weighted_norm(S, df, S->d.x, NULL) / h0, dmax = fmax(d1, d2);
+    double h1 = dmax <= 1e-15 ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dmax, 1.0 / 5);
+    return fmin(100 * h0, h1);
+}
+
+int solver_advance(Instance *S, double t_end) {
+    int status = model_update(S);
+    if (status != ST_OK) return status;
+    double k[7][NX], xs[NX], x_new[NX], err[NX], z[ALLOC(NZ)], z_new[ALLOC(NZ)];
+    double t = S->d.time;
+    memcpy(k[0], S->d.dx, sizeof k[0]);
+    if (!(S->d.h > 0)) S->d.h = initial_step(S, k[0], t_end - t);
+    int rejected = 0;
+    for (int n = 0; t < t_end; n++) {
+        if (n == MAX_STEPS) {
+            model_log(S, ST_ERROR, "The solver took %d steps from t = %.9g s without reaching %.9g s.", MAX_STEPS,
+                      S->d.time, t_end);
+            return ST_ERROR;
+        }
+        double h = S->d.h;
+        int last = t + 1.01 * h >= t_end;  /* no sliver of a step left before t_end */
+        if (last) h = t_end - t;
+        int failed = 0;
+        for (int s = 1; s < 7 && !failed; s++) {
+            for (int i = 0; i < NX; i++) {
+                double sum = 0;
+                for (int j = 0; j < s; j++) sum += A[s][j] * k[j][i];
+                xs[i] = S->d.x[i] + h * sum;
+            }
+            if (s == 6) memcpy(x_new, xs, sizeof x_new);  /* the last stage is at the new point (FSAL) */
+            failed = model_rhs(S, xs, s == 6 ? z_new : z, k[s]) != ST_OK;
+        }
+        double e = HUGE_VAL;
+        if (!failed) {
+            for (int i = 0; i < NX; i++) {
+                double sum = 0;
+                for (int j = 0; j < 7; j++) sum += E[j] * k[j][i];
+                err[i] = h * sum;
+            }
+            e = weighted_norm(S, err, S->d.x, x_new);
+        }
+        if (e <= 1.0) {
+            double grow = e > 0 ? fmin(GROW_MAX, fmax(SHRINK_MIN, SAFETY * pow(e, -0.2))) : GROW_MAX;
+            if (rejected) grow = fmin(grow, 1.0);
+            /* A step cut short to land on t_end says nothing about the next one. */
+            S->d.h = last ? fmax(S->d.h, h * grow) : h * grow;
+            t = last ? t_end : t + h;
+            memcpy(S->d.x, x_new, sizeof x_new);
+            memcpy(S->d.anchor, z_new, sizeof S->d.anchor);
+            memcpy(k[0], k[6], sizeof k[0]);
+            rejected = 0;
+        } else {
+            /* A stage with no solution of the loop (past a fold) or too large an error. */
+            S->d.h = h * (failed ? 0.25 : fmax(SHRINK_MIN, SAFETY * pow(e, -0.2)));
+            rejected = 1;
+            if (S->d.h < 1e-14 * fmax(1.0, fabs(t))) {
+                S->d.time = t;
+                S->d.valid = 0;
+                if (failed)
+                    model_log(S, ST_ERROR, "Just after t = %.9g s the algebraic loop has no solution: the bus "
+                              "voltage collapses (the battery cannot deliver, through its resistance, the power "
+                              "the motors draw).", t);
+                else
+                    model_log(S, ST_ERROR, "At t = %.9g s the step size fell below %.3g s: the model changes too "
+                          "sharply there.", t, S->d.h);
+                return ST_ERROR;
+            }
+        }
+    }
+    S->d.time = t_end;
+    S->d.valid = 0;  /* outputs are computed on request, from the new anchor */
+    return ST_OK;
+}
