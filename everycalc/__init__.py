@@ -17,6 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .errors import EveryCalcError
+from .fmu.export import export_fmu
 from .mechanism import Mechanism, Target
 from .report import Result
 from .studies.steady_state import SteadyState, steady_state
@@ -24,7 +25,7 @@ from .studies.transient import Simulator, Transient, time_to_target
 from .system import System
 
 __all__ = ["EveryCalcError", "Mechanism", "Result", "Simulator", "SteadyState", "System",
-           "Target", "Transient", "load", "solve", "steady_state", "time_to_target"]
+           "Target", "Transient", "export_fmu", "load", "solve", "steady_state", "time_to_target"]
 
 
 def load(path: str | Path) -> Mechanism:

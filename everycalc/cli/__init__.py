@@ -12,10 +12,10 @@ import os
 import sys
 
 from ..errors import EveryCalcError
-from . import inspect, motors, solve
+from . import fmu, inspect, motors, solve
 
 # In the order ``everycalc --help`` lists them.
-COMMANDS = [solve, inspect, motors]
+COMMANDS = [solve, inspect, motors, fmu]
 
 DESCRIPTION = """\
 EveryCalc: how fast, how much current, and how long until a motor-driven

@@ -8,22 +8,19 @@ into place: a failure leaves no file behind and raises one EveryCalcError line.
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import platform
 import shutil
-import subprocess
 import sys
-import tempfile
-import uuid
-import zipfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import EveryCalcError
-from ..mechanism import Mechanism
-from .codegen import write_sources
-from .interface import describe
-from .model_description import build_description, model_description, model_identifier
+
+if TYPE_CHECKING:
+    from ..mechanism import Mechanism
+# The rest is imported when an export runs: `import everycalc` (every command's
+# start-up) should not pay for code generation, XML, zip and the compiler's pipes.
 
 CFLAGS = ["-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-DDISABLE_PREFIX"]
 
@@ -61,12 +58,14 @@ def _compiler() -> str:
 
 
 def _compile(sources: Path, files: list[str], out: Path, headers: Path) -> None:
+    import subprocess
+
     cmd = [_compiler(), *CFLAGS, f"-I{headers}", f"-I{sources}", *[str(sources / f) for f in files],
            "-o", str(out), "-lm"]
     run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode != 0:
         first = next((line for line in run.stderr.splitlines() if "error" in line), run.stderr.strip()[:300])
-        raise EveryCalcError(f"compiling the FMU failed: {first.strip()}")
+        raise EveryCalcError(f"compiling the FMU failed: {first.replace(str(sources) + os.sep, '').strip()}")
 
 
 def _stop_time(mech: Mechanism) -> float:
@@ -81,6 +80,13 @@ def _stop_time(mech: Mechanism) -> float:
 
 def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
     """Write ``path`` (an .fmu): both interfaces, sources and this platform's binary."""
+    import tempfile
+    import zipfile
+
+    from .codegen import write_sources
+    from .interface import describe
+    from .model_description import build_description, model_description, model_identifier
+
     path = Path(path)
     if path.suffix.lower() != ".fmu":
         raise EveryCalcError(f"{path}: give a file name ending in .fmu.")
@@ -125,6 +131,9 @@ def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
 
 def _token(iface, ident: str, fmi_version: int) -> str:
     """The same model exported twice gets the same token; any change, another."""
+    import hashlib
+    import uuid
+
     text = repr([(v.name, v.start, v.unit) for v in iface.variables]) + str(iface.dae.describe()["equations"])
     digest = hashlib.sha256(f"{ident}:{fmi_version}:{text}".encode()).hexdigest()
     return "{" + str(uuid.UUID(digest[:32])) + "}"

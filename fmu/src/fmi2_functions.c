@@ -34,7 +34,7 @@ static int allowed(Instance *S, const char *fn, unsigned mask) {
 
 /* The FMI 2 logger is variadic: the message goes in as an argument, never as
  * the format, so a '%' in it is printed as it is. */
-static void log2(Instance *S, int status, const char *category, const char *message) {
+static void log_fmi2(Instance *S, int status, const char *category, const char *message) {
     const fmi2CallbackFunctions *f = (const fmi2CallbackFunctions *)S->callbacks;
     if (f && f->logger) f->logger(f->componentEnvironment, S->name, (fmi2Status)status, category, "%s", message);
 }
@@ -61,13 +61,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     (void)fmuResourceLocation; (void)visible;
     Instance probe = {0};  /* logs through the callbacks before an instance exists */
-    probe.log = log2; probe.callbacks = functions; probe.name = (char *)(instanceName ? instanceName : "");
+    probe.log = log_fmi2; probe.callbacks = functions; probe.name = (char *)(instanceName ? instanceName : "");
     if (!fmuGUID || strcmp(fmuGUID, INSTANTIATION_TOKEN) != 0) {
         model_log(&probe, ST_ERROR, "The GUID %s is not this FMU's (%s).", fmuGUID ? fmuGUID : "(null)",
                   INSTANTIATION_TOKEN);
         return NULL;
     }
-    Instance *S = model_new(instanceName ? instanceName : "", fmuType == fmi2CoSimulation, loggingOn, log2);
+    Instance *S = model_new(instanceName ? instanceName : "", fmuType == fmi2CoSimulation, loggingOn, log_fmi2);
     if (!S) {
         model_log(&probe, ST_ERROR, "Out of memory for a new instance.");
         return NULL;

@@ -38,7 +38,7 @@ static int allowed(Instance *S, const char *fn, unsigned mask) {
 }
 #define REQUIRE(mask) if (!allowed(S, fn_name, (mask))) return fmi3Error
 
-static void log3(Instance *S, int status, const char *category, const char *message) {
+static void log_fmi3(Instance *S, int status, const char *category, const char *message) {
     fmi3LogMessageCallback cb = (fmi3LogMessageCallback)S->log_message;
     if (cb) cb(S->environment, (fmi3Status)status, category, message);
 }
@@ -62,13 +62,13 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
 static Instance *instantiate(fmi3String name, fmi3String token, int cs, fmi3Boolean loggingOn,
                              fmi3InstanceEnvironment env, fmi3LogMessageCallback logMessage) {
     Instance probe = {0};  /* logs through the callback before an instance exists */
-    probe.log = log3; probe.environment = env; probe.log_message = (void (*)(void))logMessage;
+    probe.log = log_fmi3; probe.environment = env; probe.log_message = (void (*)(void))logMessage;
     if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
         model_log(&probe, ST_ERROR, "The instantiation token %s is not this FMU's (%s).", token ? token : "(null)",
                   INSTANTIATION_TOKEN);
         return NULL;
     }
-    Instance *S = model_new(name ? name : "", cs, loggingOn, log3);
+    Instance *S = model_new(name ? name : "", cs, loggingOn, log_fmi3);
     if (!S) {
         model_log(&probe, ST_ERROR, "Out of memory for a new instance.");
         return NULL;
@@ -114,7 +114,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
     Instance probe = {0};
-    probe.log = log3; probe.environment = instanceEnvironment; probe.log_message = (void (*)(void))logMessage;
+    probe.log = log_fmi3; probe.environment = instanceEnvironment; probe.log_message = (void (*)(void))logMessage;
     model_log(&probe, ST_ERROR, "This FMU has no Scheduled Execution interface.");
     return NULL;
 }

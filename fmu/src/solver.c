@@ -17,8 +17,12 @@
 #define GROW_MAX 5.0
 #define SHRINK_MIN 0.2
 #define MAX_STEPS 500000
+/* The steps aim at a tenth of the tolerance asked: a step across a limit's
+ * corner (rounded over 1e-6 of its size) has an error its embedded estimate
+ * underrates, by up to a few hundred times at 1e-8 (an arm's 40 A limit letting
+ * go: 2.9e-6 of the speed's range), and by about ten at a tenth of it. */
+#define TOLERANCE_FACTOR 0.1
 
-static const double C[7] = {0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1, 1};
 static const double A[7][6] = {
     {0},
     {1.0 / 5},
@@ -36,7 +40,7 @@ static const double E[7] = {71.0 / 57600, 0, -71.0 / 16695, 71.0 / 1920, -17253.
 static double weighted_norm(const Instance *S, const double *v, const double *x0, const double *x1) {
     double sum = 0;
     for (int i = 0; i < NX; i++) {
-        double scale = S->d.rtol * (X_NOMINAL[i] + fmax(fabs(x0[i]), x1 ? fabs(x1[i]) : 0));
+        double scale = TOLERANCE_FACTOR * S->d.rtol * (X_NOMINAL[i] + fmax(fabs(x0[i]), x1 ? fabs(x1[i]) : 0));
         sum += (v[i] / scale) * (v[i] / scale);
     }
     return sqrt(sum / NX);

@@ -1,0 +1,101 @@
+"""``everycalc fmu check``: validate an FMU, run both its interfaces, compare with IDAS.
+
+fmpy's ``validate_fmu`` checks the model description; ``simulate_fmu`` runs
+Model Exchange (fmpy's CVode at a tight tolerance) and Co-Simulation (the
+FMU's own solver at a 10 ms step) at full duty over the default experiment.
+Given the mechanism file, the same run with IDAS (``IdasLoop``) is the
+reference: the largest difference of each output, relative to its range over
+the run, must stay within TOLERANCES.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import EveryCalcError
+from ..mechanism import Mechanism
+from .idas_loop import TRACES, IdasLoop
+
+OUTPUTS = TRACES[1:-1]
+ME_RTOL = 1e-10     # CVode's relative tolerance for the Model Exchange run
+CS_STEP = 0.01      # s, the Co-Simulation communication step
+TOLERANCES = {"ModelExchange": 1e-6, "CoSimulation": 1e-5}   # of each output's range
+
+
+@dataclass
+class CheckReport:
+    problems: list[str]
+    stop_time: float
+    final: dict[str, dict[str, float]] = field(default_factory=dict)        # interface -> output -> value
+    differences: dict[str, dict[str, float]] = field(default_factory=dict)  # interface -> output -> of range
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems and all(d <= TOLERANCES[kind] for kind, diffs in self.differences.items()
+                                         for d in diffs.values())
+
+
+def scale_of(trace: np.ndarray) -> float:
+    """An output's range over the run; its size where it stays constant (a bus with no sag)."""
+    rng = float(np.ptp(trace))
+    return rng if rng > 0 else max(float(np.max(np.abs(trace))), 1e-300)
+
+
+def differences(run: dict, ref: dict) -> dict[str, float]:
+    return {k: float(np.max(np.abs(np.asarray(run[k]) - ref[k]))) / scale_of(ref[k]) for k in OUTPUTS}
+
+
+def check_fmu(path: str | Path, mech: Mechanism | None = None) -> CheckReport:
+    try:
+        from fmpy import read_model_description, simulate_fmu
+        from fmpy.validation import validate_fmu
+    except ImportError:
+        raise EveryCalcError("fmu check needs fmpy: pip install \"everycalc[fmu]\".") from None
+    path = Path(path)
+    if not path.is_file():
+        raise EveryCalcError(f"{path}: no such file; give the path of an .fmu file.")
+    try:
+        md = read_model_description(str(path))
+    except Exception as e:
+        raise EveryCalcError(f"{path} is not a readable FMU: {e}") from None
+    report = CheckReport(problems=validate_fmu(str(path)), stop_time=float(md.defaultExperiment.stopTime))
+    runs = {}
+    for kind, opts in (("ModelExchange", {"relative_tolerance": ME_RTOL}), ("CoSimulation", {})):
+        try:
+            runs[kind] = simulate_fmu(str(path), fmi_type=kind, stop_time=report.stop_time,
+                                      output_interval=CS_STEP, output=OUTPUTS, **opts)
+        except Exception as e:
+            report.problems.append(f"{kind}: the simulation failed: {e}")
+            continue
+        report.final[kind] = {k: float(runs[kind][k][-1]) for k in OUTPUTS}
+    if mech is not None:
+        duty = float(dict(zip(mech.dae.p_names, mech.dae.p_values))["controller.duty"])
+        loop = IdasLoop(mech)
+        for kind, run in runs.items():
+            ref = loop.run_at(lambda t, y: duty, run["time"])
+            report.differences[kind] = differences(run, ref)
+    return report
+
+
+def format_report(report: CheckReport, path, mech_file=None) -> str:
+    lines = [f"{path}: validation (fmpy validate_fmu): "
+             + ("no problems" if not report.problems else f"{len(report.problems)} problem(s)")]
+    lines += [f"  {p}" for p in report.problems]
+    kinds = list(report.final)
+    if kinds:
+        lines.append(f"full duty from the start to {report.stop_time:g} s (Model Exchange: CVode, rtol {ME_RTOL:g}; "
+                     f"Co-Simulation: the FMU's solver, {CS_STEP * 1000:g} ms steps)")
+    if report.differences:
+        lines.append(f"largest difference from IDAS on {mech_file}, relative to the output's range:")
+        lines.append(f"  {'output':<16}" + "".join(f"{k:>16}" for k in kinds))
+        for name in OUTPUTS:
+            lines.append(f"  {name:<16}" + "".join(f"{report.differences[k][name]:>16.2e}" for k in kinds))
+        lines.append(f"  {'tolerance':<16}" + "".join(f"{TOLERANCES[k]:>16.0e}" for k in kinds))
+    elif kinds:
+        lines.append("final values (give the mechanism file to compare with IDAS):")
+        for name in OUTPUTS:
+            lines.append(f"  {name:<16}" + "".join(f"{report.final[k][name]:>16.8g}" for k in kinds))
+    lines.append("ok" if report.ok else "FAILED")
+    return "\n".join(lines)
