@@ -38,9 +38,10 @@ class CheckReport:
 
 
 def scale_of(trace: np.ndarray) -> float:
-    """An output's range over the run; its size where it stays constant (a bus with no sag)."""
-    rng = float(np.ptp(trace))
-    return rng if rng > 0 else max(float(np.max(np.abs(trace))), 1e-300)
+    """An output's range over the run; its size where it hardly moves (a bus with no sag,
+    a slipping clutch's constant current)."""
+    rng, size = float(np.ptp(trace)), float(np.max(np.abs(trace)))
+    return rng if rng >= 1e-3 * size else max(size, 1e-300)
 
 
 def differences(run: dict, ref: dict) -> dict[str, float]:

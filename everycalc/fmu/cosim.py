@@ -30,7 +30,7 @@ class CoSimFMU:
     """
 
     def __init__(self, path, start_values: dict | None = None, tolerance: float | None = None,
-                 instance_name: str = "everycalc"):
+                 instance_name: str = "everycalc", initialize: bool = True):
         from fmpy import extract, read_model_description
 
         self.md = read_model_description(str(path))
@@ -41,23 +41,29 @@ class CoSimFMU:
         self._outputs = [self.vr[n] for n in self.output_names]
         self._duty = self.vr["duty_cycle"]
         self._dir = extract(str(path))
-        self.messages: list[str] = []
+        self.messages: list[str] = []   # what the FMU logged
         self.fmu = self._open(instance_name)
         self.time = 0.0
-        try:
-            for name, value in (start_values or {}).items():
-                if name not in self.vr:
-                    raise EveryCalcError(f"{name!r} is not a variable of {path}.")
-                self._set([self.vr[name]], [float(value)], name)
-            if self.md.fmiVersion == "2.0":
-                self.fmu.setupExperiment(tolerance=tolerance, startTime=0.0)
-                self.fmu.enterInitializationMode()
-            else:
-                self.fmu.enterInitializationMode(tolerance=tolerance, startTime=0.0)
-            self.fmu.exitInitializationMode()
-        except Exception:
-            self.close()
-            raise
+        if initialize:
+            try:
+                for name, value in (start_values or {}).items():
+                    if name not in self.vr:
+                        raise EveryCalcError(f"{name!r} is not a variable of {path}.")
+                    self._set([self.vr[name]], [float(value)], name)
+                self.initialize(tolerance)
+            except Exception:
+                self.close()
+                raise
+
+    def initialize(self, tolerance: float | None = None) -> None:
+        """Leave initialization: the operating point is solved here (an instance made
+        with ``initialize=False`` takes its start values through ``self.fmu`` first)."""
+        if self.md.fmiVersion == "2.0":
+            self.fmu.setupExperiment(tolerance=tolerance, startTime=0.0)
+            self.fmu.enterInitializationMode()
+        else:
+            self.fmu.enterInitializationMode(tolerance=tolerance, startTime=0.0)
+        self.fmu.exitInitializationMode()
 
     def _open(self, instance_name):
         args = dict(guid=self.md.guid, unzipDirectory=self._dir, modelIdentifier=self.md.coSimulation.modelIdentifier,
