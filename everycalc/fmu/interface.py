@@ -20,8 +20,8 @@ INPUT = "duty_cycle"
 
 # (name, mechanism attribute naming its DAE variable, description)
 OUTPUTS = [
-    ("position", "position", "travel of the output from the start (m linear, rad rotary)"),
-    ("speed", "speed", "speed of the output (m/s linear, rad/s rotary)"),
+    ("position", "position", "travel of the output from the start"),
+    ("speed", "speed", "speed of the output"),
     ("motor_current", "motor_current", "current of one motor"),
     ("supply_current", "supply_current", "current drawn from the battery, all motors"),
     ("bus_voltage", "bus_voltage", "voltage at the motor controllers' input"),

@@ -40,7 +40,7 @@ def dependencies(iface: Interface, unknowns: list[Variable], knowns: list[Variab
         dz_dk = np.linalg.solve(_random_on(gz, rng), _random_on(gk, rng))
         through = _random_on(_pattern(ca.jacobian(e, dae.zs)), rng) @ dz_dk
         direct = direct | (np.abs(through) > 1e-12)
-    return {u.vr: [kv.vr for kv, on in zip(knowns, row) if on] for u, row in zip(unknowns, direct)}
+    return {u.vr: sorted(kv.vr for kv, on in zip(knowns, row) if on) for u, row in zip(unknowns, direct)}
 
 
 def model_structure(iface: Interface) -> dict[str, list[tuple[Variable, list[int]]]]:

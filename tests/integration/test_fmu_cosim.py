@@ -1,0 +1,199 @@
+"""Co-simulation (closed loop, communication steps), the model structure, and the
+FMU on its own: in a fresh virtual environment with only fmpy, from its sources."""
+import ctypes
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi3 import FMU3Model
+
+from everycalc.fmu.cosim import cosimulate
+from everycalc.fmu.idas_loop import IdasLoop
+
+from .fmu_helpers import OUTPUTS, exported, idas_on, mechanism, mechanism_file, worst
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+class Pid:
+    """A robot's position loop: PID on position, the integral near the set point only."""
+
+    def __init__(self, setpoint, rate, kp=8.0, ki=30.0, kd=0.5):
+        self.setpoint, self.dt, self.kp, self.ki, self.kd, self.integral = setpoint, 1 / rate, kp, ki, kd, 0.0
+
+    def __call__(self, t, y):
+        e = self.setpoint - y["position"]
+        u = self.kp * e + self.ki * self.integral - self.kd * y["speed"]
+        if abs(e) < 0.05 and -1 < u < 1:
+            self.integral += e * self.dt
+        return min(1.0, max(-1.0, u))
+
+
+@pytest.mark.parametrize("version", [3, 2])
+def test_closed_loop_settles_and_agrees_with_the_same_loop_on_idas(version):
+    fmu = cosimulate(exported("elevator_kraken", version), Pid(0.5, 50), rate=50, stop_time=4.0)
+    ref = IdasLoop(mechanism("elevator_kraken")).run(Pid(0.5, 50), rate=50, stop_time=4.0)
+    assert abs(fmu["position"][-1] - 0.5) < 1e-4 and abs(fmu["speed"][-1]) < 1e-3
+    assert np.max(fmu["motor_current"]) == pytest.approx(80.0, rel=1e-5)  # the climb starts at the limit
+    diffs = worst(fmu, ref)
+    assert max(diffs.values()) < 1e-5, diffs
+    duty = np.isfinite(ref["duty_cycle"])
+    assert np.max(np.abs(fmu["duty_cycle"][duty] - ref["duty_cycle"][duty])) < 1e-5
+
+
+@pytest.mark.parametrize("step", [0.001, 0.1])
+@pytest.mark.parametrize("name", ["arm_neo", "elevator_kraken"])
+def test_co_simulation_meets_its_accuracy_from_1_to_100_ms(name, step):
+    mech = mechanism(name)
+    cs = simulate_fmu(str(exported(name)), fmi_type="CoSimulation", stop_time=0.3, output_interval=step,
+                      output=OUTPUTS)
+    assert max(worst(cs, idas_on(mech, cs["time"])).values()) < 1e-5
+
+
+def _me_instance(path):
+    md, folder = read_model_description(str(path)), extract(str(path))
+    fmu = FMU3Model(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.modelExchange.modelIdentifier,
+                    instanceName="structure")
+    fmu.instantiate()
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.enterContinuousTimeMode()
+    return md, fmu, folder
+
+
+@pytest.mark.parametrize("name, point", [("elevator_kraken", [0.3, 1.2]), ("arm_neo", [0.5, 5.0]),
+                                         ("spring_lift", [0.1, 0.4])])
+def test_model_structure_is_what_perturbing_the_fmu_shows(name, point):
+    """At a point where no limit is engaged, an output or derivative moves with a
+    state or the input exactly when <ModelStructure> lists it (finite differences
+    through the FMU's own Model Exchange interface)."""
+    md, fmu, folder = _me_instance(exported(name))
+    try:
+        by_vr = {v.valueReference: v for v in md.modelVariables}
+        states = [v for v in md.modelVariables if v.initial == "exact" and v.causality == "local"]
+        duty = next(v for v in md.modelVariables if v.name == "duty_cycle")
+        unknowns = {u.variable.valueReference: {d.valueReference for d in u.dependencies}
+                    for u in md.outputs + md.derivatives}
+
+        def values(x, u):
+            fmu.setFloat64([duty.valueReference], [u])
+            fmu.setContinuousStates((ctypes.c_double * len(x))(*x), len(x))
+            return np.array(fmu.getFloat64(list(unknowns)))
+
+        base = values(point, 0.9)
+        moved = {}
+        for i, s in enumerate(states):
+            x = list(point)
+            x[i] += 1e-6 * float(s.nominal)
+            moved[s.valueReference] = values(x, 0.9)
+        moved[duty.valueReference] = values(point, 0.9 - 1e-6)
+        for j, (vr, listed) in enumerate(unknowns.items()):
+            seen = {k for k, y in moved.items() if abs(y[j] - base[j]) > 1e-12 * max(1.0, abs(base[j]))}
+            assert seen == listed, (by_vr[vr].name, sorted(by_vr[k].name for k in seen),
+                                    sorted(by_vr[k].name for k in listed))
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def test_fmi_2_and_fmi_3_declare_the_same_structure():
+    def named(md):
+        return {kind: {u.variable.name: sorted(d.name for d in u.dependencies) for u in getattr(md, kind)}
+                for kind in ("outputs", "derivatives", "initialUnknowns")}
+    for name in ("case_a_drivetrain", "arm_neo"):
+        assert named(read_model_description(str(exported(name, 3)))) == \
+            named(read_model_description(str(exported(name, 2))))
+
+
+RUN_WITHOUT_EVERYCALC = """
+import json, sys
+for absent in ("casadi", "everycalc"):
+    try:
+        __import__(absent)
+    except ImportError:
+        pass
+    else:
+        sys.exit(absent + " is importable here")
+from fmpy import simulate_fmu
+out = {}
+for kind in ("ModelExchange", "CoSimulation"):
+    r = simulate_fmu(sys.argv[1], fmi_type=kind, output_interval=0.01, output=["position", "bus_voltage"],
+                     start_values={"battery.resistance": 0.05})
+    out[kind] = [float(r["position"][-1]), float(r["bus_voltage"][-1])]
+print(json.dumps(out))
+"""
+
+
+def test_the_fmu_runs_in_a_fresh_venv_with_only_fmpy(tmp_path):
+    """A virtual environment made here, with nothing but `pip install fmpy`: no
+    CasADi, no EveryCalc.  Its results are those of this environment's fmpy."""
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    py = venv / "bin" / "python"
+    subprocess.run([str(py), "-m", "pip", "install", "-q", "fmpy"], check=True, capture_output=True)
+    script = tmp_path / "run.py"
+    script.write_text(RUN_WITHOUT_EVERYCALC)
+    fmu = shutil.copy(exported("elevator_kraken", 3), tmp_path / "elevator.fmu")
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    run = subprocess.run([str(py), "-I", str(script), str(fmu)], capture_output=True, text=True, cwd=tmp_path,
+                         env=env)
+    assert run.returncode == 0, run.stderr[-2000:]
+    there = json.loads(run.stdout)
+    for kind, (position, bus) in there.items():
+        here = simulate_fmu(str(fmu), fmi_type=kind, output_interval=0.01, output=["position", "bus_voltage"],
+                            start_values={"battery.resistance": 0.05})
+        assert (position, bus) == (float(here["position"][-1]), float(here["bus_voltage"][-1]))
+
+
+def test_the_sources_in_the_fmu_compile_on_their_own(tmp_path):
+    """An importer that builds from source gets a library with every FMI 3 function."""
+    import fmpy
+
+    with zipfile.ZipFile(exported("case_b_elevator", 3)) as zf:
+        zf.extractall(tmp_path)
+    headers = Path(fmpy.__file__).parent / "c-code"
+    src = tmp_path / "sources"
+    build = [f.get("name") for f in ET.parse(src / "buildDescription.xml").iter("SourceFile")]
+    lib = tmp_path / "rebuilt.so"
+    subprocess.run(["cc", "-shared", "-fPIC", "-DDISABLE_PREFIX", f"-I{headers}", f"-I{src}",
+                    *[str(src / f) for f in build], "-o", str(lib), "-lm"], check=True)
+    symbols = subprocess.run(["nm", "-D", "--defined-only", str(lib)], capture_output=True, text=True).stdout
+    declared = set(re.findall(r"FMI3_Export \w+TYPE\s+(fmi3\w+);", (headers / "fmi3Functions.h").read_text()))
+    assert len(declared) > 70 and all(f" {name}\n" in symbols for name in declared)
+
+
+def test_command_line_export_and_check(tmp_path):
+    model = mechanism_file("elevator_kraken")
+    run = subprocess.run([sys.executable, "-m", "everycalc.cli", "fmu", "export", str(model)],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "elevator_kraken.fmu" and (tmp_path / "elevator_kraken.fmu").is_file()
+    check = subprocess.run([sys.executable, "-m", "everycalc.cli", "fmu", "check", "elevator_kraken.fmu", str(model)],
+                           capture_output=True, text=True, cwd=tmp_path)
+    assert check.returncode == 0 and check.stdout.splitlines()[-1] == "ok", check.stdout + check.stderr
+    other = mechanism_file("elevator_kraken", **{'mass = "25 lb"': 'mass = "30 lb"'})
+    wrong = subprocess.run([sys.executable, "-m", "everycalc.cli", "fmu", "check", "elevator_kraken.fmu", str(other)],
+                           capture_output=True, text=True, cwd=tmp_path)
+    assert wrong.returncode == 1 and wrong.stdout.splitlines()[-1] == "FAILED"
+    bad = subprocess.run([sys.executable, "-m", "everycalc.cli", "fmu", "export", str(model), "-o", "x.zip"],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "ending in .fmu" in bad.stderr
+
+
+def test_the_examples_run(tmp_path):
+    for script, expect in (("elevator_hold.py", "final position                0.500"), ("two_fmus.py", "carriage 0.8")):
+        png = tmp_path / (script + ".png")
+        run = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--plot", str(png)],
+                             capture_output=True, text=True, cwd=tmp_path)
+        assert run.returncode == 0, run.stderr[-2000:]
+        assert expect in run.stdout and png.stat().st_size > 10_000
