@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 # The rest is imported when an export runs: `import everycalc` (every command's
 # start-up) should not pay for code generation, XML, zip and the compiler's pipes.
 
-CFLAGS = ["-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-DDISABLE_PREFIX"]
+CFLAGS = ["-shared", "-fPIC", "-O2", "-fvisibility=hidden"]
 
 
 def _fmpy():

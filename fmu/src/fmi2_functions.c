@@ -6,11 +6,9 @@
 #include "model.h"
 #include "solver.h"
 
-#if !defined(DISABLE_PREFIX) && !defined(FMI2_FUNCTION_PREFIX)
-#define PASTE_(a, b) a##b
-#define PASTE(a, b) PASTE_(a, b)
-#define FMI2_FUNCTION_PREFIX PASTE(MODEL_IDENTIFIER, _)
-#endif
+/* The functions keep their standard names; an importer that links several
+ * source-code FMUs into one program defines FMI2_FUNCTION_PREFIX to tell
+ * them apart (fmi2Functions.h then prefixes every name). */
 #include "fmi2Functions.h"
 
 #define INSTANCE(f)                                   \

@@ -8,13 +8,9 @@
 #include "model.h"
 #include "solver.h"
 
-/* A source-code FMU's functions carry the model identifier as prefix; the
- * exporter builds the binary with DISABLE_PREFIX. */
-#if !defined(DISABLE_PREFIX) && !defined(FMI3_FUNCTION_PREFIX)
-#define PASTE_(a, b) a##b
-#define PASTE(a, b) PASTE_(a, b)
-#define FMI3_FUNCTION_PREFIX PASTE(MODEL_IDENTIFIER, _)
-#endif
+/* The functions keep their standard names; an importer that links several
+ * source-code FMUs into one program defines FMI3_FUNCTION_PREFIX to tell
+ * them apart (fmi3Functions.h then prefixes every name). */
 #include "fmi3Functions.h"
 
 #define INSTANCE(f)                                                 \

@@ -3,11 +3,10 @@ FMU on its own: in a fresh virtual environment with only fmpy, from its sources.
 import ctypes
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys
-import xml.etree.ElementTree as ET
+import sysconfig
 import zipfile
 from pathlib import Path
 
@@ -155,21 +154,27 @@ def test_the_fmu_runs_in_a_fresh_venv_with_only_fmpy(tmp_path):
         assert (position, bus) == (float(here["position"][-1]), float(here["bus_voltage"][-1]))
 
 
-def test_the_sources_in_the_fmu_compile_on_their_own(tmp_path):
-    """An importer that builds from source gets a library with every FMI 3 function."""
-    import fmpy
+def test_an_importer_builds_a_working_binary_from_the_sources_alone(tmp_path, monkeypatch):
+    """fmpy's own source build (CMake, from buildDescription.xml) with the exported
+    binary removed: the library it makes loads (fmpy looks up every FMI 3 function)
+    and runs as the exported one does."""
+    from fmpy.build import build_platform_binary
 
-    with zipfile.ZipFile(exported("case_b_elevator", 3)) as zf:
-        zf.extractall(tmp_path)
-    headers = Path(fmpy.__file__).parent / "c-code"
-    src = tmp_path / "sources"
-    build = [f.get("name") for f in ET.parse(src / "buildDescription.xml").iter("SourceFile")]
-    lib = tmp_path / "rebuilt.so"
-    subprocess.run(["cc", "-shared", "-fPIC", "-DDISABLE_PREFIX", f"-I{headers}", f"-I{src}",
-                    *[str(src / f) for f in build], "-o", str(lib), "-lm"], check=True)
-    symbols = subprocess.run(["nm", "-D", "--defined-only", str(lib)], capture_output=True, text=True).stdout
-    declared = set(re.findall(r"FMI3_Export \w+TYPE\s+(fmi3\w+);", (headers / "fmi3Functions.h").read_text()))
-    assert len(declared) > 70 and all(f" {name}\n" in symbols for name in declared)
+    original = exported("arm_neo", 3)
+    unzipped = tmp_path / "unzipped"
+    with zipfile.ZipFile(original) as zf:
+        zf.extractall(unzipped)
+    shutil.rmtree(unzipped / "binaries")
+    monkeypatch.setenv("PATH", sysconfig.get_path("scripts") + os.pathsep + os.environ["PATH"])  # fmpy's cmake
+    (tmp_path / "build").mkdir()
+    build_platform_binary(unzipped, build_dir=tmp_path / "build")
+    rebuilt = tmp_path / "rebuilt.fmu"
+    with zipfile.ZipFile(rebuilt, "w") as zf:
+        for f in unzipped.rglob("*"):
+            zf.write(f, f.relative_to(unzipped).as_posix())
+    for kind in ("ModelExchange", "CoSimulation"):
+        a, b = (simulate_fmu(str(p), fmi_type=kind, output=OUTPUTS) for p in (original, rebuilt))
+        assert max(worst(b, a).values()) < 1e-9  # other compiler flags, the same model
 
 
 def test_command_line_export_and_check(tmp_path):

@@ -66,6 +66,12 @@ def test_battery_resistance_set_through_start_values_is_the_file_edited():
             run = simulate_fmu(path, stop_time=stop, output=OUTPUTS, start_values={"battery.resistance": 0.05},
                                **opts)
             assert max(worst(run, ref).values()) < tol, (version, opts["fmi_type"], worst(run, ref))
+    # The edited file's own FMU computes the same numbers, bit for bit.
+    own = everycalc.export_fmu(edited, mechanism_file("elevator_kraken").parent / "edited_005.fmu")
+    a = simulate_fmu(str(own), stop_time=stop, output=OUTPUTS, **CS)
+    b = simulate_fmu(str(exported("elevator_kraken")), stop_time=stop, output=OUTPUTS,
+                     start_values={"battery.resistance": 0.05}, **CS)
+    assert all(np.array_equal(a[k], b[k]) for k in OUTPUTS)
 
 
 def test_a_start_angle_set_through_start_values_is_the_file_edited():
