@@ -67,12 +67,21 @@ def config_header(iface: Interface, model_identifier: str, token: str) -> str:
     )
 
 
+# The shipped generic sources each FMU carries, and the C files compiled of them.
+COMMON = ["model.h", "model.c", "state.c", "solver.h", "solver.c"]
+WRAPPER = {3: ["fmi3_functions.c", "fmi3_unsupported.c"], 2: ["fmi2_functions.c"]}
+
+
+def compiled_files(fmi_version: int) -> list[str]:
+    """The C files of an FMU's sources, generated one included (buildDescription, FMI 2's list)."""
+    return WRAPPER[fmi_version] + [f for f in COMMON if f.endswith(".c")] + [f"{GENERATED}.c"]
+
+
 def write_sources(iface: Interface, folder: Path, model_identifier: str, token: str, fmi_version: int) -> list[str]:
     """Every C source of the FMU into ``folder``; returns the names of the files to compile."""
     src = source_files() / "src"
-    wrapper = f"fmi{fmi_version}_functions.c"
-    for name in ("model.h", "model.c", "solver.h", "solver.c", wrapper):
+    for name in COMMON + WRAPPER[fmi_version]:
         (folder / name).write_text((src / name).read_text())
     (folder / "config.h").write_text(config_header(iface, model_identifier, token))
     write_generated(iface, folder)
-    return [wrapper, "model.c", "solver.c", f"{GENERATED}.c"]
+    return compiled_files(fmi_version)

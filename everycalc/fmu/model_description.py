@@ -11,10 +11,10 @@ import re
 import xml.etree.ElementTree as ET
 from datetime import datetime, timezone
 
+from .codegen import compiled_files
 from .interface import Interface, Variable
 from .structure import model_structure
 
-SOURCES = ["model.c", "solver.c", "model_functions.c"]   # plus fmi3_functions.c or fmi2_functions.c
 TOLERANCE = 1e-8       # the default experiment's: what the solver comparisons were made at
 STEP = 0.01            # the default communication step, s
 
@@ -86,7 +86,7 @@ def _interfaces(root, model_identifier: str, fmi3: bool) -> None:
                         ("CoSimulation", {"canHandleVariableCommunicationStepSize": "true"})):
         el = ET.SubElement(root, kind, modelIdentifier=model_identifier, **extra, **state)
         files = ET.SubElement(el, "SourceFiles")
-        for name in ["fmi2_functions.c"] + SOURCES:
+        for name in compiled_files(2):
             ET.SubElement(files, "File", name=name)
 
 
@@ -144,7 +144,7 @@ def build_description(model_identifier: str) -> bytes:
     root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
     config = ET.SubElement(root, "BuildConfiguration", modelIdentifier=model_identifier)
     files = ET.SubElement(config, "SourceFileSet", language="C99")
-    for name in ["fmi3_functions.c"] + SOURCES:
+    for name in compiled_files(3):
         ET.SubElement(files, "SourceFile", name=name)
     ET.SubElement(config, "Library", name="m", external="true", description="the C math library")
     return _serialize(root)

@@ -1,10 +1,8 @@
 /* FMI 2.0 on the generic model core: Model Exchange and Co-Simulation in one
  * binary.  Every fmi2* function is exported (fmpy looks each one up). */
-#include <math.h>
 #include <string.h>
 
 #include "model.h"
-#include "solver.h"
 
 /* The functions keep their standard names; an importer that links several
  * source-code FMUs into one program defines FMI2_FUNCTION_PREFIX to tell
@@ -17,18 +15,8 @@
     static const char *const fn_name = f;             \
     (void)fn_name
 
-#define M(mode) (1u << (mode))
-#define BEFORE_INIT (M(MODE_INSTANTIATED) | M(MODE_INITIALIZATION))
-#define RUNNING (M(MODE_INITIALIZATION) | M(MODE_EVENT) | M(MODE_CONTINUOUS_TIME) | M(MODE_STEP))
-
-static int allowed(Instance *S, const char *fn, unsigned mask) {
-    if (mask & M(S->d.mode)) return 1;
-    static const char *const names[] = {"Instantiated", "Initialization Mode", "Event Mode",
-                                        "Continuous-Time Mode", "Step Mode", "Terminated"};
-    model_log(S, ST_ERROR, "%s must not be called in %s.", fn, names[S->d.mode]);
-    return 0;
-}
-#define REQUIRE(mask) if (!allowed(S, fn_name, (mask))) return fmi2Error
+#define M(mode) MODE_BIT(mode)
+#define REQUIRE(mask) if (!model_allowed(S, fn_name, (mask))) return fmi2Error
 
 /* The FMI 2 logger is variadic: the message goes in as an argument, never as
  * the format, so a '%' in it is printed as it is. */
@@ -37,11 +25,6 @@ static void log_fmi2(Instance *S, int status, const char *category, const char *
     if (f && f->logger) f->logger(f->componentEnvironment, S->name, (fmi2Status)status, category, "%s", message);
 }
 
-static fmi2Status unsupported(fmi2Component c, const char *what) {
-    Instance *S = (Instance *)c;
-    if (S) model_log(S, ST_ERROR, "This FMU has no %s.", what);
-    return fmi2Error;
-}
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -137,11 +120,11 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 #define OTHER_TYPE(Name, T)                                                                              \
     fmi2Status fmi2Get##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) {    \
         (void)vr; (void)value;                                                                           \
-        return nvr == 0 ? fmi2OK : unsupported(c, "variables of type " #Name);                           \
+        return nvr == 0 ? fmi2OK : (fmi2Status)model_unsupported(c, "variables of type " #Name);                           \
     }                                                                                                    \
     fmi2Status fmi2Set##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const T value[]) { \
         (void)vr; (void)value;                                                                           \
-        return nvr == 0 ? fmi2OK : unsupported(c, "variables of type " #Name);                           \
+        return nvr == 0 ? fmi2OK : (fmi2Status)model_unsupported(c, "variables of type " #Name);                           \
     }
 OTHER_TYPE(Integer, fmi2Integer)
 OTHER_TYPE(Boolean, fmi2Boolean)
@@ -186,7 +169,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
     (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    return unsupported(c, "directional derivatives");
+    return (fmi2Status)model_unsupported(c, "directional derivatives");
 }
 
 /* -- Model Exchange ---------------------------------------------------------------- */
@@ -219,9 +202,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
     (void)noSetFMUStatePriorToCurrentPoint;
     *enterEventMode = fmi2False;
     *terminateSimulation = fmi2False;
-    fmi2Status status = (fmi2Status)model_update(S);
-    model_accept(S);  /* the integrator keeps this point: the next Newton starts from its z */
-    return status;
+    return (fmi2Status)model_completed_step(S);
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
@@ -234,38 +215,28 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
     INSTANCE("fmi2SetContinuousStates");
     REQUIRE(M(MODE_CONTINUOUS_TIME));
-    if (nx != NX) return unsupported(c, "such number of continuous states");
-    model_set_states(S, x);
-    return fmi2OK;
+    return (fmi2Status)model_put_states(S, x, nx);
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
     INSTANCE("fmi2GetDerivatives");
     REQUIRE(RUNNING | M(MODE_TERMINATED));
-    if (nx != NX) return unsupported(c, "such number of continuous states");
-    int status = model_update(S);
-    if (status != ST_OK) return (fmi2Status)status;
-    memcpy(derivatives, S->d.dx, sizeof S->d.dx);
-    return fmi2OK;
+    return (fmi2Status)model_derivatives(S, derivatives, nx);
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
     (void)eventIndicators;
-    return ni == 0 ? fmi2OK : unsupported(c, "event indicators");
+    return ni == 0 ? fmi2OK : (fmi2Status)model_unsupported(c, "event indicators");
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
     INSTANCE("fmi2GetContinuousStates");
-    if (nx != NX) return unsupported(c, "such number of continuous states");
-    memcpy(x, S->d.x, sizeof S->d.x);
-    return fmi2OK;
+    return (fmi2Status)model_states(S, x, nx);
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
     INSTANCE("fmi2GetNominalsOfContinuousStates");
-    if (nx != NX) return unsupported(c, "such number of continuous states");
-    memcpy(x_nominal, X_NOMINAL, sizeof X_NOMINAL);
-    return fmi2OK;
+    return (fmi2Status)model_nominals(S, x_nominal, nx);
 }
 
 /* -- Co-Simulation -------------------------------------------------------------------- */
@@ -273,59 +244,47 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
     (void)vr; (void)order; (void)value;
-    return nvr == 0 ? fmi2OK : unsupported(c, "input interpolation (canInterpolateInputs is false)");
+    return nvr == 0 ? fmi2OK : (fmi2Status)model_unsupported(c, "input interpolation (canInterpolateInputs is false)");
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[]) {
     (void)vr; (void)order; (void)value;
-    return nvr == 0 ? fmi2OK : unsupported(c, "output derivatives");
+    return nvr == 0 ? fmi2OK : (fmi2Status)model_unsupported(c, "output derivatives");
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     INSTANCE("fmi2DoStep");
-    REQUIRE(M(MODE_STEP));
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (!(communicationStepSize > 0)) {
-        model_log(S, ST_ERROR, "fmi2DoStep: the communication step must be greater than 0, got %g s.",
-                  communicationStepSize);
-        return fmi2Error;
-    }
-    if (fabs(currentCommunicationPoint - S->d.time) > 1e-9 * fmax(1.0, fabs(S->d.time))) {
-        model_log(S, ST_ERROR, "fmi2DoStep: the communication point %.12g s is not the FMU's time, %.12g s.",
-                  currentCommunicationPoint, S->d.time);
-        return fmi2Error;
-    }
-    S->d.time = currentCommunicationPoint;
-    return (fmi2Status)solver_advance(S, currentCommunicationPoint + communicationStepSize);
+    return (fmi2Status)model_do_step(S, fn_name, currentCommunicationPoint, communicationStepSize);
 }
 
-fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "asynchronous steps to cancel"); }
+fmi2Status fmi2CancelStep(fmi2Component c) { return (fmi2Status)model_unsupported(c, "asynchronous steps to cancel"); }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
     (void)s; (void)value;
-    return unsupported(c, "asynchronous status");
+    return (fmi2Status)model_unsupported(c, "asynchronous status");
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     INSTANCE("fmi2GetRealStatus");
-    if (s != fmi2LastSuccessfulTime) return unsupported(c, "such status");
+    if (s != fmi2LastSuccessfulTime) return (fmi2Status)model_unsupported(c, "such status");
     *value = S->d.time;
     return fmi2OK;
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
     (void)s; (void)value;
-    return unsupported(c, "integer status");
+    return (fmi2Status)model_unsupported(c, "integer status");
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
     (void)s; (void)value;
-    return unsupported(c, "boolean status");
+    return (fmi2Status)model_unsupported(c, "boolean status");
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
     (void)s; (void)value;
-    return unsupported(c, "string status");
+    return (fmi2Status)model_unsupported(c, "string status");
 }

@@ -2,11 +2,9 @@
  * binary.  Every fmi3* function is exported (fmpy looks each one up); those
  * that do not apply to a mechanism (clocks, other types, scheduled execution)
  * return fmi3Error with a message. */
-#include <math.h>
 #include <string.h>
 
 #include "model.h"
-#include "solver.h"
 
 /* The functions keep their standard names; an importer that links several
  * source-code FMUs into one program defines FMI3_FUNCTION_PREFIX to tell
@@ -19,31 +17,14 @@
     static const char *const fn_name = f;                           \
     (void)fn_name
 
-/* Masks of the modes a call is allowed in. */
-#define M(mode) (1u << (mode))
-#define BEFORE_INIT (M(MODE_INSTANTIATED) | M(MODE_INITIALIZATION))
-#define RUNNING (M(MODE_INITIALIZATION) | M(MODE_EVENT) | M(MODE_CONTINUOUS_TIME) | M(MODE_STEP))
-#define ANY (~0u)
-
-static int allowed(Instance *S, const char *fn, unsigned mask) {
-    if (mask & M(S->d.mode)) return 1;
-    static const char *const names[] = {"Instantiated", "Initialization Mode", "Event Mode",
-                                        "Continuous-Time Mode", "Step Mode", "Terminated"};
-    model_log(S, ST_ERROR, "%s must not be called in %s.", fn, names[S->d.mode]);
-    return 0;
-}
-#define REQUIRE(mask) if (!allowed(S, fn_name, (mask))) return fmi3Error
+#define M(mode) MODE_BIT(mode)
+#define REQUIRE(mask) if (!model_allowed(S, fn_name, (mask))) return fmi3Error
 
 static void log_fmi3(Instance *S, int status, const char *category, const char *message) {
     fmi3LogMessageCallback cb = (fmi3LogMessageCallback)S->log_message;
     if (cb) cb(S->environment, (fmi3Status)status, category, message);
 }
 
-static fmi3Status unsupported(fmi3Instance instance, const char *what) {
-    Instance *S = (Instance *)instance;
-    if (S) model_log(S, ST_ERROR, "This FMU has no %s.", what);
-    return fmi3Error;
-}
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
@@ -138,7 +119,7 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     INSTANCE("fmi3EnterEventMode");
-    if (S->co_simulation) return unsupported(instance, "event mode in Co-Simulation");
+    if (S->co_simulation) return (fmi3Status)model_unsupported(instance, "event mode in Co-Simulation");
     REQUIRE(M(MODE_CONTINUOUS_TIME) | M(MODE_EVENT));
     S->d.mode = MODE_EVENT;
     return fmi3OK;
@@ -190,68 +171,6 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     return fmi3OK;
 }
 
-/* Every variable is a Float64: the other types have nothing to get or set. */
-#define OTHER_TYPE(Name, T, CONST)                                                                          \
-    fmi3Status fmi3Get##Name(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, T values[], \
-                             size_t nValues) {                                                              \
-        (void)vr; (void)values; (void)nValues;                                                              \
-        return nvr == 0 ? fmi3OK : unsupported(instance, "variables of type " #Name);                       \
-    }                                                                                                       \
-    fmi3Status fmi3Set##Name(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,             \
-                             CONST T values[], size_t nValues) {                                            \
-        (void)vr; (void)values; (void)nValues;                                                              \
-        return nvr == 0 ? fmi3OK : unsupported(instance, "variables of type " #Name);                       \
-    }
-OTHER_TYPE(Float32, fmi3Float32, const)
-OTHER_TYPE(Int8, fmi3Int8, const)
-OTHER_TYPE(UInt8, fmi3UInt8, const)
-OTHER_TYPE(Int16, fmi3Int16, const)
-OTHER_TYPE(UInt16, fmi3UInt16, const)
-OTHER_TYPE(Int32, fmi3Int32, const)
-OTHER_TYPE(UInt32, fmi3UInt32, const)
-OTHER_TYPE(Int64, fmi3Int64, const)
-OTHER_TYPE(UInt64, fmi3UInt64, const)
-OTHER_TYPE(Boolean, fmi3Boolean, const)
-OTHER_TYPE(String, fmi3String, const)
-
-fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, size_t valueSizes[],
-                         fmi3Binary values[], size_t nValues) {
-    (void)vr; (void)valueSizes; (void)values; (void)nValues;
-    return nvr == 0 ? fmi3OK : unsupported(instance, "variables of type Binary");
-}
-
-fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                         const size_t valueSizes[], const fmi3Binary values[], size_t nValues) {
-    (void)vr; (void)valueSizes; (void)values; (void)nValues;
-    return nvr == 0 ? fmi3OK : unsupported(instance, "variables of type Binary");
-}
-
-fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[]) {
-    (void)vr; (void)values;
-    return nvr == 0 ? fmi3OK : unsupported(instance, "clocks");
-}
-
-fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                        const fmi3Clock values[]) {
-    (void)vr; (void)values;
-    return nvr == 0 ? fmi3OK : unsupported(instance, "clocks");
-}
-
-fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
-                                               size_t *nDependencies) {
-    (void)valueReference; (void)nDependencies;
-    return unsupported(instance, "dependency functions (the model description lists the dependencies)");
-}
-
-fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
-                                       size_t elementIndicesOfDependent[], fmi3ValueReference independents[],
-                                       size_t elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[],
-                                       size_t nDependencies) {
-    (void)dependent; (void)elementIndicesOfDependent; (void)independents; (void)elementIndicesOfIndependents;
-    (void)dependencyKinds; (void)nDependencies;
-    return unsupported(instance, "dependency functions (the model description lists the dependencies)");
-}
-
 /* -- FMU state ---------------------------------------------------------------- */
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
@@ -286,76 +205,6 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
                                    fmi3FMUState *FMUState) {
     INSTANCE("fmi3DeserializeFMUState");
     return (fmi3Status)model_deserialize(S, serializedState, size, FMUState);
-}
-
-/* -- what a mechanism does not have --------------------------------------------- */
-
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
-                                        const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
-                                        size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
-    (void)nSensitivity;
-    return unsupported(instance, "directional derivatives");
-}
-
-fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
-                                    const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
-                                    size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
-    (void)nSensitivity;
-    return unsupported(instance, "adjoint derivatives");
-}
-
-fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) { return unsupported(instance, "structural parameters"); }
-fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) { return unsupported(instance, "structural parameters"); }
-
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                  fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]) {
-    (void)vr; (void)nvr; (void)intervals; (void)qualifiers;
-    return unsupported(instance, "clocks");
-}
-
-fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                   fmi3UInt64 counters[], fmi3UInt64 resolutions[],
-                                   fmi3IntervalQualifier qualifiers[]) {
-    (void)vr; (void)nvr; (void)counters; (void)resolutions; (void)qualifiers;
-    return unsupported(instance, "clocks");
-}
-
-fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                               fmi3Float64 shifts[]) {
-    (void)vr; (void)nvr; (void)shifts;
-    return unsupported(instance, "clocks");
-}
-
-fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                fmi3UInt64 counters[], fmi3UInt64 resolutions[]) {
-    (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    return unsupported(instance, "clocks");
-}
-
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                  const fmi3Float64 intervals[]) {
-    (void)vr; (void)nvr; (void)intervals;
-    return unsupported(instance, "clocks");
-}
-
-fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                   const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    return unsupported(instance, "clocks");
-}
-
-fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                               const fmi3Float64 shifts[]) {
-    (void)vr; (void)nvr; (void)shifts;
-    return unsupported(instance, "clocks");
-}
-
-fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    return unsupported(instance, "clocks");
 }
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
@@ -395,9 +244,7 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetF
     (void)noSetFMUStatePriorToCurrentPoint;
     *enterEventMode = fmi3False;
     *terminateSimulation = fmi3False;
-    fmi3Status status = (fmi3Status)model_update(S);
-    model_accept(S);  /* the integrator keeps this point: the next Newton starts from its z */
-    return status;
+    return (fmi3Status)model_completed_step(S);
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
@@ -411,39 +258,29 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 cont
                                    size_t nContinuousStates) {
     INSTANCE("fmi3SetContinuousStates");
     REQUIRE(M(MODE_CONTINUOUS_TIME));
-    if (nContinuousStates != NX) return unsupported(instance, "such number of continuous states");
-    model_set_states(S, continuousStates);
-    return fmi3OK;
+    return (fmi3Status)model_put_states(S, continuousStates, nContinuousStates);
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates) {
     INSTANCE("fmi3GetContinuousStateDerivatives");
     REQUIRE(RUNNING | M(MODE_TERMINATED));
-    if (nContinuousStates != NX) return unsupported(instance, "such number of continuous states");
-    int status = model_update(S);
-    if (status != ST_OK) return (fmi3Status)status;
-    memcpy(derivatives, S->d.dx, sizeof S->d.dx);
-    return fmi3OK;
+    return (fmi3Status)model_derivatives(S, derivatives, nContinuousStates);
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators) {
     (void)eventIndicators;
-    return nEventIndicators == 0 ? fmi3OK : unsupported(instance, "event indicators");
+    return nEventIndicators == 0 ? fmi3OK : (fmi3Status)model_unsupported(instance, "event indicators");
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates) {
     INSTANCE("fmi3GetContinuousStates");
-    if (nContinuousStates != NX) return unsupported(instance, "such number of continuous states");
-    memcpy(continuousStates, S->d.x, sizeof S->d.x);
-    return fmi3OK;
+    return (fmi3Status)model_states(S, continuousStates, nContinuousStates);
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates) {
     INSTANCE("fmi3GetNominalsOfContinuousStates");
-    if (nContinuousStates != NX) return unsupported(instance, "such number of continuous states");
-    memcpy(nominals, X_NOMINAL, sizeof X_NOMINAL);
-    return fmi3OK;
+    return (fmi3Status)model_nominals(S, nominals, nContinuousStates);
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
@@ -467,41 +304,15 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
     return fmi3OK;
 }
 
-fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                    size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[],
-                                    size_t nValues) {
-    (void)valueReferences; (void)orders; (void)values; (void)nValues;
-    return nValueReferences == 0 ? fmi3OK : unsupported(instance, "output derivatives");
-}
-
 fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize,
                       fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *eventHandlingNeeded,
                       fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
     INSTANCE("fmi3DoStep");
-    REQUIRE(M(MODE_STEP));
     (void)noSetFMUStatePriorToCurrentPoint;
     *eventHandlingNeeded = fmi3False;
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
-    *lastSuccessfulTime = S->d.time;
-    if (!(communicationStepSize > 0)) {
-        model_log(S, ST_ERROR, "fmi3DoStep: the communication step must be greater than 0, got %g s.",
-                  communicationStepSize);
-        return fmi3Error;
-    }
-    if (fabs(currentCommunicationPoint - S->d.time) > 1e-9 * fmax(1.0, fabs(S->d.time))) {
-        model_log(S, ST_ERROR, "fmi3DoStep: the communication point %.12g s is not the FMU's time, %.12g s.",
-                  currentCommunicationPoint, S->d.time);
-        return fmi3Error;
-    }
-    S->d.time = currentCommunicationPoint;
-    fmi3Status status = (fmi3Status)solver_advance(S, currentCommunicationPoint + communicationStepSize);
+    fmi3Status status = (fmi3Status)model_do_step(S, fn_name, currentCommunicationPoint, communicationStepSize);
     *lastSuccessfulTime = S->d.time;
     return status;
-}
-
-fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
-                                      fmi3Float64 activationTime) {
-    (void)clockReference; (void)activationTime;
-    return unsupported(instance, "model partitions");
 }

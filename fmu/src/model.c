@@ -3,6 +3,7 @@
 #define EVERYCALC_MODEL_TABLES
 #include "model.h"
 #include "model_functions.h"
+#include "solver.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -258,77 +259,69 @@ int model_get(Instance *S, unsigned int vr, double *value) {
     return ST_OK;
 }
 
-/* -- FMU states ------------------------------------------------------------ */
+/* -- what both FMI layers share -------------------------------------------- */
 
-typedef struct {
-    char tag[8];                          /* "ECFMU1\0" */
-    char token[sizeof INSTANTIATION_TOKEN];
-    size_t size;                          /* sizeof(ModelData) as compiled */
-} StateHeader;
+int model_allowed(Instance *S, const char *fn, unsigned mask) {
+    if (mask & MODE_BIT(S->d.mode)) return 1;
+    static const char *const names[] = {"Instantiated", "Initialization Mode", "Event Mode",
+                                        "Continuous-Time Mode", "Step Mode", "Terminated"};
+    model_log(S, ST_ERROR, "%s must not be called in %s.", fn, names[S->d.mode]);
+    return 0;
+}
 
-int model_get_state(Instance *S, void **state) {
-    if (!*state) *state = malloc(sizeof(ModelData));
-    if (!*state) {
-        model_log(S, ST_ERROR, "Out of memory for an FMU state.");
+int model_unsupported(void *instance, const char *what) {
+    if (instance) model_log((Instance *)instance, ST_ERROR, "This FMU has no %s.", what);
+    return ST_ERROR;
+}
+
+int model_do_step(Instance *S, const char *fn, double t, double h) {
+    if (!model_allowed(S, fn, MODE_BIT(MODE_STEP))) return ST_ERROR;
+    if (!(h > 0)) {
+        model_log(S, ST_ERROR, "%s: the communication step must be greater than 0, got %g s.", fn, h);
         return ST_ERROR;
     }
-    memcpy(*state, &S->d, sizeof(ModelData));
+    if (fabs(t - S->d.time) > 1e-9 * fmax(1.0, fabs(S->d.time))) {
+        model_log(S, ST_ERROR, "%s: the communication point %.12g s is not the FMU's time, %.12g s.", fn, t,
+                  S->d.time);
+        return ST_ERROR;
+    }
+    S->d.time = t;
+    return solver_advance(S, t + h);
+}
+
+int model_completed_step(Instance *S) {
+    int status = model_update(S);
+    model_accept(S);  /* the integrator keeps this point: the next Newton starts from its z */
+    return status;
+}
+
+static int state_count(Instance *S, size_t nx) {
+    if (nx == NX) return ST_OK;
+    model_log(S, ST_ERROR, "This FMU has %d continuous states, not %zu.", NX, nx);
+    return ST_ERROR;
+}
+
+int model_derivatives(Instance *S, double *dx, size_t nx) {
+    int status = state_count(S, nx) != ST_OK ? ST_ERROR : model_update(S);
+    if (status == ST_OK) memcpy(dx, S->d.dx, sizeof S->d.dx);
+    return status;
+}
+
+int model_states(Instance *S, double *x, size_t nx) {
+    if (state_count(S, nx) != ST_OK) return ST_ERROR;
+    memcpy(x, S->d.x, sizeof S->d.x);
     return ST_OK;
 }
 
-int model_set_state(Instance *S, const void *state) {
-    if (!state) {
-        model_log(S, ST_ERROR, "The FMU state to set is null.");
-        return ST_ERROR;
-    }
-    Mode mode = S->d.mode;  /* the instance stays where it is in the state machine */
-    memcpy(&S->d, state, sizeof(ModelData));
-    S->d.mode = mode;
+int model_nominals(Instance *S, double *nominals, size_t nx) {
+    if (state_count(S, nx) != ST_OK) return ST_ERROR;
+    memcpy(nominals, X_NOMINAL, sizeof X_NOMINAL);
     return ST_OK;
 }
 
-void model_free_state(void **state) {
-    free(*state);
-    *state = NULL;
-}
-
-size_t model_serialized_size(void) {
-    return sizeof(StateHeader) + sizeof(ModelData);
-}
-
-static void header_of(StateHeader *h) {
-    memset(h, 0, sizeof *h);
-    memcpy(h->tag, "ECFMU1", 7);
-    memcpy(h->token, INSTANTIATION_TOKEN, sizeof INSTANTIATION_TOKEN);
-    h->size = sizeof(ModelData);
-}
-
-int model_serialize(Instance *S, const void *state, unsigned char *bytes, size_t size) {
-    if (!state || size != model_serialized_size()) {
-        model_log(S, ST_ERROR, "Serializing an FMU state needs the state and %zu bytes, got %zu.",
-                  model_serialized_size(), size);
-        return ST_ERROR;
-    }
-    StateHeader h;
-    header_of(&h);
-    memcpy(bytes, &h, sizeof h);
-    memcpy(bytes + sizeof h, state, sizeof(ModelData));
-    return ST_OK;
-}
-
-int model_deserialize(Instance *S, const unsigned char *bytes, size_t size, void **state) {
-    StateHeader h, mine;
-    header_of(&mine);
-    if (size != model_serialized_size() || (memcpy(&h, bytes, sizeof h), memcmp(&h, &mine, sizeof h) != 0)) {
-        model_log(S, ST_ERROR, "These %zu bytes are not a serialized state of this FMU.", size);
-        return ST_ERROR;
-    }
-    if (!*state) *state = malloc(sizeof(ModelData));  /* fmpy passes a null state: the FMU allocates it */
-    if (!*state) {
-        model_log(S, ST_ERROR, "Out of memory for an FMU state.");
-        return ST_ERROR;
-    }
-    memcpy(*state, bytes + sizeof h, sizeof(ModelData));
+int model_put_states(Instance *S, const double *x, size_t nx) {
+    if (state_count(S, nx) != ST_OK) return ST_ERROR;
+    model_set_states(S, x);
     return ST_OK;
 }
 

@@ -85,6 +85,25 @@ void model_accept(Instance *S);
 int model_rhs(Instance *S, const double *x, double *z, double *dx);
 void model_set_states(Instance *S, const double *x);
 
+/* What both FMI layers do alike.  Modes a call is allowed in, as a mask of
+ * MODE_BIT(mode); a call in another mode is logged and refused. */
+#define MODE_BIT(mode) (1u << (mode))
+#define BEFORE_INIT (MODE_BIT(MODE_INSTANTIATED) | MODE_BIT(MODE_INITIALIZATION))
+#define RUNNING (MODE_BIT(MODE_INITIALIZATION) | MODE_BIT(MODE_EVENT) | MODE_BIT(MODE_CONTINUOUS_TIME) | \
+                 MODE_BIT(MODE_STEP))
+int model_allowed(Instance *S, const char *fn, unsigned mask);
+/* "This FMU has no <what>.", logged; the status is an error. */
+int model_unsupported(void *instance, const char *what);
+/* A Co-Simulation step from t (which must be the instance's time) by h > 0. */
+int model_do_step(Instance *S, const char *fn, double t, double h);
+/* Model Exchange: the integrator accepted this point. */
+int model_completed_step(Instance *S);
+/* Model Exchange vectors, with the size the importer gives checked. */
+int model_derivatives(Instance *S, double *dx, size_t nx);
+int model_states(Instance *S, double *x, size_t nx);
+int model_nominals(Instance *S, double *nominals, size_t nx);
+int model_put_states(Instance *S, const double *x, size_t nx);
+
 /* FMU states, for both versions: a copy of ModelData; serialized with a header
  * that names the model, so a state from another FMU is refused. */
 int model_get_state(Instance *S, void **state);
