@@ -72,6 +72,8 @@ class IdasLoop:
     def _advance(self, x, z, p, dt: float, t: float):
         """x, z after dt with p held; a fold inside is located and crossed."""
         nx, s = len(x), self.scale
+        if dt == 0:  # a sample time given twice (a trace's jump): nothing to integrate
+            return x, z
         try:
             out = self.step_fn(x0=x / s[:nx], z0=z / s[nx:], p=np.concatenate([p, s, [dt]]))
             x1 = np.array(out["xf"]).ravel() * s[:nx]
