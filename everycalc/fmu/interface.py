@@ -88,7 +88,7 @@ def _docs(mech: Mechanism) -> dict[str, str]:
     return {f"{c.name}.{k}": v.doc for c in mech.system.components.values() for k, v in c.vars.items()}
 
 
-def _nominals(mech: Mechanism, p_values: dict[str, float]) -> dict[str, float]:
+def _nominals(mech: Mechanism) -> dict[str, float]:
     """Sizes of the states, for CVode's absolute tolerance (rtol x nominal) and ours:
     the target for a position, the free speed for a speed."""
     free = float(ca.Function("free", [mech.dae.ps], [mech.free_speed_expr])(mech.dae.p_values))
@@ -102,7 +102,7 @@ def describe(mech: Mechanism) -> Interface:
         raise ValueError(f"{mech.name}: the flat DAE has no {DUTY}, the FMU's input")
     units, docs = dae.units, _docs(mech)
     values = dict(zip(dae.p_names, dae.p_values))
-    nominal = _nominals(mech, values)
+    nominal = _nominals(mech)
     vs: list[Variable] = []
 
     def add(**kw) -> Variable:
