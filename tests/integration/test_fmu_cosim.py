@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
-from fmpy.fmi3 import FMU3Model
+from fmpy.fmi3 import FMU3Model, FMU3Slave
 
 from everycalc.fmu.cosim import cosimulate
 from everycalc.fmu.idas_loop import IdasLoop
@@ -21,6 +21,7 @@ from everycalc.fmu.idas_loop import IdasLoop
 from .fmu_helpers import OUTPUTS, exported, idas_on, mechanism, mechanism_file, worst
 
 ROOT = Path(__file__).resolve().parents[2]
+ELECTRICAL = {"motor_current", "supply_current", "bus_voltage"}
 
 
 class Pid:
@@ -103,6 +104,53 @@ def test_model_structure_is_what_perturbing_the_fmu_shows(name, point):
         fmu.terminate()
         fmu.freeInstance()
         shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.mark.parametrize("name, start", [("elevator_kraken", {"load.v": 1.2}), ("arm_neo", {"load.w": 5.0})])
+def test_initial_unknowns_depend_on_what_perturbing_the_start_shows(name, start):
+    """Each parameter, state start and the input, nudged before initialization: every
+    initial unknown that moves is listed as depending on it.  Listed and not seen,
+    at this point past the current limit: the limit (the clamp is flat there), and
+    the stall torque in the electrical outputs (it cancels from the motor current)."""
+    path = exported(name)
+    md, folder = read_model_description(str(path)), extract(str(path))
+    fmu = FMU3Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="initial")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    base = {vr[k]: v for k, v in start.items()} | {vr["duty_cycle"]: 0.9}
+    unknowns = {u.variable.valueReference: {d.valueReference for d in u.dependencies} for u in md.initialUnknowns}
+    names = {v.valueReference: v.name for v in md.modelVariables}
+
+    def initial(values):
+        fmu.instantiate()
+        fmu.setFloat64(list(values), list(values.values()))
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        out = np.array(fmu.getFloat64(list(unknowns)))
+        fmu.terminate()
+        fmu.fmi3FreeInstance(fmu.component)
+        return out
+
+    try:
+        knowns = [v for v in md.modelVariables
+                  if v.causality in ("parameter", "input") or (v.causality == "local" and v.initial == "exact")]
+        y0 = initial(base)
+        moved = {}
+        for v in knowns:
+            value = base.get(v.valueReference, float(v.start))
+            nudged = value + 1 if v.name.endswith(".count") else value * (1 + 1e-6) + (1e-6 if value == 0 else 0)
+            moved[v.valueReference] = initial(base | {v.valueReference: nudged})
+    finally:
+        fmu.freeLibrary()
+        shutil.rmtree(folder, ignore_errors=True)
+    for j, (u, listed) in enumerate(unknowns.items()):
+        seen = {k for k, y in moved.items() if abs(y[j] - y0[j]) > 1e-12 * max(1.0, abs(y0[j]))}
+        assert seen <= listed, (names[u], sorted(names[k] for k in seen - listed))
+        unseen = {names[k] for k in listed - seen}
+        assert unseen <= {"controller.current_limit", "motor.stall_torque"}, (names[u], unseen)
+        # The currents are (I_stall - I_free) tau/T_stall + ...: T_stall is in the
+        # equations and cancels; listing it is conservative, as structure is.
+        assert "motor.stall_torque" not in unseen or names[u] in ELECTRICAL, names[u]
 
 
 def test_fmi_2_and_fmi_3_declare_the_same_structure():
