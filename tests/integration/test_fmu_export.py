@@ -74,6 +74,21 @@ def test_battery_resistance_set_through_start_values_is_the_file_edited():
     assert all(np.array_equal(a[k], b[k]) for k in OUTPUTS)
 
 
+@pytest.mark.parametrize("ohm", [0.08, 0.15])
+def test_the_fmu_lands_on_the_studys_branch_in_a_brownout(ohm):
+    """0.08 ohm: the limited branch folds 0.5 ms in; 0.15 ohm: the battery cannot
+    feed the limit even at rest (the study starts at full duty, the bus at 1.2 V).
+    Either way the FMU's continuation picks the study's root."""
+    edited = mechanism("elevator_kraken", **{'resistance = "0.02 ohm"': f'resistance = "{ohm} ohm"'})
+    assert "brownout" in everycalc.Simulator(edited).run().notes[0]
+    stop = run_time(edited)
+    for opts, tol in ((ME, 1e-6), (CS, 1e-5)):
+        run = simulate_fmu(str(exported("elevator_kraken")), stop_time=stop, output=OUTPUTS,
+                           start_values={"battery.resistance": ohm}, **opts)
+        ref = idas_on(edited, run["time"])
+        assert max(worst(run, ref).values()) < tol, (opts["fmi_type"], worst(run, ref))
+
+
 def test_a_start_angle_set_through_start_values_is_the_file_edited():
     """The arm's angle above horizontal is start_angle + load.phi: starting at
     load.phi = 0.2 rad is the file's start angle 0.2 rad higher, the traces 0.2 rad up."""
