@@ -6,7 +6,8 @@
     model_description.py  modelDescription.xml, buildDescription.xml
     codegen.py            CasADi's C code and the per-model config.h
     check.py              validate, simulate both interfaces, compare with IDAS
-    cosim.py              step an FMU under a Python controller (fmpy), and the same loop with IDAS
+    cosim.py              step an FMU under a Python controller, with fmpy only
+    idas_loop.py          the same loop on the Python side, IDAS between samples: the reference
 
 The generic C sources are the top-level fmu/ folder, shipped as everycalc.fmu_sources.
 """

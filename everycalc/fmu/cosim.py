@@ -5,9 +5,10 @@
 ``controller(t, outputs) -> duty`` is called at each sample with the FMU's
 outputs (``position``, ``speed``, ``motor_current``, ``supply_current``,
 ``bus_voltage``, SI); its duty cycle is held until the next sample (zero-order
-hold), as a robot's control loop holds it.  Only fmpy is needed: the FMU
-carries its own solver, and nothing here imports CasADi.  ``CoSimFMU`` is the
-same one FMU at a time, for loops over several FMUs.
+hold), as a robot's control loop holds it.  The FMU carries its own solver and
+needs nothing but an importer (fmpy alone runs it, with no CasADi: a test shows
+it in a fresh virtual environment); this helper adds the sampling loop and runs
+through fmpy's own API.  ``CoSimFMU`` is one FMU at a time, for loops over several.
 """
 from __future__ import annotations
 
