@@ -63,6 +63,7 @@ static double initial_step(Instance *S, const double *f0, double remaining) {
 int solver_advance(Instance *S, double t_end) {
     int status = model_update(S);
     if (status != ST_OK) return status;
+    model_accept(S);  /* the inputs may have changed since the last step: the stages start from here */
     double k[7][NX], xs[NX], x_new[NX], err[NX], z[ALLOC(NZ)], z_new[ALLOC(NZ)];
     double t = S->d.time;
     memcpy(k[0], S->d.dx, sizeof k[0]);
