@@ -33,6 +33,7 @@ examples:
   everycalc solve models/case_b_elevator.toml --plot b.png the transient as a figure
   everycalc inspect models/case_b_elevator.toml            the model's equations, as written and flat
   everycalc linearize models/case_b_elevator.toml          A, B, C, D and the feedforward constants
+  everycalc fmu export models/case_b_elevator.toml         the mechanism as an FMU (FMI 3, ME and CS)
   everycalc motors                                         the motor library
 """
 
