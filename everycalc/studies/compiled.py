@@ -1,0 +1,56 @@
+"""CasADi Functions compiled to machine code with gcc, cached on disk.
+
+A compile costs one to a few seconds, so the shared library is kept in a cache
+folder (``$EVERYCALC_CACHE``, else ``$XDG_CACHE_HOME/everycalc``, else
+``~/.cache/everycalc``) under the hash of its generated C source: the same model
+structure finds it again in any later process, whatever the parameter values
+(they are inputs, not constants).  Without a C compiler, or if anything fails,
+the Functions run in CasADi's virtual machine instead: slower, same numbers.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+FLAGS = ["-O2", "-fPIC", "-shared"]
+
+
+def cache_dir() -> Path:
+    if os.environ.get("EVERYCALC_CACHE"):
+        return Path(os.environ["EVERYCALC_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "everycalc"
+
+
+def compiled(functions: list[ca.Function], name: str) -> tuple[list[ca.Function], bool]:
+    """The functions compiled (from the cache when there), and whether they are;
+    the functions themselves where compiling is not possible."""
+    compiler = shutil.which(os.environ.get("CC", "gcc"))
+    if compiler is None:
+        return functions, False
+    try:
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for f in functions:
+            gen.add(f)
+        source = gen.dump()
+        key = hashlib.sha256((source + " ".join(FLAGS) + ca.__version__).encode()).hexdigest()[:20]
+        folder = cache_dir()
+        library = folder / f"{name}_{key}.so"
+        if not library.exists():
+            folder.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=folder) as tmp:
+                c_file = Path(tmp) / f"{name}.c"
+                c_file.write_text(source)
+                built = Path(tmp) / "lib.so"
+                subprocess.run([compiler, *FLAGS, str(c_file), "-o", str(built), "-lm"], check=True,
+                               capture_output=True, timeout=300)
+                os.replace(built, library)  # atomic: a parallel process sees all of it or nothing
+        return [ca.external(f.name(), str(library)) for f in functions], True
+    except (OSError, subprocess.SubprocessError, RuntimeError):
+        return functions, False

@@ -1,0 +1,124 @@
+"""What a design study varies: parameter names checked against the DAE, ranges and
+grids read from text (SI numbers or unit strings), every value given the same
+checks a mechanism file gets.  Shared by sweeps, optimisation and their commands.
+"""
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..dae import Dae
+from ..errors import EveryCalcError
+from ..units import SI, to_si
+
+DIMENSION = {unit: dim for dim, unit in SI.items() if unit} | {"1": "dimensionless"}
+
+
+def check_name(dae: Dae, name: str, continuous: bool = False) -> str:
+    """A parameter name as ``everycalc inspect`` lists it; with ``continuous``, one
+    that can take any value in a range (not a count)."""
+    if name not in dae.p_names:
+        close = difflib.get_close_matches(name, dae.p_names, n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise EveryCalcError(f"{name!r} is not a parameter of {dae.name}.{hint} "
+                             "`everycalc inspect FILE` lists them.")
+    check = dae.p_checks.get(name)
+    if continuous and check is not None and check.check == "count":
+        raise EveryCalcError(f"{name} is a whole number and cannot vary continuously; sweep it instead "
+                             f"(everycalc sweep FILE --vary {name}=1:4:4).")
+    return name
+
+
+def value_of(dae: Dae, name: str, text: str, key: str) -> float:
+    """One value of a parameter from text: a plain SI number or a unit string."""
+    text = text.strip()
+    if not text:
+        raise EveryCalcError(f"{key}: a value is missing; write it as a number or a unit string such as \"2 in\".")
+    unit = dae.units.get(name, "")
+    dim = DIMENSION.get(unit)
+    if dim is None:  # a unit the table has no dimension for (m/s^2): plain SI numbers only
+        try:
+            return float(text)
+        except ValueError:
+            raise EveryCalcError(f"{key} = {text!r}: give {name} as a plain number in {unit}.") from None
+    return to_si(text, dim, key)[0]
+
+
+def checked(dae: Dae, name: str, value: float) -> float:
+    """The value with the range check a mechanism file gets (a positive mass ...)."""
+    return float(dae.parameters(**{name: value})[dae.p_names.index(name)])
+
+
+@dataclass
+class Range:
+    name: str
+    lo: float
+    hi: float
+
+
+def parse_range(dae: Dae, text: str, option: str = "--bounds") -> Range:
+    """``name=lo:hi`` (SI numbers or unit strings) -> a Range with lo < hi, both checked."""
+    name, _, rest = text.partition("=")
+    name = check_name(dae, name.strip(), continuous=True)
+    parts = rest.split(":")
+    if len(parts) != 2:
+        raise EveryCalcError(f"{option} {text!r}: write {name}=LOW:HIGH, such as {name}=5:300.")
+    lo, hi = (checked(dae, name, value_of(dae, name, s, f"{option} {name}")) for s in parts)
+    if not lo < hi:
+        raise EveryCalcError(f"{option} {text!r}: the low end must be below the high end.")
+    return Range(name, lo, hi)
+
+
+def default_range(dae: Dae, name: str) -> Range:
+    """A decade either side of the file's value, kept inside the parameter's checks."""
+    value = dae.p_values[dae.p_names.index(name)]
+    if value <= 0:
+        raise EveryCalcError(f"{name} is {value:g} in the file, so there is no decade around it; "
+                             f"give --bounds {name}=LOW:HIGH.")
+    check = getattr(dae.p_checks.get(name), "check", None)
+    hi = min(10 * value, 1.0) if check in ("fraction", "duty") else 10 * value
+    if not value / 10 < hi:
+        raise EveryCalcError(f"{name} is at its largest value; give --bounds {name}=LOW:HIGH.")
+    return Range(name, value / 10, hi)
+
+
+@dataclass
+class Axis:
+    """One varied parameter of a sweep and its values (SI)."""
+    name: str
+    values: np.ndarray
+
+
+def parse_axis(dae: Dae, text: str) -> Axis:
+    """``name=start:stop:count`` (linear) or ``name=start:stop:count:log`` (geometric)."""
+    name, eq, rest = text.partition("=")
+    example = f"{name.strip() or 'gearbox.ratio'}=20:300:50"
+    if not eq:
+        raise EveryCalcError(f"--vary {text!r}: write NAME=START:STOP:COUNT, such as {example} "
+                             "(add :log for a geometric grid).")
+    name = check_name(dae, name.strip())
+    parts = rest.split(":")
+    log = len(parts) == 4 and parts[3].strip() == "log"
+    if len(parts) not in (3, 4) or (len(parts) == 4 and not log):
+        raise EveryCalcError(f"--vary {text!r}: write {name}=START:STOP:COUNT, such as {example} "
+                             "(add :log for a geometric grid).")
+    start, stop = (value_of(dae, name, s, f"--vary {name}") for s in parts[:2])
+    try:
+        count = int(parts[2])
+    except ValueError:
+        count = 0
+    if count < 1 or str(count) != parts[2].strip():
+        raise EveryCalcError(f"--vary {text!r}: COUNT must be a whole number of points, 1 or more.")
+    if count > 1 and start == stop:
+        raise EveryCalcError(f"--vary {text!r}: START and STOP are equal; give a range or COUNT 1.")
+    if log and not (start > 0 and stop > 0):
+        raise EveryCalcError(f"--vary {text!r}: a geometric (:log) grid needs START and STOP above 0.")
+    values = np.geomspace(start, stop, count) if log else np.linspace(start, stop, count)
+    check = getattr(dae.p_checks.get(name), "check", None)
+    if check == "count":
+        values = np.round(values, 9)
+    for v in values if check == "count" else values[[0, -1]]:  # ranges are intervals: the ends decide
+        checked(dae, name, v)
+    return Axis(name, values)

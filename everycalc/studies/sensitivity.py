@@ -1,0 +1,102 @@
+"""Sensitivities: how much the time to target and the loaded speed move with each
+parameter, by algorithmic differentiation (no finite differences).
+
+- d(time to target)/dp: sensitivity equations integrated beside the motion by IDAS
+  (derivatives.py);
+- d(loaded speed)/dp: the implicit function theorem at the running speed v_L, where
+  the acceleration vanishes: dv_L/dp = -(da/dp) / (da/dv), with z following
+  (x, p) through 0 = alg.
+
+Relative sensitivities are d(ln y)/d(ln p) = (p / y) dy/dp: percent per percent.
+
+At controller.duty = 1 the derivative is the one from below (duty decreasing):
+duty cannot exceed 1, and there the terminal voltage sits on the bus voltage, the
+bound an H-bridge cannot pass.  While a current limit holds, the duty does not
+matter; the derivative is what lowering it costs once the limit lets go.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from ..mechanism import Mechanism
+from .derivatives import SENSITIVITY_RTOL, TimeDerivative
+from .steady_state import steady_state
+
+
+@dataclass
+class Sensitivities:
+    """SI derivatives per parameter (``everycalc inspect``'s names), and relative ones
+    (dimensionless, percent per percent); None where a figure does not exist."""
+    time_to_target: float | None
+    loaded_speed: float | None
+    d_time_to_target: dict[str, float] | None
+    relative: dict[str, float] | None
+    d_loaded_speed: dict[str, float] | None
+    relative_loaded_speed: dict[str, float] | None
+    values: dict[str, float]
+    notes: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {"time_to_target": self.time_to_target, "d_time_to_target": self.d_time_to_target,
+                "relative": self.relative, "loaded_speed": self.loaded_speed,
+                "d_loaded_speed": self.d_loaded_speed, "relative_loaded_speed": self.relative_loaded_speed}
+
+
+class SensitivityStudy:
+    """Sensitivities of one mechanism at any parameter vector; built once, reused."""
+
+    def __init__(self, mech: Mechanism, rtol: float = SENSITIVITY_RTOL):
+        self.mech, self.time = mech, TimeDerivative(mech, rtol)
+        self.dae, self.ev = mech.dae, self.time.ev
+
+    @cached_property
+    def _loaded_speed_rates(self) -> ca.Function:
+        """(x, z, p) -> (da/dp, da/dv) along 0 = alg, a the acceleration."""
+        dae, ev = self.dae, self.ev
+        a = dae.odes[ev.i_speed]
+        a_x, a_p = ca.jacobian(a, dae.xs)[ev.i_speed], ca.jacobian(a, dae.ps)
+        if dae.z:
+            g_z = ca.jacobian(dae.algs, dae.zs)
+            a_z = ca.jacobian(a, dae.zs)
+            a_x -= a_z @ ca.solve(g_z, ca.jacobian(dae.algs, dae.xs)[:, ev.i_speed])
+            a_p -= a_z @ ca.solve(g_z, ca.jacobian(dae.algs, dae.ps))
+        return ca.Function("loaded_speed_rates", [dae.xs, dae.zs, dae.ps], [a_p, a_x])
+
+    def __call__(self, p: np.ndarray | None = None) -> Sensitivities:
+        p = self.dae.parameters() if p is None else np.asarray(p, dtype=float)
+        names = self.dae.p_names
+        tr, grad, why = self.time(p)
+        notes = [f"no time-to-target derivative: {why}"] if why else []
+        T = tr.time_to_target if tr.reached else None
+        d_time = relative = None
+        if grad is not None:
+            d_time = dict(zip(names, map(float, grad)))
+            relative = {n: float(v * g / T) for n, v, g in zip(names, p, grad)}
+        ss = steady_state(self.mech, p, ev=self.ev)
+        v_l, d_speed, rel_speed = ss.loaded_speed, None, None
+        if v_l:
+            x = self.ev.state(speed=v_l)
+            z = self.ev.at(x, p, guess=self.ev.z_at_rest(p))["z"]
+            a_p, a_v = (np.array(m).ravel() for m in self._loaded_speed_rates(x, z, p))
+            if a_v[0] < 0:
+                dv = -a_p / a_v[0]
+                d_speed = dict(zip(names, map(float, dv)))
+                rel_speed = {n: float(v * d / v_l) for n, v, d in zip(names, p, dv)}
+            else:
+                notes.append("no loaded-speed derivative: the acceleration does not fall through zero there")
+        else:
+            notes.append("no loaded-speed derivative: the mechanism has no running speed")
+        if "controller.duty" in names and p[names.index("controller.duty")] == 1:
+            notes.append("the derivatives in controller.duty at duty 1 are one-sided, from below "
+                         "(duty cannot exceed 1: the terminal voltage is then the bus voltage)")
+        return Sensitivities(T, v_l, d_time, relative, d_speed, rel_speed, dict(zip(names, map(float, p))), notes)
+
+
+def sensitivities(mech: Mechanism, p: np.ndarray | None = None, rtol: float = SENSITIVITY_RTOL) -> Sensitivities:
+    """d(time to target)/dp [s per SI unit of p] and d(loaded speed)/dp [m/s or rad/s
+    per SI unit], with the relative ones, at p (the file's values by default)."""
+    return SensitivityStudy(mech, rtol)(p)

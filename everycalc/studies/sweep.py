@@ -1,0 +1,118 @@
+"""Sweeps: the time to target and the run's figures over a grid of one or two
+parameters.
+
+Every point is the single solve's answer (``Simulator.run`` and the steady
+state's loaded speed): where the batch path applies (batch.py: dynamics
+independent of position) it computes the points many at a time and hands back
+those it does not follow exactly; the rest are solved one by one.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..mechanism import Mechanism
+from .batch import BatchRuns, batch_applies
+from .design import Axis
+from .steady_state import steady_state
+from .transient import Simulator
+
+BLOCK = 256             # batch columns between two progress reports
+
+
+@dataclass
+class Columns:
+    """Figures per parameter column, SI; NaN where the target is not reached
+    (``reasons`` says why) or a figure does not exist."""
+    time_to_target: np.ndarray
+    reached: np.ndarray
+    final_speed: np.ndarray
+    loaded_speed: np.ndarray
+    peak_current: np.ndarray
+    peak_supply_current: np.ndarray
+    min_bus_voltage: np.ndarray
+    fast: np.ndarray
+    reasons: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+
+    FIGURES = ("time_to_target", "loaded_speed", "peak_current", "peak_supply_current", "min_bus_voltage",
+               "final_speed")
+
+
+class Sweep:
+    """Runs of one mechanism at many parameter vectors; its solvers are built once."""
+
+    def __init__(self, mech: Mechanism, compile: bool = True):
+        self.mech, self.sim = mech, Simulator(mech)
+        self.batch = BatchRuns(mech, compile) if batch_applies(mech, self.sim.in_distance) else None
+
+    def columns(self, P: np.ndarray, progress=None) -> Columns:
+        """Figures for the parameter columns of P (n_p x N, ``dae.parameters()`` each);
+        ``progress(done, total)`` is called as points complete."""
+        P = np.asarray(P, dtype=float)
+        n = P.shape[1]
+        out = {k: np.full(n, np.nan) for k in Columns.FIGURES}
+        fast = np.zeros(n, bool)
+        if self.batch is not None:
+            for lo in range(0, n, BLOCK):
+                b = self.batch(P[:, lo:lo + BLOCK])
+                fast[lo:lo + BLOCK] = b.fast
+                for k in Columns.FIGURES:
+                    out[k][lo:lo + BLOCK] = getattr(b, k)
+                if progress:
+                    progress(min(lo + BLOCK, n) * 0.9, n)
+        reasons, notes = [None] * n, [[] for _ in range(n)]
+        slow = np.flatnonzero(~fast)
+        for count, j in enumerate(slow):
+            tr = self.sim.run(P[:, j])
+            ss = steady_state(self.mech, P[:, j], ev=self.sim.ev)
+            if tr.reached:
+                out["time_to_target"][j] = tr.time_to_target
+            else:
+                reasons[j] = tr.reason
+            for k in ("final_speed", "peak_current", "peak_supply_current", "min_bus_voltage"):
+                out[k][j] = getattr(tr, k)
+            out["loaded_speed"][j] = np.nan if ss.loaded_speed is None else ss.loaded_speed
+            notes[j] = list(tr.notes)
+            if progress:
+                progress(n - len(slow) + count + 1, n)
+        reached = np.isfinite(out["time_to_target"])
+        return Columns(reached=reached, fast=fast, reasons=reasons, notes=notes, **out)
+
+
+@dataclass
+class SweepResult:
+    """A grid of one or two parameters: each figure has the grid's shape, [i][j] the
+    i-th value of the first axis and the j-th of the second; NaN where the target
+    is not reached.  ``best``: the fastest point, or None if none reaches."""
+    axes: list[Axis]
+    figures: dict[str, np.ndarray]
+    reached: np.ndarray
+    reasons: np.ndarray
+    best: dict | None
+    batched: int
+
+
+def sweep(mech: Mechanism, axes: list[Axis], progress=None, sweeper: Sweep | None = None) -> SweepResult:
+    """Figures over the grid of ``axes`` (one or two; values SI, see design.parse_axis),
+    every other parameter at the file's value."""
+    sweeper = sweeper or Sweep(mech)
+    dae = mech.dae
+    shape = tuple(len(a.values) for a in axes)
+    base = dae.parameters()
+    P = np.repeat(base[:, None], int(np.prod(shape)), axis=1)
+    for col, point in enumerate(itertools.product(*(a.values for a in axes))):
+        for a, v in zip(axes, point):
+            P[dae.p_names.index(a.name), col] = v
+    cols = sweeper.columns(P, progress)
+    figures = {k: getattr(cols, k).reshape(shape) for k in Columns.FIGURES}
+    best = None
+    if cols.reached.any():
+        j = int(np.nanargmin(cols.time_to_target))
+        index = np.unravel_index(j, shape)
+        best = {a.name: float(a.values[i]) for a, i in zip(axes, index)}
+        best |= {"time_to_target": float(cols.time_to_target[j]), "index": [int(i) for i in index]}
+    return SweepResult(axes, figures, cols.reached.reshape(shape), np.array(cols.reasons, dtype=object).reshape(shape),
+                       best, int(cols.fast.sum()))
