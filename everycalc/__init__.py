@@ -21,10 +21,15 @@ from .mechanism import Mechanism, Target
 from .report import Result
 from .studies.steady_state import SteadyState, steady_state
 from .studies.transient import Simulator, Transient, time_to_target
+from .studies.min_time import MinTime, min_time
+from .studies.optimize import Optimum, optimize
+from .studies.sensitivity import Sensitivities, sensitivities
+from .studies.sweep import Sweep, SweepResult, sweep
 from .system import System
 
-__all__ = ["EveryCalcError", "Mechanism", "Result", "Simulator", "SteadyState", "System",
-           "Target", "Transient", "load", "solve", "steady_state", "time_to_target"]
+__all__ = ["EveryCalcError", "Mechanism", "MinTime", "Optimum", "Result", "Sensitivities", "Simulator",
+           "SteadyState", "Sweep", "SweepResult", "System", "Target", "Transient", "load", "min_time",
+           "optimize", "sensitivities", "solve", "steady_state", "sweep", "time_to_target"]
 
 
 def load(path: str | Path) -> Mechanism:

@@ -12,10 +12,10 @@ import os
 import sys
 
 from ..errors import EveryCalcError
-from . import inspect, motors, solve
+from . import inspect, motors, optimize, sensitivity, solve, sweep
 
 # In the order ``everycalc --help`` lists them.
-COMMANDS = [solve, inspect, motors]
+COMMANDS = [solve, inspect, motors, sweep, optimize, sensitivity]
 
 DESCRIPTION = """\
 EveryCalc: how fast, how much current, and how long until a motor-driven
@@ -33,6 +33,10 @@ examples:
   everycalc solve models/case_b_elevator.toml --plot b.png the transient as a figure
   everycalc inspect models/case_b_elevator.toml            the flat model's equations
   everycalc motors                                         the motor library
+  everycalc sweep models/case_b_elevator.toml --vary gearbox.ratio=60:300:50 --plot s.png
+  everycalc optimize models/case_b_elevator.toml --vary gearbox.ratio
+  everycalc optimize models/elevator_kraken.toml --min-time --plot m.png
+  everycalc sensitivity models/case_b_elevator.toml        derivatives per parameter
 """
 
 

@@ -1,0 +1,73 @@
+"""``everycalc sweep FILE --vary NAME=START:STOP:COUNT``: the time to target and the
+run's figures over a grid of one or two parameters."""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from .common import check_output_path, native_stderr_quiet
+
+
+def add_parser(sub):
+    p = sub.add_parser("sweep", help="time to target and figures over a grid of one or two parameters",
+                       description="Time to target, loaded speed, peak currents and the lowest bus voltage "
+                                   "over a grid: --vary NAME=START:STOP:COUNT (linear) or "
+                                   "NAME=START:STOP:COUNT:log (geometric), once or twice.")
+    p.add_argument("file", help="mechanism file (.toml)")
+    p.add_argument("--vary", action="append", default=[], metavar="NAME=START:STOP:COUNT[:log]",
+                   help="a parameter and its grid; SI numbers or unit strings (repeat for a second)")
+    p.add_argument("--json", action="store_true", help="print SI figures as JSON")
+    p.add_argument("--csv", metavar="OUT", help="also write one row per point to OUT (.csv)")
+    p.add_argument("--plot", metavar="PNG", help="also write the time to target against the grid to PNG")
+    return p
+
+
+class Progress:
+    """A bar on stderr, only on a terminal and once the work has run a second."""
+
+    def __init__(self):
+        self.start, self.shown = time.perf_counter(), False
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, done, total):
+        if not self.tty or time.perf_counter() - self.start < 1.0:
+            return
+        frac = min(done / total, 1.0)
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\rsweep [{bar:<30}] {frac:4.0%} of {total} points")
+        sys.stderr.flush()
+        self.shown = True
+
+    def close(self):
+        if self.shown:
+            sys.stderr.write("\n")
+
+
+def run(args) -> int:
+    from .. import load
+    from ..errors import EveryCalcError
+    from ..report_studies import plot_sweep, sweep_json, sweep_table, write_sweep_csv
+    from ..studies.design import parse_axis
+    from ..studies.sweep import sweep
+
+    if not args.vary or len(args.vary) > 2:
+        raise EveryCalcError("give one or two --vary NAME=START:STOP:COUNT, such as --vary gearbox.ratio=20:300:50.")
+    if args.csv:
+        check_output_path("--csv", args.csv, ".csv")
+    if args.plot:
+        check_output_path("--plot", args.plot, ".png")
+    mech = load(args.file)
+    axes = [parse_axis(mech.dae, text) for text in args.vary]
+    if len(axes) == 2 and axes[0].name == axes[1].name:
+        raise EveryCalcError(f"--vary names {axes[0].name} twice; give two different parameters.")
+    progress = Progress()
+    with native_stderr_quiet():
+        result = sweep(mech, axes, progress)
+    progress.close()
+    print(json.dumps(sweep_json(mech, result), indent=2) if args.json else sweep_table(mech, result))
+    if args.csv:
+        write_sweep_csv(mech, result, args.csv)
+    if args.plot:
+        plot_sweep(mech, result, args.plot)
+    return 0

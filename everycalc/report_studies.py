@@ -1,0 +1,254 @@
+"""Results of the design studies for people and programs: tables in the file's
+units, SI JSON (null where a figure does not exist), CSV and plots."""
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .mechanism import Mechanism
+from .units import from_si
+
+# The SI unit of a parameter -> the display unit key of Mechanism.display_units
+_SHOWN = {"m": "position", "N": "force", "m/s": "speed"}
+
+
+def shown(mech: Mechanism, name: str, value: float | None) -> str:
+    """A parameter value in the file's units where it used them (in, lbf), else SI."""
+    if value is None or not math.isfinite(value):
+        return "-"
+    unit = mech.dae.units.get(name, "")
+    key = _SHOWN.get(unit)
+    if key and mech.kind == "linear" and mech.display_units.get(key) not in (None, unit):
+        du = mech.display_units[key]
+        return f"{from_si(value, du):.6g} {du}"
+    return f"{value:.6g}" + (f" {unit}" if unit not in ("", "1") else "")
+
+
+def clean(x):
+    """JSON-safe: NaN and inf to null, numpy to Python, recursively."""
+    if isinstance(x, dict):
+        return {k: clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return [clean(v) for v in x]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, float, np.floating, np.integer)):
+        return float(x) if math.isfinite(x) else None
+    return x
+
+
+def _table(title: str, rows) -> str:
+    width = max(len(k) for k, _ in rows) + 2
+    return "\n".join([title] + [f"  {k:<{width}}{v}" for k, v in rows])
+
+
+# -- optimize --------------------------------------------------------------------------------
+def optimum_table(mech: Mechanism, o) -> str:
+    rows = []
+    for n, v in o.optimal.items():
+        lo, hi = o.bounds[n]
+        rows.append((f"{n} (best)", shown(mech, n, v) + ("  [on a bound]" if n in o.on_bound else "")))
+        rows.append((f"{n} (file)", shown(mech, n, o.baseline[n])))
+        rows.append((f"{n} bounds", f"{shown(mech, n, lo)} .. {shown(mech, n, hi)}"))
+    t0 = o.baseline["time_to_target"]
+    rows.append(("time to target (best)", f"{o.time_to_target:.6g} s" if o.reached else f"not reached: {o.reason}"))
+    rows.append(("time to target (file)", f"{t0:.6g} s" if t0 is not None else "not reached"))
+    rows.append(("optimiser iterations", f"{o.iterations} (IPOPT), {o.evaluations} runs"))
+    lines = _table(f"{mech.name}: best design for time to target", rows)
+    return lines + "".join(f"\n  note: {n}" for n in o.notes)
+
+
+def min_time_table(mech: Mechanism, r) -> str:
+    rows = [("minimum time, rest to rest", f"{r.min_time:.6g} s" if r.min_time is not None else "-"),
+            ("time to target at full duty", f"{r.time_to_target_full_duty:.6g} s"
+             if r.time_to_target_full_duty is not None else "-"),
+            ("on half the intervals", f"{r.coarse_min_time:.6g} s" if r.coarse_min_time is not None else "-"),
+            ("intervals, IPOPT iterations", f"{r.intervals}, {r.iterations}")]
+    du = mech.display_units["position"]
+    lines = _table(f"{mech.name}: minimum-time motion, rest to rest over {mech.target.key} "
+                   f"{from_si(mech.target.value, du):.6g} {du}", rows)
+    return lines + "".join(f"\n  note: {n}" for n in r.notes)
+
+
+# -- sensitivity -------------------------------------------------------------------------------
+def sensitivity_table(mech: Mechanism, s) -> str:
+    lines = [f"{mech.name}: sensitivities at the file's values"]
+    lines.append(f"  time to target {s.time_to_target:.6g} s" if s.time_to_target is not None
+                 else "  time to target: not reached")
+    if s.loaded_speed:
+        lines.append(f"  loaded speed   {from_si(s.loaded_speed, mech.display_units['speed']):.6g} "
+                     f"{mech.display_units['speed']}")
+    lines.append(f"  {'parameter':<30}{'value':>16}{'dT/dp [s/SI]':>16}{'%/% time':>10}{'%/% speed':>11}")
+    names = list(s.values)
+    rel = s.relative or {}
+    order = sorted(names, key=lambda n: -abs(rel.get(n) or 0.0))
+    for n in order:
+        dt = s.d_time_to_target[n] if s.d_time_to_target else None
+        rs = (s.relative_loaded_speed or {}).get(n)
+        lines.append(f"  {n:<30}{shown(mech, n, s.values[n]):>16}"
+                     f"{'-' if dt is None else f'{dt:.4g}':>16}{'-' if n not in rel else f'{rel[n]:.4g}':>10}"
+                     f"{'-' if rs is None else f'{rs:.4g}':>11}")
+    return "\n".join(lines + [f"  note: {n}" for n in s.notes])
+
+
+# -- sweep -------------------------------------------------------------------------------------
+def sweep_json(mech: Mechanism, r) -> dict:
+    f = r.figures
+    return clean({"vary": {a.name: a.values for a in r.axes},
+                  "time_to_target": f["time_to_target"], "reached": r.reached,
+                  "loaded_speed": f["loaded_speed"], "peak_current": f["peak_current"],
+                  "peak_supply_current": f["peak_supply_current"], "min_bus_voltage": f["min_bus_voltage"],
+                  "best": r.best})
+
+
+def sweep_table(mech: Mechanism, r) -> str:
+    f = r.figures
+    du = mech.display_units
+    lines = [f"{mech.name}: sweep over {' x '.join(f'{a.name} ({len(a.values)})' for a in r.axes)}"]
+    head = "".join(f"{a.name:>22}" for a in r.axes)
+    lines.append(f"  {head}{'time [s]':>12}{'loaded ' + du['speed']:>16}{'peak A':>10}{'supply A':>10}{'bus V':>8}")
+    shape = r.reached.shape
+    for index in np.ndindex(*shape):
+        vals = "".join(f"{shown(mech, a.name, a.values[i]):>22}" for a, i in zip(r.axes, index))
+        t = f["time_to_target"][index]
+        speed = from_si(f["loaded_speed"][index], du["speed"])
+        lines.append(f"  {vals}{'-' if not np.isfinite(t) else f'{t:.6g}':>12}"
+                     f"{'-' if not np.isfinite(speed) else f'{speed:.5g}':>16}"
+                     f"{f['peak_current'][index]:>10.4g}{f['peak_supply_current'][index]:>10.4g}"
+                     f"{f['min_bus_voltage'][index]:>8.4g}")
+    if r.best:
+        at = ", ".join(f"{a.name} = {shown(mech, a.name, r.best[a.name])}" for a in r.axes)
+        lines.append(f"  best: {r.best['time_to_target']:.6g} s at {at}")
+    else:
+        first = next((x for x in r.reasons.ravel() if x), None)
+        lines.append(f"  no point reaches the target ({first})")
+    return "\n".join(lines)
+
+
+def write_sweep_csv(mech: Mechanism, r, path: str | Path) -> None:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    units = mech.dae.units
+    speed = "m/s" if mech.kind == "linear" else "rad/s"
+    w.writerow([f"{a.name} [{units.get(a.name, '')}]" for a in r.axes]
+               + ["time_to_target [s]", "reached", f"loaded_speed [{speed}]", "peak_current [A]",
+                  "peak_supply_current [A]", "min_bus_voltage [V]"])
+    f = r.figures
+    for index in np.ndindex(*r.reached.shape):
+        vals = [repr(float(a.values[i])) for a, i in zip(r.axes, index)]
+        figs = [f[k][index] for k in ("time_to_target",)]
+        w.writerow(vals + ["" if not np.isfinite(figs[0]) else repr(float(figs[0])), str(bool(r.reached[index])).lower()]
+                   + ["" if not np.isfinite(f[k][index]) else repr(float(f[k][index]))
+                      for k in ("loaded_speed", "peak_current", "peak_supply_current", "min_bus_voltage")])
+    _atomic_write(path, lambda tmp: Path(tmp).write_text(buf.getvalue()))
+
+
+# -- plots -------------------------------------------------------------------------------------
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _atomic_write(path, write) -> None:
+    """Write to a temporary beside the target and rename: a failure leaves nothing behind."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(suffix=path.suffix, dir=path.parent or ".")
+    os.close(fd)
+    try:
+        write(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def _save(fig, path) -> None:
+    plt = _pyplot()
+    try:
+        _atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110))
+    finally:
+        plt.close(fig)
+
+
+def _axis_values(mech: Mechanism, name: str, values):
+    unit = mech.dae.units.get(name, "")
+    key = _SHOWN.get(unit)
+    if key and mech.kind == "linear" and mech.display_units.get(key) not in (None, unit):
+        du = mech.display_units[key]
+        return np.array([from_si(v, du) for v in values]), f"{name} [{du}]"
+    return np.asarray(values), f"{name}" + (f" [{unit}]" if unit not in ("", "1") else "")
+
+
+def plot_sweep(mech: Mechanism, r, path) -> None:
+    """Time to target against the parameter with the best point marked; for two,
+    a heat map with contours."""
+    plt = _pyplot()
+    t = r.figures["time_to_target"]
+    if len(r.axes) == 1:
+        x, label = _axis_values(mech, r.axes[0].name, r.axes[0].values)
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        ax.plot(x, t, lw=1.5)
+        if r.best:
+            ax.plot(x[r.best["index"][0]], r.best["time_to_target"], "o", color="C3",
+                    label=f"best: {r.best['time_to_target']:.4g} s")
+            ax.legend(loc="best")
+        ax.set_xlabel(label)
+        ax.set_ylabel("time to target [s]")
+    else:
+        x, xl = _axis_values(mech, r.axes[0].name, r.axes[0].values)
+        y, yl = _axis_values(mech, r.axes[1].name, r.axes[1].values)
+        fig, ax = plt.subplots(figsize=(7, 5.5))
+        mesh = ax.pcolormesh(y, x, np.ma.masked_invalid(t), shading="auto", cmap="viridis_r")
+        fig.colorbar(mesh, ax=ax, label="time to target [s]")
+        if np.isfinite(t).sum() > 3 and min(t.shape) > 1:
+            cs = ax.contour(y, x, np.ma.masked_invalid(t), colors="white", linewidths=0.7)
+            ax.clabel(cs, fontsize=7, fmt="%.3g")
+        if r.best:
+            i, j = r.best["index"]
+            ax.plot(y[j], x[i], "*", ms=14, color="C3", label=f"best: {r.best['time_to_target']:.4g} s")
+            ax.legend(loc="best")
+        ax.set_xlabel(yl)
+        ax.set_ylabel(xl)
+    ax.set_title(f"{mech.name}: time to target")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_min_time(mech: Mechanism, r, path) -> None:
+    """The minimum-time trajectory: position, speed, duty, currents, bus voltage."""
+    plt = _pyplot()
+    tr, du = r.trajectory, mech.display_units
+    t = tr["time"]
+    fig, axes = plt.subplots(5, 1, figsize=(7, 10), sharex=True)
+    axes[0].plot(t, [from_si(v, du["position"]) for v in tr["position"]])
+    axes[0].set_ylabel(f"position [{du['position']}]")
+    axes[1].plot(t, [from_si(v, du["speed"]) for v in tr["speed"]])
+    axes[1].set_ylabel(f"speed [{du['speed']}]")
+    axes[2].step(t, tr["duty_cycle"], where="pre")
+    axes[2].set_ylabel("duty cycle")
+    axes[2].set_ylim(-1.1, 1.1)
+    axes[3].plot(t, tr["motor_current"], label="per motor")
+    axes[3].plot(t, tr["supply_current"], label="supply (battery)")
+    axes[3].set_ylabel("current [A]")
+    axes[3].legend(loc="best")
+    axes[4].plot(t, tr["bus_voltage"])
+    axes[4].set_ylabel("bus voltage [V]")
+    axes[4].set_xlabel("time [s]")
+    axes[0].set_title(f"{mech.name}: minimum time, rest to rest, {r.min_time:.4g} s\n"
+                      f"(at full duty the target is passed after {r.time_to_target_full_duty:.4g} s)")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    _save(fig, path)
