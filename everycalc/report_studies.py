@@ -38,7 +38,9 @@ def clean(x):
         return [clean(v) for v in x]
     if isinstance(x, (bool, np.bool_)):
         return bool(x)
-    if isinstance(x, (int, float, np.floating, np.integer)):
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
         return float(x) if math.isfinite(x) else None
     return x
 

@@ -131,7 +131,7 @@ class _Transcription:
         opti.solver("ipopt", {"expand": True, "print_time": False},
                     {"print_level": 0, "sb": "yes", "tol": 1e-10, "max_iter": 300, "mu_strategy": "adaptive",
                      "acceptable_tol": 1e-5, "acceptable_iter": 1, "acceptable_constr_viol_tol": 1e-8,
-                     "mu_init": 1e-3})
+                     "mu_init": 1e-3, "bound_relax_factor": 0.0})
         try:
             sol = opti.solve()
         except RuntimeError:
