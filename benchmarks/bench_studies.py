@@ -129,7 +129,8 @@ def sweep_section(label, path, lo, hi, scipy_one, exact, goal):
     print(f"  build (load + compile or cache)   {build * 1e3:9.1f} ms once{'' if sweeper.batch else ' (no batch path)'}")
     print(f"  sweep                             {ec * 1e3:9.1f} ms  ({ec / N * 1e6:.0f} us a point; "
           f"{int(np.sum(~res.fast))} points left to the single solve)")
-    print(f"  scipy solve_ivp loop              {sp * 1e3:9.1f} ms  ({sp / N * 1e6:.0f} us a point)")
+    print(f"  scipy solve_ivp loop              {sp * 1e3:9.1f} ms  ({sp / N * 1e6:.0f} us a point; "
+          f"{median_time(lambda: scipy_one(ratios[N // 2]), 5) * 1e6:.0f} us at the middle ratio)")
     print(f"  ratio scipy / sweep               {ratio:9.2f}x   goal {goal}x: {'MET' if ratio >= goal else 'NOT MET'}")
     print(f"  worst relative error of a point   {np.nanmax(err):9.2e}")
     return sweeper, P, ec
@@ -137,23 +138,30 @@ def sweep_section(label, path, lo, hi, scipy_one, exact, goal):
 
 def main() -> None:
     import everycalc
-    from everycalc.studies.optimize import min_time, optimize
+    from everycalc.studies.min_time import min_time
+    from everycalc.studies.optimize import optimize
     from everycalc.studies.sensitivity import SensitivityStudy
 
     print(f"Python {sys.version.split()[0]}")
     exact_b = lambda g, mech, P: np.array([case_b_closed_form(x) for x in g])  # noqa: E731
-    sw, P, t_sweep = sweep_section("Case B", ROOT / "models/case_b_elevator.toml", 60, 300, case_b_scipy, exact_b, 20)
+    # Ranges around the files' values where RK45 is not slowed by stiffness (at Case B's ratio 300
+    # or the Kraken's 40 a scipy solve costs 5-30x more than at the file's value): the ratios say
+    # what the sweep gains, not what scipy loses.
+    sw, P, t_sweep = sweep_section("Case B", ROOT / "models/case_b_elevator.toml", 60, 150, case_b_scipy, exact_b, 20)
     # Floor: the compiled quadrature step over the same columns, as many steps as the sweep takes.
     if sw.batch is not None:
+        sw.batch(P)  # all columns in one call, to count its steps
         steps = sw.batch.last_steps
         one = median_time(lambda: sw.batch.bare_step(P))
         print(f"  floor: {steps} compiled steps over the columns  {steps * one * 1e3:7.1f} ms "
               f"({steps * one / N * 1e6:.1f} us a point); the sweep is {t_sweep / (steps * one):.1f}x it")
 
     def exact_k(g, mech, P):
+        from everycalc.cli.common import native_stderr_quiet
         sim = everycalc.Simulator(mech)
-        return np.array([sim.run(P[:, j]).time_to_target for j in range(P.shape[1])])
-    sweep_section("Kraken elevator", ROOT / "models/elevator_kraken.toml", 4, 40, kraken_scipy, exact_k, 10)
+        with native_stderr_quiet():  # IDAS's own messages from the single solves' refinements
+            return np.array([sim.run(P[:, j]).time_to_target for j in range(P.shape[1])])
+    sweep_section("Kraken elevator", ROOT / "models/elevator_kraken.toml", 5, 15, kraken_scipy, exact_k, 10)
 
     mech = everycalc.load(ROOT / "models/case_b_elevator.toml")
     sim = everycalc.Simulator(mech)
@@ -167,8 +175,10 @@ def main() -> None:
     for path in ("case_b_elevator.toml", "elevator_kraken.toml", "arm_neo.toml"):
         m = everycalc.load(ROOT / "models" / path)
         study, s1 = SensitivityStudy(m), everycalc.Simulator(m)
-        study()
-        r = median_time(lambda: study(), 5) / median_time(lambda: s1.run(), 10)
+        from everycalc.cli.common import native_stderr_quiet
+        with native_stderr_quiet():
+            study()
+            r = median_time(lambda: study(), 7) / median_time(lambda: s1.run(), 15)
         print(f"  sensitivity, all parameters, {path:<22} {r:5.1f}x one solve   goal under 10x: "
               f"{'MET' if r < 10 else 'NOT MET'}")
 

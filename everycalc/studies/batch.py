@@ -163,9 +163,11 @@ class BatchRuns:
         w, h = np.zeros(n), np.full(n, 0.05)
         w_end = -np.log(GAP)
         live = np.flatnonzero(fast)
+        self.last_steps = 0
         for _ in range(MAX_STEPS):
             if not live.size:
                 break
+            self.last_steps += 1
             hh = np.minimum(h[live], w_end - w[live])
             y5, err, z5, worst, lowest = self.step(live, w, hh, y, z, P, v_run, zscale, atol)
             converged = worst < RESIDUAL
@@ -191,6 +193,13 @@ class BatchRuns:
                 T[near], v_end[near] = y[0, near] + dt, vr - gap * np.exp(-kk * dt)
             live = live[np.isnan(T[live]) & (h[live] > 1e-14)]
         return np.where(np.isinf(T), np.nan, T), v_end
+
+    def bare_step(self, P) -> None:
+        """One compiled step over every column, nothing else: the floor of a sweep."""
+        n = P.shape[1]
+        z = np.zeros((self.nz, n))
+        self._call("step", np.zeros((1, n)), np.full((1, n), 0.05), np.zeros((2, n)), z, P, np.ones((1, n)),
+                   np.ones((self.nz, n)), np.ones((2, n)))
 
     def step(self, idx, w, hh, y, z, P, v_run, zscale, atol):
         out = self._call("step", w[None, idx], hh[None], y[:, idx], z[:, idx], P[:, idx], v_run[None, idx],

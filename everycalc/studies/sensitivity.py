@@ -24,7 +24,7 @@ import numpy as np
 
 from ..mechanism import Mechanism
 from .derivatives import SENSITIVITY_RTOL, TimeDerivative
-from .steady_state import steady_state
+from .evaluate import NoOperatingPoint
 
 
 @dataclass
@@ -66,6 +66,42 @@ class SensitivityStudy:
             a_p -= a_z @ ca.solve(g_z, ca.jacobian(dae.algs, dae.ps))
         return ca.Function("loaded_speed_rates", [dae.xs, dae.zs, dae.ps], [a_p, a_x])
 
+    def _running_speed(self, p):
+        """The loaded speed of steady_state._loaded_speed (same bracket: 1.5 free speeds,
+        doubled while the drive still accelerates), by Newton's method with da/dv from
+        the implicit function theorem, bisecting where a step leaves the bracket: the same
+        root in ~8 evaluations instead of ~45.  (v, z there), or (None, None)."""
+        ev = self.ev
+        try:
+            z = ev.z_at_rest(p)
+        except NoOperatingPoint:
+            return None, None
+        if ev.at(ev.state(), p, z)["accel"] <= 0:
+            return None, None
+
+        def accel(v, z):
+            out = ev.at(ev.state(speed=v), p, guess=z)
+            return out["accel"], out["z"]
+        lo, hi = 0.0, 1.5 * float(ev.free_fn(p))
+        for _ in range(60):
+            a, z_hi = accel(hi, z)
+            if a < 0:
+                break
+            lo, hi = hi, 2 * hi
+        else:
+            return None, None
+        v, z = hi, z_hi
+        for _ in range(60):
+            a, z = accel(v, z)
+            lo, hi = (v, hi) if a > 0 else (lo, v)
+            slope = float(np.array(self._loaded_speed_rates(ev.state(speed=v), z, p)[1]).ravel()[0])
+            step = v - a / slope if slope < 0 else np.nan
+            v_new = step if lo <= step <= hi else 0.5 * (lo + hi)
+            if abs(v_new - v) <= 4e-15 * v:
+                return v_new, z
+            v = v_new
+        return v, z
+
     def __call__(self, p: np.ndarray | None = None) -> Sensitivities:
         p = self.dae.parameters() if p is None else np.asarray(p, dtype=float)
         names = self.dae.p_names
@@ -76,11 +112,9 @@ class SensitivityStudy:
         if grad is not None:
             d_time = dict(zip(names, map(float, grad)))
             relative = {n: float(v * g / T) for n, v, g in zip(names, p, grad)}
-        ss = steady_state(self.mech, p, ev=self.ev)
-        v_l, d_speed, rel_speed = ss.loaded_speed, None, None
+        v_l, z, d_speed, rel_speed = *self._running_speed(p), None, None
         if v_l:
             x = self.ev.state(speed=v_l)
-            z = self.ev.at(x, p, guess=self.ev.z_at_rest(p))["z"]
             a_p, a_v = (np.array(m).ravel() for m in self._loaded_speed_rates(x, z, p))
             if a_v[0] < 0:
                 dv = -a_p / a_v[0]
