@@ -84,6 +84,47 @@ def kraken_force(v: float, G: float) -> float:
     return N * G * K["eta"] * Ts * (vm / Vn - w_rel) / K["r"]
 
 
+def limited_sag_torque(w_rel, E, Rb, N, Vn, Ts, Is, If, lim):
+    """Per-motor torque at relative speed w_rel with the bus through Rb and the limit."""
+    v_bus = (E + Rb * N * (Is - If) * w_rel) / (1 + Rb * N * Is / Vn)
+    vm = v_bus
+    if lim is not None and Is * vm / Vn - (Is - If) * w_rel > lim:
+        vm = (lim + (Is - If) * w_rel) * Vn / Is
+        v_bus = (E + math.sqrt(E * E - 4 * Rb * N * lim * vm)) / 2
+    return Ts * (vm / Vn - w_rel)
+
+
+def scripts():
+    """Each bundled model's physics written out, solved like the Case B script (RK45, event, rtol 1e-8)."""
+    rpm, lb, g = 2 * math.pi / 60, 0.45359237, 9.80665
+
+    def solve(rhs, target):
+        sol = solve_ivp(rhs, (0.0, 100.0), [0.0, 0.0], method="RK45", rtol=1e-8, atol=1e-10, events=at_target,
+                        args=(target,))
+        return float(sol.t_events[0][0])
+
+    def case_a():  # 2 CIMs through 13.97:1, traction-capped force (mu m g)
+        G, r, m = (40 / 12) * (40 / 14) * (22 / 15), 0.0508, 154 * lb
+        def rhs(t, y, target):
+            drive = 2 * G * 0.9 * 2.41 * (1 - G * y[1] / r / (5330 * rpm)) / r
+            return [y[1], min(drive, 1.1 * m * g) / m]
+        return solve(rhs, 20 * 0.3048)
+
+    def case_c():  # 2 CIM-like motors through 7.5:1, no load
+        G, r, m = 7.5, 2.5 * 0.0254, 154 * lb
+        return solve(lambda t, y, target: [y[1], 2 * G * 0.9 * 4.86 * (1 - G * y[1] / r / (5310 * rpm)) / r / m],
+                     20 * 0.3048)
+
+    def arm():  # 2 NEOs through 60:1, 40 A limit, 0.02 ohm, a point mass 5 kg at 0.4 m from -30 deg
+        G, m, d = 60.0, 5.0, 0.4
+        def rhs(t, y, target):
+            tau = limited_sag_torque(G * y[1] / (5676 * rpm), 12.0, 0.02, 2, 12.0, 2.6, 105.0, 1.8, 40.0)
+            return [y[1], (2 * G * 0.9 * tau - m * g * d * math.cos(math.radians(-30) + y[0])) / (m * d * d)]
+        return solve(rhs, math.radians(120))
+    return {"case_a_drivetrain.toml": case_a, "case_b_elevator.toml": lambda: case_b_scipy(100.0),
+            "case_c_sprint.toml": case_c, "elevator_kraken.toml": lambda: kraken_scipy(10.0), "arm_neo.toml": arm}
+
+
 def kraken_scipy(G: float) -> float:
     def rhs(t, y, target):
         return [y[1], (kraken_force(y[1], G) - K["m"] * K["g"]) / K["m"]]
@@ -162,6 +203,18 @@ def main() -> None:
         with native_stderr_quiet():  # IDAS's own messages from the single solves' refinements
             return np.array([sim.run(P[:, j]).time_to_target for j in range(P.shape[1])])
     sweep_section("Kraken elevator", ROOT / "models/elevator_kraken.toml", 5, 15, kraken_scipy, exact_k, 10)
+
+    print("\nSingle solves of every bundled model against a scipy script of the same physics "
+          "(RK45, event, rtol 1e-8; medians of paired rounds)")
+    from everycalc.cli.common import native_stderr_quiet
+    for path, script in scripts().items():
+        m = everycalc.load(ROOT / "models" / path)
+        s1 = everycalc.Simulator(m)
+        with native_stderr_quiet():
+            t_ec = s1.run().time_to_target
+            ec, sp, ratio = paired(lambda: [s1.run() for _ in range(20)], lambda: [script() for _ in range(20)], 5)
+        print(f"  {path:<24} EveryCalc {ec / 20 * 1e3:7.2f} ms  scipy {sp / 20 * 1e3:7.2f} ms  ratio {ratio:5.2f}x  "
+              f"(times {t_ec:.9g} / {script():.9g} s)  goal 5x: {'MET' if ratio >= 5 else 'NOT MET'}")
 
     mech = everycalc.load(ROOT / "models/case_b_elevator.toml")
     sim = everycalc.Simulator(mech)
