@@ -113,7 +113,7 @@ class BatchFunctions:
         z_in, p, zscale = self._syms()
         v = ca.SX.sym("v")
         x = self._x(v)
-        z, r = self._newton(z_in, x, p, 6 * NEWTON)
+        z, r = self._newton(z_in, x, p, 2 * NEWTON)
         y = self.ev.output_exprs
         y = ca.vertcat(ca.fabs(y[2]), ca.fabs(y[3]), -y[4])
         dae = self.dae

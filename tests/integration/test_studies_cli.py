@@ -105,3 +105,34 @@ def test_sensitivity_json():
     assert {"time_to_target", "d_time_to_target", "relative", "d_loaded_speed"} <= set(d)
     assert set(d["d_time_to_target"]) >= {"gearbox.ratio", "controller.current_limit", "battery.resistance"}
     assert any("one-sided, from below" in n for n in d["notes"])
+
+
+def test_sweep_shows_progress_on_a_terminal_only():
+    """A sweep longer than a second draws a bar on stderr when stderr is a terminal."""
+    import os
+    import pty
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    args = [sys.executable, "-m", "everycalc.cli", "sweep", str(MODELS / "arm_neo.toml"), "--vary",
+            "gearbox.ratio=40:120:60", "--json"]  # an arm: solved point by point, a few seconds
+    master, slave = pty.openpty()
+    proc = subprocess.run(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, timeout=120)
+    os.close(slave)
+    seen = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:
+            break
+        if not chunk:
+            break
+        seen += chunk
+    os.close(master)
+    assert proc.returncode == 0
+    assert b"sweep [" in seen and b"of 60 points" in seen
+    json.loads(proc.stdout)  # stdout untouched by the bar
+    piped = run("sweep", MODELS / "arm_neo.toml", "--vary", "gearbox.ratio=40:120:60", "--json")
+    assert piped.returncode == 0 and piped.stderr == ""
