@@ -3,6 +3,7 @@ run's figures over a grid of one or two parameters."""
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 
@@ -24,24 +25,29 @@ def add_parser(sub):
 
 
 class Progress:
-    """A bar on stderr, only on a terminal and once the work has run a second."""
+    """A bar on stderr, only on a terminal and once the work has run a second.
+
+    It writes to its own copy of the terminal's descriptor: during the work fd 2 is
+    pointed away from the terminal (native_stderr_quiet)."""
 
     def __init__(self):
         self.start, self.shown = time.perf_counter(), False
-        self.tty = sys.stderr.isatty()
+        self.stream = os.fdopen(os.dup(2), "w") if sys.stderr.isatty() else None
 
     def __call__(self, done, total):
-        if not self.tty or time.perf_counter() - self.start < 1.0:
+        if self.stream is None or time.perf_counter() - self.start < 1.0:
             return
         frac = min(done / total, 1.0)
         bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\rsweep [{bar:<30}] {frac:4.0%} of {total} points")
-        sys.stderr.flush()
+        self.stream.write(f"\rsweep [{bar:<30}] {frac:4.0%} of {total} points")
+        self.stream.flush()
         self.shown = True
 
     def close(self):
-        if self.shown:
-            sys.stderr.write("\n")
+        if self.stream is not None:
+            if self.shown:
+                self.stream.write("\n")
+            self.stream.close()
 
 
 def run(args) -> int:
@@ -62,9 +68,11 @@ def run(args) -> int:
     if len(axes) == 2 and axes[0].name == axes[1].name:
         raise EveryCalcError(f"--vary names {axes[0].name} twice; give two different parameters.")
     progress = Progress()
-    with native_stderr_quiet():
-        result = sweep(mech, axes, progress)
-    progress.close()
+    try:
+        with native_stderr_quiet():
+            result = sweep(mech, axes, progress)
+    finally:
+        progress.close()
     print(json.dumps(sweep_json(mech, result), indent=2) if args.json else sweep_table(mech, result))
     if args.csv:
         write_sweep_csv(mech, result, args.csv)
