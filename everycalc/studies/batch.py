@@ -67,7 +67,7 @@ class BatchRuns:
     """Runs of one mechanism over parameter columns; the compiled Functions are
     built (or found in the on-disk cache) once."""
 
-    def __init__(self, mech: Mechanism, compile: bool = True):
+    def __init__(self, mech: Mechanism, compile: bool | str = True):
         self.mech = mech
         self.fns = BatchFunctions(mech, RTOL, compile)
         self.nz, self.ev = self.fns.nz, self.fns.ev

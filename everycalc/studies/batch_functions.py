@@ -31,7 +31,7 @@ NAMES = ("start", "step", "figures", "accel")
 class BatchFunctions:
     """start, step, figures and accel (see each builder), as maps WIDTHS wide."""
 
-    def __init__(self, mech: Mechanism, rtol: float, compile: bool = True):
+    def __init__(self, mech: Mechanism, rtol: float, compile: bool | str = True):
         self.mech, self.ev, self.dae, self.rtol = mech, Evaluator(mech), mech.dae, rtol
         self.nz, self.n_p = len(self.dae.z), len(self.dae.p)
         dae = self.dae
@@ -39,7 +39,9 @@ class BatchFunctions:
         self._a = ca.Function("a", [dae.xs, dae.zs, dae.ps], [dae.odes[self.ev.i_speed]])
         one = [getattr(self, f"_{n}")() for n in NAMES]
         maps = [f.map(f"{f.name()}_{w}", "serial", w, [], []) for w in WIDTHS for f in one]
-        maps, self.is_compiled = compiled(maps, "everycalc_batch") if compile else (maps, False)
+        # compile: True builds the library if the cache lacks it, "cached" only uses it if there.
+        maps, self.is_compiled = compiled(maps, "everycalc_batch", build=compile is True) if compile else (
+            maps, False)
         self.maps = {(n, w): maps[i * len(NAMES) + k] for i, w in enumerate(WIDTHS) for k, n in enumerate(NAMES)}
 
     # -- pieces ---------------------------------------------------------------------------

@@ -28,9 +28,10 @@ def cache_dir() -> Path:
     return Path(base) / "everycalc"
 
 
-def compiled(functions: list[ca.Function], name: str) -> tuple[list[ca.Function], bool]:
+def compiled(functions: list[ca.Function], name: str, build: bool = True) -> tuple[list[ca.Function], bool]:
     """The functions compiled (from the cache when there), and whether they are;
-    the functions themselves where compiling is not possible."""
+    the functions themselves where compiling is not possible, or, with ``build``
+    False, where the cache does not have them yet (a short study need not wait for gcc)."""
     compiler = shutil.which(os.environ.get("CC", "gcc"))
     if compiler is None:
         return functions, False
@@ -43,6 +44,8 @@ def compiled(functions: list[ca.Function], name: str) -> tuple[list[ca.Function]
         folder = cache_dir()
         library = folder / f"{name}_{key}.so"
         if not library.exists():
+            if not build:
+                return functions, False
             folder.mkdir(parents=True, exist_ok=True)
             with tempfile.TemporaryDirectory(dir=folder) as tmp:
                 c_file = Path(tmp) / f"{name}.c"

@@ -181,7 +181,7 @@ def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, fl
     lo, hi = np.array([ranges[n].lo for n in vary]), np.array([ranges[n].hi for n in vary])
     index = [dae.p_names.index(n) for n in vary]
     base = dae.parameters()
-    sweeper = sweeper or Sweep(mech)
+    sweeper = sweeper or Sweep(mech, compile="cached")  # a coarse grid does not wait for gcc
     td = TimeDerivative(mech)
     tr0 = sweeper.sim.run(base)
     baseline = {n: float(base[i]) for n, i in zip(vary, index)} | {

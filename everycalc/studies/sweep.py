@@ -44,7 +44,9 @@ class Columns:
 class Sweep:
     """Runs of one mechanism at many parameter vectors; its solvers are built once."""
 
-    def __init__(self, mech: Mechanism, compile: bool = True):
+    def __init__(self, mech: Mechanism, compile: bool | str = True):
+        """``compile``: True compiles the batch path's functions (once; then from the
+        on-disk cache), "cached" uses them compiled only if the cache has them, False never."""
         self.mech, self.sim = mech, Simulator(mech)
         self.batch = BatchRuns(mech, compile) if batch_applies(mech, self.sim.in_distance) else None
 
