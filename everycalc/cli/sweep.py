@@ -32,10 +32,11 @@ class Progress:
 
     def __init__(self):
         self.start, self.shown = time.perf_counter(), False
+        self.after = float(os.environ.get("EVERYCALC_PROGRESS_AFTER", 1.0))  # s; tests set 0
         self.stream = os.fdopen(os.dup(2), "w") if sys.stderr.isatty() else None
 
     def __call__(self, done, total):
-        if self.stream is None or time.perf_counter() - self.start < 1.0:
+        if self.stream is None or time.perf_counter() - self.start < self.after:
             return
         frac = min(done / total, 1.0)
         bar = "#" * int(30 * frac)

@@ -108,7 +108,8 @@ def test_sensitivity_json():
 
 
 def test_sweep_shows_progress_on_a_terminal_only():
-    """A sweep longer than a second draws a bar on stderr when stderr is a terminal."""
+    """A sweep draws a bar on stderr when stderr is a terminal (past a second; the
+    threshold is set to 0 here, so the test does not depend on the machine's speed)."""
     import os
     import pty
     import subprocess
@@ -117,9 +118,10 @@ def test_sweep_shows_progress_on_a_terminal_only():
     from tests.conftest import ROOT
 
     args = [sys.executable, "-m", "everycalc.cli", "sweep", str(MODELS / "arm_neo.toml"), "--vary",
-            "gearbox.ratio=40:120:60", "--json"]  # an arm: solved point by point, a few seconds
+            "gearbox.ratio=40:120:60", "--json"]  # an arm: solved point by point
     master, slave = pty.openpty()
-    proc = subprocess.run(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, timeout=120)
+    proc = subprocess.run(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, timeout=120,
+                          env=os.environ | {"EVERYCALC_PROGRESS_AFTER": "0"})
     os.close(slave)
     seen = b""
     while True:
@@ -134,5 +136,6 @@ def test_sweep_shows_progress_on_a_terminal_only():
     assert proc.returncode == 0
     assert b"sweep [" in seen and b"of 60 points" in seen
     json.loads(proc.stdout)  # stdout untouched by the bar
-    piped = run("sweep", MODELS / "arm_neo.toml", "--vary", "gearbox.ratio=40:120:60", "--json")
-    assert piped.returncode == 0 and piped.stderr == ""
+    piped = subprocess.run(args, cwd=ROOT, capture_output=True, timeout=120,
+                           env=os.environ | {"EVERYCALC_PROGRESS_AFTER": "0"})
+    assert piped.returncode == 0 and piped.stderr == b""
