@@ -12,10 +12,10 @@ import os
 import sys
 
 from ..errors import EveryCalcError
-from . import fmu, inspect, linearize, motors, solve
+from . import fmu, inspect, linearize, motors, optimize, sensitivity, solve, sweep
 
 # In the order ``everycalc --help`` lists them.
-COMMANDS = [solve, inspect, linearize, motors, fmu]
+COMMANDS = [solve, inspect, linearize, sweep, optimize, sensitivity, fmu, motors]
 
 DESCRIPTION = """\
 EveryCalc: how fast, how much current, and how long until a motor-driven
@@ -33,6 +33,10 @@ examples:
   everycalc solve models/case_b_elevator.toml --plot b.png the transient as a figure
   everycalc inspect models/case_b_elevator.toml            the model's equations, as written and flat
   everycalc linearize models/case_b_elevator.toml          A, B, C, D and the feedforward constants
+  everycalc sweep models/case_b_elevator.toml --vary gearbox.ratio=60:300:50 --plot s.png
+  everycalc optimize models/case_b_elevator.toml --vary gearbox.ratio
+  everycalc optimize models/elevator_kraken.toml --min-time --plot m.png
+  everycalc sensitivity models/case_b_elevator.toml        derivatives per parameter
   everycalc fmu export models/case_b_elevator.toml         the mechanism as an FMU (FMI 3, ME and CS)
   everycalc motors                                         the motor library
 """

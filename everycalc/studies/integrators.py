@@ -63,7 +63,7 @@ class Integrators:
         self.xt, self.ode = xt, unscale(dae.odes) / self.scale[:nx]
         self.base = {"x": xt, "ode": self.ode} | ({"z": zt, "alg": unscale(dae.algs)} if nz else {})
         self.target_index = ev.i_speed if mech.target.kind == "speed" else ev.i_pos
-        self._maps: dict[int, ca.Function] = {}
+        self._maps: dict = {}  # n -> Function mapped over n samples
 
     def _integrator(self, name, extra_x, extra_p, ode, t0, grid, t=None, **opts):
         dae = {**self.base, "x": ca.vertcat(self.xt, *extra_x), "p": ca.vertcat(self.dae.ps, self.scale, *extra_p),
@@ -133,6 +133,38 @@ class Integrators:
             r, jac = g(z, x, p)
             z = z - ca.solve(jac, r)
         return ca.Function("consistent", [zg, x, p], [z, self.ev.outputs_fn(x, z, p)])
+
+    @cached_property
+    def figure_slopes(self) -> ca.Function:
+        """(v, z guess, p) -> (figures, d(figures)/dv, z, residual) at rest but for the speed
+        v: the figures |motor current|, |supply current| and -bus, z by Newton steps from
+        the guess, d/dv with z following v through 0 = alg (the implicit function
+        theorem), and the largest residual left, relative to z's Newton step.  Where
+        nothing depends on the position, these are the run's figures as it passes v."""
+        dae, ev = self.dae, self.ev
+        v, zg, p = ca.SX.sym("v"), ca.SX.sym("z", len(dae.z)), ca.SX.sym("p", len(dae.p))
+        x = ca.vertcat(*[v if i == ev.i_speed else x0 for i, x0 in enumerate(ev.state())])
+        y = ev.output_exprs
+        y = ca.vertcat(ca.fabs(y[2]), ca.fabs(y[3]), -y[4])
+        dy = ca.jacobian(y, dae.xs)[:, ev.i_speed]
+        if dae.z:
+            g_z = ca.jacobian(dae.algs, dae.zs)
+            dy -= ca.mtimes(ca.jacobian(y, dae.zs), ca.solve(g_z, ca.jacobian(dae.algs, dae.xs)[:, ev.i_speed]))
+        at = ca.Function("figures", [dae.xs, dae.zs, dae.ps], [y, dy])
+        g = ca.Function("g", [dae.xs, dae.zs, dae.ps], [dae.algs, ca.jacobian(dae.algs, dae.zs)])
+        z, step = zg, ca.SX(0)
+        for _ in range(4 if dae.z else 0):  # from the last bisection point's z: quadratic from there
+            r, jac = g(x, z, p)
+            dz = ca.solve(jac, r)
+            z, step = z - dz, ca.mmax(ca.fabs(dz) / (1 + ca.fabs(z)))
+        y_v, dy_v = at(x, z, p)
+        return ca.Function("figure_slopes", [v, zg, p], [y_v, dy_v, z, step])
+
+    def slopes_map(self, n: int) -> ca.Function:
+        key = ("slopes", n)
+        if key not in self._maps:  # p is shared by every column, not repeated
+            self._maps[key] = self.figure_slopes.map("slopes", "serial", n, [2], [])
+        return self._maps[key]
 
     def trace_map(self, n: int) -> ca.Function:
         if n not in self._maps:  # p is shared by every column, not repeated

@@ -10,6 +10,80 @@ from .integrators import Run
 from .marching import refine
 
 REFINE_RTOL = 1e-9      # until the extreme stands less than this above its neighbours, relative
+SEARCH = 46             # halvings of a bracket in speed, at most (to 1e-14 of it)
+
+
+def extremes_in_speed(run: Run, X, Z, Y) -> np.ndarray | None:
+    """The largest |motor current|, |supply current| and -bus over a run whose figures
+    are functions of the speed alone (nothing depends on the position: the speed then
+    rises monotonically from rest to the target).  Around each sampled peak that may
+    hold the largest value, and the first interval if a figure rises from rest, the
+    speed where its derivative changes sign is searched for; no re-integration, and a
+    kink (a limit letting go) is found until what its bracket may hide is 1e-12 of the
+    figure, however the samples fall around it.  None where the search's Newton steps leave the samples' branch
+    of the algebraic loop (next to a fold, where a limit lets go just as the bus
+    reaches half the EMF): the caller then refines in time."""
+    v = X[run.ev.i_speed]
+    values = np.vstack([np.abs(Y[2]), np.abs(Y[3]), -Y[4]])
+    best = values.max(axis=1)
+    rows, lo, hi = [], [], []
+    mid, lower, upper = values[:, 1:-1], np.minimum(values[:, :-2], values[:, 2:]), np.maximum(values[:, :-2], values[:, 2:])
+    # Above its higher neighbour by more than rounding (a plateau, a limit holding, is no peak).
+    peak = (mid - upper > 1e-14 * (1 + np.abs(mid))) & (3 * mid - 2 * lower >= best[:, None])
+    for row in range(3):
+        j = np.flatnonzero(peak[row]) + 1
+        for i in j[np.argsort(-values[row, j])][:3]:
+            rows.append(row), lo.append(i - 1), hi.append(i + 1)
+    slopes = _call_slopes(run, v[:1], Z[:, :1])[1][:, 0]  # at rest, from its own z
+    for row in np.flatnonzero(slopes > 0):  # rising from rest: the first interval may hide it
+        rows.append(row), lo.append(0), hi.append(1)
+    if not rows:
+        return best
+    rows, lo, hi = np.array(rows), np.array(lo), np.array(hi)
+    pick, n = np.arange(len(rows)), len(rows)
+    # z moves continuously along the branch: within a bracket, not much further from its
+    # first sample than its ends are from each other (a jump to the other branch moves it
+    # by its own size: the full-duty state's currents are several times the limit's).
+    reach = 10 * np.max(np.abs(Z[:, hi] - Z[:, lo]), axis=0) + 1e-9 * (1 + np.max(np.abs(Z[:, lo]), axis=0))
+    ends = _call_slopes(run, np.concatenate([v[lo], v[hi]]), np.hstack([Z[:, lo], Z[:, hi]]))[1]
+    a, b, da, db = v[lo], v[hi], ends[rows, pick], ends[rows, n + pick]
+    # A bracket whose derivative does not change sign has its largest value at an end,
+    # a sample already counted: only the others are searched.
+    live, z, top = (da > 0) & (db < 0), Z[:, lo], np.full(n, -np.inf)
+    for _ in range(SEARCH):
+        if not live.any():
+            break
+        # Bisection on the derivative's sign: regula falsi (even Illinois) crawls where the
+        # slopes on the two sides differ by 1e3 (a cusp where the limit lets go at a fold).
+        c = 0.5 * (a + b)
+        y, dy, z_new, step = _call_slopes(run, c, z)
+        for _ in range(4):  # a first step across a kink may need more Newton steps than 4
+            if np.all(step[live] < 1e-12):
+                break
+            y, dy, z_new, step = _call_slopes(run, c, z_new)
+        # Newton converged (its last step at rounding), and on the samples' branch:
+        on_branch = np.max(np.abs(z_new - Z[:, lo]), axis=0) <= reach
+        if not np.all((np.isfinite(y[rows, pick]) & (step < 1e-12) & on_branch)[live]):
+            return None
+        z = np.where(live, z_new, z)
+        top = np.where(live, np.fmax(top, y[rows, pick]), top)
+        dc = dy[rows, pick]
+        rising = dc > 0
+        a, b = np.where(rising, c, a), np.where(rising, b, c)
+        # Until what the bracket may still hide, slope times width, is below 1e-12 of the
+        # figure: at a kink that is soon after the 1e-6 corner; where the bus falls to E/2
+        # as a limit lets go (a fold), the slope grows without bound and the search goes on.
+        gain = np.abs(dc) * (b - a)
+        live &= (gain > 1e-12 * (1 + np.abs(y[rows, pick]))) & (b - a > 1e-15 * v[-1])
+    for row in range(3):
+        best[row] = max(best[row], top[rows == row].max(initial=-np.inf))
+    return best
+
+
+def _call_slopes(run: Run, v, z):
+    """(figures, their slopes in v, z, Newton's last step per column) at the speeds v."""
+    y, dy, z_new, step = run.integrators.slopes_map(len(v))(v[None, :], z, run.p)
+    return np.array(y), np.array(dy), np.array(z_new), np.array(step).ravel()
 
 
 def refine_extremes(run: Run, t, X, Z, Y):

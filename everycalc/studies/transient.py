@@ -25,7 +25,7 @@ import numpy as np
 from ..mechanism import Mechanism
 from .evaluate import Evaluator, NoOperatingPoint, quiet
 from .integrators import SIGMA0, Integrators, Run, Stopped, show
-from .peaks import refine_extremes
+from .peaks import extremes_in_speed, refine_extremes
 from .start import Prober, first_horizon
 from .steady_state import running_speed
 from .windows import windows
@@ -71,6 +71,8 @@ class Simulator:
         self.in_distance = mech.target.kind == "position" and not ca.depends_on(
             ca.vertcat(dae.odes, dae.algs), dae.x[self.ev.i_pos])
         self.probe = Prober(self.ev)
+        # Then every figure is a function of the speed alone (see peaks.extremes_in_speed).
+        self.figures_in_speed = self.in_distance and not ca.depends_on(self.ev.output_exprs, dae.x[self.ev.i_pos])
 
     @quiet
     def run(self, p: np.ndarray | None = None) -> Transient:
@@ -92,22 +94,11 @@ class Simulator:
             return self._result(run, ts, xs, zs, None, (
                 f"the mechanism cannot start: at rest the drive gives "
                 f"{show(mech, start.outputs['effort'], 'force')}, not more than the load"))
-        horizon, t_char, v_run = first_horizon(target, free, start.outputs["accel"], start.half["accel"])
+        run.scale, horizon, t_char, v_run = self.scales(start)
         if self.in_distance and v_run < 100 * CREEP * free:  # a straight-line estimate: check it
             creeping = self._creeps(run, start)
             if creeping:
                 return self._result(run, ts, xs, zs, None, creeping)
-        abstol = self.integrators.opts["abstol"]
-        scale = np.concatenate([np.ones(len(x)), np.maximum.reduce([np.abs(z), np.ones(len(z)),
-                                                                    Z_RESOLUTION * start.resolution / abstol])])
-        # The speed is scaled by the most it will reach: the free speed, or less where the
-        # target comes first.  Where the dynamics do not depend on the position, the
-        # acceleration only falls as the speed rises, so v^2 <= 2*a0*s on the way; scaled by
-        # the free speed, a 5600 m/s drive reaching 17 m/s carried 2e-8 errors.
-        reach = np.sqrt(2 * start.outputs["accel"] * target.value) if self.in_distance else free
-        scale[ev.i_speed] = min(free, reach)
-        scale[ev.i_pos] = target.value if target.kind == "position" else free * t_char
-        run.scale = scale
         try:
             if self.in_distance:
                 try:
@@ -118,6 +109,23 @@ class Simulator:
         except Stopped as stop:
             t_hit, reason = None, str(stop)
         return self._result(run, ts, xs, zs, t_hit, reason)
+
+    def scales(self, start) -> tuple[np.ndarray, float, float, float]:
+        """For a run from ``start``: the scale of each state and algebraic unknown, the
+        first window, the time scale and the straight-line estimate of the running speed."""
+        ev, target, free, z = self.ev, self.mech.target, start.free, start.z
+        horizon, t_char, v_run = first_horizon(target, free, start.outputs["accel"], start.half["accel"])
+        abstol = self.integrators.opts["abstol"]
+        scale = np.concatenate([np.ones(len(self.dae.x)), np.maximum.reduce(
+            [np.abs(z), np.ones(len(z)), Z_RESOLUTION * start.resolution / abstol])])
+        # The speed is scaled by the most it will reach: the free speed, or less where the
+        # target comes first.  Where the dynamics do not depend on the position, the
+        # acceleration only falls as the speed rises, so v^2 <= 2*a0*s on the way; scaled by
+        # the free speed, a 5600 m/s drive reaching 17 m/s carried 2e-8 errors.
+        reach = np.sqrt(2 * start.outputs["accel"] * target.value) if self.in_distance else free
+        scale[ev.i_speed] = min(free, reach)
+        scale[ev.i_pos] = target.value if target.kind == "position" else free * t_char
+        return scale, horizon, t_char, v_run
 
     def _creeps(self, run: Run, start) -> str | None:
         """Why the target is not worth integrating to, if the running speed is under
@@ -159,14 +167,18 @@ class Simulator:
             raise Stopped("the integration in distance did not resolve the motion")
         ts.append(t), xs.append(X), zs.append(Z)
         y0 = np.array([start.outputs[k] for k in ev.OUTPUTS])[:, None]
-        return self._result(run, ts, xs, zs, float(t[-1]), None, known=(np.hstack([zs[0], Z]), np.hstack([y0, Y])))
+        return self._result(run, ts, xs, zs, float(t[-1]), None, known=(np.hstack([zs[0], Z]), np.hstack([y0, Y])),
+                            in_speed=self.figures_in_speed)
 
-    def _result(self, run: Run, ts, xs, zs, t_hit, reason, known=None) -> Transient:
-        """The result from the samples; ``known``: their consistent z and outputs, if at hand."""
+    def _result(self, run: Run, ts, xs, zs, t_hit, reason, known=None, in_speed=False) -> Transient:
+        """The result from the samples; ``known``: their consistent z and outputs, if at hand;
+        ``in_speed``: the figures are functions of the speed alone (peaks.extremes_in_speed)."""
         ev = self.ev
         t, X, Z = np.concatenate(ts), np.hstack(xs), np.hstack(zs)
         Z, Y = known if known is not None else run.outputs(X, Z)
-        t, X, Z, Y = refine_extremes(run, t, X, Z, Y)
+        extremes = extremes_in_speed(run, X, Z, Y) if in_speed else None
+        if extremes is None:
+            t, X, Z, Y = refine_extremes(run, t, X, Z, Y)
         bad, unphysical = _unphysical(t, X, Y)
         if unphysical:  # never a figure from states the model cannot be in: the run ends before them
             t_hit, reason, t, X, Y = None, unphysical, t[:bad], X[:, :bad], Y[:, :bad]
@@ -182,9 +194,10 @@ class Simulator:
                                    X[ev.i_speed, -1] if self.mech.target.kind == "position" else Y[0, -1])
         if not t.size:
             return Transient(None, False, reason, None, None, None, None, traces, notes)
+        if extremes is None or unphysical:
+            extremes = [np.max(np.abs(Y[2])), np.max(np.abs(Y[3])), -np.min(Y[4])]
         return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]),
-                         float(np.max(np.abs(Y[2]))), float(np.max(np.abs(Y[3]))), float(np.min(Y[4])), traces,
-                         notes)
+                         float(extremes[0]), float(extremes[1]), -float(extremes[2]), traces, notes)
 
 
 def _unphysical(t, X, Y) -> tuple[int, str | None]:
