@@ -13,7 +13,8 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from .errors import EveryCalcError
+from .errors import EveryCalcError, shown
+from .units import finite
 
 
 @dataclass
@@ -54,11 +55,18 @@ class Dae:
         values = dict(zip(self.p_names, self.p_values))
         for name, value in overrides.items():
             if name not in values:
-                close = difflib.get_close_matches(name, list(values), n=1)
+                close = difflib.get_close_matches(name, list(values), n=1) if len(name) < 100 else []
                 hint = f" Did you mean {close[0]!r}?" if close else ""
-                raise EveryCalcError(f"{name!r} is not a parameter of {self.name}.{hint}")
+                raise EveryCalcError(f"{shown(name)} is not a parameter of {shown(self.name)}.{hint} "
+                                     f"`everycalc inspect` lists them.")
             check = self.p_checks.get(name)
-            values[name] = check.validate(name.rsplit(".", 1)[0], value) if check else float(value)
+            values[name] = check.validate(name.rsplit(".", 1)[0], value) if check else finite(value, name)
+        for name, check in self.p_checks.items():
+            # A bound on another parameter of the same component (free current below stall current).
+            other = f"{name.rsplit('.', 1)[0]}.{check.bounds.below}" if check.bounds.below else None
+            if other in values and name in values and not values[name] < values[other]:
+                raise EveryCalcError(f"{name} must be less than {other}, got {values[name]:g} and "
+                                     f"{values[other]:g}.")
         return np.array([values[n] for n in self.p_names], dtype=float)
 
     def expr(self, name: str) -> ca.SX:

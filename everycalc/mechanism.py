@@ -8,32 +8,51 @@ from __future__ import annotations
 
 import difflib
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import components as c
+from .components.base import Bounds, within
 from .dae import Dae
-from .errors import EveryCalcError
+from .errors import EveryCalcError, name, shown
 from .motors import FIGURES, motor_figures
 from .system import System
-from .units import to_si
+from .toml_file import read_toml
+from .units import SI, finite, to_si
 
-# section -> key -> dimension ("bool", "str", "stages" are not quantities)
+TARGET = Bounds(1e-10, 1e5)
+# section -> key -> (kind, bounds).  The kind is a dimension, or "str", "bool", "stages".
+# The bounds of a value that becomes a component's parameter are that parameter's own
+# (its Param declaration is the one place they live); the target, the analysis and the
+# tooth counts are no parameters, so theirs are here.
 SCHEMA = {
-    "": {"name": "str", "kind": "str"},
-    "motor": {"name": "str", "count": "dimensionless", **FIGURES},
-    "gearbox": {"ratio": "dimensionless", "stages": "stages", "efficiency": "dimensionless"},
-    "battery": {"voltage": "voltage", "resistance": "resistance"},
-    "controller": {"stator_current_limit": "current", "duty": "dimensionless"},
-    "drive": {"diameter": "length", "radius": "length"},
-    "load": {"mass": "mass", "inertia": "inertia", "force": "force", "torque": "torque",
-             "gravity": "bool", "cg_distance": "length", "start_angle": "angle",
-             "spring_rate": "stiffness", "spring_preload": "force"},
-    "traction": {"friction_coefficient": "dimensionless", "normal_force": "force", "radius": "length"},
-    "target": {"distance": "length", "angle": "angle", "speed": "speed"},
-    "analysis": {"speed_loss_constant": "dimensionless"},
+    "": {"name": ("str", None), "kind": ("str", None)},
+    "motor": {"name": ("str", None), "count": ("dimensionless", c.DCMotor.count.bounds),
+              **{k: (dim, getattr(c.DCMotor, k).bounds) for k, dim in FIGURES.items()}},
+    "gearbox": {"ratio": ("dimensionless", c.Gearbox.ratio.bounds), "stages": ("stages", c.Gearbox.ratio.bounds),
+                "efficiency": ("dimensionless", c.Gearbox.efficiency.bounds)},
+    "battery": {"voltage": ("voltage", c.Battery.voltage.bounds),
+                "resistance": ("resistance", c.Battery.resistance.bounds)},
+    "controller": {"stator_current_limit": ("current", c.CurrentLimitedController.current_limit.bounds),
+                   "duty": ("dimensionless", c.MotorController.duty.bounds)},
+    "drive": {"diameter": ("length", c.Wheel.radius.bounds.scaled(2)),
+              "radius": ("length", c.Wheel.radius.bounds)},
+    "load": {"mass": ("mass", c.Mass.mass.bounds), "inertia": ("inertia", c.Inertia.inertia.bounds),
+             "force": ("force", c.ConstantForce.force.bounds),
+             "torque": ("torque", c.ConstantTorque.torque.bounds),
+             "gravity": ("bool", None), "cg_distance": ("length", c.ArmGravity.cg_distance.bounds),
+             "start_angle": ("angle", c.ArmGravity.start_angle.bounds),
+             "spring_rate": ("stiffness", c.Spring.rate.bounds),
+             "spring_preload": ("force", c.Spring.preload.bounds)},
+    "traction": {"friction_coefficient": ("dimensionless", c.FrictionClamp.friction_coefficient.bounds),
+                 "normal_force": ("force", c.FrictionClamp.normal_force.bounds),
+                 "radius": ("length", c.FrictionClamp.radius.bounds)},
+    "target": {"distance": ("length", TARGET), "angle": ("angle", TARGET), "speed": ("speed", TARGET)},
+    "analysis": {"speed_loss_constant": ("dimensionless", Bounds(0, 1, lo_open=True))},
 }
+TOOTH_COUNT = Bounds(0, 1e6, lo_open=True)  # a tooth count, or a pulley's diameter
+MAX_STAGES = 20
+MAX_NAME = 200          # characters in a name
 G = c.rotational.STANDARD_GRAVITY
 
 
@@ -76,17 +95,7 @@ class Mechanism:
 
     @classmethod
     def from_file(cls, path: str | Path) -> "Mechanism":
-        path = Path(path)
-        try:
-            with open(path, "rb") as f:
-                data = tomllib.load(f)
-        except FileNotFoundError:
-            raise EveryCalcError(f"{path}: no such file; give the path of a mechanism .toml file.") from None
-        except IsADirectoryError:
-            raise EveryCalcError(f"{path} is a folder; give the path of a mechanism .toml file.") from None
-        except tomllib.TOMLDecodeError as e:
-            raise EveryCalcError(f"{path}: TOML syntax error: {e}.") from None
-        return cls.from_dict(data)
+        return cls.from_dict(read_toml(path))
 
     @classmethod
     def from_dict(cls, data: dict) -> "Mechanism":
@@ -95,72 +104,84 @@ class Mechanism:
 
 
 def _suggest(word: str, options) -> str:
-    close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.6)
+    close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.6) if len(word) < 100 else []
     return f" Did you mean {close[0]!r}?" if close else ""
 
 
 def _read(data: dict) -> tuple[dict, dict]:
-    """Validate keys and units; return SI values by section and the units written."""
+    """Validate keys, units and ranges; return SI values by section and the units written."""
+    if not isinstance(data, dict):
+        raise EveryCalcError(f"a mechanism is a dict of sections and keys, got {shown(data)}.")
     spec: dict[str, dict] = {s: {} for s in SCHEMA}
     written: dict[str, str] = {}
     for section, body in data.items():
+        if section in SCHEMA and section and not isinstance(body, dict):
+            raise EveryCalcError(f"{section} must be a section, [{section}] with its keys, got {shown(body)}.")
         if isinstance(body, dict):
             if section not in SCHEMA or section == "":
-                raise EveryCalcError(f"unknown section [{section}].{_suggest(section, SCHEMA)} "
+                raise EveryCalcError(f"unknown section [{name(section)}].{_suggest(str(section), SCHEMA)} "
                                      f"Sections: {', '.join(s for s in SCHEMA if s)}.")
             items = body.items()
         else:
             section, items = "", [(section, body)]
         for key, value in items:
-            full = f"{section}.{key}" if section else key
+            full = f"{section}.{key}" if section else str(key)
             if key not in SCHEMA[section]:
                 known = SCHEMA[section]
-                raise EveryCalcError(f"unknown key {full!r}.{_suggest(key, known)} "
+                raise EveryCalcError(f"unknown key {shown(full)}.{_suggest(str(key), known)} "
                                      f"Known keys{' in [' + section + ']' if section else ''}: {', '.join(known)}.")
-            dim = SCHEMA[section][key]
+            kind, bounds = SCHEMA[section][key]
             if full == "target.speed" and data.get("kind") == "rotary":
-                dim = "angular_speed"
-            spec[section][key] = _value(full, value, dim, written)
+                kind = "angular_speed"
+            spec[section][key] = _value(full, value, kind, bounds, written)
     top = spec[""]
     top.setdefault("name", "mechanism")
     if top.get("kind") not in ("linear", "rotary"):
-        raise EveryCalcError(f"kind = {top.get('kind')!r}: give kind = \"linear\" or kind = \"rotary\".")
+        raise EveryCalcError(f"kind = {shown(top.get('kind'))}: give kind = \"linear\" or kind = \"rotary\".")
     return spec, written
 
 
-def _value(key: str, value, dim: str, written: dict):
-    if dim == "str":
+def _value(key: str, value, kind: str, bounds: Bounds | None, written: dict):
+    if kind == "str":
         if not isinstance(value, str):
-            raise EveryCalcError(f"{key} must be a string, got {value!r}.")
+            raise EveryCalcError(f"{key} must be a string, got {shown(value)}.")
+        if len(value) > MAX_NAME:
+            raise EveryCalcError(f"{key} is {len(value)} characters long; keep it under {MAX_NAME}.")
         return value
-    if dim == "bool":
+    if kind == "bool":
         if not isinstance(value, bool):
-            raise EveryCalcError(f"{key} must be true or false, got {value!r}.")
+            raise EveryCalcError(f"{key} must be true or false, got {shown(value)}.")
         return value
-    if dim == "stages":
-        ok = isinstance(value, list) and value and all(
-            isinstance(s, list) and len(s) == 2 and all(isinstance(t, (int, float)) and t > 0 for t in s)
-            for s in value)
-        if not ok:
-            raise EveryCalcError(f"{key} must be a list of [driving, driven] tooth counts, "
-                                 f"such as [[12, 40], [14, 40]], got {value!r}.")
-        return math.prod(driven / driving for driving, driven in value)
-    si, unit = to_si(value, dim, key)
+    if kind == "stages":
+        ratio = _stages(key, value)
+        if not bounds.holds(ratio):  # inf included: 1e300 teeth, twice over
+            raise EveryCalcError(f"{key} = {shown(value)} gives a ratio of {ratio:g}; the ratio must be "
+                                 f"{bounds.text()}.")
+        return ratio
+    si, unit = to_si(value, kind, key)
     if unit:
-        written.setdefault(dim, unit)
+        written.setdefault(kind, unit)
         written[key] = unit
-    return si
+    return within(key, si, bounds, SI[kind] or "1", value)
 
 
-def _positive(spec, section, key, required=True, default=None):
-    value = spec[section].get(key, default)
-    if value is None:
-        if required:
-            raise EveryCalcError(f"[{section}] needs {key}.")
-        return None
-    if not value > 0:
-        raise EveryCalcError(f"{section}.{key} must be greater than 0, got {value:g}.")
-    return value
+def _stages(key: str, value) -> float:
+    """The overall ratio of [[driving, driven], ...] tooth counts."""
+    ok = isinstance(value, list) and 0 < len(value) <= MAX_STAGES and all(
+        isinstance(s, list) and len(s) == 2 and all(isinstance(t, (int, float)) and not isinstance(t, bool)
+                                                    for t in s) for s in value)
+    if not ok:
+        raise EveryCalcError(f"{key} must be a list of at most {MAX_STAGES} [driving, driven] tooth counts, "
+                             f"such as [[12, 40], [14, 40]], got {shown(value)}.")
+    teeth = [within(f"{key}: a tooth count", finite(t, key), TOOTH_COUNT, "1") for s in value for t in s]
+    return math.prod(driven / driving for driving, driven in zip(teeth[::2], teeth[1::2]))
+
+
+def _required(spec, section, key):
+    """A value the builder needs: present (its range was checked as it was read)."""
+    if key not in spec[section]:
+        raise EveryCalcError(f"[{section}] needs {key}.")
+    return spec[section][key]
 
 
 def _drive_train(spec: dict, s: System):
@@ -171,14 +192,14 @@ def _drive_train(spec: dict, s: System):
     missing = [k for k in FIGURES if k not in figures and k != "nominal_voltage"]
     if missing:
         raise EveryCalcError(f"[motor] needs name (a library motor) or {', '.join(missing)}.")
-    # Ranges (a whole motor count, efficiency in (0, 1], duty in [-1, 1], resistance >= 0)
-    # are the components' Param checks, which name the file's keys: the sections are
-    # the components' names.
+    if not figures["free_current"] < figures["stall_current"]:
+        raise EveryCalcError(f"motor.free_current must be less than motor.stall_current, got "
+                             f"{figures['free_current']:g} A and {figures['stall_current']:g} A.")
     count = spec["motor"].get("count", 1.0)
     g = spec["gearbox"]
     if "ratio" in g and "stages" in g:
         raise EveryCalcError("[gearbox] has both ratio and stages; keep one.")
-    ratio = _positive(spec, "gearbox", "ratio" if "stages" not in g else "stages")
+    ratio = _required(spec, "gearbox", "ratio" if "stages" not in g else "stages")
     eff = g.get("efficiency", 1.0)
     b = spec["battery"]
     duty = spec["controller"].get("duty", 1.0)
@@ -186,7 +207,7 @@ def _drive_train(spec: dict, s: System):
     bat = s.add(c.Battery("battery", **{k: b[k] for k in ("voltage", "resistance") if k in b}))
     gnd = s.add(c.Ground("ground"))
     mot = s.add(c.DCMotor("motor", count=count, **figures))
-    limit = _positive(spec, "controller", "stator_current_limit", required=False)
+    limit = spec["controller"].get("stator_current_limit")
     # One controller per motor: the controllers' count is the motors' count symbol.
     ctl_c = (s.add(c.CurrentLimitedController(
         "controller", duty=duty, count=mot.count, current_limit=limit,
@@ -210,9 +231,10 @@ def _traction(spec: dict, s: System, mot, gb, radius: float, weight=None):
     flange = gb.flange_b
     if not t:
         return flange, False
-    mu = _positive(spec, "traction", "friction_coefficient")
-    normal = _positive(spec, "traction", "normal_force", required=weight is None)
-    normal = weight if normal is None else normal
+    mu = _required(spec, "traction", "friction_coefficient")
+    if "normal_force" not in t and weight is None:
+        raise EveryCalcError("[traction] needs normal_force.")
+    normal = t.get("normal_force", weight)
     slope = mot.count * gb.ratio**2 * gb.efficiency * mot.stall_torque / mot.free_speed
     clamp = s.add(c.FrictionClamp("traction", friction_coefficient=mu, normal_force=normal, radius=radius,
                                   slope_scale=slope))
@@ -229,7 +251,7 @@ def _target(spec: dict, allowed: tuple[str, ...], kind: str) -> Target:
     if len(given) != 1:
         raise EveryCalcError(f"[target] needs exactly one of {', '.join(allowed)}.")
     key = given[0]
-    value = _positive(spec, "target", key)
+    value = spec["target"][key]
     return Target("speed" if key == "speed" else "position", value, key)
 
 
@@ -237,15 +259,8 @@ def _common(spec, written, system, *, kind, target, position, speed, effort, fre
     return Mechanism(
         name=spec[""]["name"], kind=kind, system=system, target=target,
         position=position, speed=speed, effort=effort, free_speed_expr=free_speed,
-        traction=traction, speed_loss_constant=_speed_loss_constant(spec),
+        traction=traction, speed_loss_constant=spec["analysis"].get("speed_loss_constant", 0.81),
         display_units=_display_units(kind, written))
-
-
-def _speed_loss_constant(spec: dict) -> float:
-    slc = spec["analysis"].get("speed_loss_constant", 0.81)
-    if not 0 < slc <= 1:
-        raise EveryCalcError(f"analysis.speed_loss_constant must be in (0, 1], got {slc:g}.")
-    return slc
 
 
 def _build_linear(spec: dict, written: dict) -> Mechanism:
@@ -255,9 +270,8 @@ def _build_linear(spec: dict, written: dict) -> Mechanism:
     d = spec["drive"]
     if "diameter" in d and "radius" in d:
         raise EveryCalcError("[drive] has both diameter and radius; keep one.")
-    radius = (_positive(spec, "drive", "diameter") / 2 if "diameter" in d
-              else _positive(spec, "drive", "radius"))
-    mass = _positive(spec, "load", "mass")
+    radius = d["diameter"] / 2 if "diameter" in d else _required(spec, "drive", "radius")
+    mass = _required(spec, "load", "mass")
     ld = spec["load"]
     s = System(spec[""]["name"])
     mot, gb = _drive_train(spec, s)
@@ -268,8 +282,6 @@ def _build_linear(spec: dict, written: dict) -> Mechanism:
     s.connect(out, wheel.flange_a)
     node = [wheel.flange_b, body.flange, resist.flange]
     if "spring_rate" in ld or "spring_preload" in ld:
-        if ld.get("spring_rate", 0.0) < 0:
-            raise EveryCalcError(f"load.spring_rate must be 0 or more, got {ld['spring_rate']:g}.")
         spring = s.add(c.Spring("spring", rate=ld.get("spring_rate", 0.0), preload=ld.get("spring_preload", 0.0)))
         node.append(spring.flange)
     s.connect(*node)
@@ -288,18 +300,18 @@ def _build_rotary(spec: dict, written: dict) -> Mechanism:
         raise EveryCalcError("[drive] applies to a linear mechanism; a rotary one turns its load directly.")
     gravity = ld.get("gravity", False)
     if gravity:
-        mass = _positive(spec, "load", "mass")
-        cg = _positive(spec, "load", "cg_distance")
+        mass = _required(spec, "load", "mass")
+        cg = _required(spec, "load", "cg_distance")
     if "inertia" not in ld and not gravity:
         raise EveryCalcError("[load] needs inertia (kg*m^2 about the output axis).")
     s = System(spec[""]["name"])
     mot, gb = _drive_train(spec, s)
-    radius = _positive(spec, "traction", "radius") if spec["traction"] else None
+    radius = _required(spec, "traction", "radius") if spec["traction"] else None
     out, traction = _traction(spec, s, mot, gb, radius)
     arm = c.ArmGravity("arm", mass=mass, cg_distance=cg, start_angle=ld.get("start_angle", 0.0)) if gravity else None
     # By default a point mass at the centre of gravity, bound to the arm's parameters
     # so that a sweep over the mass or the distance moves the inertia with them.
-    inertia = _positive(spec, "load", "inertia") if "inertia" in ld else arm.mass * arm.cg_distance**2
+    inertia = ld["inertia"] if "inertia" in ld else arm.mass * arm.cg_distance**2
     body = s.add(c.Inertia("load", inertia=inertia))  # first: its angle names the merged state
     resist = s.add(c.ConstantTorque("resist", torque=ld.get("torque", 0.0)))
     node = [out, body.flange, resist.flange] + ([s.add(arm).flange] if arm else [])

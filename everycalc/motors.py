@@ -6,8 +6,10 @@ import tomllib
 from functools import lru_cache
 from pathlib import Path
 
-from .errors import EveryCalcError
-from .units import to_si
+from .components.base import within
+from .components.motor import DCMotor
+from .errors import EveryCalcError, shown
+from .units import SI, to_si
 
 FIGURES = {  # motor key -> dimension
     "free_speed": "angular_speed", "stall_torque": "torque", "stall_current": "current",
@@ -27,9 +29,14 @@ def motor_figures(name: str) -> dict[str, float]:
     lib = library()
     if name not in lib:
         by_lower = {k.lower(): k for k in lib}
-        close = difflib.get_close_matches(name.lower(), list(by_lower), n=1, cutoff=0.5)
+        close = difflib.get_close_matches(name.lower(), list(by_lower), n=1, cutoff=0.5) if len(name) < 100 else []
         hint = f" Did you mean {by_lower[close[0]]!r}?" if close else ""
-        raise EveryCalcError(f"motor.name = {name!r} is not in the motor library.{hint} "
+        raise EveryCalcError(f"motor.name = {shown(name)} is not in the motor library.{hint} "
                              "Run `everycalc motors` for the list.")
-    entry = lib[name]
-    return {k: to_si(entry[k], dim, f"motors.toml [{name}].{k}")[0] for k, dim in FIGURES.items()}
+    # The library's figures pass the same checks as a file's: units, then the motor's bounds.
+    figures = {}
+    for k, dim in FIGURES.items():
+        key = f"motors.toml [{name}].{k}"
+        si = to_si(lib[name][k], dim, key)[0]
+        figures[k] = within(key, si, getattr(DCMotor, k).bounds, SI[dim], lib[name][k])
+    return figures

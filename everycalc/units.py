@@ -151,8 +151,8 @@ def parse(text: str, key: str) -> tuple[str, str | None, tuple, float]:
             sign = -1 if tok.group() == "/" else 1
         else:
             raise EveryCalcError(f"{key} = {shown(text)}: unexpected {shown(text[pos:pos + 8], 12)} at "
-                                 f"character {pos + 1}; write one number (no arithmetic) and a unit of names, *, / "
-                                 f"and whole powers, such as \"2.6 N*m\".")
+                                 f"character {pos + 1}; write one number (no arithmetic) and a unit of "
+                                 f"names, *, / and whole powers, such as \"2.6 N*m\".")
         last, pos = kind, tok.end()
     if last == "op":
         raise EveryCalcError(f"{key} = {shown(text)} ends with an operator; write a unit after it.")

@@ -13,15 +13,62 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ..errors import EveryCalcError
+from ..errors import EveryCalcError, shown
+
+
+class Bounds(str):
+    """The values a parameter may take: ``lo`` to ``hi``, ends included unless open,
+    whole numbers only if ``whole``.
+
+    It is also a string, its kind ("positive", "nonnegative", "fraction", "duty",
+    "count" or "finite"), so code that asks ``check == "positive"`` (flattening
+    divides only by parameters that cannot be zero) reads it as before.
+    """
+
+    def __new__(cls, lo: float, hi: float, *, lo_open: bool = False, whole: bool = False,
+                below: str | None = None):
+        kind = ("count" if whole and lo >= 1 else "fraction" if (lo, hi, lo_open) == (0, 1, True)
+                else "duty" if (lo, hi) == (-1, 1) else "positive" if lo > 0 or (lo == 0 and lo_open)
+                else "nonnegative" if lo == 0 else "finite")
+        self = super().__new__(cls, kind)
+        self.lo, self.hi, self.lo_open, self.whole = lo, hi, lo_open, whole
+        self.below = below  # another parameter of the component this one must stay under
+        return self
+
+    def __repr__(self):
+        return f"Bounds({self.text()})"
+
+    def holds(self, value: float) -> bool:
+        above = value > self.lo if self.lo_open else value >= self.lo
+        return above and value <= self.hi and (not self.whole or value == int(value))
+
+    def text(self, unit: str = "") -> str:
+        """``(0, 1]``-style, with the unit: what a message says the value must be in."""
+        unit = f" {unit}" if unit and unit != "1" else ""
+        span = f"in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}]{unit}"
+        return f"a whole number {span}" if self.whole else span
+
+    def scaled(self, factor: float) -> "Bounds":
+        """The same bounds on ``factor`` times the parameter (a diameter for a radius)."""
+        return Bounds(self.lo * factor, self.hi * factor, lo_open=self.lo_open, whole=self.whole)
+
+
+# The bounds the old string checks stand for, with no other limit.
+_KIND_BOUNDS = {
+    "positive": Bounds(0, math.inf, lo_open=True), "nonnegative": Bounds(0, math.inf),
+    "fraction": Bounds(0, 1, lo_open=True), "duty": Bounds(-1, 1),
+    "count": Bounds(1, math.inf, whole=True), None: Bounds(-math.inf, math.inf),
+}
 
 
 class Param:
     """A symbolic parameter declared on a component class.
 
-    ``check`` is "positive", "nonnegative", "fraction" (0 < x <= 1), "duty"
-    (-1 to 1), "count" (a whole number) or None; it guards the values a user can give, in a file or in a
-    sweep, so the model never divides by zero.
+    ``check`` is a ``Bounds`` (the range a user may give, in a file, an override or
+    code, chosen so the model never divides by zero and its figures mean something:
+    docs/architecture.md has the table and the reasons), or one of the older kinds
+    "positive", "nonnegative", "fraction" (0 < x <= 1), "duty" (-1 to 1), "count"
+    (a whole number) or None (any finite number).
     """
 
     def __init__(self, unit: str, doc: str, default: float | None = None, check: str | None = None):
@@ -33,25 +80,35 @@ class Param:
     def __get__(self, comp, owner=None):
         return self if comp is None else comp._param_syms[self.name]
 
-    def validate(self, comp_name: str, value: float) -> float:
+    @property
+    def bounds(self) -> Bounds:
+        return self.check if isinstance(self.check, Bounds) else _KIND_BOUNDS[self.check]
+
+    def validate(self, comp_name: str, value) -> float:
+        """``value`` as a float in range, or an EveryCalcError naming ``comp_name.name``."""
         key = f"{comp_name}.{self.name}"
+        unit = f" in {self.unit}" if self.unit != "1" else ""
+        if isinstance(value, (bool, str, bytes)) or value is None:
+            raise EveryCalcError(f"{key} must be a number{unit}, got {shown(value)}.")
         try:
-            value = float(value)
+            number = float(value)
+        except OverflowError:   # an int too large for a float (10**400)
+            number = math.inf
         except (TypeError, ValueError):
-            raise EveryCalcError(f"{key} must be a number in {self.unit}, got {value!r}.") from None
-        bad = {
-            "positive": value <= 0,
-            "nonnegative": value < 0,
-            "fraction": not 0 < value <= 1,
-            "duty": not -1 <= value <= 1,
-            "count": value < 1 or value != int(value),
-        }.get(self.check, False)
-        if bad or not math.isfinite(value):
-            need = {"positive": "greater than 0", "nonnegative": "0 or more", "fraction": "in (0, 1]",
-                    "duty": "in [-1, 1]", "count": "a whole number, 1 or more"}.get(self.check, "a finite number")
-            unit = f" ({self.unit})" if self.unit != "1" else ""
-            raise EveryCalcError(f"{key} must be {need}{unit}, got {value:g}.")
-        return value
+            raise EveryCalcError(f"{key} must be a number{unit}, got {shown(value)}.") from None
+        return within(key, number, self.bounds, self.unit, value)
+
+
+def within(key: str, number: float, bounds: Bounds, unit: str, written=None) -> float:
+    """``number`` if finite and in ``bounds``, else an EveryCalcError that names ``key``
+    and gives the range; ``written`` is what the user wrote, when it was not a number."""
+    si_unit = f" {unit}" if unit != "1" else ""
+    got = f"{shown(written)} = {number:g}{si_unit}" if isinstance(written, str) else f"{number:g}"
+    if not math.isfinite(number):
+        raise EveryCalcError(f"{key} must be a finite number{' in' + si_unit if si_unit else ''}, got {got}.")
+    if not bounds.holds(number):
+        raise EveryCalcError(f"{key} must be {bounds.text(unit)}, got {got}.")
+    return number
 
 
 @dataclass

@@ -1,5 +1,5 @@
 """Electrical components: battery, ground and the motor controller."""
-from .base import Component, OnePort, Param, smooth_clamp, soft_bound
+from .base import Bounds, Component, OnePort, Param, smooth_clamp, soft_bound
 
 
 class Battery(OnePort):
@@ -7,8 +7,8 @@ class Battery(OnePort):
 
     The current is into p, so a discharging battery has i < 0 and v = E - R*|i|.
     """
-    voltage = Param("V", "open-circuit voltage", 12.0, "positive")
-    resistance = Param("ohm", "battery plus wiring resistance, shared by all motors", 0.0, "nonnegative")
+    voltage = Param("V", "open-circuit voltage", 12.0, Bounds(0.1, 1000))
+    resistance = Param("ohm", "battery plus wiring resistance, shared by all motors", 0.0, Bounds(0, 1000))
 
     def equations(self):
         return super().equations() + [self.v - (self.voltage + self.resistance * self.i)]
@@ -31,8 +31,8 @@ class MotorController(Component):
     Terminal voltage = duty x bus voltage; the bus supplies the power the motors
     take, so supply current = output current x terminal voltage / bus voltage.
     """
-    duty = Param("1", "duty cycle, -1 to 1", 1.0, "duty")
-    count = Param("1", "controllers in parallel, one per motor", 1.0, "count")
+    duty = Param("1", "duty cycle, -1 to 1", 1.0, Bounds(-1, 1))
+    count = Param("1", "controllers in parallel, one per motor", 1.0, Bounds(1, 100, whole=True))
 
     def __init__(self, name, **values):
         super().__init__(name, **values)
@@ -79,7 +79,7 @@ class CurrentLimitedController(MotorController):
     solution; the motors' own resistance makes the law linear in v_cmd, so Newton
     converges in one step on either side of the limit.
     """
-    current_limit = Param("A", "stator current limit per motor", None, "positive")
+    current_limit = Param("A", "stator current limit per motor", None, Bounds(0.01, 1e5))
     resistance_scale = Param("ohm", "numerical scale of the limit law (any value > 0)", 1.0, "positive")
 
     def __init__(self, name, **values):

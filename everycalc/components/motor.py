@@ -1,5 +1,5 @@
 """Brushed-DC-style motor model of the seed (eqs 15-16), N identical motors in parallel."""
-from .base import OnePort, Param
+from .base import Bounds, OnePort, Param
 
 
 class DCMotor(OnePort):
@@ -9,12 +9,12 @@ class DCMotor(OnePort):
         tau = stall_torque * (V/V_nom - w/free_speed)
         i   = (stall_current - free_current) * tau/stall_torque + free_current * V/V_nom
     """
-    free_speed = Param("rad/s", "free speed at nominal voltage", None, "positive")
-    stall_torque = Param("N*m", "stall torque at nominal voltage", None, "positive")
-    stall_current = Param("A", "stall current at nominal voltage", None, "positive")
-    free_current = Param("A", "free current at nominal voltage", None, "nonnegative")
-    nominal_voltage = Param("V", "voltage the figures were measured at", 12.0, "positive")
-    count = Param("1", "identical motors on the same shaft", 1.0, "count")
+    free_speed = Param("rad/s", "free speed at nominal voltage", None, Bounds(1, 1e5))
+    stall_torque = Param("N*m", "stall torque at nominal voltage", None, Bounds(1e-4, 1e4))
+    stall_current = Param("A", "stall current at nominal voltage", None, Bounds(0.01, 1e5))
+    free_current = Param("A", "free current at nominal voltage", None, Bounds(0, 1e5, below="stall_current"))
+    nominal_voltage = Param("V", "voltage the figures were measured at", 12.0, Bounds(1, 1000))
+    count = Param("1", "identical motors on the same shaft", 1.0, Bounds(1, 100, whole=True))
 
     def __init__(self, name, **values):
         super().__init__(name, **values)

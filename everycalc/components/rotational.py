@@ -1,7 +1,7 @@
 """Rotational components: gearbox, friction clamp, inertia and rotary loads."""
 import casadi as ca
 
-from .base import Component, Param, TwoFlange, smooth_clamp
+from .base import Bounds, Component, Param, TwoFlange, smooth_clamp
 
 STANDARD_GRAVITY = 9.80665  # m/s^2, a physical constant rather than a mechanism number
 
@@ -13,8 +13,8 @@ class Gearbox(TwoFlange):
     ratio x efficiency x torque in.  The efficiency applies whichever way power
     flows (as in the seed), so a back-driven gearbox is modelled optimistically.
     """
-    ratio = Param("1", "input turns per output turn", None, "positive")
-    efficiency = Param("1", "torque efficiency, 0 to 1", 1.0, "fraction")
+    ratio = Param("1", "input turns per output turn", None, Bounds(1e-3, 1e6))
+    efficiency = Param("1", "torque efficiency, 0 to 1", 1.0, Bounds(0.01, 1))
 
     def equations(self):
         a, b = self.flange_a, self.flange_b
@@ -31,9 +31,9 @@ class FrictionClamp(TwoFlange):
     k the drive's own torque-speed slope the law is linear in the slip speed, so
     Newton converges in one step whether the interface sticks or slips.
     """
-    friction_coefficient = Param("1", "friction coefficient mu", None, "positive")
-    normal_force = Param("N", "normal force on the interface", None, "positive")
-    radius = Param("m", "radius of the friction interface", None, "positive")
+    friction_coefficient = Param("1", "friction coefficient mu", None, Bounds(1e-3, 10))
+    normal_force = Param("N", "normal force on the interface", None, Bounds(1e-3, 1e7))
+    radius = Param("m", "radius of the friction interface", None, Bounds(1e-5, 10))
     slope_scale = Param("N*m*s/rad", "numerical scale of the slip law (any value > 0)", 1.0, "positive")
 
     def __init__(self, name, **values):
@@ -52,7 +52,7 @@ class FrictionClamp(TwoFlange):
 
 class Inertia(Component):
     """Rigid rotating body; its angle is the angle travelled from the start."""
-    inertia = Param("kg*m^2", "moment of inertia about the axis", None, "positive")
+    inertia = Param("kg*m^2", "moment of inertia about the axis", None, Bounds(1e-8, 1e4))
 
     def __init__(self, name, **values):
         super().__init__(name, **values)
@@ -67,7 +67,7 @@ class Inertia(Component):
 
 class ConstantTorque(Component):
     """A resisting torque of fixed size (positive opposes forward motion)."""
-    torque = Param("N*m", "resisting torque", 0.0)
+    torque = Param("N*m", "resisting torque", 0.0, Bounds(-1e6, 1e6))
 
     def __init__(self, name, **values):
         super().__init__(name, **values)
@@ -79,9 +79,9 @@ class ConstantTorque(Component):
 
 class ArmGravity(Component):
     """Gravity on an arm: torque m*g*d*cos(angle), angle measured from horizontal."""
-    mass = Param("kg", "arm mass", None, "positive")
-    cg_distance = Param("m", "pivot to centre of gravity", None, "positive")
-    start_angle = Param("rad", "angle above horizontal at the start", 0.0)
+    mass = Param("kg", "arm mass", None, Bounds(1e-4, 1e5))
+    cg_distance = Param("m", "pivot to centre of gravity", None, Bounds(1e-4, 100))
+    start_angle = Param("rad", "angle above horizontal at the start", 0.0, Bounds(-100, 100))
 
     def __init__(self, name, **values):
         super().__init__(name, **values)

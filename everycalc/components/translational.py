@@ -1,11 +1,11 @@
 """Translational components: wheel (pulley, drum), mass and linear loads."""
-from .base import Component, Param
+from .base import Bounds, Component, Param
 from .rotational import STANDARD_GRAVITY
 
 
 class Wheel(Component):
     """Rotary to linear (seed eqs 11-14): v = r*w, and power passes unchanged."""
-    radius = Param("m", "pulley, drum or wheel radius", None, "positive")
+    radius = Param("m", "pulley, drum or wheel radius", None, Bounds(1e-5, 10))
 
     def __init__(self, name, **values):
         super().__init__(name, **values)
@@ -19,8 +19,8 @@ class Wheel(Component):
 
 class Mass(Component):
     """Moving mass; its weight acts along the motion when ``gravity`` is g (a lift)."""
-    mass = Param("kg", "moving mass", None, "positive")
-    gravity = Param("m/s^2", "gravity along the motion: 0, or g for a lift", 0.0, "nonnegative")
+    mass = Param("kg", "moving mass", None, Bounds(1e-4, 1e5))
+    gravity = Param("m/s^2", "gravity along the motion: 0, or g for a lift", 0.0, Bounds(0, 100))
 
     def __init__(self, name, **values):
         super().__init__(name, **values)
@@ -35,7 +35,7 @@ class Mass(Component):
 
 class ConstantForce(Component):
     """A resisting force of fixed size (positive opposes forward motion)."""
-    force = Param("N", "resisting force", 0.0)
+    force = Param("N", "resisting force", 0.0, Bounds(-1e6, 1e6))
 
     def __init__(self, name, **values):
         super().__init__(name, **values)
@@ -47,8 +47,8 @@ class ConstantForce(Component):
 
 class Spring(Component):
     """Linear spring resisting travel: preload + rate * distance travelled."""
-    rate = Param("N/m", "spring rate", None, "nonnegative")
-    preload = Param("N", "force at the start", 0.0)
+    rate = Param("N/m", "spring rate", None, Bounds(0, 1e7))
+    preload = Param("N", "force at the start", 0.0, Bounds(-1e6, 1e6))
 
     def __init__(self, name, **values):
         super().__init__(name, **values)

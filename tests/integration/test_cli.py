@@ -80,6 +80,60 @@ def test_bad_input_one_line_exit_2(write_toml, case):
     assert_one_line_error(run("solve", write_toml(text)), *needles)
 
 
+CASE_A = (MODELS / "case_a_drivetrain.toml").read_text()
+CASE_B = (MODELS / "case_b_elevator.toml").read_text()
+
+# The issue's examples (issue 9), as a new user meets them: one line, exit code 2, quickly
+# (the process's timeout is the bound: several of these hung or took seconds before).
+ISSUE_EXAMPLES = {
+    "not UTF-8": (b"\xca\xfe", ["bin.toml", "not UTF-8"]),
+    "nested 500 deep": ("x = " + "[" * 500 + "]" * 500 + "\n", ["nested 500 deep"]),
+    "key with a newline": ('kind = "linear"\n[load]\n"ma\\nss" = 3\n', ["'load.ma\\nss'"]),
+    "section with a newline": ('kind = "linear"\n["lo\\nad"]\nmass = 3\n', ["['lo\\nad']"]),
+    "power tower": (edit('"2 in"', '"9**9**9 m"'), ["drive.diameter", "9**9**9 m"]),
+    "huge power": (edit('"2 in"', '"10**400 m"'), ["drive.diameter", "10**400 m"]),
+    "20,000 spaces": (edit("ratio = 100", 'ratio = "1 a' + " " * 20000 + 'b"'), ["gearbox.ratio", "20004 characters"]),
+    "overflowing stages": (edit("ratio = 100", "stages = [[1, 1e300], [1, 1e300]]"), ["gearbox.stages", "(0, 1e+06]"]),
+    "stall current 1e300": (edit('name = "BAG"', 'name = "BAG"\nstall_current = "1e+300 A"'),
+                            ["motor.stall_current", "[0.01, 100000] A"]),
+    "battery resistance 1e300": (BASE + "[battery]\nresistance = 1e300\n", ["battery.resistance", "[0, 1000] ohm"]),
+    "friction coefficient 1e12": (CASE_A.replace("friction_coefficient = 1.1", "friction_coefficient = 1e12"),
+                                  ["traction.friction_coefficient", "[0.001, 10]"]),
+    "a rate without its angle": (edit('name = "BAG"', 'name = "BAG"\nfree_speed = "1380 1/s"'),
+                                 ["motor.free_speed", "rpm, rps or Hz"]),
+    "NaN mass": (edit('"154 lb"', "nan"), ["load.mass", "not a finite number"]),
+    "huge integer force": (edit('force = "154 lbf"', "force = 1" + "0" * 30), ["load.force", "[-1e+06, 1e+06] N"]),
+    "unit that is no unit": (edit('"154 lb"', '"154 lbs of bricks"'), ["load.mass", "'of' is not a unit"]),
+}
+
+
+@pytest.mark.parametrize("case", list(ISSUE_EXAMPLES))
+def test_issue_examples_one_line_exit_2(tmp_path, case):
+    text, needles = ISSUE_EXAMPLES[case]
+    path = tmp_path / "bin.toml"
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    out = tmp_path / "never.png"
+    line = assert_one_line_error(run("solve", path, "--plot", out), *needles)
+    assert len(line) < 400
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bin.toml"]   # nothing written
+
+
+def test_huge_file_and_folder_are_one_line(tmp_path):
+    huge = tmp_path / "huge.toml"
+    with open(huge, "wb") as f:
+        f.truncate(100 * 2**20)
+    assert_one_line_error(run("solve", huge), "larger than 100 kB")
+    assert_one_line_error(run("solve", tmp_path), "is a folder")
+    assert_one_line_error(run("inspect", tmp_path / "nowhere.toml"), "no such file")
+
+
+def test_free_speed_in_hertz_is_turns_per_second(write_toml):
+    # 219.667 Hz = 13180 rpm: Case B's free speed 1.1502 ft/s, as with "13180 rpm".
+    proc = run("solve", write_toml(CASE_B.replace('name = "BAG"', 'name = "BAG"\nfree_speed = "219.667 Hz"')))
+    assert proc.returncode == 0, proc.stderr
+    assert _table_rows(proc.stdout)["free speed"] == ("1.1502", "ft/s")
+
+
 def test_toml_syntax_error_names_the_line(write_toml):
     text = edit("ratio = 100", "ratio = = 100")
     line_no = text.splitlines().index("ratio = = 100") + 1
