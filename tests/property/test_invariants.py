@@ -1,0 +1,187 @@
+"""Valid mechanisms and overrides, generated across the accepted ranges: every solve ends
+within a time bound, and every result obeys physics that does not depend on the solver.
+
+- every reported figure is finite or None; a reached target has a time > 0;
+- a position target is reached moving forward (final speed > 0);
+- the bus stays above 0, and at most the EMF plus what regeneration through the battery
+  resistance can add;
+- where nothing can drive the motors backwards (resisting loads only, no spring, no arm
+  gravity, duty > 0): the speed never falls below 0, each motor's current stays within its
+  stall current at the highest terminal voltage the battery allows (and within the limit where
+  one is set: the clamps round it by 1e-6), the bus within the EMF, and, for a motor whose
+  figures conserve energy, the energy drawn from the bus is at least the work done on the load.
+
+The seed's motor law (eqs 15-16) takes its four figures independently, so figures that no
+motor has (a torque constant thousands of times its back-EMF constant) make a motor that
+delivers more power than it draws.  Per volt squared, draw minus delivery at torque tau is
+a*tau^2 + b*tau + c with a = w_f/T_s, b = V*(I_s - I_f)/T_s - w_f, c = I_f*V (any duty and
+sag scale it alike), so it is never negative when b >= 0 or b^2 <= 4ac.  Every library motor
+passes; the energy check is made where the figures do.
+
+These find numerical bugs in the studies; the cases found are in /work/notes/hypothesis_failures.md.
+"""
+from __future__ import annotations
+
+import math
+import signal
+import time
+
+import numpy as np
+import tomllib
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import everycalc
+from everycalc.errors import EveryCalcError
+from tests.conftest import MODELS
+from tests.property.conftest import examples
+from tests.property.strategies import valid_mechanism
+
+SOLVE_SECONDS = 5.0   # the issue's bound on any solve
+ROUNDING = 1e-5       # relative: the clamps' 1e-6 corner rounding, with room
+QUADRATURE = 1e-3     # relative: the trapezoidal rule over the output grid
+
+
+class Overtime(BaseException):
+    """Raised by the alarm; a BaseException so no ``except Exception`` in a study swallows it."""
+
+
+def timed_solve(mech, **overrides):
+    def alarm(signum, frame):
+        raise Overtime(f"solve still running after {SOLVE_SECONDS} s")
+    old = signal.signal(signal.SIGALRM, alarm)
+    # Again every 0.2 s: CasADi turns an exception raised while its C++ runs into an
+    # integrator failure, which the study reports and goes on from.
+    signal.setitimer(signal.ITIMER_REAL, SOLVE_SECONDS, 0.2)
+    start = time.perf_counter()
+    try:
+        result = everycalc.solve(mech, **overrides)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    elapsed = time.perf_counter() - start
+    assert elapsed < SOLVE_SECONDS, f"solve took {elapsed:.1f} s"
+    return result
+
+
+def values(mech, overrides) -> dict[str, float]:
+    dae = mech.dae
+    return dict(zip(dae.p_names, dae.parameters(**overrides)))
+
+
+def nothing_drives_backwards(mech, p) -> bool:
+    loads = [p.get(k, 0.0) for k in ("resist.force", "resist.torque")]
+    return (min(loads) >= 0 and p["controller.duty"] > 0 and "spring.rate" not in p and "arm.mass" not in p)
+
+
+def conserves_energy(p) -> bool:
+    ts, wf, i_s, i_f, v = (p[f"motor.{k}"] for k in ("stall_torque", "free_speed", "stall_current",
+                                                      "free_current", "nominal_voltage"))
+    a, b, c = wf / ts, v * (i_s - i_f) / ts - wf, i_f * v
+    return b >= 0 or b * b <= 4 * a * c
+
+
+def check(mech, p: dict, result):
+    ss, tr = result.steady_state, result.transient
+    for name, v in {**ss.as_dict(), **tr.as_dict()}.items():
+        assert v is None or isinstance(v, (bool, str)) or math.isfinite(v), (name, v)
+    if tr.reached:
+        assert tr.time_to_target is not None and tr.time_to_target > 0, tr.time_to_target
+        if mech.target.kind == "position":
+            assert tr.final_speed > 0, f"reached moving at {tr.final_speed:g}"
+    traces = tr.traces
+    e, r = p["battery.voltage"], p["battery.resistance"]
+    bus, supply = traces["bus_voltage"], traces["supply_current"]
+    assert tr.min_bus_voltage > 0, f"minimum bus voltage {tr.min_bus_voltage:g} V"
+    regeneration = r * max(0.0, -float(np.min(supply)))
+    assert np.max(bus) <= (e + regeneration) * (1 + 1e-9) + 1e-9, (np.max(bus), e, regeneration)
+    if not nothing_drives_backwards(mech, p):
+        return
+    free = ss.free_speed
+    assert np.min(traces["speed"]) >= -1e-6 * free, f"moved backwards: {np.min(traces['speed']):g}"
+    stall = p["motor.stall_current"] * e * p["controller.duty"] / p["motor.nominal_voltage"]
+    allowed = min(stall, p.get("controller.current_limit", math.inf))
+    assert tr.peak_current <= allowed * (1 + ROUNDING) + 1e-9 * p["motor.stall_current"], \
+        f"peak current {tr.peak_current:g} A per motor, allowed {allowed:g} A"
+    assert np.max(bus) <= e * (1 + 1e-9), f"bus {np.max(bus):g} V above the EMF {e:g} V"
+    if not conserves_energy(p):
+        return
+    t = traces["time"]
+    drawn = float(np.sum(np.diff(t) * (bus[1:] * supply[1:] + bus[:-1] * supply[:-1]) / 2))
+    s, v = traces["position"][-1], traces["speed"][-1]
+    if mech.kind == "linear":
+        work = 0.5 * p["load.mass"] * v**2 + (p["resist.force"] + p["load.mass"] * p["load.gravity"]) * s
+    else:
+        work = 0.5 * p["load.inertia"] * v**2 + p["resist.torque"] * s
+    assert drawn >= work * (1 - QUADRATURE) - 1e-12 * abs(work), f"drew {drawn:g} J, did {work:g} J of work"
+
+
+def solvable(mech_dict):
+    try:
+        return everycalc.Mechanism.from_dict(mech_dict)
+    except EveryCalcError as e:
+        raise AssertionError(f"a valid mechanism was refused: {e}") from None
+
+
+# The issue's cases (issue 9), kept as explicit examples: each failed on main (2b7e758).
+# A flywheel 1e-10 below its stall torque: "reached" 1 rad in 0.74 s at -350 rad/s, 226 A.
+FLYWHEEL_NEAR_STALL = {"kind": "rotary", "motor": {"name": "NEO"}, "gearbox": {"ratio": 2},
+                       "load": {"inertia": 5e-5, "torque": 5.19999999948}, "target": {"angle": 1.0}}
+# An arm of 12 NEO Vortex overdriven 100:1 at duty 0 (the issue's efficiency 1e-6 is now refused,
+# 0.01 is the least accepted): still running after 40 s.
+ARM_12_VORTEX = {"kind": "rotary", "motor": {"name": "NEO Vortex", "count": 12},
+                 "gearbox": {"ratio": 0.01, "efficiency": 0.01}, "battery": {"voltage": 100.0},
+                 "controller": {"duty": 0.0}, "target": {"angle": 200.0},
+                 "load": {"gravity": True, "mass": 5.0, "cg_distance": 0.5, "start_angle": "100.5 deg"}}
+FLYWHEEL_6_775PRO = {"kind": "rotary", "motor": {"name": "775pro", "count": 6}, "gearbox": {"ratio": 179},
+                     "controller": {"duty": 1e-9}, "load": {"inertia": 0.01}, "target": {"angle": 10.0}}
+NEO_OVERDRIVE = {"kind": "linear", "motor": {"name": "NEO"}, "gearbox": {"ratio": 0.0027},
+                 "drive": {"radius": 0.05}, "load": {"mass": 50.0}, "target": {"distance": 1.0}}
+CASE_B = tomllib.loads((MODELS / "case_b_elevator.toml").read_text())
+
+
+@pytest.mark.parametrize("mech_dict, overrides", [
+    (FLYWHEEL_NEAR_STALL, {}), (ARM_12_VORTEX, {}), (FLYWHEEL_6_775PRO, {}), (NEO_OVERDRIVE, {}),
+    (CASE_B, {"resist.force": 1354.330708660063}),   # 1e-12 under stall: "reached" at -17 m/s, 2515 A
+], ids=["flywheel near stall", "arm of 12 Vortex", "flywheel 6x775pro duty 1e-9", "NEO overdrive",
+        "Case B near stall"])
+def test_the_issue_cases_obey_physics(mech_dict, overrides):
+    mech = solvable(mech_dict)
+    check(mech, values(mech, overrides), timed_solve(mech, **overrides))
+
+
+@settings(max_examples=examples("solve"))
+@given(valid_mechanism())
+def test_every_result_obeys_physics(mech_dict):
+    mech = solvable(mech_dict)
+    check(mech, values(mech, {}), timed_solve(mech))
+
+
+@st.composite
+def with_overrides(draw):
+    from tests.property.strategies import number_in
+    mech_dict = draw(valid_mechanism())
+    dae = solvable(mech_dict).dae
+    names = draw(st.lists(st.sampled_from(dae.p_names), max_size=3, unique=True))
+    overrides = {}
+    for name in names:
+        b = dae.p_checks[name].bounds
+        if b.whole:
+            overrides[name] = draw(st.integers(int(b.lo), int(min(b.hi, 8))))
+        else:
+            lo = b.hi * 1e-9 if b.lo_open and b.lo == 0 else b.lo
+            overrides[name] = draw(number_in(lo * (1 + 1e-9) if lo > 0 else lo, b.hi * (1 - 1e-9)))
+    p = dict(zip(dae.p_names, dae.p_values)) | overrides
+    if "motor.free_current" in p and not p["motor.free_current"] < p["motor.stall_current"]:
+        overrides["motor.free_current"] = 0.1 * p["motor.stall_current"]
+    return mech_dict, overrides
+
+
+@settings(max_examples=examples("solve") // 3)
+@given(with_overrides())
+def test_every_result_obeys_physics_after_overrides(case):
+    mech_dict, overrides = case
+    mech = solvable(mech_dict)
+    check(mech, values(mech, overrides), timed_solve(mech, **overrides))
