@@ -69,6 +69,38 @@ class Dae:
                                      f"{values[other]:g}.")
         return np.array([values[n] for n in self.p_names], dtype=float)
 
+    def checked(self, p) -> np.ndarray:
+        """A parameter vector given whole (``Simulator.run(p)``), with the same checks as
+        ``parameters``: a NaN put in by hand must not reach a study."""
+        try:
+            p = np.asarray(p, dtype=float)
+        except (TypeError, ValueError):
+            raise EveryCalcError(f"a parameter vector must be numbers, got {shown(p)}.") from None
+        if p.shape != (len(self.p),):
+            raise EveryCalcError(f"a parameter vector of {shown(self.name)} has {len(self.p)} numbers "
+                                 f"({', '.join(self.p_names)}), got shape {p.shape}.")
+        lo, hi, lo_open, whole, below, above = self._ranges
+        with np.errstate(invalid="ignore"):   # NaN fails every comparison: parameters() says why
+            fine = ((p > lo) | (~lo_open & (p == lo))) & (p <= hi) & (~whole | (p == np.round(p)))
+        if np.all(fine) and np.all(p[below] < p[above]):
+            return p
+        return self.parameters(**dict(zip(self.p_names, p.tolist())))
+
+    @cached_property
+    def _ranges(self):
+        """Every parameter's bounds as arrays, and the index pairs (i, j) where p[i] < p[j]
+        must hold, for checked()'s quick test."""
+        names = self.p_names
+        bounds = [(self.p_checks[n].bounds if n in self.p_checks else None) for n in names]
+        lo = np.array([b.lo if b else -np.inf for b in bounds])
+        hi = np.array([b.hi if b else np.inf for b in bounds])
+        lo_open = np.array([bool(b and b.lo_open) for b in bounds])
+        whole = np.array([bool(b and b.whole) for b in bounds])
+        pairs = [(i, names.index(f"{n.rsplit('.', 1)[0]}.{b.below}")) for i, (n, b) in enumerate(zip(names, bounds))
+                 if b and b.below and f"{n.rsplit('.', 1)[0]}.{b.below}" in names]
+        below, above = (np.array(x, dtype=int) for x in zip(*pairs)) if pairs else (np.zeros(0, int),) * 2
+        return lo, hi, lo_open, whole, below, above
+
     def expr(self, name: str) -> ca.SX:
         """Any variable or parameter as an expression of (x, z, p)."""
         for syms in (self.x, self.z, self.p):

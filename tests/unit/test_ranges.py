@@ -138,3 +138,21 @@ def test_overrides_within_range_change_the_vector(case_b):
     p = case_b.dae.parameters(**{"battery.voltage": 13.0, "motor.count": 2})
     names = case_b.dae.p_names
     assert p[names.index("battery.voltage")] == 13.0 and p[names.index("motor.count")] == 2.0
+
+
+def test_a_vector_given_whole_gets_the_same_checks(case_b):
+    dae = case_b.dae
+    p = dae.parameters()
+    assert np.array_equal(dae.checked(p), p)
+    for name, value, says in [("load.mass", np.nan, "load.mass must be a finite number"),
+                              ("motor.count", 2.5, "motor.count must be a whole number"),
+                              ("gearbox.efficiency", 1.5, "gearbox.efficiency must be in [0.01, 1]"),
+                              ("motor.free_current", 60.0, "motor.free_current must be less than")]:
+        q = p.copy()
+        q[dae.p_names.index(name)] = value
+        with pytest.raises(EveryCalcError, match=re.escape(says)):
+            dae.checked(q)
+    with pytest.raises(EveryCalcError, match="has 15 numbers"):
+        dae.checked(p[:3])
+    with pytest.raises(EveryCalcError, match="must be numbers"):
+        dae.checked(["a"] * 15)
