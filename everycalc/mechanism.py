@@ -137,7 +137,8 @@ def _read(data: dict) -> tuple[dict, dict]:
     top = spec[""]
     top.setdefault("name", "mechanism")
     if top.get("kind") not in ("linear", "rotary"):
-        raise EveryCalcError(f"kind = {shown(top.get('kind'))}: give kind = \"linear\" or kind = \"rotary\".")
+        given = f"kind = {shown(top['kind'])}" if "kind" in top else "the mechanism has no kind"
+        raise EveryCalcError(f"{given}: give kind = \"linear\" or kind = \"rotary\" at the top of the file.")
     return spec, written
 
 

@@ -95,18 +95,23 @@ def check(mech, p: dict, result):
     e, r = p["battery.voltage"], p["battery.resistance"]
     bus, supply = traces["bus_voltage"], traces["supply_current"]
     assert tr.min_bus_voltage > 0, f"minimum bus voltage {tr.min_bus_voltage:g} V"
-    regeneration = r * max(0.0, -float(np.min(supply)))
-    assert np.max(bus) <= (e + regeneration) * (1 + 1e-9) + 1e-9, (np.max(bus), e, regeneration)
+    # What the integrator may leave in a current settling at 0 (the clamps' 1e-6 rounding).
+    noise = 1e-6 * p["motor.count"] * p["motor.stall_current"]
+    regeneration = r * (max(0.0, -float(np.min(supply))) + noise)
+    assert np.max(bus) <= (e + regeneration) * (1 + 1e-9), (np.max(bus), e, regeneration)
     if not nothing_drives_backwards(mech, p):
         return
     free = ss.free_speed
+    top = free * e * p["controller.duty"] / p["motor.nominal_voltage"]   # free speed at the EMF
+    if ss.loaded_speed is not None:
+        assert ss.loaded_speed <= top * (1 + ROUNDING), f"loaded speed {ss.loaded_speed:g} above {top:g}"
     assert np.min(traces["speed"]) >= -1e-6 * free, f"moved backwards: {np.min(traces['speed']):g}"
     stall = p["motor.stall_current"] * e * p["controller.duty"] / p["motor.nominal_voltage"]
     allowed = min(stall, p.get("controller.current_limit", math.inf))
     assert tr.peak_current <= allowed * (1 + ROUNDING) + 1e-9 * p["motor.stall_current"], \
         f"peak current {tr.peak_current:g} A per motor, allowed {allowed:g} A"
-    assert np.max(bus) <= e * (1 + 1e-9), f"bus {np.max(bus):g} V above the EMF {e:g} V"
-    if not conserves_energy(p):
+    assert np.max(bus) <= e * (1 + 1e-9) + r * noise, f"bus {np.max(bus):g} V above the EMF {e:g} V"
+    if not conserves_energy(p) or tr.peak_supply_current < noise:  # below it: the tolerance's noise
         return
     t = traces["time"]
     drawn = float(np.sum(np.diff(t) * (bus[1:] * supply[1:] + bus[:-1] * supply[:-1]) / 2))
