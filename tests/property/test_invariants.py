@@ -145,14 +145,27 @@ FLYWHEEL_6_775PRO = {"kind": "rotary", "motor": {"name": "775pro", "count": 6}, 
 NEO_OVERDRIVE = {"kind": "linear", "motor": {"name": "NEO"}, "gearbox": {"ratio": 0.0027},
                  "drive": {"radius": 0.05}, "load": {"mass": 50.0}, "target": {"distance": 1.0}}
 CASE_B = tomllib.loads((MODELS / "case_b_elevator.toml").read_text())
+# Found by hypothesis (thorough profile), shrunk by hand: NaN stall load, peaks and bus.
+TINY_TRACTION_CAP = {"kind": "rotary", "motor": {"stall_current": 91.88270513068751, "free_speed": 604.8626368814762,
+                                                 "stall_torque": 3.5130172187793223, "free_current": 0.0,
+                                                 "nominal_voltage": 7.799195890229419, "count": 4},
+                     "gearbox": {"ratio": 132.3}, "controller": {"stator_current_limit": 1.0},
+                     "load": {"inertia": 1.0}, "target": {"angle": 1.0},
+                     "traction": {"friction_coefficient": 1.0, "normal_force": 1.0, "radius": 0.0015}}
+# Found by hypothesis: 73 s.
+SPRING_OVERDRIVE = {"kind": "linear", "motor": {"name": "NEO", "count": 2},
+                    "gearbox": {"ratio": 0.07029480746037431, "efficiency": 0.01}, "drive": {"diameter": 1.0},
+                    "load": {"mass": 1.0, "spring_rate": 1.0}, "traction": {"friction_coefficient": 1.0},
+                    "target": {"distance": 1.0}}
 
 
 @pytest.mark.parametrize("mech_dict, overrides", [
     (FLYWHEEL_NEAR_STALL, {}), (ARM_12_VORTEX, {}), (FLYWHEEL_6_775PRO, {}), (NEO_OVERDRIVE, {}),
     (CASE_B, {"resist.force": 1354.330708660063}),   # 1e-12 under stall: "reached" at -17 m/s, 2515 A
+    (TINY_TRACTION_CAP, {}), (SPRING_OVERDRIVE, {}),
 ], ids=["flywheel near stall", "arm of 12 Vortex", "flywheel 6x775pro duty 1e-9", "NEO overdrive",
-        "Case B near stall"])
-def test_the_issue_cases_obey_physics(mech_dict, overrides):
+        "Case B near stall", "tiny traction cap", "spring overdrive"])
+def test_known_cases_obey_physics(mech_dict, overrides):
     mech = solvable(mech_dict)
     check(mech, values(mech, overrides), timed_solve(mech, **overrides))
 
