@@ -114,6 +114,13 @@ def test_overrides_refused_by_solve_and_parameters(case_b, name, value):
         assert str(e.value).startswith(name) and len(str(e.value).splitlines()) == 1
 
 
+@pytest.mark.parametrize("value", [10**400, float("inf"), float("nan"), -10**400])
+def test_a_rotary_override_too(value):
+    arm = everycalc.load(MODELS / "arm_neo.toml")
+    with pytest.raises(EveryCalcError, match=r"^resist\.torque must be a finite number in N\*m"):
+        everycalc.solve(arm, **{"resist.torque": value})
+
+
 def test_free_current_must_stay_below_stall_current(case_b):
     with pytest.raises(EveryCalcError, match=r"^motor\.free_current must be less than motor\.stall_current"):
         case_b.dae.parameters(**{"motor.free_current": 60.0})
