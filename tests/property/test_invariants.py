@@ -152,6 +152,12 @@ TINY_TRACTION_CAP = {"kind": "rotary", "motor": {"stall_current": 91.88270513068
                      "gearbox": {"ratio": 132.3}, "controller": {"stator_current_limit": 1.0},
                      "load": {"inertia": 1.0}, "target": {"angle": 1.0},
                      "traction": {"friction_coefficient": 1.0, "normal_force": 1.0, "radius": 0.0015}}
+# Found by hypothesis: the loaded speed 1.5x the free speed at a steady regenerating -5.7 A.
+WRONG_STEADY_BRANCH = {"kind": "rotary", "motor": {"name": "Falcon 500"}, "gearbox": {"ratio": 1.0},
+                       "battery": {"resistance": 1.0}, "controller": {"stator_current_limit": 20.085536923187668},
+                       "load": {"inertia": 1.0}, "target": {"angle": 1.0},
+                       "traction": {"friction_coefficient": 1.2840254166877414, "normal_force": 148.4131591025766,
+                                    "radius": 0.01831563888873418}}
 # Found by hypothesis: 73 s.
 SPRING_OVERDRIVE = {"kind": "linear", "motor": {"name": "NEO", "count": 2},
                     "gearbox": {"ratio": 0.07029480746037431, "efficiency": 0.01}, "drive": {"diameter": 1.0},
@@ -162,9 +168,9 @@ SPRING_OVERDRIVE = {"kind": "linear", "motor": {"name": "NEO", "count": 2},
 @pytest.mark.parametrize("mech_dict, overrides", [
     (FLYWHEEL_NEAR_STALL, {}), (ARM_12_VORTEX, {}), (FLYWHEEL_6_775PRO, {}), (NEO_OVERDRIVE, {}),
     (CASE_B, {"resist.force": 1354.330708660063}),   # 1e-12 under stall: "reached" at -17 m/s, 2515 A
-    (TINY_TRACTION_CAP, {}), (SPRING_OVERDRIVE, {}),
+    (TINY_TRACTION_CAP, {}), (SPRING_OVERDRIVE, {}), (WRONG_STEADY_BRANCH, {"motor.free_current": 0.0}),
 ], ids=["flywheel near stall", "arm of 12 Vortex", "flywheel 6x775pro duty 1e-9", "NEO overdrive",
-        "Case B near stall", "tiny traction cap", "spring overdrive"])
+        "Case B near stall", "tiny traction cap", "spring overdrive", "wrong steady branch"])
 def test_known_cases_obey_physics(mech_dict, overrides):
     mech = solvable(mech_dict)
     check(mech, values(mech, overrides), timed_solve(mech, **overrides))
