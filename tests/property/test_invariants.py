@@ -44,25 +44,33 @@ ROUNDING = 1e-5       # relative: the clamps' 1e-6 corner rounding, with room
 QUADRATURE = 1e-3     # relative: the trapezoidal rule over the output grid
 
 
-class Overtime(BaseException):
-    """Raised by the alarm; a BaseException so no ``except Exception`` in a study swallows it."""
+class Overtime(AssertionError):
+    """Raised by the alarm: a failure hypothesis records with its example (a BaseException
+    it would let through unreported).  The studies catch only RuntimeError and their own."""
 
 
 def timed_solve(mech, **overrides):
+    fired = []
+
     def alarm(signum, frame):
-        raise Overtime(f"solve still running after {SOLVE_SECONDS} s")
+        fired.append(True)
+        raise Overtime()
     old = signal.signal(signal.SIGALRM, alarm)
     # Again every 0.2 s: CasADi turns an exception raised while its C++ runs into an
     # integrator failure, which the study reports and goes on from.
     signal.setitimer(signal.ITIMER_REAL, SOLVE_SECONDS, 0.2)
-    start = time.perf_counter()
+    start, result = time.perf_counter(), None
     try:
         result = everycalc.solve(mech, **overrides)
+    except (Overtime, SystemError):   # a C boundary the alarm crossed wraps it in SystemError
+        if not fired:
+            raise
+        # failed below, outside this handler: the same failure wherever the alarm struck
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
     elapsed = time.perf_counter() - start
-    assert elapsed < SOLVE_SECONDS, f"solve took {elapsed:.1f} s"
+    assert result is not None and elapsed < SOLVE_SECONDS, f"solve still running after {SOLVE_SECONDS} s"
     return result
 
 
