@@ -166,6 +166,19 @@ WRONG_STEADY_BRANCH = {"kind": "rotary", "motor": {"name": "Falcon 500"}, "gearb
                        "load": {"inertia": 1.0}, "target": {"angle": 1.0},
                        "traction": {"friction_coefficient": 1.2840254166877414, "normal_force": 148.4131591025766,
                                     "radius": 0.01831563888873418}}
+# Found by hypothesis: springs under a current limit, 29.5 s and more than 90 s to "comes to rest".
+LIMITED_SPRING = {"kind": "linear", "motor": {"stall_current": 484.1450574939369, "free_speed": 886.0127616311349,
+                                              "stall_torque": 1.0, "free_current": 0.0,
+                                              "nominal_voltage": 16.29134313560742},
+                  "gearbox": {"ratio": 1.0, "efficiency": 0.961858261543928},
+                  "controller": {"stator_current_limit": 16.29134313560742, "duty": 0.36788311998424805},
+                  "drive": {"diameter": 0.19212391112135438},
+                  "load": {"mass": 1.2416590616399055, "spring_rate": 448.617926255531}, "target": {"distance": 1.0}}
+LIMITED_SPRING_TRACTION = {"kind": "linear", "motor": {"stall_current": 110.32455705170139, "stall_torque": 1.0,
+                                                       "free_speed": 80713.56702779832, "free_current": 0.0},
+                           "gearbox": {"ratio": 1.0}, "controller": {"stator_current_limit": 1.0},
+                           "drive": {"diameter": 1.0}, "load": {"mass": 1.0, "spring_rate": 1.0},
+                           "traction": {"friction_coefficient": 1.0}, "target": {"distance": 1.0}}
 # Found by hypothesis: 73 s.
 SPRING_OVERDRIVE = {"kind": "linear", "motor": {"name": "NEO", "count": 2},
                     "gearbox": {"ratio": 0.07029480746037431, "efficiency": 0.01}, "drive": {"diameter": 1.0},
@@ -177,8 +190,10 @@ SPRING_OVERDRIVE = {"kind": "linear", "motor": {"name": "NEO", "count": 2},
     (FLYWHEEL_NEAR_STALL, {}), (ARM_12_VORTEX, {}), (FLYWHEEL_6_775PRO, {}), (NEO_OVERDRIVE, {}),
     (CASE_B, {"resist.force": 1354.330708660063}),   # 1e-12 under stall: "reached" at -17 m/s, 2515 A
     (TINY_TRACTION_CAP, {}), (SPRING_OVERDRIVE, {}), (WRONG_STEADY_BRANCH, {"motor.free_current": 0.0}),
+    (LIMITED_SPRING, {}), (LIMITED_SPRING_TRACTION, {}),
 ], ids=["flywheel near stall", "arm of 12 Vortex", "flywheel 6x775pro duty 1e-9", "NEO overdrive",
-        "Case B near stall", "tiny traction cap", "spring overdrive", "wrong steady branch"])
+        "Case B near stall", "tiny traction cap", "spring overdrive", "wrong steady branch",
+        "limited spring", "limited spring with traction"])
 def test_known_cases_obey_physics(mech_dict, overrides):
     mech = solvable(mech_dict)
     check(mech, values(mech, overrides), timed_solve(mech, **overrides))
