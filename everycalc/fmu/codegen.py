@@ -8,6 +8,7 @@ states' derivatives, and the outputs with the calculated parameters.
 from __future__ import annotations
 
 import importlib.resources
+import math
 import string
 from pathlib import Path
 
@@ -50,6 +51,10 @@ def _c_string(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
+def _c_double(x: float) -> str:
+    return repr(float(x)) if math.isfinite(x) else ("INFINITY" if x > 0 else "-INFINITY")
+
+
 def config_header(iface: Interface, model_identifier: str, token: str) -> str:
     dae = iface.dae
     template = (source_files() / "templates" / "config.h.in").read_text()
@@ -61,7 +66,13 @@ def config_header(iface: Interface, model_identifier: str, token: str) -> str:
         i_duty=iface.index(DUTY), i_resistance=iface.index("battery.resistance"),
         i_limit=iface.index("controller.current_limit"),
         x_start=_c_list(map(float, dae.x0)), x_nominal=_c_list(map(float, iface.x_nominal)),
-        p_start=_c_list(map(float, dae.p_values)), p_check=_c_list(iface.p_checks, str),
+        p_start=_c_list(map(float, dae.p_values)),
+        p_lo=_c_list([_c_double(b[0]) for b in iface.p_bounds], str),
+        p_hi=_c_list([_c_double(b[1]) for b in iface.p_bounds], str),
+        p_lo_open=_c_list([int(b[2]) for b in iface.p_bounds], str),
+        p_whole=_c_list([int(b[3]) for b in iface.p_bounds], str),
+        p_below=_c_list([b[4] for b in iface.p_bounds], str),
+        p_name=_c_list(dae.p_names, _c_string),
         p_unit=_c_list(p_units, _c_string),
         var_name=_c_list([v.name for v in iface.variables], _c_string),
     )

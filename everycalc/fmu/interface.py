@@ -9,6 +9,7 @@ parameters.  The block order is the one ``fmu/templates/config.h.in`` assumes.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -27,11 +28,11 @@ OUTPUTS = [
     ("bus_voltage", "bus_voltage", "voltage at the motor controllers' input"),
 ]
 
-# Param.check -> (min, max) in the model description; the FMU's own check (the
-# same sentence as the Python side's) also refuses a bound that is excluded.
-CHECK_RANGE = {"positive": (0.0, None), "nonnegative": (0.0, None), "fraction": (0.0, 1.0),
-               "duty": (-1.0, 1.0), "count": (1.0, None)}
-CHECK_CODE = {None: 0, "positive": 1, "nonnegative": 2, "fraction": 3, "duty": 4, "count": 5}
+# A parameter's range in the FMU: Bounds (components/base.py) as min/max in the model
+# description, and as the FMU's own check, with the same sentence as the Python side's
+# (which also refuses an excluded lower end, a fraction of a whole number, and a free
+# current not below the stall current).
+NO_BOUNDS = (-math.inf, math.inf, False, False, -1)
 
 
 @dataclass
@@ -59,7 +60,7 @@ class Interface:
     outputs: list[ca.SX]
     calculated: list[ca.SX]
     x_nominal: list[float]
-    p_checks: list[int]
+    p_bounds: list[tuple]   # per dae.p: (lo, hi, lo open, whole, index it must stay below or -1)
 
     @property
     def dae(self):
@@ -139,16 +140,25 @@ def describe(mech: Mechanism) -> Interface:
         if name == DUTY:
             continue
         param = dae.p_checks.get(name)
-        lo, hi = CHECK_RANGE.get(param.check if param else None, (None, None))
+        lo, hi = (param.bounds.lo, param.bounds.hi) if param else (-math.inf, math.inf)
         add(name=name, causality="parameter", variability="fixed", initial="exact", start=value,
-            unit=units.get(name, "1"), description=param.doc if param else "parameter", min=lo, max=hi, expr=sym)
+            unit=units.get(name, "1"), description=param.doc if param else "parameter",
+            min=lo if math.isfinite(lo) else None, max=hi if math.isfinite(hi) else None, expr=sym)
     calculated = []
     for name, expr, param in bound_parameters(mech):
         calculated.append(expr)
         add(name=name, causality="calculatedParameter", variability="fixed", initial="calculated",
             unit=param.unit, description=f"{param.doc}, bound to {expr}", expr=expr)
-    checks = [CHECK_CODE[dae.p_checks[n].check if n in dae.p_checks else None] for n in dae.p_names]
-    return Interface(mech, vs, outputs, calculated, x_nominal, checks)
+    return Interface(mech, vs, outputs, calculated, x_nominal, [_bounds(dae, n) for n in dae.p_names])
+
+
+def _bounds(dae, name: str) -> tuple:
+    param = dae.p_checks.get(name)
+    if param is None:
+        return NO_BOUNDS
+    b = param.bounds
+    other = f"{name.rsplit('.', 1)[0]}.{b.below}" if b.below else None
+    return (b.lo, b.hi, b.lo_open, b.whole, dae.p_names.index(other) if other in dae.p_names else -1)
 
 
 def _per_second(unit: str) -> str:

@@ -35,7 +35,7 @@ class SteadyState:
 @quiet
 def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | None = None) -> SteadyState:
     ev = ev or Evaluator(mech)
-    p = mech.dae.parameters() if p is None else p
+    p = mech.dae.parameters() if p is None else mech.dae.checked(p)
     free = float(ev.free_fn(p))
     adjusted = mech.speed_loss_constant * free
     try:

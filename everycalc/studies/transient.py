@@ -78,7 +78,7 @@ class Simulator:
     def run(self, p: np.ndarray | None = None) -> Transient:
         """From rest to the target at parameters p (``dae.parameters(...)``; the file's by default)."""
         mech, ev, target = self.mech, self.ev, self.mech.target
-        run = Run(self.integrators, self.dae.parameters() if p is None else np.asarray(p, dtype=float))
+        run = Run(self.integrators, self.dae.parameters() if p is None else self.dae.checked(p))
         x = ev.state()
         try:
             start = self.probe(run.p)

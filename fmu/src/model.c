@@ -149,7 +149,10 @@ int model_update(Instance *S) {
     return ST_OK;
 }
 
+static int check_pairs(Instance *S);
+
 int model_initialize(Instance *S) {
+    if (check_pairs(S) != ST_OK) return ST_ERROR;
     S->d.valid = 0;
     S->d.initialized = 0;  /* a fresh continuation, whatever was solved before */
     int status = model_update(S);
@@ -179,23 +182,33 @@ void model_log(Instance *S, int status, const char *format, ...) {
            message);
 }
 
-/* The same sentence as everycalc/components/base.py Param.validate. */
+/* The same sentence as everycalc/components/base.py Param.validate (within). */
 static int check_parameter(Instance *S, int i, const char *name, double v) {
-    int bad;
-    const char *need;
-    switch (P_CHECK[i]) {
-    case CHECK_POSITIVE: bad = !(v > 0); need = "greater than 0"; break;
-    case CHECK_NONNEGATIVE: bad = !(v >= 0); need = "0 or more"; break;
-    case CHECK_FRACTION: bad = !(v > 0 && v <= 1); need = "in (0, 1]"; break;
-    case CHECK_DUTY: bad = !(v >= -1 && v <= 1); need = "in [-1, 1]"; break;
-    case CHECK_COUNT: bad = !(v >= 1 && v == floor(v)); need = "a whole number, 1 or more"; break;
-    default: bad = 0; need = "a finite number";
+    const char *unit = strcmp(P_UNIT[i], "1") != 0 ? P_UNIT[i] : NULL;
+    if (!isfinite(v)) {
+        model_log(S, ST_ERROR, "%s must be a finite number%s%s, got %g.", name, unit ? " in " : "",
+                  unit ? unit : "", v);
+        return ST_ERROR;
     }
-    if (!bad && isfinite(v)) return ST_OK;
-    int unit = strcmp(P_UNIT[i], "1") != 0;
-    model_log(S, ST_ERROR, "%s must be %s%s%s%s, got %g.", name, need, unit ? " (" : "", unit ? P_UNIT[i] : "",
-              unit ? ")" : "", v);
+    int above = P_LO_OPEN[i] ? v > P_LO[i] : v >= P_LO[i];
+    if (above && v <= P_HI[i] && (!P_WHOLE[i] || v == floor(v))) return ST_OK;
+    model_log(S, ST_ERROR, "%s must be %sin %c%g, %g]%s%s, got %g.", name, P_WHOLE[i] ? "a whole number " : "",
+              P_LO_OPEN[i] ? '(' : '[', P_LO[i], P_HI[i], unit ? " " : "", unit ? unit : "", v);
     return ST_ERROR;
+}
+
+/* Parameters that must stay below another (the free current below the stall current):
+   checked when initialization ends, since they are set one at a time. */
+static int check_pairs(Instance *S) {
+    for (int i = 0; i < NP; i++) {
+        int j = P_BELOW[i];
+        if (j >= 0 && !(S->d.p[i] < S->d.p[j])) {
+            model_log(S, ST_ERROR, "%s must be less than %s, got %g and %g.", P_NAME[i], P_NAME[j], S->d.p[i],
+                      S->d.p[j]);
+            return ST_ERROR;
+        }
+    }
+    return ST_OK;
 }
 
 static int before_initialization(Instance *S, unsigned int vr) {

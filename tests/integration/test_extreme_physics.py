@@ -104,13 +104,18 @@ def test_a_1_gram_body_on_a_1000_to_1_neo_with_traction_reaches_its_target():
     assert res.steady_state.loaded_speed == pytest.approx(v_free, rel=1e-12)
 
 
-def test_a_traction_cap_of_mu_1e12_leaves_case_a_as_without_traction():
-    # Before, the clamp's rounding (1e-12 of a 3e13 N*m cap) put the loaded speed above the free
-    # speed.  Case A has no resisting force: the closed form with A = N G eta T_s / r, B = ...
+def test_a_traction_cap_far_above_the_drive_leaves_case_a_as_without_traction():
+    # The mu = 1e12 is now refused (one line naming the key and its range); within the
+    # ranges, mu = 10 on a 1e7 N normal force caps at 5e6 N*m against the drive's 60 N*m.  The
+    # sqrt-rounded clamp was off by 1e-12 of its cap everywhere (at mu = 1e12 that put the loaded
+    # speed above the free speed; here 2e-8 of it); the clamp is now exact outside its corner.
+    # Case A has no resisting force: the closed form with A = N G eta T_s / r, B = ...
     ratio, eff, r, m = 40 / 12 * 40 / 14 * 22 / 15, 0.9, 2 * 0.0254, 154 * 0.45359237
     spec = {"name": "A", "kind": "linear", "motor": CIM2, "gearbox": {"ratio": ratio, "efficiency": eff},
-            "drive": {"radius": r}, "load": {"mass": m}, "traction": {"friction_coefficient": 1e12},
-            "target": {"distance": 20 * 0.3048}}
+            "drive": {"radius": r}, "load": {"mass": m},
+            "traction": {"friction_coefficient": 10.0, "normal_force": 1e7}, "target": {"distance": 20 * 0.3048}}
+    with pytest.raises(everycalc.EveryCalcError, match=r"traction.friction_coefficient must be in \[0.001, 10\]"):
+        everycalc.Mechanism.from_dict(spec | {"traction": {"friction_coefficient": 1e12}})
     res = solve(spec)
     v_free = CIM2["free_speed"] / ratio * r
     b = 2 * ratio**2 * eff * CIM2["stall_torque"] / (r**2 * CIM2["free_speed"])

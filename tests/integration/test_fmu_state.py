@@ -6,7 +6,10 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 
+import everycalc
 from everycalc.fmu.cosim import CoSimFMU
+
+from tests.conftest import MODELS
 
 from .fmu_helpers import exported
 
@@ -88,21 +91,29 @@ def test_ten_thousand_instantiate_free_cycles_leave_memory_flat():
     assert growth < 512, f"RSS grew by {growth} KiB over 10,000 cycles"
 
 
+def python_says(mech, overrides) -> str:
+    """The Python side's sentence for a bad parameter value (Dae.parameters)."""
+    with pytest.raises(everycalc.EveryCalcError) as e:
+        mech.dae.parameters(**overrides)
+    return str(e.value)
+
+
 @pytest.mark.parametrize("version", [3, 2])
 def test_bad_values_get_an_error_status_and_a_message_not_a_crash(version):
+    mech = everycalc.load(MODELS / "case_b_elevator.toml")
     fmu = CoSimFMU(exported("case_b_elevator", version), initialize=False)
     set_real = fmu.fmu.setFloat64 if version == 3 else fmu.fmu.setReal
     try:
         with pytest.raises(FMICallException) as e:
             set_real([fmu.vr["load.mass"]], [-1.0])
         assert e.value.status == 3  # fmi3Error / fmi2Error
-        assert fmu.messages[-1] == "load.mass must be greater than 0 (kg), got -1."
+        assert fmu.messages[-1] == python_says(mech, {"load.mass": -1.0}) == "load.mass must be in [0.0001, 100000] kg, got -1."
         set_real([fmu.vr["load.mass"]], [70.0])  # the instance goes on: a good value is taken
         fmu.initialize()
         with pytest.raises(FMICallException) as e:
             set_real([fmu.vr["duty_cycle"]], [3.0])
         assert e.value.status == 3
-        assert fmu.messages[-1] == "duty_cycle must be in [-1, 1], got 3."
+        assert fmu.messages[-1] == python_says(mech, {"controller.duty": 3.0}).replace("controller.duty", "duty_cycle")
         with pytest.raises(FMICallException):
             set_real([fmu.vr["battery.resistance"]], [0.1])  # fixed: not after initialization
         assert fmu.messages[-1] == "battery.resistance can be set only before initialization ends."

@@ -19,7 +19,7 @@ BAD = {
     "inverted bounds": (["optimize", CASE_B, "--vary", "gearbox.ratio", "--bounds", "gearbox.ratio=300:5"],
                         ["low end must be below"]),
     "bounds out of range": (["optimize", CASE_B, "--vary", "gearbox.efficiency", "--bounds",
-                             "gearbox.efficiency=0.5:1.5"], ["gearbox.efficiency", "(0, 1]"]),
+                             "gearbox.efficiency=0.5:1.5"], ["gearbox.efficiency", "[0.01, 1]"]),
     "bounds in a wrong unit": (["optimize", CASE_B, "--vary", "drive.radius", "--bounds", "drive.radius=1 lb:2 lb"],
                                ["length"]),
     "a count in a continuous optimisation": (["optimize", CASE_B, "--vary", "motor.count"],
