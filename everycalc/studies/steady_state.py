@@ -33,9 +33,12 @@ class SteadyState:
 
 
 @quiet
-def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | None = None) -> SteadyState:
+def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | None = None,
+                 check: bool = True) -> SteadyState:
+    """The steady-state figures at parameters p (the file's by default; a vector given
+    whole gets the file's range checks unless ``check`` is False, as Simulator.run)."""
     ev = ev or Evaluator(mech)
-    p = mech.dae.parameters() if p is None else mech.dae.checked(p)
+    p = mech.dae.parameters() if p is None else mech.dae.checked(p) if check else np.asarray(p, dtype=float)
     free = float(ev.free_fn(p))
     adjusted = mech.speed_loss_constant * free
     try:

@@ -75,10 +75,15 @@ class Simulator:
         self.figures_in_speed = self.in_distance and not ca.depends_on(self.ev.output_exprs, dae.x[self.ev.i_pos])
 
     @quiet
-    def run(self, p: np.ndarray | None = None) -> Transient:
-        """From rest to the target at parameters p (``dae.parameters(...)``; the file's by default)."""
+    def run(self, p: np.ndarray | None = None, check: bool = True) -> Transient:
+        """From rest to the target at parameters p (``dae.parameters(...)``; the file's by default).
+
+        A vector given whole gets the file's range checks unless ``check`` is False: a
+        study that differentiates numerically steps just outside them (a resistance
+        of -1e-6 ohm, 2.0001 motors) on purpose."""
         mech, ev, target = self.mech, self.ev, self.mech.target
-        run = Run(self.integrators, self.dae.parameters() if p is None else self.dae.checked(p))
+        run = Run(self.integrators, self.dae.parameters() if p is None else
+                  self.dae.checked(p) if check else np.asarray(p, dtype=float))
         x = ev.state()
         try:
             start = self.probe(run.p)

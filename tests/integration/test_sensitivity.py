@@ -50,7 +50,7 @@ def test_time_derivatives_agree_with_finite_differences(model):
     tight = everycalc.Simulator(mech, rtol=1e-12)
     T = tight.run(p).time_to_target
     assert s.time_to_target == pytest.approx(T, rel=1e-9)
-    fd = _finite_differences(mech, p, lambda q: tight.run(q).time_to_target)
+    fd = _finite_differences(mech, p, lambda q: tight.run(q, check=False).time_to_target)  # steps past ranges
     for i, n in enumerate(mech.dae.p_names):
         floor = 1e-9 * T / _step(mech, n, p[i], p) * STEP
         assert s.d_time_to_target[n] == pytest.approx(fd[n], rel=1e-5, abs=floor), n
@@ -68,7 +68,7 @@ def test_duty_derivative_under_a_limit_is_from_below():
     i = mech.dae.p_names.index("controller.duty")
     tight = everycalc.Simulator(mech, rtol=1e-12)
     e = np.eye(len(p))[i]
-    below = (tight.run(p).time_to_target - tight.run(p - 1e-4 * e).time_to_target) / 1e-4
+    below = (tight.run(p).time_to_target - tight.run(p - 1e-4 * e, check=False).time_to_target) / 1e-4
     assert s.d_time_to_target["controller.duty"] == pytest.approx(below, rel=1e-3)
     assert s.d_time_to_target["controller.duty"] < 0
 
@@ -78,7 +78,7 @@ def test_loaded_speed_derivatives_agree_with_finite_differences(model):
     mech = everycalc.load(MODELS / model)
     p = mech.dae.parameters()
     s = sensitivities(mech, p)
-    fd = _finite_differences(mech, p, lambda q: steady_state(mech, q).loaded_speed)
+    fd = _finite_differences(mech, p, lambda q: steady_state(mech, q, check=False).loaded_speed)
     for i, n in enumerate(mech.dae.p_names):
         floor = 1e-10 * s.loaded_speed / _step(mech, n, p[i], p) * STEP
         assert s.d_loaded_speed[n] == pytest.approx(fd[n], rel=1e-5, abs=floor), n
