@@ -98,16 +98,17 @@ class Dae:
         if p.shape != (len(self.p),):
             raise EveryCalcError(f"a parameter vector of {shown(self.name)} has {len(self.p)} numbers "
                                  f"({', '.join(self.p_names)}), got shape {p.shape}.")
-        lo, hi, lo_open, whole, below, above = self._ranges
+        lowest, hi, whole, below, above = self._ranges
         with np.errstate(invalid="ignore"):   # NaN fails every comparison: parameters() says why
-            fine = ((p > lo) | (~lo_open & (p == lo))) & (p <= hi) & (~whole | (p == np.round(p)))
-        if np.all(fine) and np.all(p[below] < p[above]):
+            fine = np.all((p >= lowest) & (p <= hi)) and np.all(p[whole] == np.round(p[whole]))
+        if fine and np.all(p[below] < p[above]):  # this runs every solve: a few array operations
             return p
         return self.parameters(**dict(zip(self.p_names, p.tolist())))
 
     @cached_property
     def _ranges(self):
-        """Every parameter's bounds as arrays, and the index pairs (i, j) where p[i] < p[j]
+        """Every parameter's lowest allowed value (the next float above an excluded end) and
+        highest, the indices of whole numbers, and the index pairs (i, j) where p[i] < p[j]
         must hold, for checked()'s quick test."""
         names = self.p_names
         bounds = [(self.p_checks[n].bounds if n in self.p_checks else None) for n in names]
@@ -118,7 +119,7 @@ class Dae:
         pairs = [(i, names.index(f"{n.rsplit('.', 1)[0]}.{b.below}")) for i, (n, b) in enumerate(zip(names, bounds))
                  if b and b.below and f"{n.rsplit('.', 1)[0]}.{b.below}" in names]
         below, above = (np.array(x, dtype=int) for x in zip(*pairs)) if pairs else (np.zeros(0, int),) * 2
-        return lo, hi, lo_open, whole, below, above
+        return np.where(lo_open, np.nextafter(lo, np.inf), lo), hi, np.flatnonzero(whole), below, above
 
     def expr(self, name: str) -> ca.SX:
         """Any variable or parameter as an expression of (x, z, p)."""

@@ -34,8 +34,10 @@ def extremes_in_speed(run: Run, X, Z, Y) -> np.ndarray | None:
         j = np.flatnonzero(peak[row]) + 1
         for i in j[np.argsort(-values[row, j])][:3]:
             rows.append(row), lo.append(i - 1), hi.append(i + 1)
-    slopes = _call_slopes(run, v[:1], Z[:, :1])[1][:, 0]  # at rest, from its own z
-    for row in np.flatnonzero(slopes > 0):  # rising from rest: the first interval may hide it
+    r = run.start_rates  # d/dt at rest, of the same sign as d/dv there (the speed rises from rest)
+    rising = [Y[2, 0] * r[2] > 0 or (Y[2, 0] == 0 and r[2] != 0), Y[3, 0] * r[3] > 0 or (Y[3, 0] == 0 and r[3] != 0),
+              r[4] < 0]
+    for row in np.flatnonzero(rising):  # rising from rest: the first interval may hide it
         rows.append(row), lo.append(0), hi.append(1)
     if not rows:
         return best

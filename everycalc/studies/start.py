@@ -36,6 +36,9 @@ class Prober:
     def __init__(self, ev: Evaluator):
         self.ev = ev
         self.function = self._function()
+        nx, nz, no = len(ev.dae.x), len(ev.dae.z), len(ev.OUTPUTS)
+        ends = np.cumsum([0, nz, no, no, 1, no, nx, nz, 1])
+        self._parts = list(zip(ends[:-1], ends[1:]))  # where each piece sits in the probe's output
         names = ev.dae.p_names
         self._i_limit = names.index("controller.current_limit") if "controller.current_limit" in names else None
         self._i_emf = names.index("battery.voltage")
@@ -84,10 +87,9 @@ class Prober:
                 continue
         else:
             raise NoOperatingPoint(NO_OPERATING_POINT)
-        outputs, dae = self.ev.OUTPUTS, self.ev.dae
-        sizes = [len(dae.z), len(outputs), len(outputs), 1, len(outputs), len(dae.x), len(dae.z)]
-        z, at_rest, half, free, rates, ode, resolution, current = np.split(flat, np.cumsum(sizes))
-        at_rest, half = dict(zip(outputs, at_rest)), dict(zip(outputs, half))
+        z, at_rest, half, free, rates, ode, resolution, current = (flat[a:b] for a, b in self._parts)
+        outputs = self.ev.OUTPUTS
+        at_rest, half = dict(zip(outputs, at_rest.tolist())), dict(zip(outputs, half.tolist()))
         note = (BROWNOUT_AT_REST.format(bus=at_rest["bus_voltage"])
                 if self._browned_out(p, n, at_rest, current[0]) else None)
         return Start(z, at_rest, half, float(free[0]), rates, ode, resolution, note)
