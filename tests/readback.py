@@ -2,7 +2,7 @@
 
 Python's ``ast`` parses each expression (``^`` read as a power, dotted names as the
 model's names, ``der(x)`` as the derivative's name); clamp and bound are written out
-here from their documented definitions (README, docs/architecture.md).
+here from their documented definitions (README, docs/inspection.md).
 """
 import ast
 import math

@@ -66,7 +66,7 @@ class Param:
 
     ``check`` is a ``Bounds`` (the range a user may give, in a file, an override or
     code, chosen so the model never divides by zero and its figures mean something:
-    docs/architecture.md has the table and the reasons), or one of the older kinds
+    docs/input.md has the table and the reasons), or one of the older kinds
     "positive", "nonnegative", "fraction" (0 < x <= 1), "duty" (-1 to 1), "count"
     (a whole number) or None (any finite number).
     """

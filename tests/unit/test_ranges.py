@@ -1,6 +1,6 @@
 """Parameter ranges: Param.validate and Dae.parameters refuse NaN, infinity, huge
 integers and out-of-range figures with one EveryCalcError line naming the key and the
-range; the ranges live in the Param declarations, and docs/architecture.md lists them."""
+range; the ranges live in the Param declarations, and docs/input.md lists them."""
 import math
 import re
 
@@ -45,8 +45,8 @@ def test_bounds_still_read_as_their_kind():
 
 
 def ranges_table() -> list[tuple[str, list[str], str]]:
-    """(key, [Component.param, ...], range) rows of the table in docs/architecture.md."""
-    text = (ROOT / "docs" / "architecture.md").read_text()
+    """(key, [Component.param, ...], range) rows of the table in docs/input.md."""
+    text = (ROOT / "docs" / "input.md").read_text()
     rows = re.findall(r"^\| (`[\w.]+`|-) \| ([^|]+) \| ([^|]+) \| [^|]+ \|$", text, re.M)
     return [(k.strip("`"), re.findall(r"`(\w+\.\w+)`", ps), r) for k, ps, r in rows]
 
@@ -55,7 +55,7 @@ def test_docs_table_lists_the_declared_ranges():
     table = ranges_table()
     for name, p in declared().items():
         rows = [r for _, params, r in table if name in params]
-        assert rows, f"{name} missing from the ranges table in docs/architecture.md"
+        assert rows, f"{name} missing from the ranges table in docs/input.md"
         assert rows[0] == p.bounds.text(p.unit).removeprefix("in "), name
     by_key = {k: r for k, _, r in table}
     for section, keys in SCHEMA.items():
