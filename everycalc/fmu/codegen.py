@@ -20,7 +20,12 @@ GENERATED = "model_functions"
 
 
 def source_files() -> Path:
-    """The folder of the shipped generic sources (``fmu/`` in the repository)."""
+    """The folder of the shipped generic sources: ``fmu/`` in the repository, installed
+    as ``everycalc.fmu_sources``.  Run from a checkout (the tests, with everycalc
+    imported from the source tree beside an ordinary install), it is the checkout's."""
+    beside = Path(__file__).resolve().parents[2] / "fmu"
+    if (beside / "src" / "model.c").is_file():
+        return beside
     return Path(str(importlib.resources.files("everycalc.fmu_sources")))
 
 
