@@ -2,12 +2,11 @@
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from .mechanism import Mechanism
+from .output import pyplot, save_figure
 from .studies.steady_state import SteadyState
 from .studies.transient import Transient
 from .units import from_si
@@ -86,31 +85,34 @@ def table(result: Result) -> str:
     return "\n".join(lines)
 
 
+def draw_traces(axes, t, traces, du) -> None:
+    """Position, speed, the currents and the bus against time on four axes (any others
+    in ``axes`` are the caller's), in the display units ``du``."""
+    conv = lambda v, u: [from_si(x, u) for x in v]  # noqa: E731
+    axes[0].plot(t, conv(traces["position"], du["position"]))
+    axes[0].set_ylabel(f"position [{du['position']}]")
+    axes[1].plot(t, conv(traces["speed"], du["speed"]))
+    axes[1].set_ylabel(f"speed [{du['speed']}]")
+    axes[-2].plot(t, traces["motor_current"], label="per motor")
+    axes[-2].plot(t, traces["supply_current"], label="supply (battery)")
+    axes[-2].set_ylabel("current [A]")
+    axes[-2].legend(loc="best")
+    axes[-1].plot(t, traces["bus_voltage"])
+    axes[-1].set_ylabel("bus voltage [V]")
+    axes[-1].set_xlabel("time [s]")
+
+
 def plot(result: Result, path: str | Path) -> None:
     """Position, speed, currents and bus voltage against time; the target marked.
 
     Written to a temporary file and renamed, so a failure leaves nothing behind.
     """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     m, tr = result.mechanism, result.transient
     du, tc = m.display_units, tr.traces
     t = tc["time"]
-    conv = lambda v, u: [from_si(x, u) for x in v]  # noqa: E731
     fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
-    axes[0].plot(t, conv(tc["position"], du["position"]))
-    axes[0].set_ylabel(f"position [{du['position']}]")
-    axes[1].plot(t, conv(tc["speed"], du["speed"]))
-    axes[1].set_ylabel(f"speed [{du['speed']}]")
-    axes[2].plot(t, tc["motor_current"], label="per motor")
-    axes[2].plot(t, tc["supply_current"], label="supply (battery)")
-    axes[2].set_ylabel("current [A]")
-    axes[2].legend(loc="best")
-    axes[3].plot(t, tc["bus_voltage"])
-    axes[3].set_ylabel("bus voltage [V]")
-    axes[3].set_xlabel("time [s]")
+    draw_traces(axes, t, tc, du)
     target_ax = axes[1] if m.target.kind == "speed" else axes[0]
     unit = du["speed"] if m.target.kind == "speed" else du["position"]
     target_ax.axhline(from_si(m.target.value, unit), color="grey", ls="--", label="target")
@@ -125,16 +127,4 @@ def plot(result: Result, path: str | Path) -> None:
     for ax in axes:
         ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent or ".")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 is for the temporary, not the figure
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    save_figure(fig, path)

@@ -5,13 +5,13 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from .mechanism import Mechanism
+from .output import atomic_write, pyplot, save_figure
+from .report import draw_traces
 from .units import from_si
 
 # The SI unit of a parameter -> the display unit key of Mechanism.display_units
@@ -148,41 +148,10 @@ def write_sweep_csv(mech: Mechanism, r, path: str | Path) -> None:
         w.writerow(vals + ["" if not np.isfinite(figs[0]) else repr(float(figs[0])), str(bool(r.reached[index])).lower()]
                    + ["" if not np.isfinite(f[k][index]) else repr(float(f[k][index]))
                       for k in ("loaded_speed", "peak_current", "peak_supply_current", "min_bus_voltage")])
-    _atomic_write(path, lambda tmp: Path(tmp).write_text(buf.getvalue()))
+    atomic_write(path, lambda tmp: Path(tmp).write_text(buf.getvalue()))
 
 
 # -- plots -------------------------------------------------------------------------------------
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
-def _atomic_write(path, write) -> None:
-    """Write to a temporary beside the target and rename: a failure leaves nothing behind."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(suffix=path.suffix, dir=path.parent or ".")
-    os.close(fd)
-    try:
-        write(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-
-
-def _save(fig, path) -> None:
-    plt = _pyplot()
-    try:
-        _atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110))
-    finally:
-        plt.close(fig)
-
-
 def _axis_values(mech: Mechanism, name: str, values):
     unit = mech.dae.units.get(name, "")
     key = _SHOWN.get(unit)
@@ -195,7 +164,7 @@ def _axis_values(mech: Mechanism, name: str, values):
 def plot_sweep(mech: Mechanism, r, path) -> None:
     """Time to target against the parameter with the best point marked; for two,
     a heat map with contours."""
-    plt = _pyplot()
+    plt = pyplot()
     t = r.figures["time_to_target"]
     if len(r.axes) == 1:
         x, label = _axis_values(mech, r.axes[0].name, r.axes[0].values)
@@ -225,32 +194,22 @@ def plot_sweep(mech: Mechanism, r, path) -> None:
     ax.set_title(f"{mech.name}: time to target")
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def plot_min_time(mech: Mechanism, r, path) -> None:
     """The minimum-time trajectory: position, speed, duty, currents, bus voltage."""
-    plt = _pyplot()
+    plt = pyplot()
     tr, du = r.trajectory, mech.display_units
     t = tr["time"]
     fig, axes = plt.subplots(5, 1, figsize=(7, 10), sharex=True)
-    axes[0].plot(t, [from_si(v, du["position"]) for v in tr["position"]])
-    axes[0].set_ylabel(f"position [{du['position']}]")
-    axes[1].plot(t, [from_si(v, du["speed"]) for v in tr["speed"]])
-    axes[1].set_ylabel(f"speed [{du['speed']}]")
+    draw_traces(axes, t, tr, du)  # the duty on the third axes, between speed and currents
     axes[2].step(t, tr["duty_cycle"], where="pre")
     axes[2].set_ylabel("duty cycle")
     axes[2].set_ylim(-1.1, 1.1)
-    axes[3].plot(t, tr["motor_current"], label="per motor")
-    axes[3].plot(t, tr["supply_current"], label="supply (battery)")
-    axes[3].set_ylabel("current [A]")
-    axes[3].legend(loc="best")
-    axes[4].plot(t, tr["bus_voltage"])
-    axes[4].set_ylabel("bus voltage [V]")
-    axes[4].set_xlabel("time [s]")
     axes[0].set_title(f"{mech.name}: minimum time, rest to rest, {r.min_time:.4g} s\n"
                       f"(at full duty the target is passed after {r.time_to_target_full_duty:.4g} s)")
     for ax in axes:
         ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)

@@ -8,10 +8,10 @@ more than two ports meets at a junction dot.  Each box and line carries a ``gid`
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from collections import deque
 from pathlib import Path
+
+from ..output import save_figure
 
 COLOURS = {"pin": "tab:red", "rotational": "tab:blue", "translational": "tab:green"}
 DOMAIN = {"pin": "electrical", "rotational": "rotational", "translational": "translational"}
@@ -110,22 +110,5 @@ def draw(mech):
     return fig
 
 
-def save_figure(fig, path: str | Path) -> None:
-    """Write a PNG through a temporary file in the same folder, then rename: a failed
-    write leaves nothing behind."""
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=130)
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.remove(tmp)
-
-
 def save_diagram(mech, path: str | Path) -> None:
-    save_figure(draw(mech), path)
+    save_figure(draw(mech), path, dpi=130)

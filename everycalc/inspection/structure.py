@@ -106,7 +106,7 @@ def spy_plot(dae, s: dict, path: str) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
 
-    from .diagram import save_figure
+    from ..output import save_figure
 
     inc = s["incidence"]
     eqs, unk = inc["equations"], inc["unknowns"]
@@ -134,4 +134,4 @@ def spy_plot(dae, s: dict, path: str) -> None:
     ax.set_ylim(n - 0.4, -0.6)
     ax.set_title(f"{dae.name}: incidence in block-triangular order (index {s['index']})", fontsize=9)
     fig.tight_layout()
-    save_figure(fig, path)
+    save_figure(fig, path, dpi=130)
