@@ -10,6 +10,7 @@ import time
 import pytest
 
 import everycalc
+from tests.conftest import MODELS
 
 G = 9.80665
 RPM = 2 * math.pi / 60
@@ -168,3 +169,14 @@ def test_a_spring_and_traction_lift_with_a_10_km_target_ends_with_its_reason():
     assert not tr.reached
     got = float(tr.reason.split("got to ")[1].split(" m")[0])
     assert 0.49 < got <= 2 * 10 * G / 200 * (1 + 1e-6)  # past the balance, never past twice it
+
+
+def test_casadi_diagnostics_stay_off_stderr_through_the_python_api(capfd):
+    # A brownout (0.08 ohm on the Kraken elevator) makes IDAS and Newton fail on purpose, dozens
+    # of times; CasADi reports each on sys.stderr.  Through the API, as on the command line,
+    # nothing reaches the user's stderr.
+    mech = everycalc.load(MODELS / "elevator_kraken.toml")
+    res = everycalc.solve(mech, **{"battery.resistance": 0.08})
+    assert any("brownout" in n for n in res.transient.notes)
+    out, err = capfd.readouterr()
+    assert err == "" and out == ""
