@@ -236,7 +236,7 @@ def _drive_train(spec: dict, s: System):
     return mot, gb
 
 
-def _traction(spec: dict, s: System, mot, gb, radius: float, weight=None):
+def _traction(spec: dict, s: System, mot, gb, radius, weight=None):
     """Insert the friction clamp after the gearbox when [traction] is given.
 
     The normal force defaults to ``weight``, an expression of the body's
@@ -290,8 +290,11 @@ def _build_linear(spec: dict, written: dict) -> Mechanism:
     s = System(spec[""]["name"])
     mot, gb = _drive_train(spec, s)
     body = s.add(c.Mass("load", mass=mass, gravity=G if ld.get("gravity") else 0.0))
-    out, traction = _traction(spec, s, mot, gb, radius, body.mass * G)
-    wheel = s.add(c.Wheel("drive", radius=radius))
+    # The wheel is the friction interface: the clamp's radius is the wheel's symbol, so an
+    # override of drive.radius moves the traction limit with it.
+    wheel = c.Wheel("drive", radius=radius)
+    out, traction = _traction(spec, s, mot, gb, wheel.radius, body.mass * G)
+    s.add(wheel)
     resist = s.add(c.ConstantForce("resist", force=ld.get("force", 0.0)))
     s.connect(out, wheel.flange_a)
     node = [wheel.flange_b, body.flange, resist.flange]

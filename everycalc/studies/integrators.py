@@ -24,6 +24,7 @@ SIGMA0 = 1e-6           # sigma = sqrt(s / target) where the integration in dist
 ABSTOL_FRACTION = 1e-2  # absolute tolerance on scaled states, relative to rtol: early times are small
 FOLD_STEPS = 200        # IDAS steps for one step of a march: near a fold IDAS crawls
 MAX_STEPS_PER_INTERVAL = 1000  # IDAS steps between two output points; more, and the window is too long
+LAST_STRETCH_STEPS = 100_000  # for the last stretch onto a target already bracketed
 MAX_STEPS = 300_000     # IDAS steps for one run (about a second here): every solve ends
 MAX_SECONDS = 4.0       # and, whatever the steps cost, this much wall time at most
 
@@ -93,7 +94,10 @@ class Integrators:
         """The last stretch, in sigma in [0, 1] with g = g0 + sigma * dg."""
         t, dg = ca.SX.sym("t"), ca.SX.sym("dg")
         rate = self.ode[self.target_index]  # d(x_k / scale_k)/dt
-        return self._integrator("last_stretch", [t], [dg], ca.vertcat(dg * self.ode / rate, dg / rate), 0.0, 1.0)
+        # One output point: its step cap is the whole stretch's.  Where the net force is a hair
+        # of the forces (a load 1e-12 under a traction cap), rounding makes IDAS crawl.
+        return self._integrator("last_stretch", [t], [dg], ca.vertcat(dg * self.ode / rate, dg / rate), 0.0, 1.0,
+                                max_num_steps=LAST_STRETCH_STEPS)
 
     @cached_property
     def in_distance(self) -> ca.Function:

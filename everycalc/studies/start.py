@@ -27,6 +27,7 @@ class Start:
     rates: np.ndarray
     ode: np.ndarray
     resolution: np.ndarray  # how finely rounding lets each z be solved: see Prober._function
+    accel_rounding: float   # the acceleration's own rounding error at rest (rounding.py)
     note: str | None
 
 
@@ -37,7 +38,7 @@ class Prober:
         self.ev = ev
         self.function = self._function()
         nx, nz, no = len(ev.dae.x), len(ev.dae.z), len(ev.OUTPUTS)
-        ends = np.cumsum([0, nz, no, no, 1, no, nx, nz, 1])
+        ends = np.cumsum([0, nz, no, no, 1, no, nx, nz, 1, 1])
         self._parts = list(zip(ends[:-1], ends[1:]))  # where each piece sits in the probe's output
         names = ev.dae.p_names
         self._i_limit = names.index("controller.current_limit") if "controller.current_limit" in names else None
@@ -45,7 +46,8 @@ class Prober:
 
     def _function(self) -> ca.Function:
         """p -> [z at rest; outputs at rest; outputs at half free speed; free speed; rates at rest;
-        ode at rest; resolution of z; motor current at the continuation's start].
+        ode at rest; resolution of z; rounding of the acceleration; motor current at the
+        continuation's start].
 
         One call instead of six: each CasADi call from Python costs tens of
         microseconds, as much as the evaluation itself.  z at rest is continued
@@ -70,12 +72,19 @@ class Prober:
         ode = ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])
         rates = ca.Function("rates", [dae.xs, dae.zs, dae.ps], [ev.output_rates])
         args = [dae.xs, dae.zs, dae.ps]
-        noise = rounding_noise(ca.Function("alg", args, [dae.algs]))(*args) * np.finfo(float).eps
+        eps = np.finfo(float).eps
+        noise = rounding_noise(ca.Function("alg", args, [dae.algs]))(*args) * eps
+        # The acceleration's rounding: its ode's own, and through z (z off by its resolution).
+        accel = dae.odes[ev.i_speed]
+        accel_noise = (rounding_noise(ca.Function("accel", args, [accel]))(*args) * eps
+                       + (ca.mtimes(ca.fabs(ca.jacobian(accel, dae.zs)), ca.mtimes(
+                           ca.fabs(ca.inv(ca.jacobian(dae.algs, dae.zs))), noise)) if dae.z else 0))
         resolution = ca.Function("resolution", args, [ca.mtimes(ca.fabs(ca.inv(ca.jacobian(dae.algs, dae.zs))), noise)
                                                       if dae.z else ca.SX(0, 1)])
         return ca.Function("probe", [p, start], [ca.vertcat(z, ev.outputs_fn(rest, z, p),
                                                             ev.outputs_fn(half, z_half, p), free,
                                                             rates(rest, z, p), ode(rest, z, p), resolution(rest, z, p),
+                                                            ca.Function("accel_rounding", args, [accel_noise])(rest, z, p),
                                                             ev.outputs_fn(rest, z_start, p * start)[2])])
 
     def __call__(self, p) -> Start:
@@ -87,12 +96,12 @@ class Prober:
                 continue
         else:
             raise NoOperatingPoint(NO_OPERATING_POINT)
-        z, at_rest, half, free, rates, ode, resolution, current = (flat[a:b] for a, b in self._parts)
+        z, at_rest, half, free, rates, ode, resolution, rounding, current = (flat[a:b] for a, b in self._parts)
         outputs = self.ev.OUTPUTS
         at_rest, half = dict(zip(outputs, at_rest.tolist())), dict(zip(outputs, half.tolist()))
         note = (BROWNOUT_AT_REST.format(bus=at_rest["bus_voltage"])
                 if self._browned_out(p, n, at_rest, current[0]) else None)
-        return Start(z, at_rest, half, float(free[0]), rates, ode, resolution, note)
+        return Start(z, at_rest, half, float(free[0]), rates, ode, resolution, float(rounding[0]), note)
 
     def _browned_out(self, p, continuation, start, current_without_resistance) -> bool:
         """At rest the bus is below half the EMF, past the battery's maximum-power

@@ -17,6 +17,7 @@ on is a result with its reason, never an exception.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -33,8 +34,11 @@ from .windows import windows
 Z_RESOLUTION = 1e3      # z scaled so that its absolute tolerance is this times its resolution
                         # (Prober._function): IDAS's consistency test at each start stops at 0.0033
                         # of the tolerance, so it then asks no more of z than rounding allows
-CREEP = 1e-4           # a running speed under this fraction of the free speed: the load is that close to
+CREEP = 1e-7           # a running speed under this fraction of the free speed: the load is that close to
                         # stall, and the motion creeps (see Simulator._creeps)
+HAIR = 1e4              # a net acceleration at rest within this many times its rounding: see HAIR_NOTE
+HAIR_NOTE = ("at rest the drive exceeds the load by only {margin:.3g} times the rounding error of the forces: "
+             "the start of the motion, and every figure after it, hang on the last digits of the model's figures")
 SENSITIVE = 100         # d(ln time)/d(ln target) above which a result says the time is sensitive
 
 
@@ -99,6 +103,8 @@ class Simulator:
             return self._result(run, ts, xs, zs, None, (
                 f"the mechanism cannot start: at rest the drive gives "
                 f"{show(mech, start.outputs['effort'], 'force')}, not more than the load"))
+        if start.outputs["accel"] < HAIR * start.accel_rounding:
+            run.notes.append(HAIR_NOTE.format(margin=start.outputs["accel"] / start.accel_rounding))
         run.scale, horizon, t_char, v_run = self.scales(start)
         if self.in_distance and v_run < 100 * CREEP * free:  # a straight-line estimate: check it
             creeping = self._creeps(run, start)
@@ -110,7 +116,7 @@ class Simulator:
                     return self._in_distance(run, x, start, horizon, ts, xs, zs)
                 except Stopped:
                     pass  # the time windows find where and why, and keep the traces up to there
-            t_hit, reason = windows(run, x, z, horizon, t_char, free, ts, xs, zs)
+            t_hit, reason = windows(run, x, z, horizon, t_char, free, ts, xs, zs, start.outputs["accel"])
         except Stopped as stop:
             t_hit, reason = None, str(stop)
         return self._result(run, ts, xs, zs, t_hit, reason)
@@ -127,24 +133,34 @@ class Simulator:
         # target comes first.  Where the dynamics do not depend on the position, the
         # acceleration only falls as the speed rises, so v^2 <= 2*a0*s on the way; scaled by
         # the free speed, a 5600 m/s drive reaching 17 m/s carried 2e-8 errors.
-        reach = np.sqrt(2 * start.outputs["accel"] * target.value) if self.in_distance else free
+        # The running speed bounds it too (the speed only rises to it), within a decade for its
+        # straight-line estimate; that matters only where the motion creeps (the speed's
+        # absolute tolerance is 1e-10 of its scale, so a decade costs nothing elsewhere).  The
+        # windows rescale the speed as they go (windows.py).
+        reach = min(np.sqrt(2 * start.outputs["accel"] * target.value), 10 * v_run) if self.in_distance else free
         scale[ev.i_speed] = min(free, reach)
         scale[ev.i_pos] = target.value if target.kind == "position" else free * t_char
         return scale, horizon, t_char, v_run
 
     def _creeps(self, run: Run, start) -> str | None:
         """Why the target is not worth integrating to, if the running speed is under
-        CREEP of the free speed: the load is then within CREEP of the drive's stall
-        load, the time is 1/CREEP times the time at free speed or more, and it moves
-        with the load's last digits (a load 1e-10 under stall: a year to 1 rad)."""
+        CREEP of the free speed: the load is then within CREEP of what the drive can
+        hold, so the net force, and the time, carry eps/CREEP (2e-9) of relative error
+        from rounding alone, more than the integrator's tolerance (a load 1e-10 under
+        stall: a year to 1 rad, uncertain by 2e-6).  Integrated in distance with the
+        speed scaled by its reach, a running speed above it is followed to 5e-9 (an
+        independent review's reference, near-stall loads down to 1e-7)."""
         free, accel0 = start.free, start.outputs["accel"]
-        v_run = running_speed(self.ev, run.p, free, accel0, start.z)
+        try:
+            v_run = running_speed(self.ev, run.p, free, accel0, start.z)
+        except NoOperatingPoint:
+            return None
         if v_run is None or v_run >= CREEP * free:
             return None
-        tau, target = v_run / accel0, self.mech.target.value
+        t = _first_order_time(self.mech.target.value, v_run, v_run / accel0)
         return (f"the mechanism creeps: its running speed, {show(self.mech, v_run, 'speed')}, is under {CREEP:g} "
-                f"of its free speed, so the target would take about {target / v_run + tau:.3g} s to reach; "
-                "not integrated")
+                f"of its free speed (the load all but stalls the drive), so the target would take about {t:.3g} s "
+                "to reach, a figure rounding alone moves by more than the solver's tolerance; not integrated")
 
     def _in_distance(self, run: Run, x, start, horizon, ts, xs, zs) -> Transient:
         """From rest to the target with sigma = sqrt(s / target) as independent variable.
@@ -216,6 +232,21 @@ def _unphysical(t, X, Y) -> tuple[int, str | None]:
         return 0, "the model has no finite state at rest with these figures"
     return int(bad[0]), (f"the integrator left the model's physical states at t = {t[bad[0]]:.6g} s (bus voltage "
                    f"{Y[4, bad[0]]:.4g} V): the solver cannot follow this model there")
+
+
+def _first_order_time(target: float, v_run: float, tau: float) -> float:
+    """The time a first-order approach to v_run (time constant tau) from rest takes to
+    cover ``target``: x(t) = v_run (t - tau (1 - exp(-t/tau))), by bisection; for t << tau
+    the bracket is summed as its series (u^2/2 - u^3/6 ...), which the difference loses."""
+    def x(t):
+        u = t / tau
+        bracket = sum((-u) ** k / math.factorial(k) for k in range(2, 14)) if u < 1e-2 else u + math.expm1(-u)
+        return v_run * tau * bracket
+    lo, hi = 0.0, target / v_run + tau + math.sqrt(2 * target * tau / v_run)
+    while hi - lo > 1e-12 * hi:
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if x(mid) < target else (lo, mid)
+    return (lo + hi) / 2
 
 
 def _conditioning(mech: Mechanism, t_hit: float, rate: float) -> list[str]:

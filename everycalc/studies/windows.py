@@ -15,23 +15,28 @@ MAX_FOLDS = 4           # brownouts followed in one run
 MAX_HORIZON = 50        # longest window, in units of the time to free speed
 
 
-def windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs) -> tuple[float | None, str | None]:
-    """Window after window from (x, z) at t = 0, appending the samples to ts, xs, zs;
-    returns (time to target, None) or (None, why it is not reached).  Raises
-    Stopped where the integrator cannot go on."""
+def windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs, accel) -> tuple[float | None, str | None]:
+    """Window after window from (x, z) at t = 0 (acceleration ``accel``), appending the
+    samples to ts, xs, zs; returns (time to target, None) or (None, why it is not
+    reached).  Raises Stopped where the integrator cannot go on."""
     state = {"t0": 0.0}
     try:
-        return _windows(run, x, z, horizon, t_char, free, ts, xs, zs, state)
+        return _windows(run, x, z, horizon, t_char, free, ts, xs, zs, state, accel)
     except OutOfWork as spent:
         return None, _how_far(run, state["t0"], xs, f"; {spent}")
 
 
-def _windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs, state):
+def _windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs, state, accel):
     ev, target, k = run.ev, run.mech.target, run.integrators.target_index
-    t0, first_horizon, folds, recovered = 0.0, horizon, 0, False
+    t0, first_horizon, folds, recovered, fastest = 0.0, horizon, 0, False, 0.0
     tail = (np.array([t0]), x[:, None], z[:, None])  # the last samples before the window
     for _ in range(MAX_WINDOWS):
         stop = None
+        # The speed is scaled by the most it has reached or may reach in this window, so its
+        # absolute tolerance follows the motion: scaled by the free speed, a motion creeping at
+        # 1e-9 of it (an arm a hair under its stall load) was followed to 5e-2, or not at all.
+        fastest = max(fastest, abs(x[ev.i_speed]))
+        run.scale[ev.i_speed] = min(free, max(fastest, abs(x[ev.i_speed]) + abs(accel) * horizon, 1e-12 * free))
         try:
             X, _, Z = run.call(run.integrators.window, x, z, [], [horizon], t0)
             grid = t0 + horizon * np.linspace(0, 1, GRID + 1)[1:]
@@ -83,13 +88,19 @@ def _windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs, state):
             tail = (np.array([t0]), x[:, None], z[:, None])
             continue
         accel = ev.at(x, run.p, z)["accel"]
-        settled = abs(accel) * t_char < 1e-9 * free
-        if target.kind == "position":  # still moving forward: it gets there
-            settled = settled and x[ev.i_speed] < 1e-9 * free
+        fastest = max(fastest, np.max(np.abs(X[ev.i_speed])) if grid.size else 0.0)
+        v = x[ev.i_speed]
+        if target.kind == "position":
+            # At rest: speed and acceleration under 1e-9 of the fastest the run has gone (not
+            # of the free speed: a motion creeping at 1e-10 of it all along is not at rest).
+            settled = v < 1e-9 * fastest and abs(accel) * t_char < 1e-9 * fastest
+        else:  # the speed stops changing, on the scale of its own size
+            settled = abs(accel) * t_char < 1e-9 * max(abs(v), 1e-12 * free)
         if settled:
             what = (f"comes to rest at {show(run.mech, x[ev.i_pos], 'position')}"
                     if target.kind == "position" else
-                    f"settles at {show(run.mech, x[ev.i_speed], 'speed')}")
+                    f"settles at {show(run.mech, x[ev.i_speed], 'speed')} (the target is "
+                    f"{show(run.mech, target.value, 'speed')})")
             return None, f"the mechanism {what}, short of the target"
         # Next window: long enough to get there at the present speed, if it is
         # moving, but at most MAX_HORIZON time scales: a window spanning many
