@@ -180,3 +180,66 @@ def test_casadi_diagnostics_stay_off_stderr_through_the_python_api(capfd):
     assert any("brownout" in n for n in res.transient.notes)
     out, err = capfd.readouterr()
     assert err == "" and out == ""
+
+
+# -- an independent review's findings (a reference of its own: regimes enumerated, scipy) ------
+
+def test_case_b_at_99_99_percent_of_stall_reaches_a_1_mm_target_in_its_closed_form_time():
+    # The creep shortcut had answered "not reached" (its estimate 29.6 s) for what takes 29.57 s.
+    ratio, eff, r, m = 100.0, 0.8, 0.0254, 154 * 0.45359237
+    b = ratio**2 * eff * BAG["stall_torque"] / (r**2 * BAG["free_speed"])
+    stall = ratio * eff * BAG["stall_torque"] / r
+    spec = {"name": "B", "kind": "linear", "motor": BAG, "gearbox": {"ratio": ratio, "efficiency": eff},
+            "drive": {"radius": r}, "load": {"mass": m, "force": 1354.2}, "target": {"distance": 1e-3}}
+    t = solve(spec).transient.time_to_target
+    assert t == pytest.approx(first_order_time(1e-3, (stall - 1354.2) / b, m / b), rel=1e-8)
+
+
+def test_a_flywheel_1e_9_under_stall_reaches_a_speed_target_in_its_closed_form_time():
+    # v = v_run (1 - exp(-t/tau)); the speed scaled by the free speed had made it 5.6% short.
+    w_free, stall, inertia = NEO["free_speed"] / 2, 2 * NEO["stall_torque"], 5e-5
+    load = stall * (1 - 1e-9)
+    b = 2 * 2 * NEO["stall_torque"] / NEO["free_speed"]  # G^2 T_s / w_free at the flywheel
+    v_run, tau = (stall - load) / b, inertia / b
+    target = 0.9 * v_run
+    tr = solve(flywheel(load, target=1.0) | {"target": {"speed": target}}).transient
+    assert tr.time_to_target == pytest.approx(-tau * math.log1p(-target / v_run), rel=1e-6)  # the load's digits
+    assert v_run == pytest.approx(w_free * 1e-9, rel=1e-6)
+
+
+def _arm_rhs(n, ratio, eff, mass, cg, start):
+    w_free, ts = NEO["free_speed"], NEO["stall_torque"]
+    inertia = mass * cg**2
+
+    def rhs(t, y):
+        drive = n * ratio * eff * ts * (1 - ratio * y[1] / w_free)
+        return [y[1], (drive - mass * G * cg * math.cos(start + y[0])) / inertia]
+    return rhs
+
+
+def test_an_arm_a_hair_under_stall_at_its_start_is_followed_to_scipy():
+    # Two NEOs at 60:1 hold the arm at 0.5 rad with 1e-9 to spare: it creeps, then rises as
+    # gravity's moment falls.  Scaled by the free speed the creep was 0.5% off (7.793 s).
+    from scipy.integrate import solve_ivp
+    n, ratio, eff, cg, start = 2, 60.0, 0.9, 0.4, 0.5
+    mass = n * ratio * eff * NEO["stall_torque"] / (G * cg * math.cos(start)) * (1 - 1e-9)
+    spec = {"name": "arm", "kind": "rotary", "motor": dict(NEO, count=n), "gearbox": {"ratio": ratio, "efficiency": eff},
+            "load": {"mass": mass, "cg_distance": cg, "gravity": True, "start_angle": start},
+            "target": {"angle": 0.5}}
+    hit = lambda t, y: y[0] - 0.5  # noqa: E731
+    hit.terminal = True
+    ref = solve_ivp(_arm_rhs(n, ratio, eff, mass, cg, start), (0, 100), [0, 0], method="DOP853",
+                    rtol=1e-13, atol=1e-16, events=hit).t_events[0][0]
+    assert solve(spec).transient.time_to_target == pytest.approx(ref, rel=1e-6)  # net force 1e-9: its digits
+
+
+def test_overriding_the_drive_radius_moves_the_traction_limit_with_it():
+    # The clamp is at the wheel: an override of drive.radius is the file with that radius.
+    import tomllib
+    with open(MODELS / "case_a_drivetrain.toml", "rb") as f:
+        data = tomllib.load(f)
+    mech = everycalc.load(MODELS / "case_a_drivetrain.toml")
+    overridden = everycalc.solve(mech, **{"drive.radius": 0.1016})
+    edited = everycalc.solve(everycalc.Mechanism.from_dict(data | {"drive": {"radius": 0.1016}}))
+    assert overridden.transient.time_to_target == edited.transient.time_to_target
+    assert overridden.steady_state.traction_limited_current == edited.steady_state.traction_limited_current
