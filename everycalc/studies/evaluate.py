@@ -25,6 +25,16 @@ from ..mechanism import Mechanism
 ROOT_OPTS = {"abstol": 1e-9, "abstolStep": 1e-12, "max_iter": 100}
 NO_OPERATING_POINT = ("the bus voltage collapses: the battery cannot deliver, through its resistance, "
                       "the power the motors draw")
+# With no battery resistance the bus cannot collapse: Newton's method failed for another reason
+# (figures so extreme that the loop's terms, 1e7 and more, drown its tolerance).
+NO_SOLUTION_FOUND = ("the algebraic loop has no solution Newton's method can find there (with no battery "
+                     "resistance this is not a bus collapse: the model's figures are too extreme to solve)")
+
+
+def no_operating_point(dae, p) -> "NoOperatingPoint":
+    """The failure to find z, said as what it is: a bus collapse only with battery resistance."""
+    resistance = p[dae.p_names.index("battery.resistance")] if "battery.resistance" in dae.p_names else 0.0
+    return NoOperatingPoint(NO_OPERATING_POINT if resistance > 0 else NO_SOLUTION_FOUND)
 
 
 class _Discard:
@@ -150,7 +160,7 @@ class Evaluator:
                 return np.array(self.z_solver()(z, x, p)).ravel()
             except RuntimeError:
                 continue
-        raise NoOperatingPoint(NO_OPERATING_POINT)
+        raise no_operating_point(self.dae, p)
 
     def at(self, x: np.ndarray, p: np.ndarray, z: np.ndarray | None = None,
            guess: np.ndarray | None = None, same_branch: bool = False) -> dict[str, float]:
@@ -164,7 +174,7 @@ class Evaluator:
                 z = np.array(self.z_solver()(np.zeros(len(self.dae.z)) if guess is None else guess, x, p)).ravel()
             except RuntimeError:
                 if same_branch:
-                    raise NoOperatingPoint(NO_OPERATING_POINT) from None
+                    raise no_operating_point(self.dae, p) from None
                 z = self.z_continued(x, p)
         vals = np.array(self.outputs_fn(x, z, p)).ravel()
         return dict(zip(self.OUTPUTS, vals.tolist())) | {"z": z}

@@ -20,9 +20,9 @@ def extremes_in_speed(run: Run, X, Z, Y) -> np.ndarray | None:
     hold the largest value, and the first interval if a figure rises from rest, the
     speed where its derivative changes sign is searched for; no re-integration, and a
     kink (a limit letting go) is found until what its bracket may hide is 1e-12 of the
-    figure, however the samples fall around it.  None where the search's Newton steps leave the samples' branch
-    of the algebraic loop (next to a fold, where a limit lets go just as the bus
-    reaches half the EMF): the caller then refines in time."""
+    figure, however the samples fall around it.  None where the search's Newton steps, from the two ends of a bracket,
+    part onto two roots of the algebraic loop (next to a fold, where a limit lets go
+    just as the bus reaches half the EMF): the caller then refines in time."""
     v = X[run.ev.i_speed]
     values = np.vstack([np.abs(Y[2]), np.abs(Y[3]), -Y[4]])
     best = values.max(axis=1)
@@ -43,35 +43,36 @@ def extremes_in_speed(run: Run, X, Z, Y) -> np.ndarray | None:
         return best
     rows, lo, hi = np.array(rows), np.array(lo), np.array(hi)
     pick, n = np.arange(len(rows)), len(rows)
-    # z moves continuously along the branch: within a bracket, not much further from its
-    # first sample than its ends are from each other (a jump to the other branch moves it
-    # by its own size: the full-duty state's currents are several times the limit's).
-    reach = 10 * np.max(np.abs(Z[:, hi] - Z[:, lo]), axis=0) + 1e-9 * (1 + np.max(np.abs(Z[:, lo]), axis=0))
     ends = _call_slopes(run, np.concatenate([v[lo], v[hi]]), np.hstack([Z[:, lo], Z[:, hi]]))[1]
     a, b, da, db = v[lo], v[hi], ends[rows, pick], ends[rows, n + pick]
     # A bracket whose derivative does not change sign has its largest value at an end,
     # a sample already counted: only the others are searched.
-    live, z, top = (da > 0) & (db < 0), Z[:, lo], np.full(n, -np.inf)
+    live, top = (da > 0) & (db < 0), np.full(n, -np.inf)
+    za, zb = Z[:, lo], Z[:, hi]  # z at the bracket's ends: each point is solved from both
     for _ in range(SEARCH):
         if not live.any():
             break
         # Bisection on the derivative's sign: regula falsi (even Illinois) crawls where the
         # slopes on the two sides differ by 1e3 (a cusp where the limit lets go at a fold).
         c = 0.5 * (a + b)
-        y, dy, z_new, step = _call_slopes(run, c, z)
+        y, dy, z2, step = _call_slopes(run, np.concatenate([c, c]), np.hstack([za, zb]))
         for _ in range(4):  # a first step across a kink may need more Newton steps than 4
-            if np.all(step[live] < 1e-12):
+            if np.all(step[np.concatenate([live, live])] < 1e-12):
                 break
-            y, dy, z_new, step = _call_slopes(run, c, z_new)
-        # Newton converged (its last step at rounding), and on the samples' branch:
-        on_branch = np.max(np.abs(z_new - Z[:, lo]), axis=0) <= reach
-        if not np.all((np.isfinite(y[rows, pick]) & (step < 1e-12) & on_branch)[live]):
+            y, dy, z2, step = _call_slopes(run, np.concatenate([c, c]), z2)
+        # Newton converged (its last step at rounding), from both ends onto one root: where
+        # two roots lie near (next to a fold), the ends' branches part and the run is refined
+        # in time instead.
+        z_from_a, z_from_b = z2[:, :n], z2[:, n:]
+        same = np.max(np.abs(z_from_a - z_from_b) / (1 + np.abs(z_from_a)), axis=0) < 1e-9
+        fine = np.isfinite(y[rows, pick]) & (step[:n] < 1e-12) & (step[n:] < 1e-12) & same
+        if not np.all(fine[live]):
             return None
-        z = np.where(live, z_new, z)
         top = np.where(live, np.fmax(top, y[rows, pick]), top)
         dc = dy[rows, pick]
         rising = dc > 0
         a, b = np.where(rising, c, a), np.where(rising, b, c)
+        za, zb = np.where(rising, z_from_a, za), np.where(rising, zb, z_from_a)
         # Until what the bracket may still hide, slope times width, is below 1e-12 of the
         # figure: at a kink that is soon after the 1e-6 corner; where the bus falls to E/2
         # as a limit lets go (a fold), the slope grows without bound and the search goes on.

@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 
 from ..mechanism import Target
-from .evaluate import NO_OPERATING_POINT, Evaluator, NoOperatingPoint
+from .evaluate import Evaluator, NoOperatingPoint, no_operating_point
 from .rounding import rounding_noise
 
 BROWNOUT_AT_REST = ("at rest the battery cannot feed the motors at their current limit through its "
@@ -95,7 +95,7 @@ class Prober:
             except RuntimeError:
                 continue
         else:
-            raise NoOperatingPoint(NO_OPERATING_POINT)
+            raise no_operating_point(self.ev.dae, p)
         z, at_rest, half, free, rates, ode, resolution, rounding, current = (flat[a:b] for a, b in self._parts)
         outputs = self.ev.OUTPUTS
         at_rest, half = dict(zip(outputs, at_rest.tolist())), dict(zip(outputs, half.tolist()))

@@ -128,7 +128,7 @@ class Simulator:
         horizon, t_char, v_run = first_horizon(target, free, start.outputs["accel"], start.half["accel"])
         abstol = self.integrators.opts["abstol"]
         scale = np.concatenate([np.ones(len(self.dae.x)), np.maximum.reduce(
-            [np.abs(z), np.ones(len(z)), Z_RESOLUTION * start.resolution / abstol])])
+            [np.abs(z), np.ones(len(z)), Z_RESOLUTION * np.nan_to_num(start.resolution, posinf=0.0) / abstol])])
         # The speed is scaled by the most it will reach: the free speed, or less where the
         # target comes first.  Where the dynamics do not depend on the position, the
         # acceleration only falls as the speed rises, so v^2 <= 2*a0*s on the way; scaled by

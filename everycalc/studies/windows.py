@@ -60,7 +60,11 @@ def _windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs, state, accel):
             continue
         # Passed and left between two samples before the first sampled hit?
         upto = hit[0] + 1 if hit.size else len(grid)
+        spent = run.out_of_work
         crossing = touched(run, tail, grid[:upto], X[:, :upto], Z[:, :upto]) if grid.size else None
+        if run.out_of_work and not spent and hit.size:
+            run.notes.append("the work budget ran out while looking between samples for an earlier crossing of "
+                             "the target: the time given is that of the first crossing sampled")
         if crossing is not None:
             tt, XX, ZZ = crossing
             last = np.atleast_1d(ts[-1])

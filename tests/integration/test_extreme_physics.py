@@ -243,3 +243,25 @@ def test_overriding_the_drive_radius_moves_the_traction_limit_with_it():
     edited = everycalc.solve(everycalc.Mechanism.from_dict(data | {"drive": {"radius": 0.1016}}))
     assert overridden.transient.time_to_target == edited.transient.time_to_target
     assert overridden.steady_state.traction_limited_current == edited.steady_state.traction_limited_current
+
+
+def test_a_limit_letting_go_a_nanosecond_into_a_heavy_winch_run_has_its_peaks():
+    # 15,280:1 winch, 0.01 ohm, 80 A limit: the limit lets go ~1e-9 s into an 8 s run and
+    # z (the battery current) rises and falls inside the first interval, so a guard that
+    # bounded z by the interval's ends had sent the run back to a refinement that missed it
+    # (35.5 A, 12.145 V).  Under the limit the battery gives N*I_lim and the bus is E - R*N*I_lim.
+    kraken = dict(free_speed=6000 * RPM, stall_torque=7.09, stall_current=366.0, free_current=2.0, count=2)
+    spec = {"name": "winch", "kind": "linear", "motor": kraken, "gearbox": {"ratio": 15279.56511437609, "efficiency": 0.85},
+            "battery": {"voltage": 12.5, "resistance": 0.01}, "controller": {"stator_current_limit": 80.0},
+            "drive": {"radius": 0.0222}, "load": {"mass": 39.00424657790727, "force": 358057.0850635203},
+            "target": {"distance": 0.007468069404549338}}
+    tr = solve(spec).transient
+    assert tr.peak_supply_current == pytest.approx(2 * 80, rel=2e-6)  # the corners' rounding
+    assert tr.min_bus_voltage == pytest.approx(12.5 - 0.01 * 2 * 80, rel=2e-6)
+
+
+def test_no_resistance_means_no_bus_collapse_in_a_reason():
+    from everycalc.studies.evaluate import NO_SOLUTION_FOUND, no_operating_point
+    mech = everycalc.load(MODELS / "case_b_elevator.toml")
+    assert str(no_operating_point(mech.dae, mech.dae.parameters())) == NO_SOLUTION_FOUND
+    assert "collapses" in str(no_operating_point(mech.dae, mech.dae.parameters(**{"battery.resistance": 0.1})))
