@@ -24,6 +24,8 @@ SIGMA0 = 1e-6           # sigma = sqrt(s / target) where the integration in dist
 ABSTOL_FRACTION = 1e-2  # absolute tolerance on scaled states, relative to rtol: early times are small
 FOLD_STEPS = 200        # IDAS steps for one step of a march: near a fold IDAS crawls
 MAX_STEPS_PER_INTERVAL = 1000  # IDAS steps between two output points; more, and the window is too long
+IN_DISTANCE_STEPS = 20_000    # between two output points in distance: a monotone motion, no swings
+                               # to cut short, but noise (a traction force blurred by rounding) slows it
 LAST_STRETCH_STEPS = 100_000  # for the last stretch onto a target already bracketed
 MAX_STEPS = 300_000     # IDAS steps for one run (about a second here): every solve ends
 MAX_SECONDS = 4.0       # and, whatever the steps cost, this much wall time at most
@@ -107,7 +109,8 @@ class Integrators:
         dt_dsigma = 2 * sigma * dist / (self.scale[i] * self.xt[i])  # s = sigma^2 * distance
         return self._integrator("in_distance", [t], [dist, t_scale],
                                 ca.vertcat(self.ode * dt_dsigma, dt_dsigma / t_scale),
-                                SIGMA0, list(np.linspace(SIGMA0, 1, GRID + 1)[1:]), t=sigma)
+                                SIGMA0, list(np.linspace(SIGMA0, 1, GRID + 1)[1:]), t=sigma,
+                                max_num_steps=IN_DISTANCE_STEPS)
 
     @cached_property
     def in_distance_traces(self) -> ca.Function:

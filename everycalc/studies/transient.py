@@ -39,6 +39,7 @@ CREEP = 1e-7           # a running speed under this fraction of the free speed: 
 HAIR = 1e4              # a net acceleration at rest within this many times its rounding: see HAIR_NOTE
 HAIR_NOTE = ("at rest the drive exceeds the load by only {margin:.3g} times the rounding error of the forces: "
              "the start of the motion, and every figure after it, hang on the last digits of the model's figures")
+BLURRED, UNRESOLVED = 1e-8, 1e-3  # an unknown resolved only to this of its size: a note; not followed
 SENSITIVE = 100         # d(ln time)/d(ln target) above which a result says the time is sensitive
 
 
@@ -103,7 +104,15 @@ class Simulator:
             return self._result(run, ts, xs, zs, None, (
                 f"the mechanism cannot start: at rest the drive gives "
                 f"{show(mech, start.outputs['effort'], 'force')}, not more than the load"))
-        if start.outputs["accel"] < HAIR * start.accel_rounding:
+        blurred = _blurred(self.dae, start)
+        if blurred is not None:
+            worst, name = blurred
+            what = (f"rounding lets {name} be solved only to about {worst:.2g} of its size (its equation balances "
+                    "terms that many times larger: a drive far stronger than a traction cap)")
+            if worst > UNRESOLVED:
+                return self._result(run, ts, xs, zs, None, f"{what}; the motion cannot be followed at that")
+            run.notes.append(f"{what}: the figures carry about that much error")
+        if blurred is None and start.outputs["accel"] < HAIR * start.accel_rounding:  # else said already
             run.notes.append(HAIR_NOTE.format(margin=start.outputs["accel"] / start.accel_rounding))
         run.scale, horizon, t_char, v_run = self.scales(start)
         if self.in_distance and v_run < 100 * CREEP * free:  # a straight-line estimate: check it
@@ -232,6 +241,18 @@ def _unphysical(t, X, Y) -> tuple[int, str | None]:
         return 0, "the model has no finite state at rest with these figures"
     return int(bad[0]), (f"the integrator left the model's physical states at t = {t[bad[0]]:.6g} s (bus voltage "
                    f"{Y[4, bad[0]]:.4g} V): the solver cannot follow this model there")
+
+
+def _blurred(dae, start) -> tuple[float, str] | None:
+    """The algebraic unknown rounding resolves worst, relative to its size at rest, and its
+    name, if past BLURRED (the resolution is a first-order bound: rounding.py)."""
+    size = np.abs(start.z)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(size > 0, start.resolution / size, 0.0)
+    if not rel.size or not np.nanmax(rel) > BLURRED:
+        return None
+    j = int(np.nanargmax(rel))
+    return float(rel[j]), dae.z_names[j]
 
 
 def _first_order_time(target: float, v_run: float, tau: float) -> float:

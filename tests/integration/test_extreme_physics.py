@@ -265,3 +265,19 @@ def test_no_resistance_means_no_bus_collapse_in_a_reason():
     mech = everycalc.load(MODELS / "case_b_elevator.toml")
     assert str(no_operating_point(mech.dae, mech.dae.parameters())) == NO_SOLUTION_FOUND
     assert "collapses" in str(no_operating_point(mech.dae, mech.dae.parameters(**{"battery.resistance": 0.1})))
+
+
+def test_a_traction_force_rounding_cannot_resolve_is_said_and_not_followed():
+    # A 0.1 g body behind a NEO at 10,000:1 with mu 0.001: the traction force (1e-6 N) is
+    # balanced against the drive's 2.6e4 N*m, so rounding resolves it only to ~5e-3 of itself.
+    # Before, the run ended "not reached within 0.045 s" (an independent reference: 0.904 s).
+    # At 1000:1 (~5e-4) it is followed, with a note (the reference: 0.4516008 s; 1.1e-5 off).
+    def spec(ratio):
+        return {"name": "tiny", "kind": "linear", "motor": NEO, "gearbox": {"ratio": ratio},
+                "battery": {"resistance": 0.02}, "drive": {"radius": 0.02}, "load": {"mass": 1e-4},
+                "traction": {"friction_coefficient": 1e-3}, "target": {"distance": 1e-3}}
+    tr = solve(spec(10000)).transient
+    assert not tr.reached and "load.flange.f be solved only to about" in tr.reason
+    tr = solve(spec(1000)).transient
+    assert tr.time_to_target == pytest.approx(0.4516008, rel=5e-5)
+    assert any("solved only to about" in n for n in tr.notes)
