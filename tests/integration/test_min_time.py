@@ -1,4 +1,5 @@
-"""Minimum-time motion against a switching-time search with an independent integrator.
+"""Minimum-time motion against a switching-time search with an independent integrator,
+and its trajectory replayed through the model with another one.
 
 A horizontal slide with efficiency 1 and no load is linear in the duty and the
 speed, so its time-optimal rest-to-rest motion is bang-bang with one switch:
@@ -6,13 +7,21 @@ full duty, then full reverse.  The test finds the switch with scipy (solve_ivp,
 brentq) on the seed's motor equations written out here.  On a lift with gravity,
 a current limit and battery sag, the best one-switch profile found by the same
 search (on a hand-written model of that physics) bounds the minimum time from above.
+
+Faithfulness: the optimal duty profile, constant on each collocation interval as the
+collocation defines it, is replayed through the model's own equations (mech.dae, the
+algebraic loop solved by Newton at every right-hand side) with scipy's DOP853 at
+rtol 1e-12; the replay must pass through the trajectory's points and end at rest on
+the target, and every point must be physical.
 """
+import casadi as ca
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 import everycalc
+from everycalc.studies.collocation import DEGREE
 from everycalc.studies.evaluate import Evaluator
 from everycalc.studies.min_time import min_time
 from tests.conftest import MODELS, RPM
@@ -97,3 +106,90 @@ def test_lift_with_limit_is_no_slower_than_the_best_one_switch_profile():
         out = ev.at(ev.state(tr["position"][j], tr["speed"][j]), q, guess=ev.z_at_rest(p))
         assert out["bus_voltage"] == pytest.approx(tr["bus_voltage"][j], rel=1e-6)
         assert out["motor_current"] == pytest.approx(tr["motor_current"][j], rel=1e-6, abs=1e-6)
+
+
+def replay(mech, tr):
+    """Position and speed at the trajectory's times, from its duty profile integrated
+    through the model's equations: the duty is the trajectory's on each interval (rest,
+    then DEGREE points an interval, the last at its end), z solved by Newton on the
+    algebraic equations from its last value at every evaluation of the right-hand side."""
+    dae, p = mech.dae, mech.dae.parameters()
+    f = ca.Function("f", [dae.xs, dae.zs, dae.ps], [dae.odes, dae.algs, ca.jacobian(dae.algs, dae.zs)])
+    i_duty = dae.p_names.index("controller.duty")
+    i_pos, i_speed = dae.x_names.index(mech.position), dae.x_names.index(mech.speed)
+    t, duty = tr["time"], tr["duty_cycle"]
+    z = [Evaluator(mech).z_at_rest(p)]  # a start for Newton on the branch a run starts on
+
+    def rhs(_, x, q):
+        zk = z[0]
+        for _ in range(30):
+            _, g, jac = f(x, zk, q)
+            step = np.linalg.solve(np.array(jac), np.array(g).ravel()) if len(zk) else zk
+            zk = zk - step
+            if np.all(np.abs(step) <= 1e-13 * (1 + np.abs(zk))):
+                break
+        z[0] = zk
+        return np.array(f(x, zk, q)[0]).ravel()
+
+    x = np.array(dae.x0, dtype=float)
+    x[i_pos], x[i_speed] = tr["position"][0], tr["speed"][0]
+    out = np.zeros((len(x), len(t)))
+    out[:, 0] = x
+    for k in range((len(t) - 1) // DEGREE):
+        points = slice(DEGREE * k + 1, DEGREE * (k + 1) + 1)
+        assert np.ptp(duty[points]) == 0  # one duty an interval
+        q = p.copy()
+        q[i_duty] = duty[DEGREE * k + 1]
+        run = solve_ivp(rhs, (t[DEGREE * k], t[DEGREE * (k + 1)]), x, method="DOP853", t_eval=t[points],
+                        args=(q,), rtol=1e-12, atol=1e-14)
+        out[:, points], x = run.y, run.y[:, -1]
+    return out[i_pos], out[i_speed]
+
+
+def free_speed_at(mech, bus_voltage):
+    """The output's no-load speed with the motors on the bus voltage (seed eq 23 scaled)."""
+    v = dict(zip(mech.dae.p_names, mech.dae.p_values))
+    w = v["motor.free_speed"] * bus_voltage / v["motor.nominal_voltage"] / v["gearbox.ratio"]
+    return w * v["drive.radius"] if "drive.radius" in v else w
+
+
+# Seed Case B (no limit, no sag), the Kraken lift (current limit, sag, gravity), the NEO arm
+# (current limit, sag, gravity that changes with the angle) and Case A (traction: the wheels
+# slip at the start and when braking).
+FAITHFUL = ["case_b_elevator.toml", "elevator_kraken.toml", "arm_neo.toml", "case_a_drivetrain.toml"]
+
+
+@pytest.mark.parametrize("name", FAITHFUL)
+def test_trajectory_is_the_model_s_motion_under_its_duty_profile(name):
+    mech = everycalc.load(MODELS / name)
+    r = min_time(mech)
+    assert r.min_time is not None and not r.notes, r.notes
+    tr = r.trajectory
+    s, v = replay(mech, tr)
+    # 1e-6 of each range: the study refines its mesh until the defect between collocation points is
+    # under 1e-7 of the target and of the free speed on every interval, and these motions damp an
+    # error rather than grow it; 1e-6 leaves ten times that for the ~100 intervals adding up
+    # (measured: at most 3e-8 of the speed's range, 5e-9 of the position's).
+    s_range, v_range = np.ptp(tr["position"]), np.ptp(tr["speed"])
+    assert np.max(np.abs(s - tr["position"])) < 1e-6 * s_range
+    assert np.max(np.abs(v - tr["speed"])) < 1e-6 * v_range
+    # The replay itself ends at rest on the target.
+    assert abs(s[-1] - mech.target.value) < 1e-6 * s_range and abs(v[-1]) < 1e-6 * v_range
+    # Physical at every point: the duty within its bounds, the speed within the no-load speed on the
+    # bus voltage there, the current within the limit (and the clamp's 1e-6 rounding).
+    assert np.all(np.abs(tr["duty_cycle"]) <= 1)
+    assert np.all(np.abs(tr["speed"]) <= free_speed_at(mech, tr["bus_voltage"]))
+    limit = dict(zip(mech.dae.p_names, mech.dae.p_values)).get("controller.current_limit")
+    if limit is not None:
+        assert np.all(np.abs(tr["motor_current"]) <= limit * (1 + 1e-6))
+
+
+@pytest.mark.parametrize("name", ["case_b_elevator.toml", "elevator_kraken.toml", "case_a_drivetrain.toml"])
+def test_speed_never_exceeds_the_running_speed_at_full_duty(name):
+    """Where the dynamics do not depend on the position, the acceleration at full duty
+    falls with the speed to zero at the running speed (the steady state's root): no duty in
+    [-1, 1] from rest gets past it.  (Before the mesh was refined, the Kraken lift's
+    trajectory went 6 % over it at its third point, 47 ms in.)"""
+    mech = everycalc.load(MODELS / name)
+    running = everycalc.steady_state(mech).loaded_speed
+    assert np.max(min_time(mech).trajectory["speed"]) <= running * (1 + 1e-6)
