@@ -21,6 +21,15 @@ HELD = 1e-5          # the current limit holds where |current| is within this fr
 EVENT_STEPS = 30     # of bisection between two samples: 1e-9 of their spacing
 
 
+def limits_held(motor_current, slip, limit, looser: float = 1.0) -> np.ndarray:
+    """Which limits hold at each point: 1 the current limit (None if there is none),
+    2 the traction, 3 both; ``looser`` widens what counts as holding by that factor."""
+    slip = np.asarray(slip, dtype=float)
+    current = (np.abs(motor_current) >= limit * (1 - HELD * looser) if limit is not None
+               else np.zeros(slip.shape, bool))
+    return current.astype(int) + 2 * (np.abs(slip) >= HELD / looser).astype(int)
+
+
 @dataclass
 class BangBang:
     """SI: the switch and the stop times, samples (t, X, Z), whether a limit holds at
@@ -67,10 +76,8 @@ class _Windows:
         return np.linspace(0, span, X.shape[1] + 1)[1:], X, Z
 
     def held(self, x, z, pp) -> int:
-        """Which limits hold at (x, z): 1 the current limit, 2 the traction, 3 both."""
         out = self.ev.at(x, pp, z)
-        current = self.limit is not None and abs(out["motor_current"]) >= self.limit * (1 - HELD)
-        return int(current) + 2 * int(abs(out["slip"]) >= HELD)
+        return int(limits_held(out["motor_current"], out["slip"], self.limit))
 
     def motion(self, t_s):
         """Full duty to t_s, then full reverse until the speed falls through zero: the

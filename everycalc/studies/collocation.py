@@ -17,7 +17,8 @@ DEGREE = 3
 TAU = np.array(ca.collocation_points(DEGREE, "radau"))
 NODES = np.append(0.0, TAU)          # the interval's start, then its collocation points
 CHECKS = 0.5 * (NODES[:-1] + NODES[1:])   # between the points: where the defect is largest
-NEWTON = 3                           # on z at a check point, from the interpolated z: rounding from there
+REGULARISE = 1e-6                    # of t_ref per unit of duty squared and of time: Collocation.solve
+NEWTON = 3                           # steps on z from an interpolated z: rounding from there
 
 
 def lagrange(nodes: np.ndarray, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -182,6 +183,18 @@ class Collocation:
             worst = ca.fmax(worst, ca.fabs(ca.mtimes(points, ca.DM(slopes[:, m])) - h * ode / self.xs))
         return ca.Function("defect", [x0, xc, zc, u, h], [worst])
 
+    def resampled(self, sol: Solution, mesh: Mesh) -> Solution:
+        """sol on another mesh of its phases, z re-solved at each point from its
+        interpolant (between the points of a coarse solution z's polynomial can be far
+        off the algebraic loop, and IPOPT then starts far from feasible)."""
+        new = sol.on(mesh)
+        if self.nz:
+            step = self.newton_step.map(new.Zc.shape[1])
+            u = np.repeat(new.U, DEGREE)[None, :]
+            for _ in range(NEWTON):
+                new.Zc = np.array(step(new.Xc, new.Zc, u))
+        return new
+
     def defects(self, sol: Solution) -> np.ndarray:
         """The defect of each interval (nx, N), scaled."""
         n, d = sol.mesh.n, DEGREE
@@ -190,8 +203,10 @@ class Collocation:
                                sol.Zc / self.zs[:, None] if self.nz else ca.DM(0, n * d), sol.U[None, :], h[None, :])
         return np.array(e)
 
-    def solve(self, mesh: Mesh, guess: Solution, x_rest: np.ndarray, t_ref: float, options: dict) -> Solution | None:
-        """min T over the mesh from the guess (on this mesh); None if IPOPT fails."""
+    def solve(self, mesh: Mesh, guess: Solution, x_rest: np.ndarray, t_ref: float, reference: np.ndarray,
+              options: dict) -> Solution | None:
+        """min T over the mesh from the guess (on this mesh), the duty of each interval
+        pulled towards ``reference`` where it changes nothing; None if IPOPT fails."""
         nx, nz, n, d = self.nx, self.nz, mesh.n, DEGREE
         n_ph, fixed = len(mesh.fixed), ~np.isnan(mesh.fixed)
         dur, X = ca.MX.sym("durations", n_ph), ca.MX.sym("X", nx, n + 1)
@@ -202,7 +217,13 @@ class Collocation:
         g = self.interval.map(n)(X[:, :n], Xc, Zc, U, h, X[:, 1:])
         end = ca.vertcat(X[:, 0] - x_rest / self.xs, X[self.i_pos, n] - 1, X[self.i_speed, n])
         w = ca.vertcat(dur, ca.vec(X), ca.vec(Xc), ca.vec(Zc), ca.vec(U))
-        nlp = {"x": w, "f": ca.sum1(dur) / t_ref, "g": ca.vertcat(ca.vec(g), end)}
+        # Where a limit holds over a range of duties (the traction slipping, the current limited) the
+        # time does not depend on the duty there, and the optimiser drifts along it across the clamps'
+        # corners, where it fails: a small pull towards the bang-bang duty picks one.  The time it
+        # returns is over the mesh's true minimum by at most REGULARISE times the pull at that minimum
+        # (at most 4 x the share of the move off the bang-bang duty, of t_ref; none for a bang-bang one).
+        pull = ca.dot(h / t_ref, (U - ca.DM(reference[None, :])) ** 2)
+        nlp = {"x": w, "f": ca.sum1(dur) / t_ref + REGULARISE * pull, "g": ca.vertcat(ca.vec(g), end)}
         solver = ca.nlpsol("min_time", "ipopt", nlp, options)
         free = np.isnan(mesh.pinned)
         lo_u, hi_u = np.where(free, -1.0, mesh.pinned), np.where(free, 1.0, mesh.pinned)

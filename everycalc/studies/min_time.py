@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
-from .bang_bang import bang_bang
+from .bang_bang import bang_bang, limits_held
 from .collocation import DEGREE, Collocation, Mesh, Solution
 from .evaluate import Evaluator, NoOperatingPoint, quiet
 from .integrators import Stopped
@@ -48,7 +48,8 @@ IPOPT = {"expand": False, "print_time": False,
 @dataclass
 class MinTime:
     """SI; the trajectory at the start and at every collocation point (duty: the
-    interval's); currents per motor except the supply."""
+    interval's); currents per motor except the supply.  ``intervals``: of the final
+    mesh; ``iterations``: IPOPT's, over all the solves of the refinement."""
     min_time: float | None
     time_to_target_full_duty: float | None
     trajectory: dict[str, np.ndarray]
@@ -67,7 +68,8 @@ class MinTime:
 @quiet  # IDAS's complaints at a limit's corner, where the bang-bang windows halve
 def min_time(mech: Mechanism, p: np.ndarray | None = None, intervals: int = INTERVALS) -> MinTime:
     """The fastest rest-to-rest move to the target over duty cycles in [-1, 1] [s],
-    beside the full-duty time to target, with the trajectory (SI)."""
+    beside the full-duty time to target, with the trajectory (SI); ``intervals`` on
+    the first mesh, before refinement."""
     if mech.target.kind != "position":
         raise EveryCalcError(f"minimum-time motion is rest to rest at a position; this file's target is a "
                              f"{mech.target.key}: give target.distance or target.angle.")
@@ -84,36 +86,40 @@ def min_time(mech: Mechanism, p: np.ndarray | None = None, intervals: int = INTE
     try:
         motion = bang_bang(mech, p, t_full)
     except (Stopped, NoOperatingPoint) as e:
-        return MinTime(None, t_full, {}, intervals, 0,
-                       notes=[f"no full-duty-then-reverse motion stops at the target to start from: {e}"])
+        return MinTime(None, t_full, {}, intervals, 0, notes=[  # the full-duty run's notes say if it browns out
+            f"no full-duty-then-reverse motion stops at the target to start from: {e}"] + full.notes)
     mesh, durations = graded_mesh(ev, motion, intervals)
     guess = _from_samples(ev, p, mesh, durations, motion)
     x_scale = np.ones(len(mech.dae.x))
     x_scale[ev.i_pos], x_scale[ev.i_speed] = mech.target.value, float(ev.free_fn(p))
     col = Collocation(mech.dae, p, ev.i_pos, ev.i_speed, x_scale, np.maximum(np.abs(motion.Z[:, 0]), 1.0),
                       ev.output_exprs)
-    solve = lambda m, g: col.solve(m, g, ev.state(), t_full, IPOPT)  # noqa: E731
+    solve = lambda m, g: col.solve(m, g, ev.state(), t_full, _bang_bang_duty(m), IPOPT)  # noqa: E731
     sol = solve(mesh, guess)
     if sol is None:
         return MinTime(None, t_full, {}, mesh.n, 0, notes=["the optimiser found no rest-to-rest motion to the target"])
-    sol, iterations, notes = _refined(col, sol, solve)
+    names = mech.dae.p_names
+    limit = p[names.index("controller.current_limit")] if "controller.current_limit" in names else None
+    sol, iterations, notes = _refined(col, sol, solve, limit)
     half = sol.mesh.halved()
-    coarse = solve(half, sol.on(half))
+    coarse = solve(half, col.resampled(sol, half))
     return MinTime(sol.time, t_full, _trajectory(ev, col, sol, z_rest), sol.mesh.n, iterations,
                    coarse_min_time=coarse.time if coarse is not None else None, notes=notes)
 
 
-def _refined(col: Collocation, sol: Solution, solve) -> tuple[Solution, int, list[str]]:
-    """Solve again on finer meshes until no interval's defect exceeds DEFECT: each
-    interval over it split in pieces enough for an error falling as h^4, warm-started
-    from the last solution.  With the IPOPT iterations of all the solves, and notes."""
+def _refined(col: Collocation, sol: Solution, solve, limit) -> tuple[Solution, int, list[str]]:
+    """Solve again on finer meshes until no interval's defect exceeds DEFECT (each
+    interval over it split in pieces enough for an error falling as h^4) and the duty
+    is pinned just where a limit holds, warm-started from the last solution.  With the
+    IPOPT iterations of all the solves, and notes."""
     iterations = sol.iterations
     for _ in range(MAX_PASSES):
         worst = np.max(col.defects(sol), axis=0)
-        if worst.max() <= DEFECT:
-            return sol, iterations, []
         finer = sol.mesh.split(np.clip(np.ceil((worst / DEFECT) ** (1 / (DEGREE + 1))), 1, MAX_SPLIT))
-        better = solve(finer, sol.on(finer))
+        guess = _repinned(col, col.resampled(sol, finer), limit)
+        if worst.max() <= DEFECT and np.array_equal(guess.mesh.pinned, finer.pinned, equal_nan=True):
+            return sol, iterations, []
+        better = solve(guess.mesh, guess)
         if better is None:
             break
         sol, iterations = better, iterations + better.iterations
@@ -122,6 +128,24 @@ def _refined(col: Collocation, sol: Solution, solve) -> tuple[Solution, int, lis
         return sol, iterations, []
     return sol, iterations, [f"the motion departs from the model by up to {worst:.2g} of the target or the free "
                              f"speed between collocation points: refining the mesh further did not converge"]
+
+
+def _repinned(col: Collocation, sol: Solution, limit) -> Solution:
+    """sol with the duty pinned on each interval where a limit holds at all its points,
+    to full duty in the direction of the current (or the slip): that keeps the limit
+    holding, so the motion is the same, and the optimiser does not drift along a duty
+    that changes nothing (across the clamps' corners, where it fails); and freed where
+    the limit has clearly let go at one of its points (the optimum moved: a pinned duty
+    would then cost time)."""
+    n = sol.mesh.n
+    y = np.array(col.outputs.map(n * DEGREE)(sol.Xc, sol.Zc, np.repeat(sol.U, DEGREE)[None, :]))
+    held = limits_held(y[2], y[5], limit)
+    direction = np.sign(np.where(held & 1, y[2], y[5])).reshape(n, DEGREE)
+    every = np.all(held.reshape(n, DEGREE) > 0, axis=1) & np.all(direction == direction[:, :1], axis=1)
+    let_go = np.any(limits_held(y[2], y[5], limit, looser=100).reshape(n, DEGREE) == 0, axis=1)
+    pinned = np.where(every, direction[:, 0], np.where(let_go, np.nan, sol.mesh.pinned))
+    mesh = Mesh(sol.mesh.phase, sol.mesh.fraction, pinned, sol.mesh.fixed)
+    return Solution(mesh, sol.durations, sol.X, sol.Xc, sol.Zc, np.where(np.isnan(pinned), sol.U, pinned))
 
 
 def graded_mesh(ev: Evaluator, motion, n: int) -> tuple[Mesh, np.ndarray]:
@@ -151,7 +175,10 @@ def graded_mesh(ev: Evaluator, motion, n: int) -> tuple[Mesh, np.ndarray]:
     fixed = np.concatenate([durations[:-2], [np.nan, np.nan]])
     phase = np.searchsorted(bounds, nodes[:-1] * (1 + 1e-12), side="right") - 1
     mid = 0.5 * (nodes[:-1] + nodes[1:])
-    held = motion.held[np.clip(np.searchsorted(t, mid), 0, len(t) - 1)]
+    # Whether a limit holds, by stretch between events (the sample nearest each stretch's
+    # middle): an interval between the last sample that holds and the event holds too.
+    middles = 0.5 * (edges[:-1] + edges[1:])
+    held = motion.held[np.abs(t[:, None] - middles[None, :]).argmin(axis=0)][np.searchsorted(edges, mid) - 1]
     pinned = np.where(held, np.where(mid < t_s, 1.0, -1.0), np.nan)
     return Mesh(phase, np.diff(nodes) / durations[phase], pinned, fixed), durations
 
@@ -162,7 +189,7 @@ def _from_samples(ev: Evaluator, p, mesh: Mesh, durations, motion) -> Solution:
     times = mesh.times(durations)
     xs = np.array([np.interp(times, t, row) for row in X])
     zs = np.array([np.interp(times[1:], t, row) for row in Z]) if len(Z) else np.zeros((0, len(times) - 1))
-    U = np.where(mesh.phase < len(durations) - 1, 1.0, -1.0)  # the last phase is after the switch
+    U = _bang_bang_duty(mesh)
     i_duty = ev.dae.p_names.index("controller.duty")
     for i in range(zs.shape[1]):
         q = p.copy()
@@ -173,6 +200,11 @@ def _from_samples(ev: Evaluator, p, mesh: Mesh, durations, motion) -> Solution:
             pass
     X_ends = np.hstack([xs[:, :1], xs[:, DEGREE::DEGREE]])
     return Solution(mesh, np.asarray(durations, float), X_ends, xs[:, 1:], zs, U)
+
+
+def _bang_bang_duty(mesh: Mesh) -> np.ndarray:
+    """Full duty in each interval before the switch, full reverse after (the last phase)."""
+    return np.where(mesh.phase < len(mesh.fixed) - 1, 1.0, -1.0)
 
 
 def _trajectory(ev: Evaluator, col: Collocation, sol: Solution, z_rest) -> dict[str, np.ndarray]:
