@@ -169,7 +169,7 @@ def test_trajectory_is_the_model_s_motion_under_its_duty_profile(name):
     # 1e-6 of each range: the study refines its mesh until the defect between collocation points is
     # under 1e-7 of the target and of the free speed on every interval, and these motions damp an
     # error rather than grow it; 1e-6 leaves ten times that for the ~100 intervals adding up
-    # (measured: at most 3e-8 of the speed's range, 5e-9 of the position's).
+    # (measured: at most 4e-8 of the speed's range, 7e-9 of the position's).
     s_range, v_range = np.ptp(tr["position"]), np.ptp(tr["speed"])
     assert np.max(np.abs(s - tr["position"])) < 1e-6 * s_range
     assert np.max(np.abs(v - tr["speed"])) < 1e-6 * v_range
