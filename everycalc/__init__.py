@@ -14,19 +14,28 @@ Python use mirrors the command line::
 """
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 from .errors import EveryCalcError
-from .fmu.export import export_fmu
 from .mechanism import Mechanism, Target
 from .report import Result
 from .studies.steady_state import SteadyState, steady_state
 from .studies.transient import Simulator, Transient, time_to_target
-from .studies.min_time import MinTime, min_time
-from .studies.optimize import Optimum, optimize
-from .studies.sensitivity import Sensitivities, sensitivities
-from .studies.sweep import Sweep, SweepResult, sweep
 from .system import System
+
+# The design studies and the FMU export, imported on first use (PEP 562): a solve from the
+# command line should not pay for IPOPT's problem builders or the FMU's code generator.
+_LAZY = {"export_fmu": ".fmu.export", "MinTime": ".studies.min_time", "min_time": ".studies.min_time",
+         "Optimum": ".studies.optimize", "optimize": ".studies.optimize", "Sensitivities": ".studies.sensitivity",
+         "sensitivities": ".studies.sensitivity", "Sweep": ".studies.sweep", "SweepResult": ".studies.sweep",
+         "sweep": ".studies.sweep"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module 'everycalc' has no attribute {name!r}")
 
 __all__ = ["EveryCalcError", "Mechanism", "MinTime", "Optimum", "Result", "Sensitivities", "Simulator",
            "SteadyState", "Sweep", "SweepResult", "System", "Target", "Transient", "export_fmu", "load",
