@@ -99,9 +99,11 @@ class Dae:
             raise EveryCalcError(f"a parameter vector of {shown(self.name)} has {len(self.p)} numbers "
                                  f"({', '.join(self.p_names)}), got shape {p.shape}.")
         lowest, hi, whole, below, above = self._ranges
-        with np.errstate(invalid="ignore"):   # NaN fails every comparison: parameters() says why
-            fine = np.all((p >= lowest) & (p <= hi)) and np.all(p[whole] == np.round(p[whole]))
-        if fine and np.all(p[below] < p[above]):  # this runs every solve: a few array operations
+        # This runs every solve: plain floats (numpy's per-call cost is most of a 15-element check);
+        # NaN fails every comparison, and parameters() then says which value is wrong and why.
+        v = p.tolist()
+        if (all(lo <= x <= up for lo, x, up in zip(lowest, v, hi)) and all(v[i] == round(v[i]) for i in whole)
+                and all(v[i] < v[j] for i, j in zip(below, above))):
             return p
         return self.parameters(**dict(zip(self.p_names, p.tolist())))
 
@@ -119,7 +121,8 @@ class Dae:
         pairs = [(i, names.index(f"{n.rsplit('.', 1)[0]}.{b.below}")) for i, (n, b) in enumerate(zip(names, bounds))
                  if b and b.below and f"{n.rsplit('.', 1)[0]}.{b.below}" in names]
         below, above = (np.array(x, dtype=int) for x in zip(*pairs)) if pairs else (np.zeros(0, int),) * 2
-        return np.where(lo_open, np.nextafter(lo, np.inf), lo), hi, np.flatnonzero(whole), below, above
+        return (np.where(lo_open, np.nextafter(lo, np.inf), lo).tolist(), hi.tolist(), np.flatnonzero(whole).tolist(),
+                below.tolist(), above.tolist())
 
     def expr(self, name: str) -> ca.SX:
         """Any variable or parameter as an expression of (x, z, p)."""

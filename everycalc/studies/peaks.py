@@ -13,30 +13,38 @@ REFINE_RTOL = 1e-9      # until the extreme stands less than this above its neig
 SEARCH = 46             # halvings of a bracket in speed, at most (to 1e-14 of it)
 
 
-def extremes_in_speed(run: Run, X, Z, Y) -> np.ndarray | None:
+def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
     """The largest |motor current|, |supply current| and -bus over a run whose figures
     are functions of the speed alone (nothing depends on the position: the speed then
     rises monotonically from rest to the target).  Around each sampled peak that may
     hold the largest value, and the first interval if a figure rises from rest, the
     speed where its derivative changes sign is searched for; no re-integration, and a
     kink (a limit letting go) is found until what its bracket may hide is 1e-12 of the
-    figure, however the samples fall around it.  None where the search's Newton steps, from the two ends of a bracket,
-    part onto two roots of the algebraic loop (next to a fold, where a limit lets go
+    figure, however the samples fall around it.  None where the search's Newton steps,
+    from the two ends of a bracket, part onto two roots of the algebraic loop (next to a fold, where a limit lets go
     just as the bus reaches half the EMF): the caller then refines in time."""
     v = X[run.ev.i_speed]
     values = np.vstack([np.abs(Y[2]), np.abs(Y[3]), -Y[4]])
     best = values.max(axis=1)
-    rows, lo, hi = [], [], []
-    mid, lower, upper = values[:, 1:-1], np.minimum(values[:, :-2], values[:, 2:]), np.maximum(values[:, :-2], values[:, 2:])
-    # Above its higher neighbour by more than rounding (a plateau, a limit holding, is no peak).
-    peak = (mid - upper > 1e-14 * (1 + np.abs(mid))) & (3 * mid - 2 * lower >= best[:, None])
-    for row in range(3):
-        j = np.flatnonzero(peak[row]) + 1
-        for i in j[np.argsort(-values[row, j])][:3]:
-            rows.append(row), lo.append(i - 1), hi.append(i + 1)
+    d = values[:, 1:] - values[:, :-1]
+    # A sampled peak above its higher neighbour by more than rounding (a plateau, a limit
+    # holding, is none), that might pass the row's largest sample; this runs every solve.
+    peak = (d[:, :-1] > 1e-14 * (1 + np.abs(values[:, 1:-1]))) & (-d[:, 1:] > 1e-14 * (1 + np.abs(values[:, 1:-1])))
+    rows, centres = np.nonzero(peak)
+    if rows.size:
+        mid = values[rows, centres + 1]
+        lower = np.minimum(values[rows, centres], values[rows, centres + 2])
+        keep = 3 * mid - 2 * lower >= best[rows]
+        rows, centres, mid = rows[keep], centres[keep] + 1, mid[keep]
+        top3 = [i for row in range(3) for i in np.flatnonzero(rows == row)[np.argsort(-mid[rows == row])][:3]]
+        rows, centres = rows[top3], centres[top3]
+    rows, lo, hi = list(rows), list(centres - 1), list(centres + 1)
     r = run.start_rates  # d/dt at rest, of the same sign as d/dv there (the speed rises from rest)
-    rising = [Y[2, 0] * r[2] > 0 or (Y[2, 0] == 0 and r[2] != 0), Y[3, 0] * r[3] > 0 or (Y[3, 0] == 0 and r[3] != 0),
-              r[4] < 0]
+    # ... and enough to move the figure over the run's ``duration`` (a bus with no battery
+    # resistance has a rate of 1e-17: rounding, not a rise)
+    moves = np.abs(r[2:5]) * duration > 1e-12 * (1 + np.abs(Y[2:5, 0]))
+    rising = moves & [Y[2, 0] * r[2] > 0 or (Y[2, 0] == 0 and r[2] != 0), Y[3, 0] * r[3] > 0 or (Y[3, 0] == 0 and r[3] != 0),
+                      r[4] < 0]
     for row in np.flatnonzero(rising):  # rising from rest: the first interval may hide it
         rows.append(row), lo.append(0), hi.append(1)
     if not rows:

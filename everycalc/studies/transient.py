@@ -136,8 +136,9 @@ class Simulator:
         ev, target, free, z = self.ev, self.mech.target, start.free, start.z
         horizon, t_char, v_run = first_horizon(target, free, start.outputs["accel"], start.half["accel"])
         abstol = self.integrators.opts["abstol"]
-        scale = np.concatenate([np.ones(len(self.dae.x)), np.maximum.reduce(
-            [np.abs(z), np.ones(len(z)), Z_RESOLUTION * np.nan_to_num(start.resolution, posinf=0.0) / abstol])])
+        finest = Z_RESOLUTION * start.resolution / abstol
+        finest[~np.isfinite(finest)] = 0.0  # a resolution rounding.py could not bound: no floor from it
+        scale = np.concatenate([np.ones(len(self.dae.x)), np.maximum(np.maximum(np.abs(z), 1.0), finest)])
         # The speed is scaled by the most it will reach: the free speed, or less where the
         # target comes first.  Where the dynamics do not depend on the position, the
         # acceleration only falls as the speed rises, so v^2 <= 2*a0*s on the way; scaled by
@@ -206,7 +207,7 @@ class Simulator:
         ev = self.ev
         t, X, Z = np.concatenate(ts), np.hstack(xs), np.hstack(zs)
         Z, Y = known if known is not None else run.outputs(X, Z)
-        extremes = extremes_in_speed(run, X, Z, Y) if in_speed else None
+        extremes = extremes_in_speed(run, X, Z, Y, t[-1]) if in_speed else None
         if extremes is None:
             t, X, Z, Y = refine_extremes(run, t, X, Z, Y)
         bad, unphysical = _unphysical(t, X, Y)
@@ -234,9 +235,9 @@ def _unphysical(t, X, Y) -> tuple[int, str | None]:
     """The first sample no solution of the model can have, and why: figures that are
     not finite, a bus at or below zero volts (the spurious root of the controller's
     power balance, v_bus * i_bus = v_out * i_out, when regenerating)."""
-    bad = np.flatnonzero(~np.all(np.isfinite(np.vstack([X, Y])), axis=0) | (Y[4] <= 0))
-    if not bad.size:
+    if np.isfinite(X).all() and np.isfinite(Y).all() and Y[4].min() > 0:  # every solve: the quick test first
         return len(t), None
+    bad = np.flatnonzero(~np.all(np.isfinite(np.vstack([X, Y])), axis=0) | (Y[4] <= 0))
     if bad[0] == 0:
         return 0, "the model has no finite state at rest with these figures"
     return int(bad[0]), (f"the integrator left the model's physical states at t = {t[bad[0]]:.6g} s (bus voltage "
@@ -246,10 +247,12 @@ def _unphysical(t, X, Y) -> tuple[int, str | None]:
 def _blurred(dae, start) -> tuple[float, str] | None:
     """The algebraic unknown rounding resolves worst, relative to its size at rest, and its
     name, if past BLURRED (the resolution is a first-order bound: rounding.py)."""
+    if not start.z.size:
+        return None
     size = np.abs(start.z)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rel = np.where(size > 0, start.resolution / size, 0.0)
-    if not rel.size or not np.nanmax(rel) > BLURRED:
+    # this runs every solve: no errstate (a zero size, nothing to blur, divides by 1 and counts 0)
+    rel = np.where(size > 0, start.resolution, 0.0) / np.where(size > 0, size, 1.0)
+    if not np.nanmax(rel) > BLURRED:
         return None
     j = int(np.nanargmax(rel))
     return float(rel[j]), dae.z_names[j]
