@@ -27,26 +27,26 @@ def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
     values = np.vstack([np.abs(Y[2]), np.abs(Y[3]), -Y[4]])
     best = values.max(axis=1)
     d = values[:, 1:] - values[:, :-1]
+    mid = values[:, 1:-1]
     # A sampled peak above its higher neighbour by more than rounding (a plateau, a limit
     # holding, is none), that might pass the row's largest sample; this runs every solve.
-    peak = (d[:, :-1] > 1e-14 * (1 + np.abs(values[:, 1:-1]))) & (-d[:, 1:] > 1e-14 * (1 + np.abs(values[:, 1:-1])))
+    noise = 1e-14 * (1 + np.abs(mid))
+    peak = (d[:, :-1] > noise) & (-d[:, 1:] > noise) & (3 * mid - 2 * np.minimum(values[:, :-2], values[:, 2:])
+                                                         >= best[:, None])
     rows, centres = np.nonzero(peak)
     if rows.size:
-        mid = values[rows, centres + 1]
-        lower = np.minimum(values[rows, centres], values[rows, centres + 2])
-        keep = 3 * mid - 2 * lower >= best[rows]
-        rows, centres, mid = rows[keep], centres[keep] + 1, mid[keep]
-        top3 = [i for row in range(3) for i in np.flatnonzero(rows == row)[np.argsort(-mid[rows == row])][:3]]
-        rows, centres = rows[top3], centres[top3]
+        top = values[rows, centres + 1]
+        top3 = [i for row in sorted(set(rows.tolist())) for i in np.flatnonzero(rows == row)[np.argsort(-top[rows == row])][:3]]
+        rows, centres = rows[top3], centres[top3] + 1
     rows, lo, hi = list(rows), list(centres - 1), list(centres + 1)
     r = run.start_rates  # d/dt at rest, of the same sign as d/dv there (the speed rises from rest)
     # ... and enough to move the figure over the run's ``duration`` (a bus with no battery
     # resistance has a rate of 1e-17: rounding, not a rise)
-    moves = np.abs(r[2:5]) * duration > 1e-12 * (1 + np.abs(Y[2:5, 0]))
-    rising = moves & [Y[2, 0] * r[2] > 0 or (Y[2, 0] == 0 and r[2] != 0), Y[3, 0] * r[3] > 0 or (Y[3, 0] == 0 and r[3] != 0),
-                      r[4] < 0]
-    for row in np.flatnonzero(rising):  # rising from rest: the first interval may hide it
-        rows.append(row), lo.append(0), hi.append(1)
+    (i0, s0, b0), (ri, rs, rb) = Y[2:5, 0].tolist(), r[2:5].tolist()  # plain floats: this runs every solve
+    rising = (i0 * ri > 0 or (i0 == 0 and ri != 0), s0 * rs > 0 or (s0 == 0 and rs != 0), rb < 0)
+    for row, (rises, rate, y0) in enumerate(zip(rising, (ri, rs, rb), (i0, s0, b0))):
+        if rises and abs(rate) * duration > 1e-12 * (1 + abs(y0)):  # rising from rest: the first interval may hide it
+            rows.append(row), lo.append(0), hi.append(1)
     if not rows:
         return best
     rows, lo, hi = np.array(rows), np.array(lo), np.array(hi)
