@@ -18,6 +18,7 @@ import numpy as np
 from ..mechanism import Mechanism
 from ..units import from_si
 from .evaluate import Evaluator, NoOperatingPoint
+from .fast_call import Buffered
 
 GRID = 100              # output points per integration
 SIGMA0 = 1e-6           # sigma = sqrt(s / target) where the integration in distance starts
@@ -67,6 +68,14 @@ class Integrators:
         self.base = {"x": xt, "ode": self.ode} | ({"z": zt, "alg": unscale(dae.algs)} if nz else {})
         self.target_index = ev.i_speed if mech.target.kind == "speed" else ev.i_pos
         self._maps: dict = {}  # n -> Function mapped over n samples
+        self._fast: dict = {}  # id(Function) -> its Buffered call (fast_call.py)
+
+    def fast(self, fn: ca.Function, n_in: int | None = None, n_out: int | None = None) -> Buffered:
+        """``fn`` (one of these cached Functions) called through its buffer: numpy in and out."""
+        fast = self._fast.get(id(fn))
+        if fast is None or fast.fn is not fn:
+            fast = self._fast[id(fn)] = Buffered(fn, n_in, n_out)
+        return fast
 
     def _integrator(self, name, extra_x, extra_p, ode, t0, grid, t=None, **opts):
         dae = {**self.base, "x": ca.vertcat(self.xt, *extra_x), "p": ca.vertcat(self.dae.ps, self.scale, *extra_p),
@@ -180,8 +189,7 @@ class Integrators:
 
     def outputs(self, X, Z, p) -> tuple[np.ndarray, np.ndarray]:
         """Z made consistent with X, and the outputs there, for every sample."""
-        Z, Y = self.trace_map(X.shape[1])(Z, X, p)
-        return np.array(Z), np.array(Y)
+        return self.fast(self.trace_map(X.shape[1]))(Z, X, p)
 
 
 @dataclass
@@ -214,14 +222,14 @@ class Run:
         if budgeted:
             self.check_budget(t_at)
         nx, scale = len(x), self.scale
+        call = self.integrators.fast(integrator, 3, 2)  # x0, z0, p -> xf, zf
         try:
-            out = integrator(np.append(x / scale[:nx], extra_x), z / scale[nx:],
-                             np.concatenate([self.p, scale, extra_p]), 0, 0, 0, 0)
+            X, Z = call(np.append(x / scale[:nx], extra_x), z / scale[nx:], np.concatenate([self.p, scale, extra_p]))
         except RuntimeError as e:
             raise self.why_stopped(x, z, t_at, e) from None
         finally:
-            self.steps += int(integrator.stats().get("nsteps", 0))
-        X, Z = np.array(out[0]), np.array(out[1]).reshape(len(z), -1)
+            self.steps += int(call.stats().get("nsteps", 0))
+        Z = Z.reshape(len(z), -1)
         return X[:nx] * scale[:nx, None], X[nx:], Z * scale[nx:, None]
 
     def check_budget(self, t_at):

@@ -93,8 +93,8 @@ def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
 
 def _call_slopes(run: Run, v, z):
     """(figures, their slopes in v, z, Newton's last step per column) at the speeds v."""
-    y, dy, z_new, step = run.integrators.slopes_map(len(v))(v[None, :], z, run.p)
-    return np.array(y), np.array(dy), np.array(z_new), np.array(step).ravel()
+    y, dy, z_new, step = run.integrators.fast(run.integrators.slopes_map(len(v)))(v[None, :], z, run.p)
+    return y, dy, z_new, step.ravel()
 
 
 def refine_extremes(run: Run, t, X, Z, Y):

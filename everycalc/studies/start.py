@@ -9,6 +9,7 @@ import numpy as np
 
 from ..mechanism import Target
 from .evaluate import Evaluator, NoOperatingPoint, no_operating_point
+from .fast_call import Buffered
 from .rounding import rounding_noise
 
 BROWNOUT_AT_REST = ("at rest the battery cannot feed the motors at their current limit through its "
@@ -37,6 +38,7 @@ class Prober:
     def __init__(self, ev: Evaluator):
         self.ev = ev
         self.function = self._function()
+        self.fast = Buffered(self.function)
         nx, nz, no = len(ev.dae.x), len(ev.dae.z), len(ev.OUTPUTS)
         ends = np.cumsum([0, nz, no, no, 1, no, nx, nz, 1, 1])
         self._parts = list(zip(ends[:-1], ends[1:]))  # where each piece sits in the probe's output
@@ -90,7 +92,7 @@ class Prober:
     def __call__(self, p) -> Start:
         for n, start in enumerate(self.ev.continuations):  # see Evaluator.z_at_rest
             try:
-                flat = self.function(p, start).full().ravel()  # one conversion from CasADi to numpy
+                flat = self.fast(p, start)[0].ravel()  # numpy in place: fast_call.py
                 break
             except RuntimeError:
                 continue

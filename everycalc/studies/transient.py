@@ -186,9 +186,9 @@ class Simulator:
         x0[ev.i_pos], x0[ev.i_speed] = s0, accel0 * t0
         nx = len(x)
         try:  # the integration and its samples' figures in one CasADi call: this is the hot path
-            X, T, Z, Y = (a.full() for a in self.integrators.in_distance_traces(
+            X, T, Z, Y = self.integrators.fast(self.integrators.in_distance_traces)(
                 np.append(x0 / scale[:nx], t0 / horizon), start.z / scale[nx:],
-                np.concatenate([run.p, scale, [target.value, horizon]])))
+                np.concatenate([run.p, scale, [target.value, horizon]]))
         except RuntimeError as e:
             raise run.why_stopped(x0, start.z, 0.0, e) from None
         t = T[0] * horizon
