@@ -52,40 +52,41 @@ def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
     rows, lo, hi = np.array(rows), np.array(lo), np.array(hi)
     pick, n = np.arange(len(rows)), len(rows)
     ends = _call_slopes(run, np.concatenate([v[lo], v[hi]]), np.hstack([Z[:, lo], Z[:, hi]]))[1]
-    a, b, da, db = v[lo], v[hi], ends[rows, pick], ends[rows, n + pick]
+    a, b, da, db = v[lo].copy(), v[hi].copy(), ends[rows, pick], ends[rows, n + pick]  # a, b: narrowed in place
     # A bracket whose derivative does not change sign has its largest value at an end,
     # a sample already counted: only the others are searched.
     live, top = (da > 0) & (db < 0), np.full(n, -np.inf)
     za, zb = Z[:, lo], Z[:, hi]  # z at the bracket's ends: each point is solved from both
     for _ in range(SEARCH):
-        if not live.any():
+        L = np.flatnonzero(live)  # only the brackets still searched are evaluated
+        if not L.size:
             break
+        m, rl = len(L), rows[L]
         # Bisection on the derivative's sign: regula falsi (even Illinois) crawls where the
         # slopes on the two sides differ by 1e3 (a cusp where the limit lets go at a fold).
-        c = 0.5 * (a + b)
-        y, dy, z2, step = _call_slopes(run, np.concatenate([c, c]), np.hstack([za, zb]))
+        c = 0.5 * (a[L] + b[L])
+        y, dy, z2, step = _call_slopes(run, np.concatenate([c, c]), np.hstack([za[:, L], zb[:, L]]))
         for _ in range(4):  # a first step across a kink may need more Newton steps than 4
-            if np.all(step[np.concatenate([live, live])] < 1e-12):
+            if np.all(step < 1e-12):
                 break
             y, dy, z2, step = _call_slopes(run, np.concatenate([c, c]), z2)
         # Newton converged (its last step at rounding), from both ends onto one root: where
         # two roots lie near (next to a fold), the ends' branches part and the run is refined
         # in time instead.
-        z_from_a, z_from_b = z2[:, :n], z2[:, n:]
+        z_from_a, z_from_b = z2[:, :m], z2[:, m:]
         same = np.max(np.abs(z_from_a - z_from_b) / (1 + np.abs(z_from_a)), axis=0) < 1e-9
-        fine = np.isfinite(y[rows, pick]) & (step[:n] < 1e-12) & (step[n:] < 1e-12) & same
-        if not np.all(fine[live]):
+        yc, dc = y[rl, np.arange(m)], dy[rl, np.arange(m)]
+        if not np.all(np.isfinite(yc) & (step[:m] < 1e-12) & (step[m:] < 1e-12) & same):
             return None
-        top = np.where(live, np.fmax(top, y[rows, pick]), top)
-        dc = dy[rows, pick]
+        top[L] = np.fmax(top[L], yc)
         rising = dc > 0
-        a, b = np.where(rising, c, a), np.where(rising, b, c)
-        za, zb = np.where(rising, z_from_a, za), np.where(rising, zb, z_from_a)
+        a[L], b[L] = np.where(rising, c, a[L]), np.where(rising, b[L], c)
+        za[:, L], zb[:, L] = np.where(rising, z_from_a, za[:, L]), np.where(rising, zb[:, L], z_from_a)
         # Until what the bracket may still hide, slope times width, is below 1e-12 of the
         # figure: at a kink that is soon after the 1e-6 corner; where the bus falls to E/2
         # as a limit lets go (a fold), the slope grows without bound and the search goes on.
-        gain = np.abs(dc) * (b - a)
-        live &= (gain > 1e-12 * (1 + np.abs(y[rows, pick]))) & (b - a > 1e-15 * v[-1])
+        gain = np.abs(dc) * (b[L] - a[L])
+        live[L] = (gain > 1e-12 * (1 + np.abs(yc))) & (b[L] - a[L] > 1e-15 * v[-1])
     for row in range(3):
         best[row] = max(best[row], top[rows == row].max(initial=-np.inf))
     return best
