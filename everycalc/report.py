@@ -107,6 +107,11 @@ def plot(result: Result, path: str | Path) -> None:
 
     Written to a temporary file and renamed, so a failure leaves nothing behind.
     """
+    save_figure(figure(result), path)
+
+
+def figure(result: Result):
+    """The figure ``plot`` writes (a matplotlib Figure)."""
     plt = pyplot()
     m, tr = result.mechanism, result.transient
     du, tc = m.display_units, tr.traces
@@ -123,8 +128,27 @@ def plot(result: Result, path: str | Path) -> None:
     else:
         title = f"{m.name}: target not reached"
     target_ax.legend(loc="best")
+    _mark_peaks_between_samples(axes[-2], axes[-1], tr)
     axes[0].set_title(title)
     for ax in axes:
         ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    save_figure(fig, path)
+    return fig
+
+
+def _mark_peaks_between_samples(current_ax, bus_ax, tr) -> None:
+    """The table's peaks are solved between the samples (studies/peaks.py): a sharp one,
+    a limit letting go, can stand above every plotted sample (the Kraken elevator's
+    battery current: 160 A, its samples' highest 150 A).  Each that stands apart from
+    the samples by more than 0.1% is drawn as a dotted line with its value, so the
+    figure and the table agree."""
+    tc = tr.traces
+    if not len(tc["time"]) or tr.peak_current is None:
+        return
+    marks = ((current_ax, tr.peak_current, max(abs(x) for x in tc["motor_current"]), "C0", "per-motor peak", "A"),
+             (current_ax, tr.peak_supply_current, max(abs(x) for x in tc["supply_current"]), "C1", "supply peak", "A"),
+             (bus_ax, tr.min_bus_voltage, min(tc["bus_voltage"]), "C0", "lowest", "V"))
+    for ax, value, sampled, color, what, unit in marks:
+        if abs(value - sampled) > 1e-3 * abs(value):
+            ax.axhline(value, color=color, ls=":", lw=1, label=f"{what} {value:.4g} {unit} (between samples)")
+            ax.legend(loc="best")

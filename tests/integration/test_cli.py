@@ -184,6 +184,26 @@ def test_plot_writes_png(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["b.png"]   # no temporary left behind
 
 
+def test_plot_marks_the_peaks_solved_between_samples():
+    # The Kraken elevator's battery current peaks as its limit lets go, between two samples
+    # (the samples' highest is ~150 A): the figure draws the table's 160 A and 9.3 V as lines.
+    import matplotlib
+    matplotlib.use("Agg")
+    import everycalc
+    from everycalc.report import figure
+    res = everycalc.solve(everycalc.load(MODELS / "elevator_kraken.toml"))
+    tr = res.transient
+    assert max(tr.traces["supply_current"]) < 0.99 * tr.peak_supply_current  # else nothing to mark
+    fig = figure(res)
+    marked = {line.get_label(): line.get_ydata()[0] for ax in fig.axes for line in ax.get_lines()
+              if "between samples" in line.get_label()}
+    assert marked == {f"supply peak {tr.peak_supply_current:.4g} A (between samples)": tr.peak_supply_current,
+                      f"lowest {tr.min_bus_voltage:.4g} V (between samples)": tr.min_bus_voltage}
+    # Case B's peaks are its samples' (the stall current at rest): nothing drawn.
+    assert not [line for ax in figure(everycalc.solve(everycalc.load(MODELS / "case_b_elevator.toml"))).axes
+                for line in ax.get_lines() if "between samples" in line.get_label()]
+
+
 # --- solve: table and JSON ------------------------------------------------------------------
 
 def _table_rows(text):
