@@ -281,3 +281,19 @@ def test_a_traction_force_rounding_cannot_resolve_is_said_and_not_followed():
     tr = solve(spec(1000)).transient
     assert tr.time_to_target == pytest.approx(0.4516008, rel=5e-5)
     assert any("solved only to about" in n for n in tr.notes)
+
+
+def test_six_bags_on_half_a_volt_through_10_ohm_keep_a_positive_bus_at_its_closed_form():
+    # The case: this arm's minimum bus voltage came out -0.079 V.  Stalled at rest at
+    # full duty each motor is its winding resistance V_nom / I_stall across the bus, so
+    # v_bus = E / (1 + R N I_stall / V_nom) (seed eq 21 at zero speed), 1.88 mV here.
+    spec = {"name": "bag arm", "kind": "rotary", "motor": dict(BAG, count=6), "gearbox": {"ratio": 100},
+            "battery": {"voltage": 0.5, "resistance": 10.0},
+            "load": {"mass": 1.0, "cg_distance": 0.3, "gravity": True, "start_angle": math.radians(60)},
+            "target": {"angle": math.radians(90)}}
+    tr = solve(spec).transient
+    bus = 0.5 / (1 + 10.0 * 6 * 53.0 / 12.0)
+    assert not tr.reached and "cannot start" in tr.reason
+    assert tr.min_bus_voltage == pytest.approx(bus, rel=1e-9)
+    assert tr.peak_current == pytest.approx(53.0 * bus / 12.0, rel=1e-9)
+    assert tr.peak_supply_current == pytest.approx(6 * 53.0 * bus / 12.0, rel=1e-9)
