@@ -7,8 +7,10 @@ FunctionBuffer, which reads and writes numpy memory in place.  A solve makes fro
 two calls (Case B) to forty (a peak searched for along a limit's corner), so this
 is most of what a solve spends outside IDAS.
 
-Failures are the Function's own: a failed evaluation raises the same RuntimeError,
-with the same message, as the ordinary call.
+Failures are the Function's own: a failed evaluation raises RuntimeError as the
+ordinary call does, with CasADi's message (less the ordinary call's first line,
+"Error in Function::call for ..."); a Function that reports failure only by its
+return code raises here too.
 """
 from __future__ import annotations
 
@@ -41,12 +43,18 @@ class Buffered:
     def __call__(self, *args) -> tuple[np.ndarray, ...]:
         if len(args) != len(self._in):
             raise TypeError(f"{self.fn.name()} takes {len(self._in)} arguments here, got {len(args)}")
-        for view, arg in zip(self._in, args):
+        for i, (view, arg) in enumerate(zip(self._in, args)):
             arg = np.asarray(arg, dtype=float)
-            if arg.ndim == 2 and arg.shape != view.shape and min(arg.shape) > 1:
-                raise ValueError(f"{self.fn.name()}: an argument of shape {arg.shape}, expected {view.shape}")
-            view[...] = arg.reshape(view.shape)
+            # The shape itself, a scalar for all of it, or a flat vector for a row or a column;
+            # anything else (a flat 6 for a 2 x 3) would be read in the wrong order.
+            if arg.shape == view.shape or arg.size == 1 or (arg.ndim == 1 and min(view.shape) <= 1
+                                                            and arg.size == view.size):
+                view[...] = arg.reshape(view.shape) if arg.size == view.size else arg.reshape(())
+            else:
+                raise ValueError(f"{self.fn.name()}: argument {i} has shape {arg.shape}, expected {view.shape}")
         self._eval()
+        if self._buffer.ret():
+            raise RuntimeError(f"{self.fn.name()} failed (return code {self._buffer.ret()})")
         return tuple(view.copy() for view in self._out)
 
     def stats(self) -> dict:

@@ -21,6 +21,7 @@ from .evaluate import Evaluator, NoOperatingPoint
 from .fast_call import Buffered
 
 GRID = 100              # output points per integration
+CONSISTENT_ROUNDS = 4   # more Newton rounds (two steps each) for a sample whose z is not yet at rounding
 SIGMA0 = 1e-6           # sigma = sqrt(s / target) where the integration in distance starts
 ABSTOL_FRACTION = 1e-2  # absolute tolerance on scaled states, relative to rtol: early times are small
 FOLD_STEPS = 200        # IDAS steps for one step of a march: near a fold IDAS crawls
@@ -68,13 +69,14 @@ class Integrators:
         self.base = {"x": xt, "ode": self.ode} | ({"z": zt, "alg": unscale(dae.algs)} if nz else {})
         self.target_index = ev.i_speed if mech.target.kind == "speed" else ev.i_pos
         self._maps: dict = {}  # n -> Function mapped over n samples
-        self._fast: dict = {}  # id(Function) -> its Buffered call (fast_call.py)
+        self._fast: dict = {}  # (id(Function), inputs, outputs) -> its Buffered call (fast_call.py)
 
     def fast(self, fn: ca.Function, n_in: int | None = None, n_out: int | None = None) -> Buffered:
         """``fn`` (one of these cached Functions) called through its buffer: numpy in and out."""
-        fast = self._fast.get(id(fn))
+        key = (id(fn), n_in, n_out)
+        fast = self._fast.get(key)
         if fast is None or fast.fn is not fn:
-            fast = self._fast[id(fn)] = Buffered(fn, n_in, n_out)
+            fast = self._fast[key] = Buffered(fn, n_in, n_out)
         return fast
 
     def _integrator(self, name, extra_x, extra_p, ode, t0, grid, t=None, **opts):
@@ -131,24 +133,26 @@ class Integrators:
         scale = pp[n_p:n_p + nx + nz]
         X = out["xf"][:nx, :] * ca.repmat(scale[:nx], 1, GRID)
         Z = out["zf"] * ca.repmat(scale[nx:], 1, GRID) if nz else ca.MX(0, GRID)
-        Zc, Y = self.trace_map(GRID)(Z, X, pp[:n_p])
-        return ca.Function("in_distance_traces", [x0, z0, pp], [X, out["xf"][nx, :], Zc, Y])
+        Zc, Y, step = self.trace_map(GRID)(Z, X, pp[:n_p])
+        return ca.Function("in_distance_traces", [x0, z0, pp], [X, out["xf"][nx, :], Zc, Y, step])
 
     @cached_property
     def consistent(self) -> ca.Function:
-        """(z, x, p) -> (z solved again from z, outputs).  IDAS interpolates z to the
-        output times, and near a corner (a limit letting go) the interpolant misses
-        the algebraic equations by 1e-4: the figures come from z solved at x."""
+        """(z, x, p) -> (z solved again from z, outputs, Newton's last step relative to z).
+        IDAS interpolates z to the output times, and near a corner (a limit letting go)
+        the interpolant misses the algebraic equations by 1e-4: the figures come from z
+        solved at x (``outputs`` repeats the steps where the last is not at rounding)."""
         # Two Newton steps, written out: from 1e-4 they reach rounding, at a fraction
         # of a rootfinder call's cost per sample.
         dae = self.dae
         g = ca.Function("g", [dae.zs, dae.xs, dae.ps], [dae.algs, ca.jacobian(dae.algs, dae.zs)])
         zg, x, p = ca.SX.sym("z", len(dae.z)), ca.SX.sym("x", len(dae.x)), ca.SX.sym("p", len(dae.p))
-        z = zg
+        z, step = zg, ca.SX(0)
         for _ in range(2 if dae.z else 0):
             r, jac = g(z, x, p)
-            z = z - ca.solve(jac, r)
-        return ca.Function("consistent", [zg, x, p], [z, self.ev.outputs_fn(x, z, p)])
+            dz = ca.solve(jac, r)
+            z, step = z - dz, ca.mmax(ca.fabs(dz) / (1 + ca.fabs(z)))
+        return ca.Function("consistent", [zg, x, p], [z, self.ev.outputs_fn(x, z, p), step])
 
     @cached_property
     def figure_slopes(self) -> ca.Function:
@@ -189,7 +193,22 @@ class Integrators:
 
     def outputs(self, X, Z, p) -> tuple[np.ndarray, np.ndarray]:
         """Z made consistent with X, and the outputs there, for every sample."""
-        return self.fast(self.trace_map(X.shape[1]))(Z, X, p)
+        Z, Y, step = self.fast(self.trace_map(X.shape[1]))(Z, X, p)
+        return self.converged(X, Z, Y, step, p)
+
+    def converged(self, X, Z, Y, step, p) -> tuple[np.ndarray, np.ndarray]:
+        """(Z, Y) with the samples whose last Newton step was not at rounding solved
+        again, CONSISTENT_ROUNDS times at most: near a fold or a limit letting go two
+        steps from IDAS's z can leave a sample far off (a lift's bus at -1.5e-5 V that
+        four more steps take to 7.9 V), and a figure or the physical-state check would
+        read it.  Where rounding bounds z coarser than 1e-12 the rounds run out: harmless."""
+        for _ in range(CONSISTENT_ROUNDS):
+            again = np.flatnonzero(~(step[0] < 1e-12))  # NaN too
+            if not again.size:
+                break
+            Z[:, again], Y[:, again], step[:, again] = self.fast(self.trace_map(len(again)))(
+                Z[:, again], X[:, again], p)
+        return Z, Y
 
 
 @dataclass

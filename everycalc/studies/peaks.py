@@ -127,10 +127,11 @@ def refine_extremes(run: Run, t, X, Z, Y):
         tie = np.concatenate([[False], np.diff(t[order]) <= 1e-13 * np.abs(t[order][1:])])
         order = order[~(tie & new[order])]
         t = t[order]
-        # Only the new samples' z solved again and their figures: the others' are at hand
-        # (an arm's refinement re-solved all 577 samples at each of its four levels).
+        # Only the new samples' z solved again and their figures: the others' are at hand,
+        # converged (Integrators.converged; an arm's refinement re-solved all 577 samples at
+        # each of its four levels).
         X_new, Z_new = np.hstack([f[1] for f in fine]), np.hstack([f[2] for f in fine])
-        Z_new, Y_new = run.outputs(X_new, run.outputs(X_new, Z_new)[0])
+        Z_new, Y_new = run.outputs(X_new, Z_new)
         X, Z, Y = (np.hstack([old, more])[:, order] for old, more in ((X, X_new), (Z, Z_new), (Y, Y_new)))
     return t, X, Z, Y
 

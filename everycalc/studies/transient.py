@@ -186,12 +186,13 @@ class Simulator:
         x0[ev.i_pos], x0[ev.i_speed] = s0, accel0 * t0
         nx = len(x)
         try:  # the integration and its samples' figures in one CasADi call: this is the hot path
-            X, T, Z, Y = self.integrators.fast(self.integrators.in_distance_traces)(
+            X, T, Z, Y, step = self.integrators.fast(self.integrators.in_distance_traces)(
                 np.append(x0 / scale[:nx], t0 / horizon), start.z / scale[nx:],
                 np.concatenate([run.p, scale, [target.value, horizon]]))
         except RuntimeError as e:
             raise run.why_stopped(x0, start.z, 0.0, e) from None
         t = T[0] * horizon
+        Z, Y = self.integrators.converged(X, Z, Y, step, run.p)
         if not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0) and np.all(X[ev.i_speed] > 0)):
             # Time must run forward and the speed stay positive all the way: if not, the
             # tolerances did not resolve the motion (the windows then say how it goes).
@@ -250,8 +251,9 @@ def _blurred(dae, start) -> tuple[float, str] | None:
     if not start.z.size:
         return None
     size = np.abs(start.z)
-    # this runs every solve: no errstate (a zero size, nothing to blur, divides by 1 and counts 0)
-    rel = np.where(size > 0, start.resolution, 0.0) / np.where(size > 0, size, 1.0)
+    # This runs every solve: no errstate.  A zero size (nothing to blur) counts 0, and so
+    # does a size that is not finite (a broken state, which the run's checks report).
+    rel = np.divide(start.resolution, size, out=np.zeros(len(size)), where=(size > 0) & np.isfinite(size))
     if not np.nanmax(rel) > BLURRED:
         return None
     j = int(np.nanargmax(rel))

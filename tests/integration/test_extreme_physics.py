@@ -297,3 +297,18 @@ def test_six_bags_on_half_a_volt_through_10_ohm_keep_a_positive_bus_at_its_close
     assert tr.min_bus_voltage == pytest.approx(bus, rel=1e-9)
     assert tr.peak_current == pytest.approx(53.0 * bus / 12.0, rel=1e-9)
     assert tr.peak_supply_current == pytest.approx(6 * 53.0 * bus / 12.0, rel=1e-9)
+
+
+def test_a_sample_near_a_fold_is_solved_to_rounding_before_it_is_judged():
+    # A review's case: six fast motors lifting 38 kg through 0.06 ohm under a 31 A limit fold
+    # 0.42 s in.  Two Newton steps from IDAS's interpolated z left one grid sample's bus at
+    # -1.5e-5 V (four more take it to 7.9 V), and the run was reported as leaving the model's
+    # physical states there; every sample is now solved until its Newton step is at rounding.
+    motor = dict(free_speed=2 * math.pi * 100, stall_torque=7.09, stall_current=366.0, free_current=2.0, count=6)
+    spec = {"name": "c42", "kind": "linear", "motor": motor, "gearbox": {"ratio": 1.6991026637253293},
+            "battery": {"resistance": 0.06156525812462595, "voltage": 8.298553333697921},
+            "controller": {"stator_current_limit": 30.75371304085985}, "drive": {"diameter": 0.028414547823781687},
+            "load": {"mass": 38.1928534796033, "gravity": True}, "target": {"distance": 0.24921848420334855}}
+    tr = solve(spec).transient
+    assert not tr.reached and "physical states" not in tr.reason
+    assert min(tr.traces["bus_voltage"]) > 0 and tr.min_bus_voltage > 0
