@@ -7,6 +7,7 @@ derivatives) and, later, FMU export, without rebuilding.
 from __future__ import annotations
 
 import difflib
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -98,14 +99,14 @@ class Dae:
         if p.shape != (len(self.p),):
             raise EveryCalcError(f"a parameter vector of {shown(self.name)} has {len(self.p)} numbers "
                                  f"({', '.join(self.p_names)}), got shape {p.shape}.")
-        lowest, hi, whole, below, above = self._ranges
+        lowest, highest, whole, pairs = self._ranges
         # This runs every solve: plain floats (numpy's per-call cost is most of a 15-element check);
         # NaN fails every comparison, and parameters() then says which value is wrong and why.
         v = p.tolist()
-        if (all(lo <= x <= up for lo, x, up in zip(lowest, v, hi)) and all(v[i] == round(v[i]) for i in whole)
-                and all(v[i] < v[j] for i, j in zip(below, above))):
+        if (all(lo <= x <= hi for lo, x, hi in zip(lowest, v, highest)) and all(v[i] == round(v[i]) for i in whole)
+                and all(v[i] < v[j] for i, j in pairs)):
             return p
-        return self.parameters(**dict(zip(self.p_names, p.tolist())))
+        return self.parameters(**dict(zip(self.p_names, v)))
 
     @cached_property
     def _ranges(self):
@@ -114,15 +115,12 @@ class Dae:
         must hold, for checked()'s quick test."""
         names = self.p_names
         bounds = [(self.p_checks[n].bounds if n in self.p_checks else None) for n in names]
-        lo = np.array([b.lo if b else -np.inf for b in bounds])
-        hi = np.array([b.hi if b else np.inf for b in bounds])
-        lo_open = np.array([bool(b and b.lo_open) for b in bounds])
-        whole = np.array([bool(b and b.whole) for b in bounds])
-        pairs = [(i, names.index(f"{n.rsplit('.', 1)[0]}.{b.below}")) for i, (n, b) in enumerate(zip(names, bounds))
-                 if b and b.below and f"{n.rsplit('.', 1)[0]}.{b.below}" in names]
-        below, above = (np.array(x, dtype=int) for x in zip(*pairs)) if pairs else (np.zeros(0, int),) * 2
-        return (np.where(lo_open, np.nextafter(lo, np.inf), lo).tolist(), hi.tolist(), np.flatnonzero(whole).tolist(),
-                below.tolist(), above.tolist())
+        lowest = [(math.nextafter(b.lo, math.inf) if b.lo_open else b.lo) if b else -math.inf for b in bounds]
+        highest = [b.hi if b else math.inf for b in bounds]
+        whole = [i for i, b in enumerate(bounds) if b and b.whole]
+        partners = {i: f"{n.rsplit('.', 1)[0]}.{b.below}" for i, (n, b) in enumerate(zip(names, bounds)) if b and b.below}
+        pairs = [(i, names.index(other)) for i, other in partners.items() if other in names]
+        return lowest, highest, whole, pairs
 
     def expr(self, name: str) -> ca.SX:
         """Any variable or parameter as an expression of (x, z, p)."""

@@ -52,7 +52,7 @@ def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
     rows, lo, hi = np.array(rows), np.array(lo), np.array(hi)
     pick, n = np.arange(len(rows)), len(rows)
     ends = _call_slopes(run, np.concatenate([v[lo], v[hi]]), np.hstack([Z[:, lo], Z[:, hi]]))[1]
-    a, b, da, db = v[lo].copy(), v[hi].copy(), ends[rows, pick], ends[rows, n + pick]  # a, b: narrowed in place
+    a, b, da, db = v[lo], v[hi], ends[rows, pick], ends[rows, n + pick]  # copies (fancy indexing): narrowed in place
     # A bracket whose derivative does not change sign has its largest value at an end,
     # a sample already counted: only the others are searched.
     live, top = (da > 0) & (db < 0), np.full(n, -np.inf)
