@@ -8,9 +8,9 @@ import numpy as np
 from .crossings import REFINE_LEVELS
 from .integrators import Run
 from .marching import refine
+from .peak_search import Bracket, search, slopes
 
 REFINE_RTOL = 1e-9      # until the extreme stands less than this above its neighbours, relative
-SEARCH = 46             # halvings of a bracket in speed, at most (to 1e-14 of it)
 
 
 def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
@@ -49,53 +49,16 @@ def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
             rows.append(row), lo.append(0), hi.append(1)
     if not rows:
         return best
-    rows, lo, hi = np.array(rows), np.array(lo), np.array(hi)
-    pick, n = np.arange(len(rows)), len(rows)
-    ends = _call_slopes(run, np.concatenate([v[lo], v[hi]]), np.hstack([Z[:, lo], Z[:, hi]]))[1]
-    a, b, da, db = v[lo], v[hi], ends[rows, pick], ends[rows, n + pick]  # copies (fancy indexing): narrowed in place
-    # A bracket whose derivative does not change sign has its largest value at an end,
-    # a sample already counted: only the others are searched.
-    live, top = (da > 0) & (db < 0), np.full(n, -np.inf)
-    za, zb = Z[:, lo], Z[:, hi]  # z at the bracket's ends: each point is solved from both
-    for _ in range(SEARCH):
-        L = np.flatnonzero(live)  # only the brackets still searched are evaluated
-        if not L.size:
-            break
-        m, rl = len(L), rows[L]
-        # Bisection on the derivative's sign: regula falsi (even Illinois) crawls where the
-        # slopes on the two sides differ by 1e3 (a cusp where the limit lets go at a fold).
-        c = 0.5 * (a[L] + b[L])
-        y, dy, z2, step = _call_slopes(run, np.concatenate([c, c]), np.hstack([za[:, L], zb[:, L]]))
-        for _ in range(4):  # a first step across a kink may need more Newton steps than 4
-            if np.all(step < 1e-12):
-                break
-            y, dy, z2, step = _call_slopes(run, np.concatenate([c, c]), z2)
-        # Newton converged (its last step at rounding), from both ends onto one root: where
-        # two roots lie near (next to a fold), the ends' branches part and the run is refined
-        # in time instead.
-        z_from_a, z_from_b = z2[:, :m], z2[:, m:]
-        same = np.max(np.abs(z_from_a - z_from_b) / (1 + np.abs(z_from_a)), axis=0) < 1e-9
-        yc, dc = y[rl, np.arange(m)], dy[rl, np.arange(m)]
-        if not np.all(np.isfinite(yc) & (step[:m] < 1e-12) & (step[m:] < 1e-12) & same):
-            return None
-        top[L] = np.fmax(top[L], yc)
-        rising = dc > 0
-        a[L], b[L] = np.where(rising, c, a[L]), np.where(rising, b[L], c)
-        za[:, L], zb[:, L] = np.where(rising, z_from_a, za[:, L]), np.where(rising, zb[:, L], z_from_a)
-        # Until what the bracket may still hide, slope times width, is below 1e-12 of the
-        # figure: at a kink that is soon after the 1e-6 corner; where the bus falls to E/2
-        # as a limit lets go (a fold), the slope grows without bound and the search goes on.
-        gain = np.abs(dc) * (b[L] - a[L])
-        live[L] = (gain > 1e-12 * (1 + np.abs(yc))) & (b[L] - a[L] > 1e-15 * v[-1])
-    for row in range(3):
-        best[row] = max(best[row], top[rows == row].max(initial=-np.inf))
+    n = len(rows)
+    ends = slopes(run, np.concatenate([v[lo], v[hi]]), np.hstack([Z[:, lo], Z[:, hi]]))[1].tolist()
+    vl, vals = v.tolist(), values.tolist()
+    brackets = [Bracket(row, vl[i], vl[j], vals[row][i], vals[row][j], ends[row][k], ends[row][n + k],
+                        Z[:, i], Z[:, j]) for k, (row, i, j) in enumerate(zip(rows, lo, hi))]
+    if not search(run, brackets, vl[-1]):
+        return None
+    for br in brackets:
+        best[br.row] = max(best[br.row], br.top)
     return best
-
-
-def _call_slopes(run: Run, v, z):
-    """(figures, their slopes in v, z, Newton's last step per column) at the speeds v."""
-    y, dy, z_new, step = run.integrators.fast(run.integrators.slopes_map(len(v)))(v[None, :], z, run.p)
-    return y, dy, z_new, step.ravel()
 
 
 def refine_extremes(run: Run, t, X, Z, Y):
