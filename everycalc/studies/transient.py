@@ -25,7 +25,7 @@ import numpy as np
 
 from ..mechanism import Mechanism
 from .evaluate import Evaluator, NoOperatingPoint, quiet
-from .integrators import SIGMA0, Integrators, Run, Stopped, show
+from .integrators import GRID, SIGMA0, Integrators, Run, Stopped, show
 from .peaks import extremes_in_speed, refine_extremes
 from .start import Prober, first_horizon
 from .steady_state import running_speed
@@ -78,6 +78,12 @@ class Simulator:
         self.probe = Prober(self.ev)
         # Then every figure is a function of the speed alone (see peaks.extremes_in_speed).
         self.figures_in_speed = self.in_distance and not ca.depends_on(self.ev.output_exprs, dae.x[self.ev.i_pos])
+        # A run in time whose speed rises throughout visits each speed once: where the currents
+        # and the bus depend on no state but the speed (an arm's gravity acts on its
+        # acceleration alone), their peaks too are searched in speed, not refined in time.
+        others = [x for i, x in enumerate(dae.x) if i != self.ev.i_speed]
+        self.currents_of_speed = not others or not ca.depends_on(
+            ca.vertcat(dae.algs, self.ev.output_exprs[2:5]), ca.vertcat(*others))
 
     @quiet
     def run(self, p: np.ndarray | None = None, check: bool = True) -> Transient:
@@ -128,7 +134,7 @@ class Simulator:
             t_hit, reason = windows(run, x, z, horizon, t_char, free, ts, xs, zs, start.outputs["accel"])
         except Stopped as stop:
             t_hit, reason = None, str(stop)
-        return self._result(run, ts, xs, zs, t_hit, reason)
+        return self._result(run, ts, xs, zs, t_hit, reason, in_speed=None if self.currents_of_speed and t_hit else False)
 
     def scales(self, start) -> tuple[np.ndarray, float, float, float]:
         """For a run from ``start``: the scale of each state and algebraic unknown, the
@@ -204,10 +210,15 @@ class Simulator:
 
     def _result(self, run: Run, ts, xs, zs, t_hit, reason, known=None, in_speed=False) -> Transient:
         """The result from the samples; ``known``: their consistent z and outputs, if at hand;
-        ``in_speed``: the figures are functions of the speed alone (peaks.extremes_in_speed)."""
+        ``in_speed``: the figures are functions of the speed alone (peaks.extremes_in_speed);
+        None: if the samples, one at each time and half a window's worth at least, show the speed
+        rising throughout (fewer, and the refinement in time gives the traces their detail:
+        an arm's first window of 29 s, hitting its target at 0.41 s, had three samples)."""
         ev = self.ev
         t, X, Z = np.concatenate(ts), np.hstack(xs), np.hstack(zs)
         Z, Y = known if known is not None else run.outputs(X, Z)
+        if in_speed is None:
+            in_speed = bool(len(t) > GRID // 2 and np.all(np.diff(t) > 0) and np.all(np.diff(X[ev.i_speed]) > 0))
         extremes = extremes_in_speed(run, X, Z, Y, t[-1]) if in_speed else None
         if extremes is None:
             t, X, Z, Y = refine_extremes(run, t, X, Z, Y)

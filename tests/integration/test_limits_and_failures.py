@@ -213,6 +213,29 @@ def test_the_peak_of_a_slow_limited_arm_is_the_limit_letting_go():
     assert res.min_bus_voltage == pytest.approx(12 - 0.02 * 2 * 40, rel=2 * SOFTNESS)
 
 
+@pytest.mark.parametrize("ratio", [30.0, 60.0, 100.0])
+def test_an_arms_peaks_searched_in_speed_are_the_refinements_in_time_or_beyond(ratio):
+    # Gravity acts on an arm's acceleration alone: its currents and bus are functions of the
+    # speed, which rises all the way to the target, so their peaks are searched in speed, with
+    # no re-integration.  The refinement in time, a second method, closes in on the same kink
+    # (the limit letting go) to REFINE_RTOL, from inside: the search's is the more extreme.
+    # (From 150:1 the arm slows as it nears the top, and its peaks are refined in time.)
+    mech = everycalc.load(MODELS / "arm_neo.toml")
+    sim = everycalc.Simulator(mech)
+    p = mech.dae.parameters(**{"gearbox.ratio": ratio})
+    searched = sim.run(p)
+    sim.currents_of_speed = False
+    refined = sim.run(p)
+    assert searched.reached and searched.time_to_target == refined.time_to_target
+    assert len(searched.traces["time"]) < len(refined.traces["time"])  # no samples added in time
+    assert searched.peak_supply_current == pytest.approx(refined.peak_supply_current, rel=3e-9)
+    assert searched.peak_supply_current >= refined.peak_supply_current * (1 - 1e-15)
+    assert searched.min_bus_voltage == pytest.approx(refined.min_bus_voltage, rel=3e-9)
+    assert searched.min_bus_voltage <= refined.min_bus_voltage * (1 + 1e-15)
+    assert searched.peak_supply_current == pytest.approx(2 * 40, rel=2 * SOFTNESS)  # N*I where it lets go
+    assert searched.min_bus_voltage == pytest.approx(12 - 0.02 * 2 * 40, rel=2 * SOFTNESS)
+
+
 # Cases from the third review's sweep against its own reference (a branch state machine in
 # scipy), each a figure that used to be wrong with no warning.
 
