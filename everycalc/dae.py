@@ -54,17 +54,23 @@ class Dae:
     derivation: Derivation | None = None
 
     # -- names -----------------------------------------------------------
+    # Each a fresh list of names read once from the symbols (a CasADi call each: 30 of them
+    # were 5% of a short solve).
     @property
     def x_names(self) -> list[str]:
-        return [s.name() for s in self.x]
+        return list(self._names[0])
 
     @property
     def z_names(self) -> list[str]:
-        return [s.name() for s in self.z]
+        return list(self._names[1])
 
     @property
     def p_names(self) -> list[str]:
-        return [s.name() for s in self.p]
+        return list(self._names[2])
+
+    @cached_property
+    def _names(self) -> tuple[tuple[str, ...], ...]:
+        return tuple(tuple(s.name() for s in syms) for syms in (self.x, self.z, self.p))
 
     def parameters(self, **overrides: float) -> np.ndarray:
         """Parameter vector, with values overridden by name (``{"load.mass": 70}``).
@@ -72,6 +78,15 @@ class Dae:
         An override gets the same checks as a value in a mechanism file, so a sweep
         cannot reach a mass of zero or an efficiency above one.
         """
+        if not overrides:  # the file's values, checked once (every solve starts here)
+            return self._checked_file_values.copy()
+        return self._parameters(overrides)
+
+    @cached_property
+    def _checked_file_values(self) -> np.ndarray:
+        return self._parameters({})
+
+    def _parameters(self, overrides: dict) -> np.ndarray:
         values = dict(zip(self.p_names, self.p_values))
         for name, value in overrides.items():
             if name not in values:
