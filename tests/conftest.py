@@ -20,3 +20,12 @@ def write_toml(tmp_path):
         path.write_text(text)
         return path
     return write
+
+
+@pytest.fixture(params=["compiled", "idas"])
+def both_paths(request, monkeypatch):
+    """Run the test twice: through the compiled loop (studies/native.py, the default for
+    ordinary runs) and through IDAS alone (EVERYCALC_NATIVE=0), each against the same
+    closed forms and references."""
+    monkeypatch.setenv("EVERYCALC_NATIVE", "1" if request.param == "compiled" else "0")
+    return request.param

@@ -32,20 +32,32 @@ def compiled(functions: list[ca.Function], name: str, build: bool = True) -> tup
     """The functions compiled (from the cache when there), and whether they are;
     the functions themselves where compiling is not possible, or, with ``build``
     False, where the cache does not have them yet (a short study need not wait for gcc)."""
-    compiler = shutil.which(os.environ.get("CC", "gcc"))
-    if compiler is None:
-        return functions, False
     try:
         gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         for f in functions:
             gen.add(f)
-        source = gen.dump()
+        library = shared_library(gen.dump(), name, build)
+        if library is None:
+            return functions, False
+        return [ca.external(f.name(), str(library)) for f in functions], True
+    except RuntimeError:
+        return functions, False
+
+
+def shared_library(source: str, name: str, build: bool = True) -> Path | None:
+    """The shared library of the C ``source``, from the cache or built there with gcc;
+    None without a compiler, where the build fails, or where the cache lacks it and
+    ``build`` is False."""
+    compiler = shutil.which(os.environ.get("CC", "gcc"))
+    if compiler is None:
+        return None
+    try:
         key = hashlib.sha256((source + " ".join(FLAGS) + ca.__version__).encode()).hexdigest()[:20]
         folder = cache_dir()
         library = folder / f"{name}_{key}.so"
         if not library.exists():
             if not build:
-                return functions, False
+                return None
             folder.mkdir(parents=True, exist_ok=True)
             with tempfile.TemporaryDirectory(dir=folder) as tmp:
                 c_file = Path(tmp) / f"{name}.c"
@@ -54,6 +66,6 @@ def compiled(functions: list[ca.Function], name: str, build: bool = True) -> tup
                 subprocess.run([compiler, *FLAGS, str(c_file), "-o", str(built), "-lm"], check=True,
                                capture_output=True, timeout=300)
                 os.replace(built, library)  # atomic: a parallel process sees all of it or nothing
-        return [ca.external(f.name(), str(library)) for f in functions], True
-    except (OSError, subprocess.SubprocessError, RuntimeError):
-        return functions, False
+        return library
+    except (OSError, subprocess.SubprocessError):
+        return None

@@ -1,6 +1,9 @@
-"""Transient from rest with IDAS, and the time the mechanism reaches its target.
+"""Transient from rest, and the time the mechanism reaches its target.
 
-Two ways to the target, both ending exactly on it:
+An ordinary run (the drive starts, the speed rises all the way to the target,
+nothing folds) goes through the compiled loop of native.py: Dormand-Prince 5(4)
+in C around the generated DAE, one call.  Every other run, and every run where no
+C compiler is at hand, goes to IDAS, two ways, both ending exactly on the target:
 - when the dynamics do not depend on the position (drivetrains, lifts,
   flywheels), speed rises monotonically, so one integration runs with the
   distance itself as independent variable, sigma = sqrt(s / target);
@@ -26,6 +29,7 @@ import numpy as np
 from ..mechanism import Mechanism
 from .evaluate import Evaluator, NoOperatingPoint, quiet
 from .integrators import GRID, SIGMA0, Integrators, Run, Stopped, show
+from . import native
 from .peaks import extremes_in_speed, refine_extremes
 from .start import Prober, first_horizon
 from .steady_state import running_speed
@@ -69,8 +73,17 @@ class Transient:
 class Simulator:
     """IDAS integrators for one mechanism, built on first use and reused across runs."""
 
-    def __init__(self, mech: Mechanism, rtol: float = 1e-8):
+    def __init__(self, mech: Mechanism, rtol: float = 1e-8, compiled: bool | None = None):
+        """``compiled``: run ordinary solves through the compiled loop (native.py), built
+        with gcc on first use and cached on disk; None: unless EVERYCALC_NATIVE=0.  Either
+        way IDAS takes every run the compiled loop cannot vouch for.  A non-default
+        ``rtol`` asks for IDAS (tests of its tolerance, sensitivities' references)."""
         self.mech, self.ev = mech, Evaluator(mech)
+        self._compiled = (native.enabled() if compiled is None else compiled) and rtol == 1e-8
+        self._native_runs = None
+        names = mech.dae.p_names
+        self._emf = names.index("battery.voltage")
+        self._limit = names.index("controller.current_limit") if "controller.current_limit" in names else None
         dae = self.dae = mech.dae
         self.integrators = Integrators(mech, self.ev, rtol)
         self.in_distance = mech.target.kind == "position" and not ca.depends_on(
@@ -125,6 +138,10 @@ class Simulator:
             creeping = self._creeps(run, start)
             if creeping:
                 return self._result(run, ts, xs, zs, None, creeping)
+        if self._compiled and self.currents_of_speed and not run.notes and horizon < native.STIFF * t_char:
+            done = self._native(run, x, start, t_char)
+            if done is not None:
+                return done
         try:
             if self.in_distance:
                 try:
@@ -178,6 +195,39 @@ class Simulator:
                 f"of its free speed (the load all but stalls the drive), so the target would take about {t:.3g} s "
                 "to reach, a figure rounding alone moves by more than the solver's tolerance; not integrated")
 
+    def _native(self, run: Run, x, start, t_char) -> Transient | None:
+        """The run by the compiled loop (native.py), or None where it cannot vouch for it:
+        it did not reach the target (IDAS then finds where and why); a sample is not
+        physical; the speed does not rise throughout (the peaks are then searched in
+        time); a limit held and the bus came within 1e-6 of half the EMF, where the
+        limited branch folds (IDAS follows a brownout); the search for the peaks in
+        speed gives up."""
+        if self._native_runs is None:
+            self._native_runs = native.NativeRuns(self.mech, self.ev, self.integrators.figure_slopes)
+        if not self._native_runs.available:
+            self._compiled = False
+            return None
+        ev = self.ev
+        code, t, X, Z, Y = self._native_runs(run.p, x, start.z, run.scale, self.integrators.target_index,
+                                             self.mech.target.value, t_char)
+        v = X[ev.i_speed]
+        # The speed rising throughout, but for the steps' own error (1e-10 a step) where it has all
+        # but reached its running speed.
+        if (code != 0 or not (np.all(np.diff(t) > 0) and np.all(np.diff(v) > -1e-9 * v.max()))
+                or not np.isfinite(Y).all() or Y[4].min() <= 0):
+            return None
+        extremes = extremes_in_speed(run, X, Z, Y, t[-1], self._native_runs)
+        if extremes is None:
+            return None
+        # The limited branch folds where the bus reaches half the EMF, onto the full-duty one
+        # below it, and the loop's Newton steps may carry z across unnoticed: where a limit held
+        # and the bus came that low, IDAS follows the run (with no limit holding, a bus under
+        # E/2 is plain sag: nothing folds).
+        limit = run.p[self._limit] if self._limit is not None else math.inf
+        if np.max(np.abs(Y[2])) >= (1 - 1e-3) * limit and -extremes[2] <= 0.5 * run.p[self._emf] * (1 + 1e-6):
+            return None
+        return self._result(run, [t], [X], [Z], float(t[-1]), None, known=(Z, Y), extremes=extremes)
+
     def _in_distance(self, run: Run, x, start, horizon, ts, xs, zs) -> Transient:
         """From rest to the target with sigma = sqrt(s / target) as independent variable.
 
@@ -208,7 +258,7 @@ class Simulator:
         return self._result(run, ts, xs, zs, float(t[-1]), None, known=(np.hstack([zs[0], Z]), np.hstack([y0, Y])),
                             in_speed=self.figures_in_speed)
 
-    def _result(self, run: Run, ts, xs, zs, t_hit, reason, known=None, in_speed=False) -> Transient:
+    def _result(self, run: Run, ts, xs, zs, t_hit, reason, known=None, in_speed=False, extremes=None) -> Transient:
         """The result from the samples; ``known``: their consistent z and outputs, if at hand;
         ``in_speed``: the figures are functions of the speed alone (peaks.extremes_in_speed);
         None: if the samples, one at each time and half a window's worth at least, show the speed
@@ -217,11 +267,12 @@ class Simulator:
         ev = self.ev
         t, X, Z = np.concatenate(ts), np.hstack(xs), np.hstack(zs)
         Z, Y = known if known is not None else run.outputs(X, Z)
-        if in_speed is None:
-            in_speed = bool(len(t) > GRID // 2 and np.all(np.diff(t) > 0) and np.all(np.diff(X[ev.i_speed]) > 0))
-        extremes = extremes_in_speed(run, X, Z, Y, t[-1]) if in_speed else None
-        if extremes is None:
-            t, X, Z, Y = refine_extremes(run, t, X, Z, Y)
+        if extremes is None:  # else found already (the compiled run's)
+            if in_speed is None:
+                in_speed = bool(len(t) > GRID // 2 and np.all(np.diff(t) > 0) and np.all(np.diff(X[ev.i_speed]) > 0))
+            extremes = extremes_in_speed(run, X, Z, Y, t[-1]) if in_speed else None
+            if extremes is None:
+                t, X, Z, Y = refine_extremes(run, t, X, Z, Y)
         bad, unphysical = _unphysical(t, X, Y)
         if unphysical:  # never a figure from states the model cannot be in: the run ends before them
             t_hit, reason, t, X, Y = None, unphysical, t[:bad], X[:, :bad], Y[:, :bad]

@@ -184,9 +184,11 @@ def test_plot_writes_png(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["b.png"]   # no temporary left behind
 
 
-def test_plot_marks_the_peaks_solved_between_samples():
-    # The Kraken elevator's battery current peaks as its limit lets go, between two samples
-    # (the samples' highest is ~150 A): the figure draws the table's 160 A and 9.3 V as lines.
+def test_plot_marks_the_peaks_solved_between_samples(monkeypatch):
+    # The Kraken elevator's battery current peaks as its limit lets go, between two of IDAS's
+    # samples (their highest is ~150 A): the figure draws the table's 160 A and 9.3 V as lines.
+    # (The compiled run's steps close in on the kink: its samples come within 3e-4 of the peak.)
+    monkeypatch.setenv("EVERYCALC_NATIVE", "0")
     import matplotlib
     matplotlib.use("Agg")
     import everycalc

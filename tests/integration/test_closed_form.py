@@ -13,6 +13,9 @@ import pytest
 import everycalc
 from tests.conftest import RPM
 
+# Every test here through both paths: the compiled loop and IDAS (tests/conftest.py).
+pytestmark = pytest.mark.usefixtures("both_paths")
+
 MOTOR = dict(free_speed=13180 * RPM, stall_torque=0.43, stall_current=53.0, free_current=1.8)
 
 

@@ -13,6 +13,9 @@ import everycalc
 from everycalc.studies.evaluate import Evaluator
 from tests.conftest import RPM
 
+# Every test here through both paths: the compiled loop and IDAS (tests/conftest.py).
+pytestmark = pytest.mark.usefixtures("both_paths")
+
 NEO = dict(free_speed=5676 * RPM, stall_torque=2.6, stall_current=105.0, free_current=1.8)
 
 

@@ -12,6 +12,9 @@ import pytest
 import everycalc
 from tests.conftest import MODELS
 
+# Every test here through both paths: the compiled loop and IDAS (tests/conftest.py).
+pytestmark = pytest.mark.usefixtures("both_paths")
+
 G = 9.80665
 RPM = 2 * math.pi / 60
 NEO = dict(free_speed=5676 * RPM, stall_torque=2.6, stall_current=105.0, free_current=1.8)

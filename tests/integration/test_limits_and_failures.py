@@ -14,6 +14,9 @@ from everycalc.components.base import SOFTNESS
 from everycalc.studies.evaluate import Evaluator
 from tests.conftest import MODELS
 
+# Every test here through both paths: the compiled loop and IDAS (tests/conftest.py).
+pytestmark = pytest.mark.usefixtures("both_paths")
+
 KRAKEN = dict(free_speed=6000 * 2 * math.pi / 60, stall_torque=7.09, stall_current=366.0, free_current=2.0)
 
 
@@ -219,9 +222,10 @@ def test_an_arms_peaks_searched_in_speed_are_the_refinements_in_time_or_beyond(r
     # speed, which rises all the way to the target, so their peaks are searched in speed, with
     # no re-integration.  The refinement in time, a second method, closes in on the same kink
     # (the limit letting go) to REFINE_RTOL, from inside: the search's is the more extreme.
-    # (From 150:1 the arm slows as it nears the top, and its peaks are refined in time.)
+    # (From 150:1 the arm slows as it nears the top, and its peaks are refined in time.)  IDAS's
+    # time windows both times (the compiled run searches its own samples in speed the same way).
     mech = everycalc.load(MODELS / "arm_neo.toml")
-    sim = everycalc.Simulator(mech)
+    sim = everycalc.Simulator(mech, compiled=False)
     p = mech.dae.parameters(**{"gearbox.ratio": ratio})
     searched = sim.run(p)
     sim.currents_of_speed = False

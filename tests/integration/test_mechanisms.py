@@ -10,6 +10,9 @@ import everycalc
 from tests.conftest import MODELS, RPM
 from tests.integration.test_electrical import hand_model
 
+# Every test here through both paths: the compiled loop and IDAS (tests/conftest.py).
+pytestmark = pytest.mark.usefixtures("both_paths")
+
 G0 = 9.80665
 NEO = dict(free_speed=5676 * RPM, stall_torque=2.6, stall_current=105.0, free_current=1.8)
 

@@ -7,6 +7,9 @@ import pytest
 import everycalc
 from tests.conftest import FOOT, LBF, MODELS
 
+# Every test here through both paths: the compiled loop and IDAS (tests/conftest.py).
+pytestmark = pytest.mark.usefixtures("both_paths")
+
 
 @pytest.fixture(scope="module")
 def case_a():

@@ -1,0 +1,137 @@
+"""The single solve compiled: the run from rest to the target as one call into C.
+
+IDAS is the general engine (time windows, brownouts, folds, marches, sensitivities),
+but each of its steps costs about 3 us through CasADi, and the solves' hundreds of
+steps made a single solve no faster than a scipy script of the same physics.  For
+the ordinary run (the drive starts, moves the target quantity up to its target,
+and nothing folds) the same DAE is integrated here by Dormand-Prince 5(4) in a
+small C loop (native_driver.c) around the CasADi-generated stage function, the
+algebraic loop solved at every stage by Newton's method: about 1.5 us a step, and
+at rtol 1e-10 closer to the exact time than IDAS at 1e-8 (5e-11 against 6e-9 on the
+bundled models).  The library is built once per model structure with gcc and kept
+in the on-disk cache (compiled.py); parameters are inputs, so any values reuse it.
+
+The caller (transient.Simulator) uses the answer only where it can vouch for it
+(see Simulator._native): otherwise, or without a C compiler, the run goes to IDAS.
+"""
+from __future__ import annotations
+
+import ctypes
+import importlib.resources
+import os
+
+import casadi as ca
+import numpy as np
+
+from ..mechanism import Mechanism
+from .compiled import shared_library
+from .evaluate import Evaluator
+
+RTOL = 1e-10            # per step: lands 5e-11 from the exact time on the bundled models
+ABSTOL_FRACTION = 1e-2  # of rtol, on the largest size each state has had (as the IDAS windows')
+FLOOR = 1e-12           # of each state's scale: the least size its absolute tolerance is taken of
+MAX_STEPS = 5_000       # attempts, 2-8 ms; more, and IDAS takes the run over
+STIFF = 3_000           # the run's expected length in time constants past which it is left to IDAS:
+                        # an explicit method's steps are held to a few time constants (a 4000:1 arm
+                        # took 20,000 of them), an implicit one's are not
+NEWTON = 1              # Newton steps a call of the stage function
+ROUNDS = 8              # calls at most a stage, until Newton's last step is under CONVERGED
+CONVERGED = 1e-12       # relative to z (as the traces' samples: Integrators.converged)
+JUMP = 0.1              # the most a stage's z may move from the stage before's, relative (native_driver.c)
+FIRST_STEP = 1e-6       # of the time scale; the step control grows it fivefold a step
+T_MAX = 1e6             # time scales: a run that has not got there by then stalls short of it
+
+_REAL = ctypes.POINTER(ctypes.c_double)
+
+
+def enabled() -> bool:
+    """EVERYCALC_NATIVE=0 sends every run to IDAS (the tests of the IDAS path use it)."""
+    return os.environ.get("EVERYCALC_NATIVE", "1") != "0"
+
+
+class NativeRuns:
+    """The compiled run of one mechanism; ``available`` False where it could not be built."""
+
+    def __init__(self, mech: Mechanism, ev: Evaluator, figure_slopes: ca.Function, build: bool = True):
+        """``figure_slopes``: Integrators.figure_slopes, the point solve of the search for
+        peaks in speed (peak_search.py), compiled here beside the stage function."""
+        self.mech, self.ev, dae = mech, ev, mech.dae
+        self._slopes = ca.Function("slopes", figure_slopes.sx_in(), figure_slopes.call(figure_slopes.sx_in()))
+        self.nx, self.nz, self.ny = len(dae.x), len(dae.z), len(ev.OUTPUTS)
+        self._lib = None
+        library = shared_library(self._source(), "everycalc_native", build)
+        if library is not None:
+            lib = ctypes.CDLL(str(library))
+            lib.ec_solve.restype = ctypes.c_int
+            # p, x0, z0, floor; i_target, i_speed; target, rtol, h0, t_max; max_steps; ts, xs, zs, ys; n
+            lib.ec_solve.argtypes = ([_REAL] * 4 + [ctypes.c_int] * 2 + [ctypes.c_double] * 4 + [ctypes.c_int]
+                                     + [_REAL] * 4 + [ctypes.POINTER(ctypes.c_int)])
+            # p, n, rows; a, b, ya, yb, za, zb; v_end; top
+            lib.ec_peaks.restype = ctypes.c_int
+            lib.ec_peaks.argtypes = ([_REAL, ctypes.c_int, ctypes.POINTER(ctypes.c_int)] + [_REAL] * 6
+                                     + [ctypes.c_double, _REAL])
+            self._lib = lib
+            cap = MAX_STEPS + 2
+            self._t, self._x = np.empty(cap), np.empty((cap, self.nx))
+            self._z, self._y = np.empty((cap, max(self.nz, 1))), np.empty((cap, self.ny))
+            self._n = ctypes.c_int()
+            self._out = [a.ctypes.data_as(_REAL) for a in (self._t, self._x, self._z, self._y)]
+
+    @property
+    def available(self) -> bool:
+        return self._lib is not None
+
+    def _stage(self) -> ca.Function:
+        """(x, z guess, p) -> (dx/dt, z after NEWTON steps, the last step relative to z)."""
+        dae, ev = self.mech.dae, self.ev
+        x, zg, p = ca.SX.sym("x", self.nx), ca.SX.sym("z", self.nz), ca.SX.sym("p", len(dae.p))
+        g = ca.Function("g", [dae.xs, dae.zs, dae.ps], [dae.algs, ca.jacobian(dae.algs, dae.zs)])
+        z, step = zg, ca.SX(0)
+        for _ in range(NEWTON if self.nz else 0):
+            r, jac = g(x, z, p)
+            dz = ca.solve(jac, r)
+            z, step = z - dz, ca.mmax(ca.fabs(dz) / (1 + ca.fabs(z)))
+        ode = ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])
+        return ca.Function("stage", [x, zg, p], [ode(x, z, p), z, step])
+
+    def _outputs(self) -> ca.Function:
+        """(x, z, p) -> the outputs (Evaluator.OUTPUTS), at the accepted points only."""
+        dae = self.mech.dae
+        x, z, p = ca.SX.sym("x", self.nx), ca.SX.sym("z", self.nz), ca.SX.sym("p", len(dae.p))
+        return ca.Function("outputs", [x, z, p], [self.ev.outputs_fn(x, z, p)])
+
+    def _source(self) -> str:
+        functions = [self._stage(), self._outputs(), self._slopes]
+        gen = ca.CodeGenerator("stage.c", {"with_header": False})
+        for f in functions:
+            gen.add(f)
+        defines = {"NX": self.nx, "NZ": self.nz, "NY": self.ny, "WORK_IW": max(f.sz_iw() for f in functions),
+                   "WORK_W": max(f.sz_w() for f in functions), "ROUNDS": ROUNDS, "CONVERGED": repr(CONVERGED),
+                   "ABSTOL_FRACTION": repr(ABSTOL_FRACTION), "JUMP": repr(JUMP)}
+        driver = importlib.resources.files("everycalc.studies").joinpath("native_driver.c").read_text()
+        return gen.dump() + "".join(f"#define {k} {v}\n" for k, v in defines.items()) + driver
+
+    def __call__(self, p, x0, z0, scale, i_target: int, target: float, t_char: float):
+        """(code, t, X, Z, Y) of the run from (x0, z0) at rest: code 0 where the target
+        is reached (its sample last), else why not (native_driver.c's codes)."""
+        floor = FLOOR * np.asarray(scale[:self.nx], dtype=float)
+        args = [np.ascontiguousarray(a, dtype=float) for a in (p, x0, z0 if self.nz else np.zeros(1), floor)]
+        code = self._lib.ec_solve(*(a.ctypes.data_as(_REAL) for a in args), i_target, self.ev.i_speed, target, RTOL,
+                                  FIRST_STEP * t_char, T_MAX * t_char, MAX_STEPS, *self._out, ctypes.byref(self._n))
+        n = self._n.value
+        return (code, self._t[:n].copy(), self._x[:n].T.copy(), self._z[:n, :self.nz].T.copy(),
+                self._y[:n].T.copy())
+
+    def peaks(self, p, rows, a, b, ya, yb, za, zb, v_end: float) -> np.ndarray | None:
+        """The largest value of figure rows[k] in each bracket [a[k], b[k]] of speed
+        (peak_search.py's search, in C), or None where it gives up (the caller then
+        leaves the run to IDAS)."""
+        n = len(rows)
+        top = np.empty(n)
+        cols = lambda zz: np.ascontiguousarray(np.asarray(zz, dtype=float).T if self.nz else np.zeros((n, 1)))  # noqa: E731
+        arrays = [np.ascontiguousarray(x, dtype=float) for x in (p, a, b, ya, yb)] + [cols(za), cols(zb)]
+        r = np.ascontiguousarray(rows, dtype=np.intc)
+        pp, aa, bb, yya, yyb, zza, zzb = (x.ctypes.data_as(_REAL) for x in arrays)
+        code = self._lib.ec_peaks(pp, n, r.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), aa, bb, yya, yyb, zza, zzb,
+                                  v_end, top.ctypes.data_as(_REAL))
+        return None if code else top

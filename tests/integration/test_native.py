@@ -1,0 +1,82 @@
+"""The compiled loop (studies/native.py) against IDAS at rtol 1e-12, a second integrator:
+the bundled models and variants of them, and where it hands a run to IDAS."""
+import numpy as np
+import pytest
+
+import everycalc
+from everycalc.cli.common import native_stderr_quiet
+from everycalc.studies import native
+from tests.conftest import MODELS
+
+VARIANTS = [
+    ("case_a_drivetrain.toml", {}), ("case_a_drivetrain.toml", {"gearbox.ratio": 8.0}),
+    ("case_b_elevator.toml", {}), ("case_b_elevator.toml", {"gearbox.ratio": 60.0}),
+    ("case_c_sprint.toml", {}), ("case_c_sprint.toml", {"load.mass": 30.0}),
+    ("elevator_kraken.toml", {}), ("elevator_kraken.toml", {"gearbox.ratio": 20.0, "battery.resistance": 0.03}),
+    ("elevator_kraken.toml", {"controller.current_limit": 40.0}),
+    ("arm_neo.toml", {}), ("arm_neo.toml", {"gearbox.ratio": 30.0}), ("arm_neo.toml", {"gearbox.ratio": 100.0}),
+]
+
+
+def used_idas(sim) -> bool:
+    """Whether IDAS ran: its integrators are built on first use (the search in speed
+    builds only the point solves it shares with them)."""
+    return any(k in sim.integrators.__dict__ for k in ("in_distance", "window", "last"))
+
+
+@pytest.mark.parametrize("path,overrides", VARIANTS)
+def test_the_compiled_run_is_idas_at_rtol_1e_12(path, overrides):
+    mech = everycalc.load(MODELS / path)
+    p = mech.dae.parameters(**overrides)
+    sim = everycalc.Simulator(mech, compiled=True)
+    with native_stderr_quiet():
+        fast = sim.run(p)
+        tight = everycalc.Simulator(mech, rtol=1e-12).run(p)
+    if not sim._native_runs.available:
+        pytest.skip("no C compiler here: every run goes to IDAS")
+    assert not used_idas(sim)
+    assert fast.reached and fast.notes == tight.notes
+    assert fast.time_to_target == pytest.approx(tight.time_to_target, rel=1e-9)   # achieved: under 5e-10
+    assert fast.final_speed == pytest.approx(tight.final_speed, rel=1e-8)
+    for key in ("peak_current", "peak_supply_current", "min_bus_voltage"):
+        assert getattr(fast, key) == pytest.approx(getattr(tight, key), rel=1e-9)
+    tr = fast.traces
+    assert tr["time"][0] == 0 and tr["time"][-1] == fast.time_to_target and np.all(np.diff(tr["time"]) > 0)
+    assert tr["position" if mech.target.kind == "position" else "speed"][-1] == pytest.approx(mech.target.value,
+                                                                                              rel=1e-13)
+
+
+def test_a_run_the_compiled_loop_cannot_vouch_for_goes_to_idas():
+    # 0.2 ohm behind Case C's motors with a 20 A limit: the bus folds at speed (a brownout),
+    # which only IDAS's windows follow onto the full-duty state (test_limits_and_failures.py).
+    mc = dict(free_speed=556.0619, stall_torque=4.86, stall_current=266.0, free_current=5.4, count=2)
+    spec = {"name": "sprint", "kind": "linear", "motor": mc, "gearbox": {"ratio": 5.0, "efficiency": 0.9},
+            "battery": {"resistance": 0.2}, "controller": {"stator_current_limit": 20.0},
+            "drive": {"radius": 0.0635}, "load": {"mass": 150.0}, "target": {"distance": 15.0}}
+    mech = everycalc.Mechanism.from_dict(spec)
+    sim = everycalc.Simulator(mech, compiled=True)
+    with native_stderr_quiet():
+        res = sim.run()
+    assert used_idas(sim)
+    assert any("brownout" in n for n in res.notes)
+
+
+def test_a_fold_the_compiled_loop_steps_across_is_noticed():
+    # The Kraken elevator at 20:1 on 0.04 ohm: the limited branch folds 1 ms in.  Newton's steps
+    # from the stage before carry z across onto the full-duty branch with no complaint (the bus
+    # 6.10 V, under E/2 = 6.25 V): that is the sign, and IDAS's windows then follow the brownout.
+    mech = everycalc.load(MODELS / "elevator_kraken.toml")
+    sim = everycalc.Simulator(mech, compiled=True)
+    with native_stderr_quiet():
+        res = sim.run(mech.dae.parameters(**{"gearbox.ratio": 20.0, "battery.resistance": 0.04}))
+    assert used_idas(sim)
+    assert res.reached and "brownout" in res.notes[0] and "to 6.102 V" in res.notes[0]
+
+
+def test_it_can_be_turned_off(monkeypatch):
+    monkeypatch.setenv("EVERYCALC_NATIVE", "0")
+    assert not native.enabled()
+    sim = everycalc.Simulator(everycalc.load(MODELS / "case_b_elevator.toml"))
+    with native_stderr_quiet():
+        sim.run()
+    assert used_idas(sim) and sim._native_runs is None
