@@ -1,7 +1,11 @@
 """The time to target as a differentiable function of the parameters.
 
-The derivative comes from the sensitivity equations integrated beside the motion
-by IDAS, written out here as one augmented DAE:
+Where the compiled loop followed the run (native.py), the forward sensitivity
+equations below, for every parameter at once, are stepped with the motion in C by
+the same Dormand-Prince steps, their errors controlled like the states', and the
+crossing gives dT/dp as below (agreeing with the IDAS way to 1e-9 on the bundled
+models).  Otherwise the derivative comes from the sensitivity equations integrated
+beside the motion by IDAS, written out here as one augmented DAE:
     dX_p/ds = f_x X_p + f_z Z_p + f_p D,    0 = g_x X_p + g_z Z_p + g_p D
 for a few parameter directions D (the columns of ``directions``).  Written out, IDAS
 controls their error like the states' and runs them in its value mode: CasADi's own
@@ -173,7 +177,15 @@ class TimeDerivative:
                               "across the jump is not computed")
         start = self.sim.probe(p)
         ev, target, nx = self.ev, self.mech.target, len(self.dae.x)
-        scale, horizon, _, _ = self.sim.scales(start)
+        scale, horizon, t_char, _ = self.sim.scales(start)
+        if transient is None and self.sim.compiled_last:
+            # The compiled loop followed this run: the sensitivity equations stepped with it, in C
+            # (native.py), every parameter at once, then the crossing as below.
+            k = self.I.target_index
+            code, _, x_end, S, y_end = self.sim._native_runs.sensitivities(p, ev.state(), start.z, scale, k,
+                                                                          target.value, t_char)
+            if code == 0:
+                return tr, -S[k] / (x_end[ev.i_speed] if target.kind == "position" else y_end[0]), None
         D, size = self.directions(p, tr, start.z)
         if D.shape[1] == 0:
             return tr, np.zeros(self.n_p), None

@@ -44,6 +44,12 @@ T_MAX = 1e6             # time scales: a run that has not got there by then stal
 _REAL = ctypes.POINTER(ctypes.c_double)
 
 
+def _dense(f: ca.Function) -> ca.Function:
+    """f with every input and output dense."""
+    args = [ca.SX.sym(f.name_in(i), f.size1_in(i), f.size2_in(i)) for i in range(f.n_in())]
+    return ca.Function(f.name(), args, [ca.densify(o) for o in f.call(args)])
+
+
 def enabled() -> bool:
     """EVERYCALC_NATIVE=0 sends every run to IDAS (the tests of the IDAS path use it)."""
     return os.environ.get("EVERYCALC_NATIVE", "1") != "0"
@@ -70,7 +76,10 @@ class NativeRuns:
             lib.ec_peaks.restype = ctypes.c_int
             lib.ec_peaks.argtypes = ([_REAL, ctypes.c_int, ctypes.POINTER(ctypes.c_int)] + [_REAL] * 6
                                      + [ctypes.c_double, _REAL])
+            lib.ec_solve_sens.restype = ctypes.c_int
+            lib.ec_solve_sens.argtypes = lib.ec_solve.argtypes
             self._lib = lib
+            self._sens_buffers = None
             cap = MAX_STEPS + 2
             self._t, self._x = np.empty(cap), np.empty((cap, self.nx))
             self._z, self._y = np.empty((cap, max(self.nz, 1))), np.empty((cap, self.ny))
@@ -100,8 +109,30 @@ class NativeRuns:
         x, z, p = ca.SX.sym("x", self.nx), ca.SX.sym("z", self.nz), ca.SX.sym("p", len(dae.p))
         return ca.Function("outputs", [x, z, p], [self.ev.outputs_fn(x, z, p)])
 
+    def _sens_stage(self) -> ca.Function:
+        """The stage of the run with its sensitivities: x_all = [x; vec(S)], S = dx/dp
+        (nx by n_p), -> (d(x_all)/dt, z, Newton's last step), where
+            dS/dt = (f_x + f_z dz/dx) S + (f_p + f_z dz/dp),  dz/d. = -g_z^-1 g_.
+        (z following (x, p) through 0 = alg: the implicit function theorem), the
+        forward sensitivity equations, stepped with the motion."""
+        dae, nx, n_p = self.mech.dae, self.nx, len(self.mech.dae.p)
+        f_x, f_p = ca.jacobian(dae.odes, dae.xs), ca.jacobian(dae.odes, dae.ps)
+        if self.nz:
+            g_z, f_z = ca.jacobian(dae.algs, dae.zs), ca.jacobian(dae.odes, dae.zs)
+            f_x = f_x - f_z @ ca.solve(g_z, ca.jacobian(dae.algs, dae.xs))
+            f_p = f_p - f_z @ ca.solve(g_z, ca.jacobian(dae.algs, dae.ps))
+        rates = ca.Function("sens_rates", [dae.xs, dae.zs, dae.ps], [f_x, f_p])
+        xa, zg, p = ca.SX.sym("x", nx * (1 + n_p)), ca.SX.sym("z", self.nz), ca.SX.sym("p", n_p)
+        xdot, z, step = self._stage()(xa[:nx], zg, p)
+        A, B = rates(xa[:nx], z, p)
+        S = ca.reshape(xa[nx:], nx, n_p)
+        return ca.Function("sens_stage", [xa, zg, p], [ca.vertcat(xdot, ca.vec(A @ S + B)), z, step])
+
     def _source(self) -> str:
-        functions = [self._stage(), self._outputs(), self._slopes]
+        n_all = self.nx * (1 + len(self.mech.dae.p))
+        # Dense outputs: generated code writes a sparse output's nonzeros only, and the C reads
+        # vectors whole (a sensitivity that is zero by structure came back as stale memory).
+        functions = [_dense(f) for f in (self._stage(), self._sens_stage(), self._outputs(), self._slopes)]
         gen = ca.CodeGenerator("stage.c", {"with_header": False})
         for f in functions:
             gen.add(f)
@@ -109,7 +140,14 @@ class NativeRuns:
                    "WORK_W": max(f.sz_w() for f in functions), "ROUNDS": ROUNDS, "CONVERGED": repr(CONVERGED),
                    "ABSTOL_FRACTION": repr(ABSTOL_FRACTION), "JUMP": repr(JUMP)}
         driver = importlib.resources.files("everycalc.studies").joinpath("native_driver.c").read_text()
-        return gen.dump() + "".join(f"#define {k} {v}\n" for k, v in defines.items()) + driver
+        head, rest = driver.split("-- loop begin -- */", 1)
+        loop, tail = rest.split("/* -- loop end -- */", 1)
+        copies = [f"#define N {self.nx}\n#define NE {self.nx}\n#define STAGE stage\n#define NAME(f) f\n" + loop,
+                  f"#undef N\n#undef NE\n#undef STAGE\n#undef NAME\n#define N {n_all}\n#define NE {n_all}\n"
+                  "#define STAGE sens_stage\n"
+                  "#define NAME(f) f##_sens\n" + loop]
+        return (gen.dump() + "".join(f"#define {k} {v}\n" for k, v in defines.items()) + head + "-- loop begin -- */\n"
+                + "".join(copies) + tail)
 
     def __call__(self, p, x0, z0, scale, i_target: int, target: float, t_char: float):
         """(code, t, X, Z, Y) of the run from (x0, z0) at rest: code 0 where the target
@@ -135,3 +173,31 @@ class NativeRuns:
         code = self._lib.ec_peaks(pp, n, r.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), aa, bb, yya, yyb, zza, zzb,
                                   v_end, top.ctypes.data_as(_REAL))
         return None if code else top
+
+    def sensitivities(self, p, x0, z0, scale, i_target: int, target: float, t_char: float):
+        """(code, the end state x, its sensitivities dx/dp there (nx by n_p), the outputs
+        there) of the run from (x0, z0) at rest, the sensitivity equations stepped with
+        it: the steps and the crossing are the run's own (the error is measured on x)."""
+        n_p = len(self.mech.dae.p)
+        n_all = self.nx * (1 + n_p)
+        if self._sens_buffers is None:
+            cap = MAX_STEPS + 2
+            bufs = (np.empty(cap), np.empty((cap, n_all)), np.empty((cap, max(self.nz, 1))), np.empty((cap, self.ny)))
+            self._sens_buffers = (bufs, [a.ctypes.data_as(_REAL) for a in bufs])
+        (t, x, z, y), out = self._sens_buffers
+        # The sensitivities' errors measured like the states' (the steps then differ from the
+        # run's a little: its time moves by ~1e-10), absolutely against the size dx_i/dp_j has
+        # where p_j matters, x_i / p_j (per unit of p_j where it is zero): a component that
+        # stays at rounding (a parameter the motion hardly feels) must not hold the steps up.
+        x_scale = np.asarray(scale[:self.nx], dtype=float)
+        size = np.abs(np.asarray(p, dtype=float))
+        size[size == 0] = 1.0
+        floor = np.concatenate([FLOOR * x_scale, (x_scale[:, None] / size[None, :]).T.ravel()])
+        xa = np.concatenate([np.asarray(x0, dtype=float), np.zeros(self.nx * n_p)])  # x0 does not depend on p
+        args = [np.ascontiguousarray(a, dtype=float) for a in (p, xa, z0 if self.nz else np.zeros(1), floor)]
+        code = self._lib.ec_solve_sens(*(a.ctypes.data_as(_REAL) for a in args), i_target, self.ev.i_speed, target,
+                                       RTOL, FIRST_STEP * t_char, T_MAX * t_char, MAX_STEPS, *out,
+                                       ctypes.byref(self._n))
+        last = self._n.value - 1
+        end = x[last]
+        return code, t[last], end[:self.nx].copy(), end[self.nx:].reshape(n_p, self.nx).T.copy(), y[last].copy()

@@ -26,24 +26,35 @@ typedef struct {
     casadi_real w[WORK_W + 1];
 } Ctx;
 
+static const double A21 = 1. / 5, A31 = 3. / 40, A32 = 9. / 40, A41 = 44. / 45, A42 = -56. / 15,
+    A43 = 32. / 9, A51 = 19372. / 6561, A52 = -25360. / 2187, A53 = 64448. / 6561, A54 = -212. / 729,
+    A61 = 9017. / 3168, A62 = -355. / 33, A63 = 46732. / 5247, A64 = 49. / 176, A65 = -5103. / 18656,
+    B1 = 35. / 384, B3 = 500. / 1113, B4 = 125. / 192, B5 = -2187. / 6784, B6 = 11. / 84,
+    E1 = 71. / 57600, E3 = -71. / 16695, E4 = 71. / 1920, E5 = -17253. / 339200, E6 = 22. / 525,
+    E7 = -1. / 40;
+
+/* -- the loop: native.py puts it here twice, for the run (N = NE = NX) and for the run with
+ * its sensitivities to the parameters (N = NX (1 + n_p), the error measured on the NX states
+ * alone, NAME(f) f##_sens).  -- loop begin -- */
+
 /* dx/dt at x, z solved from its guess (updated in place), the outputs in y if given:
  * 0 if Newton's steps settled, no further than JUMP (relative) from the guess, and
  * every figure is finite.  A stage's z is the stage before's moved a little: a root
  * further away is another branch of the loop (past a fold, the full-duty state),
  * which the step must not cross into unnoticed; smaller steps then either keep to
  * the branch or vanish at the fold, and IDAS takes the run over. */
-static int rates(Ctx* c, const casadi_real* x, casadi_real* z, casadi_real* xdot, casadi_real* y) {
+static int NAME(rates)(Ctx* c, const casadi_real* x, casadi_real* z, casadi_real* xdot, casadi_real* y) {
     casadi_real step, znew[NZ + 1], guess[NZ + 1];
     const casadi_real* arg[3] = {x, z, c->p};
     casadi_real* res[3] = {xdot, znew, &step};
     memcpy(guess, z, sizeof(casadi_real) * NZ);
     for (int k = 0; k < ROUNDS; ++k) {
-        if (stage(arg, res, c->iw, c->w, 0)) return 1;
+        if (STAGE(arg, res, c->iw, c->w, 0)) return 1;
         memcpy(z, znew, sizeof(casadi_real) * NZ);
         if (step < CONVERGED) {
             for (int i = 0; i < NZ; ++i)
                 if (!(fabs(z[i] - guess[i]) <= JUMP * (1 + fabs(guess[i])))) return 1;
-            for (int i = 0; i < NX; ++i)
+            for (int i = 0; i < N; ++i)
                 if (!isfinite(xdot[i])) return 1;
             if (y) {
                 casadi_real* out[1] = {y};
@@ -57,41 +68,34 @@ static int rates(Ctx* c, const casadi_real* x, casadi_real* z, casadi_real* xdot
     return 1;
 }
 
-static const double A21 = 1. / 5, A31 = 3. / 40, A32 = 9. / 40, A41 = 44. / 45, A42 = -56. / 15,
-    A43 = 32. / 9, A51 = 19372. / 6561, A52 = -25360. / 2187, A53 = 64448. / 6561, A54 = -212. / 729,
-    A61 = 9017. / 3168, A62 = -355. / 33, A63 = 46732. / 5247, A64 = 49. / 176, A65 = -5103. / 18656,
-    B1 = 35. / 384, B3 = 500. / 1113, B4 = 125. / 192, B5 = -2187. / 6784, B6 = 11. / 84,
-    E1 = 71. / 57600, E3 = -71. / 16695, E4 = 71. / 1920, E5 = -17253. / 339200, E6 = 22. / 525,
-    E7 = -1. / 40;
-
 /* One step of length h from x (rates k1): the 5th-order state xn, its error estimate,
  * the rates k7, z and the outputs y at xn; nonzero if a stage's Newton steps did not settle. */
-static int dp_step(Ctx* c, const casadi_real* x, const casadi_real* k1, casadi_real* z, double h,
+static int NAME(dp_step)(Ctx* c, const casadi_real* x, const casadi_real* k1, casadi_real* z, double h,
                    casadi_real* xn, casadi_real* err, casadi_real* k7, casadi_real* y) {
-    casadi_real k2[NX], k3[NX], k4[NX], k5[NX], k6[NX], s[NX];
+    casadi_real k2[N], k3[N], k4[N], k5[N], k6[N], s[N];
     int i;
-    for (i = 0; i < NX; ++i) s[i] = x[i] + h * A21 * k1[i];
-    if (rates(c, s, z, k2, 0)) return 1;
-    for (i = 0; i < NX; ++i) s[i] = x[i] + h * (A31 * k1[i] + A32 * k2[i]);
-    if (rates(c, s, z, k3, 0)) return 1;
-    for (i = 0; i < NX; ++i) s[i] = x[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
-    if (rates(c, s, z, k4, 0)) return 1;
-    for (i = 0; i < NX; ++i) s[i] = x[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
-    if (rates(c, s, z, k5, 0)) return 1;
-    for (i = 0; i < NX; ++i)
+    for (i = 0; i < N; ++i) s[i] = x[i] + h * A21 * k1[i];
+    if (NAME(rates)(c, s, z, k2, 0)) return 1;
+    for (i = 0; i < N; ++i) s[i] = x[i] + h * (A31 * k1[i] + A32 * k2[i]);
+    if (NAME(rates)(c, s, z, k3, 0)) return 1;
+    for (i = 0; i < N; ++i) s[i] = x[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
+    if (NAME(rates)(c, s, z, k4, 0)) return 1;
+    for (i = 0; i < N; ++i) s[i] = x[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
+    if (NAME(rates)(c, s, z, k5, 0)) return 1;
+    for (i = 0; i < N; ++i)
         s[i] = x[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
-    if (rates(c, s, z, k6, 0)) return 1;
-    for (i = 0; i < NX; ++i) xn[i] = x[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i]);
-    if (rates(c, xn, z, k7, y)) return 1;
-    for (i = 0; i < NX; ++i)
+    if (NAME(rates)(c, s, z, k6, 0)) return 1;
+    for (i = 0; i < N; ++i) xn[i] = x[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i]);
+    if (NAME(rates)(c, xn, z, k7, y)) return 1;
+    for (i = 0; i < N; ++i)
         err[i] = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
     return 0;
 }
 
-static void keep(int n, double t, const casadi_real* x, const casadi_real* z, const casadi_real* y,
+static void NAME(keep)(int n, double t, const casadi_real* x, const casadi_real* z, const casadi_real* y,
                  double* ts, double* xs, double* zs, double* ys) {
     ts[n] = t;
-    memcpy(xs + (size_t)n * NX, x, sizeof(casadi_real) * NX);
+    memcpy(xs + (size_t)n * N, x, sizeof(casadi_real) * N);
     if (NZ) memcpy(zs + (size_t)n * NZ, z, sizeof(casadi_real) * NZ);
     memcpy(ys + (size_t)n * NY, y, sizeof(casadi_real) * NY);
 }
@@ -108,29 +112,29 @@ static void keep(int n, double t, const casadi_real* x, const casadi_real* z, co
  * absolute ABSTOL_FRACTION of that times the largest size it has had (floor[i] at
  * least): a speed creeping at 1e-9 of the free speed is followed to rtol of itself,
  * as the time windows rescale theirs (windows.py). */
-int ec_solve(const double* p, const double* x0, const double* z0, const double* floor, int i_target, int i_speed,
+int NAME(ec_solve)(const double* p, const double* x0, const double* z0, const double* floor, int i_target, int i_speed,
              double target, double rtol, double h0, double t_max, int max_steps,
              double* ts, double* xs, double* zs, double* ys, int* n) {
     Ctx c;
-    casadi_real x[NX], z[NZ + 1], k1[NX], xn[NX], err[NX], k7[NX], z_acc[NZ + 1], y[NY], top[NX];
+    casadi_real x[N], z[NZ + 1], k1[N], xn[N], err[N], k7[N], z_acc[NZ + 1], y[NY], top[N];
     double t = 0, h = h0;
     c.p = p;
-    memcpy(x, x0, sizeof(casadi_real) * NX);
-    for (int i = 0; i < NX; ++i) top[i] = EC_MAX(fabs(x0[i]), floor[i]);
+    memcpy(x, x0, sizeof(casadi_real) * N);
+    for (int i = 0; i < NE; ++i) top[i] = EC_MAX(fabs(x0[i]), floor[i]);
     memcpy(z, z0, sizeof(casadi_real) * NZ);
     *n = 0;
-    if (rates(&c, x, z, k1, y)) return 2;
-    keep((*n)++, t, x, z, y, ts, xs, zs, ys);
+    if (NAME(rates)(&c, x, z, k1, y)) return 2;
+    NAME(keep)((*n)++, t, x, z, y, ts, xs, zs, ys);
     for (int steps = 0; steps < max_steps; ++steps) {
         if (!(h > 1e-14 * EC_MAX(t, h0))) return 3;
         memcpy(z_acc, z, sizeof(casadi_real) * NZ);
-        if (dp_step(&c, x, k1, z, h, xn, err, k7, y)) {
+        if (NAME(dp_step)(&c, x, k1, z, h, xn, err, k7, y)) {
             memcpy(z, z_acc, sizeof(casadi_real) * NZ);
             h *= 0.25;
             continue;
         }
         double e = 0;
-        for (int i = 0; i < NX; ++i)
+        for (int i = 0; i < NE; ++i)
             e = EC_MAX(e, fabs(err[i]) / (rtol * (ABSTOL_FRACTION * EC_MAX(top[i], fabs(xn[i]))
                                                   + EC_MAX(fabs(x[i]), fabs(xn[i])))));
         if (!(e <= 1)) {
@@ -145,24 +149,26 @@ int ec_solve(const double* p, const double* x0, const double* z0, const double* 
                 hx = hi - s_hi * (hi - lo) / (s_hi - s_lo);
                 if (!(hx > 0 && hx <= h)) hx = 0.5 * (lo + hi);
                 memcpy(z, z_acc, sizeof(casadi_real) * NZ);
-                if (dp_step(&c, x, k1, z, hx, xn, err, k7, y)) return 3;
+                if (NAME(dp_step)(&c, x, k1, z, hx, xn, err, k7, y)) return 3;
                 lo = hi; s_lo = s_hi; hi = hx; s_hi = xn[i_target] - target;
             }
             if (!(fabs(s_hi) <= 1e-13 * fabs(target))) return 3;
-            keep((*n)++, t + hx, xn, z, y, ts, xs, zs, ys);
+            NAME(keep)((*n)++, t + hx, xn, z, y, ts, xs, zs, ys);
             return 0;
         }
         t += h;
-        memcpy(x, xn, sizeof(casadi_real) * NX);
-        memcpy(k1, k7, sizeof(casadi_real) * NX);
+        memcpy(x, xn, sizeof(casadi_real) * N);
+        memcpy(k1, k7, sizeof(casadi_real) * N);
         if (x[i_speed] < top[i_speed] * (1 - 1e-9)) return 5;
-        for (int i = 0; i < NX; ++i) top[i] = EC_MAX(top[i], fabs(x[i]));
-        keep((*n)++, t, x, z, y, ts, xs, zs, ys);
+        for (int i = 0; i < NE; ++i) top[i] = EC_MAX(top[i], fabs(x[i]));
+        NAME(keep)((*n)++, t, x, z, y, ts, xs, zs, ys);
         if (t > t_max) return 4;
         h *= EC_MIN(5.0, 0.9 * pow(EC_MAX(e, 1e-10), -0.2));
     }
     return 1;
 }
+
+/* -- loop end -- */
 
 /* -- Peaks between samples: peak_search.py's search, in C ----------------------------------
  * slopes(v, z guess, p) -> (the figures |motor current|, |supply current|, -bus at rest but

@@ -17,7 +17,7 @@ On the Kraken elevator the two kinks took 37 bisection steps each; they take 10.
 
 Every point is solved from both ends' z (Newton steps from each): where they part
 onto two roots of the algebraic loop (next to a fold) the figure is no function of
-the speed there and the search says so (None): the caller refines in time.
+the speed there and the search says so (False): the caller refines in time.
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ import numpy as np
 
 from .integrators import Run
 
-SEARCH = 100            # steps at most: every other one cuts a bracket to 3/4 or less (1e-14 of it)
+SEARCH = 100            # steps at most (each cut to 3/4 at worst: 3e-13 of the bracket)
 RETRIES = 4             # more rounds of Newton steps for a point not yet at rounding (across a kink)
 CONVERGED = 1e-12       # Newton's last step, relative to z, at which z is solved
 SAME_ROOT = 1e-9        # two Newton solutions closer than this (relative) are one root

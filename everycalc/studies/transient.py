@@ -77,10 +77,11 @@ class Simulator:
         """``compiled``: run ordinary solves through the compiled loop (native.py), built
         with gcc on first use and cached on disk; None: unless EVERYCALC_NATIVE=0.  Either
         way IDAS takes every run the compiled loop cannot vouch for.  A non-default
-        ``rtol`` asks for IDAS (tests of its tolerance, sensitivities' references)."""
+        ``rtol`` under the compiled loop's own (1e-10) asks for IDAS (tight references)."""
         self.mech, self.ev = mech, Evaluator(mech)
-        self._compiled = (native.enabled() if compiled is None else compiled) and rtol == 1e-8
+        self._compiled = (native.enabled() if compiled is None else compiled) and rtol >= native.RTOL
         self._native_runs = None
+        self.compiled_last = False   # whether the last run was the compiled loop's (derivatives.py)
         names = mech.dae.p_names
         self._emf = names.index("battery.voltage")
         self._limit = names.index("controller.current_limit") if "controller.current_limit" in names else None
@@ -138,9 +139,11 @@ class Simulator:
             creeping = self._creeps(run, start)
             if creeping:
                 return self._result(run, ts, xs, zs, None, creeping)
+        self.compiled_last = False
         if self._compiled and self.currents_of_speed and not run.notes and horizon < native.STIFF * t_char:
             done = self._native(run, x, start, t_char)
             if done is not None:
+                self.compiled_last = True
                 return done
         try:
             if self.in_distance:
