@@ -78,10 +78,11 @@ def refine_extremes(run: Run, t, X, Z, Y):
     first grid point: that first interval is refined too."""
     r = run.start_rates if run.start_rates is not None else np.zeros(len(run.ev.OUTPUTS))
     leaves_start = [Y[2, 0] * r[2] > 0, Y[3, 0] * r[3] > 0, r[4] < 0]
+    start_rates = np.abs(r[2:5])  # how fast each figure leaves its value at rest
     for level in range(REFINE_LEVELS if run.scale is not None else 0):
         values = np.abs(Y[2:5])
         values[2] = -Y[4]  # the bus: its lowest
-        where = _extreme_intervals(values, level == 0, leaves_start, t)
+        where = _extreme_intervals(values, level == 0, leaves_start, t, start_rates)
         # Not across a brownout's jump (two samples at one time): its extreme is
         # sampled exactly, at the fold, and IDAS cannot integrate through it.
         fine = [f for lo, hi in where if np.all(np.diff(t[lo:hi + 1]) > 0)
@@ -107,14 +108,15 @@ def refine_extremes(run: Run, t, X, Z, Y):
     return t, X, Z, Y
 
 
-def _extreme_intervals(values, first_look: bool, leaves_start, t) -> set[tuple[int, int]]:
+def _extreme_intervals(values, first_look: bool, leaves_start, t, start_rates) -> set[tuple[int, int]]:
     """Brackets that may hide the largest value of a row of ``values``: around
     each peak that stands above both neighbours by more than REFINE_RTOL and
     might, by twice its rise over its lower neighbour, pass the row's largest
     sample (three at most a row; a kink, a limit letting go, closes in ~50x a
     level, a smooth peak faster); and the first interval, where the value rises
     away from the start: once, and again while the start stands above the next
-    sample (down to 1e-15 of the run).  All rows at once: this runs every solve."""
+    sample or rising at its rate at rest it could pass that sample (down to 1e-15
+    of the run).  All rows at once: this runs every solve."""
     out = set()
     d = values[:, 1:] - values[:, :-1]
     if ((d[:, :-1] > 0) & (d[:, 1:] < 0)).any():  # a peak at all? (most runs: none)
@@ -125,6 +127,13 @@ def _extreme_intervals(values, first_look: bool, leaves_start, t) -> set[tuple[i
             j = np.flatnonzero(peak[row]) + 1
             out |= {(i - 1, i + 1) for i in j[np.argsort(-values[row, j])][:3]}
     if len(t) > 1 and t[1] > 1e-15 * t[-1]:
-        if any(rises and (first_look or row[0] >= row[1]) for rises, row in zip(leaves_start, values)):
+        # Again while what it may hide, rising at its rate at rest and falling back just
+        # before the next sample, passes what that sample shows: a 2356:1 arm's battery
+        # current spiked to 10.4 A and fell back to 6.8 A inside the first interval of
+        # the first refinement, and its peak read 6.8 A (an independent review's scipy).
+        hides = [row[0] + rate * t[1] - max(row[0], row[1]) > REFINE_RTOL * (1 + abs(row[1]))
+                 for row, rate in zip(values, start_rates)]
+        if any(rises and (first_look or row[0] >= row[1] or hide)
+               for rises, row, hide in zip(leaves_start, values, hides)):
             out.add((0, 1))
     return out

@@ -240,6 +240,22 @@ def test_an_arms_peaks_searched_in_speed_are_the_refinements_in_time_or_beyond(r
     assert searched.min_bus_voltage == pytest.approx(12 - 0.02 * 2 * 40, rel=2 * SOFTNESS)
 
 
+def test_a_battery_current_spiking_inside_the_first_refined_interval_is_found():
+    # An independent review's case: four NEOs at 2356:1 on an arm, a 2.6 A limit.  The arm is at
+    # speed 0.7 ms in, the limit lets go on the way, and the battery current spikes to N*I_lim
+    # and falls back to 6.8 A inside the first interval of the first refinement: the run read
+    # 6.8 A (its speed then sags as the arm rises, so the peaks are refined in time).
+    neo = dict(free_speed=594.3893300591889, stall_torque=2.6, stall_current=105.0, free_current=1.8, count=4)
+    spec = {"name": "arm", "kind": "rotary", "motor": neo, "gearbox": {"ratio": 2356.0415654566477, "efficiency": 1.0},
+            "battery": {"resistance": 0.000150922179329676, "voltage": 11.26837001581944},
+            "controller": {"stator_current_limit": 2.604628747057934},
+            "load": {"mass": 0.8524279104746324, "cg_distance": 0.23180647877101496, "gravity": True,
+                     "start_angle": -0.6649189622158502}, "target": {"angle": 2.2654311428517704}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    assert res.reached
+    assert res.peak_supply_current == pytest.approx(4 * 2.604628747057934, rel=2 * SOFTNESS)
+
+
 # Cases from the third review's sweep against its own reference (a branch state machine in
 # scipy), each a figure that used to be wrong with no warning.
 
