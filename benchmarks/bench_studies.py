@@ -207,14 +207,18 @@ def main() -> None:
     print("\nSingle solves of every bundled model against a scipy script of the same physics "
           "(RK45, event, rtol 1e-8; medians of paired rounds)")
     from everycalc.cli.common import native_stderr_quiet
+    print("  (EveryCalc: the compiled loop where it answers, studies/native.py; IDAS alone beside it, for scale)")
     for path, script in scripts().items():
         m = everycalc.load(ROOT / "models" / path)
-        s1 = everycalc.Simulator(m)
+        s1, s_idas = everycalc.Simulator(m), everycalc.Simulator(m, compiled=False)
         with native_stderr_quiet():
             t_ec = s1.run().time_to_target
+            how = "compiled" if s1.compiled_last else "IDAS"
             ec, sp, ratio = paired(lambda: [s1.run() for _ in range(20)], lambda: [script() for _ in range(20)], 5)
-        print(f"  {path:<24} EveryCalc {ec / 20 * 1e3:7.2f} ms  scipy {sp / 20 * 1e3:7.2f} ms  ratio {ratio:5.2f}x  "
-              f"(times {t_ec:.9g} / {script():.9g} s)  goal 5x: {'MET' if ratio >= 5 else 'NOT MET'}")
+            idas, _, ratio_idas = paired(lambda: [s_idas.run() for _ in range(20)], lambda: [script() for _ in range(20)], 3)
+        print(f"  {path:<24} EveryCalc {ec / 20 * 1e3:6.2f} ms ({how})  scipy {sp / 20 * 1e3:6.2f} ms  ratio {ratio:5.2f}x"
+              f"  goal 5x: {'MET' if ratio >= 5 else 'NOT MET'}  | IDAS alone {idas / 20 * 1e3:5.2f} ms, {ratio_idas:4.2f}x"
+              f"  (times {t_ec:.10g} / {script():.10g} s)")
 
     mech = everycalc.load(ROOT / "models/case_b_elevator.toml")
     sim = everycalc.Simulator(mech)
@@ -229,11 +233,13 @@ def main() -> None:
         m = everycalc.load(ROOT / "models" / path)
         study, s1 = SensitivityStudy(m), everycalc.Simulator(m)
         from everycalc.cli.common import native_stderr_quiet
+        s_idas = everycalc.Simulator(m, compiled=False)
         with native_stderr_quiet():
             study()
-            r = median_time(lambda: study(), 7) / median_time(lambda: s1.run(), 15)
-        print(f"  sensitivity, all parameters, {path:<22} {r:5.1f}x one solve   goal under 10x: "
-              f"{'MET' if r < 10 else 'NOT MET'}")
+            t_study = median_time(lambda: study(), 7)
+            r, r_idas = t_study / median_time(lambda: s1.run(), 15), t_study / median_time(lambda: s_idas.run(), 7)
+        print(f"  sensitivity, all parameters, {path:<22} {t_study * 1e3:5.2f} ms, {r:5.1f}x one solve   goal under 10x: "
+              f"{'MET' if r < 10 else 'NOT MET'}  ({r_idas:.1f}x one IDAS solve)")
 
 
 if __name__ == "__main__":

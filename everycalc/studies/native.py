@@ -72,10 +72,9 @@ class NativeRuns:
             # p, x0, z0, floor; i_target, i_speed; target, rtol, h0, t_max; max_steps; ts, xs, zs, ys; n
             lib.ec_solve.argtypes = ([_REAL] * 4 + [ctypes.c_int] * 2 + [ctypes.c_double] * 4 + [ctypes.c_int]
                                      + [_REAL] * 4 + [ctypes.POINTER(ctypes.c_int)])
-            # p, n, rows; a, b, ya, yb, za, zb; v_end; top
-            lib.ec_peaks.restype = ctypes.c_int
-            lib.ec_peaks.argtypes = ([_REAL, ctypes.c_int, ctypes.POINTER(ctypes.c_int)] + [_REAL] * 6
-                                     + [ctypes.c_double, _REAL])
+            # p, n; v, y, z, rates; duration; best
+            lib.ec_extremes.restype = ctypes.c_int
+            lib.ec_extremes.argtypes = [_REAL, ctypes.c_int] + [_REAL] * 4 + [ctypes.c_double, _REAL]
             lib.ec_solve_sens.restype = ctypes.c_int
             lib.ec_solve_sens.argtypes = lib.ec_solve.argtypes
             self._lib = lib
@@ -160,19 +159,19 @@ class NativeRuns:
         return (code, self._t[:n].copy(), self._x[:n].T.copy(), self._z[:n, :self.nz].T.copy(),
                 self._y[:n].T.copy())
 
-    def peaks(self, p, rows, a, b, ya, yb, za, zb, v_end: float) -> np.ndarray | None:
-        """The largest value of figure rows[k] in each bracket [a[k], b[k]] of speed
-        (peak_search.py's search, in C), or None where it gives up (the caller then
-        leaves the run to IDAS)."""
-        n = len(rows)
-        top = np.empty(n)
-        cols = lambda zz: np.ascontiguousarray(np.asarray(zz, dtype=float).T if self.nz else np.zeros((n, 1)))  # noqa: E731
-        arrays = [np.ascontiguousarray(x, dtype=float) for x in (p, a, b, ya, yb)] + [cols(za), cols(zb)]
-        r = np.ascontiguousarray(rows, dtype=np.intc)
-        pp, aa, bb, yya, yyb, zza, zzb = (x.ctypes.data_as(_REAL) for x in arrays)
-        code = self._lib.ec_peaks(pp, n, r.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), aa, bb, yya, yyb, zza, zzb,
-                                  v_end, top.ctypes.data_as(_REAL))
-        return None if code else top
+    def extremes(self, p, rates, duration: float) -> np.ndarray | None:
+        """[largest |motor current|, largest |supply current|, -lowest bus] over the last
+        run's samples and between them (peaks.extremes_in_speed, in C: its brackets, and
+        peak_search.py's search in each), or None where the search gives up (the caller
+        then leaves the run to IDAS).  ``rates``: d/dt of the three at rest."""
+        n = self._n.value
+        v = np.ascontiguousarray(self._x[:n, self.ev.i_speed])
+        best = np.empty(3)
+        r = np.ascontiguousarray(rates, dtype=float)
+        pp = np.ascontiguousarray(p, dtype=float)
+        code = self._lib.ec_extremes(pp.ctypes.data_as(_REAL), n, v.ctypes.data_as(_REAL), self._out[3], self._out[2],
+                                     r.ctypes.data_as(_REAL), duration, best.ctypes.data_as(_REAL))
+        return None if code else best
 
     def sensitivities(self, p, x0, z0, scale, i_target: int, target: float, t_char: float):
         """(code, the end state x, its sensitivities dx/dp there (nx by n_p), the outputs

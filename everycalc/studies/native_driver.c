@@ -271,15 +271,49 @@ static int search_one(Ctx* c, int row, double a, double b, double ya, double yb,
     return 0;
 }
 
-/* Every bracket k: figure rows[k] over [a[k], b[k]], its samples' values ya, yb and z
- * (NZ a column, za and zb); the largest values in top.  Returns 0, or 1 as search_one. */
-int ec_peaks(const double* p, int n, const int* rows, const double* a, const double* b, const double* ya,
-             const double* yb, const double* za, const double* zb, double v_end, double* top) {
+/* The run's largest |motor current|, |supply current| and -bus (best[3]), from its n
+ * samples (speeds v; outputs y, NY a sample, as ec_solve keeps them; z, NZ a sample)
+ * and the searches between them: peaks.extremes_in_speed, in C.  Around each sampled
+ * peak above its higher neighbour by more than rounding that might pass the row's
+ * largest sample (three a row, the highest), and the first interval where a figure
+ * rises from rest (rates: d/dt of the three at rest) by enough to move it over the
+ * run's duration.  Returns 0, or 1 as search_one. */
+int ec_extremes(const double* p, int n, const double* v, const double* y, const double* z, const double* rates,
+                double duration, double* best) {
     Ctx c;
     c.p = p;
-    for (int k = 0; k < n; ++k)
-        if (search_one(&c, rows[k], a[k], b[k], ya[k], yb[k], za + (size_t)k * NZ, zb + (size_t)k * NZ, v_end,
-                       top + k))
-            return 1;
+    static const int col[3] = {2, 3, 4};
+    for (int r = 0; r < 3; ++r) {
+        double sign = r == 2 ? -1.0 : 1.0, top = -INFINITY;
+#define EC_VAL(i) (r == 2 ? -y[(size_t)(i) * NY + col[r]] : fabs(y[(size_t)(i) * NY + col[r]]))
+        best[r] = -INFINITY;
+        for (int i = 0; i < n; ++i) best[r] = EC_MAX(best[r], EC_VAL(i));
+        int pick[3] = {-1, -1, -1};
+        for (int i = 1; i + 1 < n; ++i) {
+            double lo = EC_VAL(i - 1), mid = EC_VAL(i), hi = EC_VAL(i + 1), noise = 1e-14 * (1 + fabs(mid));
+            if (!(mid - lo > noise && mid - hi > noise && 3 * mid - 2 * EC_MIN(lo, hi) >= best[r])) continue;
+            for (int k = 0; k < 3; ++k) {  /* keep the three highest, highest first */
+                if (pick[k] < 0 || mid > EC_VAL(pick[k])) {
+                    for (int m = 2; m > k; --m) pick[m] = pick[m - 1];
+                    pick[k] = i;
+                    break;
+                }
+            }
+        }
+        for (int k = 0; k < 3 && pick[k] >= 0; ++k) {
+            int i = pick[k];
+            if (search_one(&c, r, v[i - 1], v[i + 1], EC_VAL(i - 1), EC_VAL(i + 1), z + (size_t)(i - 1) * NZ,
+                           z + (size_t)(i + 1) * NZ, v[n - 1], &top))
+                return 1;
+            best[r] = EC_MAX(best[r], top);
+        }
+        double y0 = sign * y[col[r]], rate = rates[r], raw = y[col[r]];
+        int rises = r == 2 ? rate < 0 : (raw * rate > 0 || (raw == 0 && rate != 0));
+        if (n > 1 && rises && fabs(rate) * duration > 1e-12 * (1 + fabs(y0))) {
+            if (search_one(&c, r, v[0], v[1], EC_VAL(0), EC_VAL(1), z, z + NZ, v[n - 1], &top)) return 1;
+            best[r] = EC_MAX(best[r], top);
+        }
+#undef EC_VAL
+    }
     return 0;
 }

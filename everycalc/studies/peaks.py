@@ -13,7 +13,7 @@ from .peak_search import Bracket, search, slopes
 REFINE_RTOL = 1e-9      # until the extreme stands less than this above its neighbours, relative
 
 
-def extremes_in_speed(run: Run, X, Z, Y, duration: float, native=None) -> np.ndarray | None:
+def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
     """The largest |motor current|, |supply current| and -bus over a run whose figures
     are functions of the speed alone (nothing depends on the position: the speed then
     rises monotonically from rest to the target).  Around each sampled peak that may
@@ -22,8 +22,8 @@ def extremes_in_speed(run: Run, X, Z, Y, duration: float, native=None) -> np.nda
     kink (a limit letting go) is found until what its bracket may hide is 1e-12 of the
     figure, however the samples fall around it.  None where the search's Newton steps,
     from the two ends of a bracket, part onto two roots of the algebraic loop (next to a fold, where a limit lets go
-    just as the bus reaches half the EMF): the caller then refines in time.  ``native``: the
-    compiled run's library (native.NativeRuns), whose C search is this one's, point for point."""
+    just as the bus reaches half the EMF): the caller then refines in time.  (The compiled
+    run's own, in C, is native.NativeRuns.extremes: the same brackets, the same search.)"""
     v = X[run.ev.i_speed]
     values = np.vstack([np.abs(Y[2]), np.abs(Y[3]), -Y[4]])
     best = values.max(axis=1)
@@ -49,13 +49,6 @@ def extremes_in_speed(run: Run, X, Z, Y, duration: float, native=None) -> np.nda
         if rises and abs(rate) * duration > 1e-12 * (1 + abs(y0)):  # rising from rest: the first interval may hide it
             rows.append(row), lo.append(0), hi.append(1)
     if not rows:
-        return best
-    if native is not None:
-        top = native.peaks(run.p, rows, v[lo], v[hi], values[rows, lo], values[rows, hi], Z[:, lo], Z[:, hi], v[-1])
-        if top is None:
-            return None
-        for row, value in zip(rows, top.tolist()):
-            best[row] = max(best[row], value)
         return best
     n = len(rows)
     ends = slopes(run, np.concatenate([v[lo], v[hi]]), np.hstack([Z[:, lo], Z[:, hi]]))[1].tolist()

@@ -219,7 +219,7 @@ class Simulator:
         if (code != 0 or not (np.all(np.diff(t) > 0) and np.all(np.diff(v) > -1e-9 * v.max()))
                 or not np.isfinite(Y).all() or Y[4].min() <= 0):
             return None
-        extremes = extremes_in_speed(run, X, Z, Y, t[-1], self._native_runs)
+        extremes = self._native_runs.extremes(run.p, run.start_rates[2:5], float(t[-1]))
         if extremes is None:
             return None
         # The limited branch folds where the bus reaches half the EMF, onto the full-duty one
