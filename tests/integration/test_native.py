@@ -80,3 +80,16 @@ def test_it_can_be_turned_off(monkeypatch):
     with native_stderr_quiet():
         sim.run()
     assert used_idas(sim) and sim._native_runs is None
+
+
+def test_without_a_c_compiler_every_run_goes_to_idas(monkeypatch, tmp_path):
+    # A machine with no gcc (and an empty cache): the same answer, from IDAS, and no error.
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    monkeypatch.setenv("EVERYCALC_CACHE", str(tmp_path / "cache"))
+    mech = everycalc.load(MODELS / "elevator_kraken.toml")
+    sim = everycalc.Simulator(mech, compiled=True)
+    with native_stderr_quiet():
+        res = sim.run()
+        idas = everycalc.Simulator(mech, compiled=False).run()
+    assert not sim._native_runs.available and used_idas(sim) and not sim.compiled_last
+    assert res.time_to_target == idas.time_to_target and res.peak_supply_current == idas.peak_supply_current
