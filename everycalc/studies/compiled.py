@@ -47,25 +47,38 @@ def compiled(functions: list[ca.Function], name: str, build: bool = True) -> tup
 def shared_library(source: str, name: str, build: bool = True) -> Path | None:
     """The shared library of the C ``source``, from the cache or built there with gcc;
     None without a compiler, where the build fails, or where the cache lacks it and
-    ``build`` is False."""
+    ``build`` is False.  Beside each library its content's hash: a file that does not
+    match it (damaged on disk) is never loaded (a truncated one kills the process that
+    maps it, with no error to catch) but built again."""
     compiler = shutil.which(os.environ.get("CC", "gcc"))
     if compiler is None:
         return None
     try:
         key = hashlib.sha256((source + " ".join(FLAGS) + ca.__version__).encode()).hexdigest()[:20]
         folder = cache_dir()
-        library = folder / f"{name}_{key}.so"
-        if not library.exists():
+        library, check = folder / f"{name}_{key}.so", folder / f"{name}_{key}.sha256"
+        if not _intact(library, check):
             if not build:
                 return None
             folder.mkdir(parents=True, exist_ok=True)
             with tempfile.TemporaryDirectory(dir=folder) as tmp:
                 c_file = Path(tmp) / f"{name}.c"
                 c_file.write_text(source)
-                built = Path(tmp) / "lib.so"
+                built, digest = Path(tmp) / "lib.so", Path(tmp) / "lib.sha256"
                 subprocess.run([compiler, *FLAGS, str(c_file), "-o", str(built), "-lm"], check=True,
                                capture_output=True, timeout=300)
-                os.replace(built, library)  # atomic: a parallel process sees all of it or nothing
+                digest.write_text(hashlib.sha256(built.read_bytes()).hexdigest())
+                # Atomic: a parallel process sees all of each or nothing (and one that sees the
+                # new library before its hash builds it again, harmlessly).
+                os.replace(built, library)
+                os.replace(digest, check)
         return library
     except (OSError, subprocess.SubprocessError):
         return None
+
+
+def _intact(library: Path, check: Path) -> bool:
+    try:
+        return hashlib.sha256(library.read_bytes()).hexdigest() == check.read_text().strip()
+    except OSError:
+        return False

@@ -50,6 +50,27 @@ def _dense(f: ca.Function) -> ca.Function:
     return ca.Function(f.name(), args, [ca.densify(o) for o in f.call(args)])
 
 
+def _load(source: str, build: bool):
+    """The library of ``source`` loaded, or None.  A cached file that does not load (cut
+    short by a full disk, damaged) is built again, once; failing that, IDAS runs."""
+    for attempt in range(2):
+        library = shared_library(source, "everycalc_native", build)
+        if library is None:
+            return None
+        try:
+            lib = ctypes.CDLL(str(library))
+            lib.ec_solve, lib.ec_solve_sens, lib.ec_extremes  # noqa: B018 (every entry point there)
+            return lib
+        except (OSError, AttributeError):
+            if attempt or not build:
+                return None
+            try:
+                library.unlink()
+            except OSError:
+                return None
+    return None
+
+
 def enabled() -> bool:
     """EVERYCALC_NATIVE=0 sends every run to IDAS (the tests of the IDAS path use it)."""
     return os.environ.get("EVERYCALC_NATIVE", "1") != "0"
@@ -65,9 +86,8 @@ class NativeRuns:
         self._slopes = ca.Function("slopes", figure_slopes.sx_in(), figure_slopes.call(figure_slopes.sx_in()))
         self.nx, self.nz, self.ny = len(dae.x), len(dae.z), len(ev.OUTPUTS)
         self._lib = None
-        library = shared_library(self._source(), "everycalc_native", build)
-        if library is not None:
-            lib = ctypes.CDLL(str(library))
+        lib = _load(self._source(), build)
+        if lib is not None:
             lib.ec_solve.restype = ctypes.c_int
             # p, x0, z0, floor; i_target, i_speed; target, rtol, h0, t_max; max_steps; ts, xs, zs, ys; n
             lib.ec_solve.argtypes = ([_REAL] * 4 + [ctypes.c_int] * 2 + [ctypes.c_double] * 4 + [ctypes.c_int]

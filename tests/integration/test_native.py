@@ -93,3 +93,23 @@ def test_without_a_c_compiler_every_run_goes_to_idas(monkeypatch, tmp_path):
         idas = everycalc.Simulator(mech, compiled=False).run()
     assert not sim._native_runs.available and used_idas(sim) and not sim.compiled_last
     assert res.time_to_target == idas.time_to_target and res.peak_supply_current == idas.peak_supply_current
+
+
+def test_a_damaged_library_in_the_cache_is_built_again(tmp_path):
+    # Each step in a process of its own: a library a process has loaded must not change under it.
+    import subprocess
+    import sys
+    run = ("import everycalc; from everycalc.cli.common import native_stderr_quiet\n"
+           f"m = everycalc.load({str(MODELS / 'case_c_sprint.toml')!r}); s = everycalc.Simulator(m, compiled=True)\n"
+           "with native_stderr_quiet(): r = s.run()\n"
+           "print(s._native_runs.available, s.compiled_last, repr(r.time_to_target))")
+    env = {**__import__("os").environ, "EVERYCALC_CACHE": str(tmp_path)}
+    first = subprocess.run([sys.executable, "-c", run], env=env, capture_output=True, text=True, check=True).stdout
+    if not first.startswith("True"):
+        pytest.skip("no C compiler here")
+    (library,) = tmp_path.glob("everycalc_native_*.so")
+    data = library.read_bytes()
+    library.unlink()
+    library.write_bytes(data[:1000])  # cut short, as a full disk would leave it
+    again = subprocess.run([sys.executable, "-c", run], env=env, capture_output=True, text=True, check=True).stdout
+    assert again == first  # built again, loaded, and the same answer
