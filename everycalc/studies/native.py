@@ -196,7 +196,8 @@ class NativeRuns:
     def sensitivities(self, p, x0, z0, scale, i_target: int, target: float, t_char: float):
         """(code, the end state x, its sensitivities dx/dp there (nx by n_p), the outputs
         there) of the run from (x0, z0) at rest, the sensitivity equations stepped with
-        it: the steps and the crossing are the run's own (the error is measured on x)."""
+        it (their error measured with the states', so the steps differ a little from the
+        run's own: the crossing moves by ~1e-10)."""
         n_p = len(self.mech.dae.p)
         n_all = self.nx * (1 + n_p)
         if self._sens_buffers is None:

@@ -34,8 +34,8 @@ static const double A21 = 1. / 5, A31 = 3. / 40, A32 = 9. / 40, A41 = 44. / 45, 
     E7 = -1. / 40;
 
 /* -- the loop: native.py puts it here twice, for the run (N = NE = NX) and for the run with
- * its sensitivities to the parameters (N = NX (1 + n_p), the error measured on the NX states
- * alone, NAME(f) f##_sens).  -- loop begin -- */
+ * its sensitivities to the parameters (N = NE = NX (1 + n_p), the sensitivities' error
+ * measured with the states', NAME(f) f##_sens).  -- loop begin -- */
 
 /* dx/dt at x, z solved from its guess (updated in place), the outputs in y if given:
  * 0 if Newton's steps settled, no further than JUMP (relative) from the guess, and
@@ -275,9 +275,9 @@ static int search_one(Ctx* c, int row, double a, double b, double ya, double yb,
  * samples (speeds v; outputs y, NY a sample, as ec_solve keeps them; z, NZ a sample)
  * and the searches between them: peaks.extremes_in_speed, in C.  Around each sampled
  * peak above its higher neighbour by more than rounding that might pass the row's
- * largest sample (three a row, the highest), and the first interval where a figure
+ * largest sample (three a row, the highest), the first interval where a figure
  * rises from rest (rates: d/dt of the three at rest) by enough to move it over the
- * run's duration.  Returns 0, or 1 as search_one. */
+ * run's duration, and the last interval.  Returns 0, or 1 as search_one. */
 int ec_extremes(const double* p, int n, const double* v, const double* y, const double* z, const double* rates,
                 double duration, double* best) {
     Ctx c;
@@ -311,6 +311,12 @@ int ec_extremes(const double* p, int n, const double* v, const double* y, const 
         int rises = r == 2 ? rate < 0 : (raw * rate > 0 || (raw == 0 && rate != 0));
         if (n > 1 && rises && fabs(rate) * duration > 1e-12 * (1 + fabs(y0))) {
             if (search_one(&c, r, v[0], v[1], EC_VAL(0), EC_VAL(1), z, z + NZ, v[n - 1], &top)) return 1;
+            best[r] = EC_MAX(best[r], top);
+        }
+        if (n > 2) {  /* the last interval, where the figure may rise and fall back before the target */
+            if (search_one(&c, r, v[n - 2], v[n - 1], EC_VAL(n - 2), EC_VAL(n - 1), z + (size_t)(n - 2) * NZ,
+                           z + (size_t)(n - 1) * NZ, v[n - 1], &top))
+                return 1;
             best[r] = EC_MAX(best[r], top);
         }
 #undef EC_VAL

@@ -48,6 +48,12 @@ def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
     for row, (rises, rate, y0) in enumerate(zip(rising, (ri, rs, rb), (i0, s0, b0))):
         if rises and abs(rate) * duration > 1e-12 * (1 + abs(y0)):  # rising from rest: the first interval may hide it
             rows.append(row), lo.append(0), hi.append(1)
+    # And the last interval, where a figure may rise and fall back before the target with
+    # neither sample showing it (a limit letting go just before it: an arm's battery current
+    # read 0.64% low); the search looks only where it rises at one end and falls at the other.
+    if len(v) > 2:
+        for row in range(3):
+            rows.append(row), lo.append(len(v) - 2), hi.append(len(v) - 1)
     if not rows:
         return best
     n = len(rows)

@@ -107,6 +107,7 @@ class Simulator:
         study that differentiates numerically steps just outside them (a resistance
         of -1e-6 ohm, 2.0001 motors) on purpose."""
         mech, ev, target = self.mech, self.ev, self.mech.target
+        self.compiled_last = False
         run = Run(self.integrators, self.dae.parameters() if p is None else
                   self.dae.checked(p) if check else np.asarray(p, dtype=float))
         x = ev.state()
@@ -139,7 +140,6 @@ class Simulator:
             creeping = self._creeps(run, start)
             if creeping:
                 return self._result(run, ts, xs, zs, None, creeping)
-        self.compiled_last = False
         if self._compiled and self.currents_of_speed and not run.notes and horizon < native.STIFF * t_char:
             done = self._native(run, x, start, t_char)
             if done is not None:
@@ -151,7 +151,15 @@ class Simulator:
                     return self._in_distance(run, x, start, horizon, ts, xs, zs)
                 except Stopped:
                     pass  # the time windows find where and why, and keep the traces up to there
-            t_hit, reason = windows(run, x, z, horizon, t_char, free, ts, xs, zs, start.outputs["accel"])
+            # The first window no longer than ten times the time to the target at the
+            # acceleration at rest: where the straight-line estimate fails (an arm hanging near
+            # its pivot: 817 rad/s, a window of 1632 s), the arm swung past its target and back
+            # inside the first interval, 16 s long, and the run read "not reached" (an
+            # independent review; the target is passed 0.43 s in).
+            distance = target.value - x[ev.i_pos]
+            first = 10 * math.sqrt(2 * distance / start.outputs["accel"]) if (
+                target.kind == "position" and distance > 0) else None
+            t_hit, reason = windows(run, x, z, horizon, t_char, free, ts, xs, zs, start.outputs["accel"], first)
         except Stopped as stop:
             t_hit, reason = None, str(stop)
         return self._result(run, ts, xs, zs, t_hit, reason, in_speed=None if self.currents_of_speed and t_hit else False)

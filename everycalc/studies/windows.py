@@ -15,20 +15,23 @@ MAX_FOLDS = 4           # brownouts followed in one run
 MAX_HORIZON = 50        # longest window, in units of the time to free speed
 
 
-def windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs, accel) -> tuple[float | None, str | None]:
+def windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs, accel, first=None) -> tuple[float | None, str | None]:
     """Window after window from (x, z) at t = 0 (acceleration ``accel``), appending the
     samples to ts, xs, zs; returns (time to target, None) or (None, why it is not
-    reached).  Raises Stopped where the integrator cannot go on."""
+    reached).  ``horizon``: the estimate of the run's length that bounds how the windows
+    grow; ``first``: the first window, if shorter.  Raises Stopped where the integrator
+    cannot go on."""
     state = {"t0": 0.0}
     try:
-        return _windows(run, x, z, horizon, t_char, free, ts, xs, zs, state, accel)
+        return _windows(run, x, z, horizon, t_char, free, ts, xs, zs, state, accel, first)
     except OutOfWork as spent:
         return None, _how_far(run, state["t0"], xs, f"; {spent}")
 
 
-def _windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs, state, accel):
+def _windows(run: Run, x, z, horizon, t_char, free, ts, xs, zs, state, accel, first):
     ev, target, k = run.ev, run.mech.target, run.integrators.target_index
     t0, first_horizon, folds, recovered, fastest = 0.0, horizon, 0, False, 0.0
+    horizon = min(horizon, first) if first else horizon
     tail = (np.array([t0]), x[:, None], z[:, None])  # the last samples before the window
     for _ in range(MAX_WINDOWS):
         stop = None

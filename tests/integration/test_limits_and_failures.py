@@ -256,6 +256,23 @@ def test_a_battery_current_spiking_inside_the_first_refined_interval_is_found():
     assert res.peak_supply_current == pytest.approx(4 * 2.604628747057934, rel=2 * SOFTNESS)
 
 
+def test_a_limit_letting_go_just_before_the_target_has_its_peak():
+    # An independent review's case: five NEOs at 205:1 on an arm at duty 0.57, a 2 A limit
+    # that lets go in the last interval before the target.  There the battery current peaks at
+    # N*I_lim*duty (the terminal voltage duty*v_bus where the limit lets go); neither sample of
+    # that interval showed it, and the run read 0.64% low.
+    neo = dict(free_speed=594.3893300591889, stall_torque=2.6, stall_current=105.0, free_current=1.8, count=5)
+    limit, duty = 1.9955497851496422, 0.5706808451189871
+    spec = {"name": "arm", "kind": "rotary", "motor": neo, "gearbox": {"ratio": 205.51981393200714, "efficiency": 1.0},
+            "battery": {"resistance": 0.0007742581808134106, "voltage": 12.362207428676859},
+            "controller": {"stator_current_limit": limit, "duty": duty},
+            "load": {"mass": 1.2479777560309404, "cg_distance": 0.4978243457273504, "gravity": True,
+                     "start_angle": -2.724333364358496}, "target": {"angle": 0.011487871890069749}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    assert res.reached
+    assert res.peak_supply_current == pytest.approx(5 * limit * duty, rel=2 * SOFTNESS)
+
+
 # Cases from the third review's sweep against its own reference (a branch state machine in
 # scipy), each a figure that used to be wrong with no warning.
 

@@ -243,3 +243,22 @@ def test_a_tiny_angle_is_reached_even_when_the_first_window_needs_a_march():
     a0 = (2 * 60 * 0.9 * 2.6 * 40 / 105 - 5.0 * G0 * 0.4 * math.cos(math.radians(-30))) / (5.0 * 0.4**2)
     assert res.reached, res.reason
     assert res.time_to_target == pytest.approx(math.sqrt(2e-10 / a0), rel=5e-5)
+
+
+def test_an_arm_passing_its_target_inside_a_long_first_window_is_reached():
+    # An independent review's case: two Krakens at 1.69:1 swing an arm hanging near its pivot
+    # up past a target 0.044 rad on (0.43 s in) and back.  The straight-line estimate of its
+    # running speed (817 rad/s, over the free speed) made IDAS's first window 1632 s long, and
+    # the run read "crosses the target while it is not increasing, near t = 1.6318 s".  IDAS
+    # and the compiled loop, two integrators, now agree.
+    kraken = dict(free_speed=628.3185307179587, stall_torque=7.09, stall_current=366.0, free_current=2.0, count=2)
+    spec = {"name": "arm", "kind": "rotary", "motor": kraken, "gearbox": {"ratio": 1.6914429734231664, "efficiency": 1.0},
+            "battery": {"resistance": 0.32455913560548166, "voltage": 11.300663272808245},
+            "controller": {"stator_current_limit": 3.1396419452797257, "duty": 0.48452618055751584},
+            "load": {"mass": 3.4237983767402844, "cg_distance": 1.0192109588164555, "gravity": True,
+                     "start_angle": -1.6220564682157208}, "target": {"angle": 0.04385677481477632}}
+    mech = everycalc.Mechanism.from_dict(spec)
+    idas, compiled = everycalc.Simulator(mech, compiled=False).run(), everycalc.Simulator(mech, compiled=True).run()
+    assert idas.reached and compiled.reached
+    assert idas.time_to_target == pytest.approx(compiled.time_to_target, rel=1e-8)
+    assert idas.final_speed > 0 and compiled.final_speed > 0  # rising through the target
