@@ -179,7 +179,7 @@ def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)  # a JSON string is a TOML basic string
+        return _toml_string(v)
     if isinstance(v, float):
         return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
     if isinstance(v, list):
@@ -189,8 +189,14 @@ def _toml_value(v) -> str:
     return str(v)
 
 
+def _toml_string(v: str) -> str:
+    # A JSON string is a TOML basic string but for DEL, which JSON leaves as it is and TOML
+    # refuses (the thorough run wrote a name of "\x7f" and read a syntax error back).
+    return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+
 def _toml_key(k: str) -> str:
-    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k, ensure_ascii=False)
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else _toml_string(k)
 
 
 def to_toml(mech: dict) -> str:
