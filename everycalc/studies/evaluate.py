@@ -157,9 +157,11 @@ class Evaluator:
                 z = np.zeros(len(self.dae.z))
                 for point in (start * no_r, start) if np.any(start != start * no_r) else (start,):
                     z = self.z_solver()(z, x, p * point)
-                return np.array(self.z_solver()(z, x, p)).ravel()
+                z = np.array(self.z_solver()(z, x, p)).ravel()
             except RuntimeError:
                 continue
+            if np.all(np.isfinite(z)):  # Newton can run off to infinity without failing (start.py)
+                return z
         raise no_operating_point(self.dae, p)
 
     def at(self, x: np.ndarray, p: np.ndarray, z: np.ndarray | None = None,
@@ -172,6 +174,8 @@ class Evaluator:
         if z is None:
             try:
                 z = np.array(self.z_solver()(np.zeros(len(self.dae.z)) if guess is None else guess, x, p)).ravel()
+                if not np.all(np.isfinite(z)):  # run off to infinity without failing (start.py)
+                    raise RuntimeError("Newton's steps did not stay finite")
             except RuntimeError:
                 if same_branch:
                     raise no_operating_point(self.dae, p) from None

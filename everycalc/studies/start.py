@@ -90,12 +90,16 @@ class Prober:
                                                             ev.outputs_fn(rest, z_start, p * start)[2])])
 
     def __call__(self, p) -> Start:
+        nz = len(self.ev.dae.z)
         for n, start in enumerate(self.ev.continuations):  # see Evaluator.z_at_rest
             try:
                 flat = self.fast(p, start)[0].ravel()  # numpy in place: fast_call.py
-                break
             except RuntimeError:
                 continue
+            # Newton's steps can run off to infinity without failing (a singular Jacobian where
+            # a limit and a traction cap both sit saturated at z = 0): the next continuation.
+            if np.all(np.isfinite(flat[:nz])):
+                break
         else:
             raise no_operating_point(self.ev.dae, p)
         z, at_rest, half, free, rates, ode, resolution, rounding, current = (flat[a:b] for a, b in self._parts)

@@ -315,3 +315,28 @@ def test_a_sample_near_a_fold_is_solved_to_rounding_before_it_is_judged():
     tr = solve(spec).transient
     assert not tr.reached and "physical states" not in tr.reason
     assert min(tr.traces["bus_voltage"]) > 0 and tr.min_bus_voltage > 0
+
+
+def _limit_at_stall_current(**motor):
+    # The thorough property run's cases: a limit equal to the stall current, no free current, a
+    # traction cap: at z = 0 both clamps sit saturated, and Newton's steps ran off to infinity
+    # without failing ("no finite state at rest"; a loaded current of NaN).
+    return {"name": "h", "kind": "linear", "gearbox": {"ratio": motor.pop("ratio")},
+            "controller": {"stator_current_limit": 1.0}, "drive": {"diameter": 1.0},
+            "load": {"mass": 1.0, "force": 0.0, "spring_rate": 0.0, "gravity": False},
+            "traction": {"friction_coefficient": 1.0}, "target": {"distance": 1.0},
+            "motor": {"stall_current": 1.0, "free_speed": math.e, "stall_torque": 1.0, "free_current": 0.0} | motor}
+
+
+def test_a_limit_at_the_stall_current_and_a_traction_cap_start_from_a_finite_state():
+    res = solve(_limit_at_stall_current(nominal_voltage=math.e, count=2, ratio=math.e))
+    tr = res.transient
+    assert tr.reached and tr.notes == []
+    assert tr.time_to_target >= math.sqrt(2 * 1.0 / (1.0 * G))  # no faster than the traction cap allows
+    assert 0 < tr.min_bus_voltage <= 12.0 and math.isfinite(tr.peak_supply_current)
+
+
+def test_its_loaded_current_is_the_free_current_zero():
+    ss = solve(_limit_at_stall_current(nominal_voltage=1.6487212707001282, ratio=1.0)).steady_state
+    assert ss.loaded_speed > 0
+    assert abs(ss.loaded_current) < 1e-9  # no load, no free current: no current at the running speed
