@@ -51,24 +51,17 @@ def _dense(f: ca.Function) -> ca.Function:
 
 
 def _load(source: str, build: bool):
-    """The library of ``source`` loaded, or None.  A cached file that does not load (cut
-    short by a full disk, damaged) is built again, once; failing that, IDAS runs."""
-    for attempt in range(2):
-        library = shared_library(source, "everycalc_native", build)
-        if library is None:
-            return None
-        try:
-            lib = ctypes.CDLL(str(library))
-            lib.ec_solve, lib.ec_solve_sens, lib.ec_extremes  # noqa: B018 (every entry point there)
-            return lib
-        except (OSError, AttributeError):
-            if attempt or not build:
-                return None
-            try:
-                library.unlink()
-            except OSError:
-                return None
-    return None
+    """The library of ``source`` loaded (every entry point there), or None: IDAS runs.
+    (A damaged file never gets here: shared_library checks its content's hash.)"""
+    library = shared_library(source, "everycalc_native", build)
+    if library is None:
+        return None
+    try:
+        lib = ctypes.CDLL(str(library))
+        lib.ec_solve, lib.ec_solve_sens, lib.ec_extremes  # noqa: B018
+        return lib
+    except (OSError, AttributeError):
+        return None
 
 
 def enabled() -> bool:
@@ -128,7 +121,7 @@ class NativeRuns:
         x, z, p = ca.SX.sym("x", self.nx), ca.SX.sym("z", self.nz), ca.SX.sym("p", len(dae.p))
         return ca.Function("outputs", [x, z, p], [self.ev.outputs_fn(x, z, p)])
 
-    def _sens_stage(self) -> ca.Function:
+    def _sens_stage(self, stage: ca.Function) -> ca.Function:
         """The stage of the run with its sensitivities: x_all = [x; vec(S)], S = dx/dp
         (nx by n_p), -> (d(x_all)/dt, z, Newton's last step), where
             dS/dt = (f_x + f_z dz/dx) S + (f_p + f_z dz/dp),  dz/d. = -g_z^-1 g_.
@@ -142,7 +135,7 @@ class NativeRuns:
             f_p = f_p - f_z @ ca.solve(g_z, ca.jacobian(dae.algs, dae.ps))
         rates = ca.Function("sens_rates", [dae.xs, dae.zs, dae.ps], [f_x, f_p])
         xa, zg, p = ca.SX.sym("x", nx * (1 + n_p)), ca.SX.sym("z", self.nz), ca.SX.sym("p", n_p)
-        xdot, z, step = self._stage()(xa[:nx], zg, p)
+        xdot, z, step = stage(xa[:nx], zg, p)
         A, B = rates(xa[:nx], z, p)
         S = ca.reshape(xa[nx:], nx, n_p)
         return ca.Function("sens_stage", [xa, zg, p], [ca.vertcat(xdot, ca.vec(A @ S + B)), z, step])
@@ -151,7 +144,8 @@ class NativeRuns:
         n_all = self.nx * (1 + len(self.mech.dae.p))
         # Dense outputs: generated code writes a sparse output's nonzeros only, and the C reads
         # vectors whole (a sensitivity that is zero by structure came back as stale memory).
-        functions = [_dense(f) for f in (self._stage(), self._sens_stage(), self._outputs(), self._slopes)]
+        stage = self._stage()
+        functions = [_dense(f) for f in (stage, self._sens_stage(stage), self._outputs(), self._slopes)]
         gen = ca.CodeGenerator("stage.c", {"with_header": False})
         for f in functions:
             gen.add(f)
@@ -171,13 +165,17 @@ class NativeRuns:
     def __call__(self, p, x0, z0, scale, i_target: int, target: float, t_char: float):
         """(code, t, X, Z, Y) of the run from (x0, z0) at rest: code 0 where the target
         is reached (its sample last), else why not (native_driver.c's codes)."""
-        floor = FLOOR * np.asarray(scale[:self.nx], dtype=float)
-        args = [np.ascontiguousarray(a, dtype=float) for a in (p, x0, z0 if self.nz else np.zeros(1), floor)]
-        code = self._lib.ec_solve(*(a.ctypes.data_as(_REAL) for a in args), i_target, self.ev.i_speed, target, RTOL,
-                                  FIRST_STEP * t_char, T_MAX * t_char, MAX_STEPS, *self._out, ctypes.byref(self._n))
+        code = self._step(self._lib.ec_solve, self._out, self._n, p, x0, z0,
+                          FLOOR * np.asarray(scale[:self.nx], dtype=float), i_target, target, t_char)
         n = self._n.value
         return (code, self._t[:n].copy(), self._x[:n].T.copy(), self._z[:n, :self.nz].T.copy(),
                 self._y[:n].T.copy())
+
+    def _step(self, solve, out, n, p, x0, z0, floor, i_target: int, target: float, t_char: float) -> int:
+        """One call of the loop (ec_solve or ec_solve_sens) into the buffers ``out``."""
+        args = [np.ascontiguousarray(a, dtype=float) for a in (p, x0, z0 if self.nz else np.zeros(1), floor)]
+        return solve(*(a.ctypes.data_as(_REAL) for a in args), i_target, self.ev.i_speed, target, RTOL,
+                     FIRST_STEP * t_char, T_MAX * t_char, MAX_STEPS, *out, ctypes.byref(n))
 
     def extremes(self, p, rates, duration: float) -> np.ndarray | None:
         """[largest |motor current|, largest |supply current|, -lowest bus] over the last
@@ -214,10 +212,8 @@ class NativeRuns:
         size[size == 0] = 1.0
         floor = np.concatenate([FLOOR * x_scale, (x_scale[:, None] / size[None, :]).T.ravel()])
         xa = np.concatenate([np.asarray(x0, dtype=float), np.zeros(self.nx * n_p)])  # x0 does not depend on p
-        args = [np.ascontiguousarray(a, dtype=float) for a in (p, xa, z0 if self.nz else np.zeros(1), floor)]
-        code = self._lib.ec_solve_sens(*(a.ctypes.data_as(_REAL) for a in args), i_target, self.ev.i_speed, target,
-                                       RTOL, FIRST_STEP * t_char, T_MAX * t_char, MAX_STEPS, *out,
-                                       ctypes.byref(self._n))
-        last = self._n.value - 1
+        n = ctypes.c_int()  # its own count: extremes() reads the run's
+        code = self._step(self._lib.ec_solve_sens, out, n, p, xa, z0, floor, i_target, target, t_char)
+        last = n.value - 1
         end = x[last]
         return code, t[last], end[:self.nx].copy(), end[self.nx:].reshape(n_p, self.nx).T.copy(), y[last].copy()

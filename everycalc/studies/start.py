@@ -43,8 +43,8 @@ class Prober:
         ends = np.cumsum([0, nz, no, no, 1, no, nx, nz, 1, 1])
         self._parts = list(zip(ends[:-1], ends[1:]))  # where each piece sits in the probe's output
         names = ev.dae.p_names
-        self._i_limit = names.index("controller.current_limit") if "controller.current_limit" in names else None
-        self._i_emf = names.index("battery.voltage")
+        self.i_limit = names.index("controller.current_limit") if "controller.current_limit" in names else None
+        self.i_emf = names.index("battery.voltage")
 
     def _function(self) -> ca.Function:
         """p -> [z at rest; outputs at rest; outputs at half free speed; free speed; rates at rest;
@@ -115,9 +115,9 @@ class Prober:
         resistance but not at the battery's (however Newton got there: from zero
         resistance straight to the full-duty state, or by the second continuation).
         Below the limit above E/2 is plain sag, the limit out of reach."""
-        if self._i_limit is None:
+        if self.i_limit is None:
             return False
-        limit, emf = p[self._i_limit], p[self._i_emf]
+        limit, emf = p[self.i_limit], p[self.i_emf]
         held_without_resistance = abs(current_without_resistance) >= limit * (1 - 1e-6)
         held = abs(start["motor_current"]) >= limit * (1 - 1e-6) * (1 - 1e-4)
         lost = continuation > 0 or (held_without_resistance and not held)

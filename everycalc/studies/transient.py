@@ -82,9 +82,6 @@ class Simulator:
         self._compiled = (native.enabled() if compiled is None else compiled) and rtol >= native.RTOL
         self._native_runs = None
         self.compiled_last = False   # whether the last run was the compiled loop's (derivatives.py)
-        names = mech.dae.p_names
-        self._emf = names.index("battery.voltage")
-        self._limit = names.index("controller.current_limit") if "controller.current_limit" in names else None
         dae = self.dae = mech.dae
         self.integrators = Integrators(mech, self.ev, rtol)
         self.in_distance = mech.target.kind == "position" and not ca.depends_on(
@@ -234,8 +231,9 @@ class Simulator:
         # below it, and the loop's Newton steps may carry z across unnoticed: where a limit held
         # and the bus came that low, IDAS follows the run (with no limit holding, a bus under
         # E/2 is plain sag: nothing folds).
-        limit = run.p[self._limit] if self._limit is not None else math.inf
-        if np.max(np.abs(Y[2])) >= (1 - 1e-3) * limit and -extremes[2] <= 0.5 * run.p[self._emf] * (1 + 1e-6):
+        i_limit = self.probe.i_limit
+        limit = run.p[i_limit] if i_limit is not None else math.inf
+        if np.max(np.abs(Y[2])) >= (1 - 1e-3) * limit and -extremes[2] <= 0.5 * run.p[self.probe.i_emf] * (1 + 1e-6):
             return None
         return self._result(run, [t], [X], [Z], float(t[-1]), None, known=(Z, Y), extremes=extremes)
 
