@@ -1,4 +1,6 @@
 import math
+import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -22,10 +24,39 @@ def write_toml(tmp_path):
     return write
 
 
-@pytest.fixture(params=["compiled", "idas"])
-def both_paths(request, monkeypatch):
-    """Run the test twice: through the compiled loop (studies/native.py, the default for
-    ordinary runs) and through IDAS alone (EVERYCALC_NATIVE=0), each against the same
-    closed forms and references."""
-    monkeypatch.setenv("EVERYCALC_NATIVE", "1" if request.param == "compiled" else "0")
-    return request.param
+PATHS = ("compiled", "idas")
+
+
+def compiler_found() -> bool:
+    """Whether the compiled loop can be built here (studies/compiled.py looks for $CC or gcc)."""
+    return shutil.which(os.environ.get("CC", "gcc")) is not None
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "engine_free: the test runs no transient, so both_paths runs it once")
+
+
+def pytest_generate_tests(metafunc):
+    """A test that uses both_paths runs twice, once a path, unless it is marked engine_free
+    (a steady state, or a test that compares the two engines itself): its figures do not
+    depend on EVERYCALC_NATIVE, and running it twice would only claim a coverage it lacks."""
+    if "both_paths" in metafunc.fixturenames and not metafunc.definition.get_closest_marker("engine_free"):
+        metafunc.parametrize("both_paths", PATHS, indirect=True, scope="module")
+
+
+@pytest.fixture(scope="module")
+def both_paths(request):
+    """Run the test through the compiled loop (studies/native.py, the default for ordinary
+    runs) and through IDAS alone (EVERYCALC_NATIVE=0), each against the same closed forms
+    and references.  Module-scoped, so module-scoped fixtures (the seed cases' solves) are
+    built under each path too, not once before it is set.  Where no C compiler is found
+    the compiled half is skipped, and says so: run there, it would only repeat IDAS."""
+    path = getattr(request, "param", None)
+    if path is None:  # engine_free: nothing to set
+        yield None
+        return
+    if path == "compiled" and not compiler_found():
+        pytest.skip("no C compiler on PATH ($CC or gcc): the compiled loop's half cannot run here")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("EVERYCALC_NATIVE", "1" if path == "compiled" else "0")
+        yield path

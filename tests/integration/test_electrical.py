@@ -13,7 +13,8 @@ import everycalc
 from everycalc.studies.evaluate import Evaluator
 from tests.conftest import RPM
 
-# Every test here through both paths: the compiled loop and IDAS (tests/conftest.py).
+# Every test here through both paths, the compiled loop and IDAS (tests/conftest.py),
+# but those marked engine_free: they run no transient, or compare the two engines themselves.
 pytestmark = pytest.mark.usefixtures("both_paths")
 
 NEO = dict(free_speed=5676 * RPM, stall_torque=2.6, stall_current=105.0, free_current=1.8)
@@ -59,6 +60,7 @@ def hand_model(resistance, limit, count, vb=12.5, vn=12.0, ratio=12.0, eff=0.9, 
     return rhs, electrical
 
 
+@pytest.mark.engine_free
 def test_bus_voltage_is_seed_eq_21():
     """No limit, duty 1: V_m = (V_b + R*N*(I_s - I_f)*w/w_free) / (1 + R*N*I_s/V_nom)."""
     mech = everycalc.Mechanism.from_dict(spec(resistance=0.015))
@@ -70,6 +72,7 @@ def test_bus_voltage_is_seed_eq_21():
         assert ev.at(ev.state(speed=v), p)["bus_voltage"] == pytest.approx(expected, rel=1e-12)
 
 
+@pytest.mark.engine_free
 def test_current_limit_holds_each_motor_at_the_limit_at_stall():
     mech = everycalc.Mechanism.from_dict(spec(resistance=0.02, limit=40.0))
     ev = Evaluator(mech)
@@ -104,7 +107,11 @@ def test_time_to_target_matches_hand_written_model(resistance, limit):
     lo, hi = speeds[max(k - 1, 0)], speeds[min(k + 1, len(speeds) - 1)]
     true_min = minimize_scalar(lambda v: electrical(v)[0], bounds=(lo, hi), method="bounded",
                                options={"xatol": 1e-12}).fun if hi > lo else electrical(lo)[0]
-    assert true_min - 1e-9 <= res.transient.min_bus_voltage <= true_min + 1e-4
+    # The model's limit is a clamp whose corner is rounded over SOFTNESS (1e-6) of the limit:
+    # there each motor draws up to that much less than the hand model's sharp kink, which
+    # lifts the bus by at most R*N*1e-6*limit (1.6e-6 V here; 3.6e-7 V measured), never lowers it.
+    corner = resistance * 2 * 1e-6 * (limit or 0.0)
+    assert true_min - 1e-9 <= res.transient.min_bus_voltage <= true_min + corner + 1e-9
 
 
 def test_sag_and_limit_slow_the_mechanism():

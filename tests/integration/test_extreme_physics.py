@@ -12,7 +12,8 @@ import pytest
 import everycalc
 from tests.conftest import MODELS
 
-# Every test here through both paths: the compiled loop and IDAS (tests/conftest.py).
+# Every test here through both paths, the compiled loop and IDAS (tests/conftest.py),
+# but those marked engine_free: they run no transient, or compare the two engines themselves.
 pytestmark = pytest.mark.usefixtures("both_paths")
 
 G = 9.80665
@@ -263,6 +264,7 @@ def test_a_limit_letting_go_a_nanosecond_into_a_heavy_winch_run_has_its_peaks():
     assert tr.min_bus_voltage == pytest.approx(12.5 - 0.01 * 2 * 80, rel=2e-6)
 
 
+@pytest.mark.engine_free
 def test_no_resistance_means_no_bus_collapse_in_a_reason():
     from everycalc.studies.evaluate import NO_SOLUTION_FOUND, no_operating_point
     mech = everycalc.load(MODELS / "case_b_elevator.toml")
@@ -274,7 +276,10 @@ def test_a_traction_force_rounding_cannot_resolve_is_said_and_not_followed():
     # A 0.1 g body behind a NEO at 10,000:1 with mu 0.001: the traction force (1e-6 N) is
     # balanced against the drive's 2.6e4 N*m, so rounding resolves it only to ~5e-3 of itself.
     # Before, the run ended "not reached within 0.045 s" (an independent reference: 0.904 s).
-    # At 1000:1 (~5e-4) it is followed, with a note (the reference: 0.4516008 s; 1.1e-5 off).
+    # At 1000:1 (~5e-4) it is followed, with a note.  The wheel slips all the way: the drive's
+    # force exceeds the cap mu*m*g until within a hair of the free speed (0.0119 m/s), which the
+    # body at mu*g does not reach before the target (0.0044 m/s there), so t = sqrt(2 D/(mu g))
+    # (1.1e-5 off: the blur the note gives).
     def spec(ratio):
         return {"name": "tiny", "kind": "linear", "motor": NEO, "gearbox": {"ratio": ratio},
                 "battery": {"resistance": 0.02}, "drive": {"radius": 0.02}, "load": {"mass": 1e-4},
@@ -282,7 +287,7 @@ def test_a_traction_force_rounding_cannot_resolve_is_said_and_not_followed():
     tr = solve(spec(10000)).transient
     assert not tr.reached and "load.flange.f be solved only to about" in tr.reason
     tr = solve(spec(1000)).transient
-    assert tr.time_to_target == pytest.approx(0.4516008, rel=5e-5)
+    assert tr.time_to_target == pytest.approx(math.sqrt(2 * 1e-3 / (1e-3 * G)), rel=5e-5)
     assert any("solved only to about" in n for n in tr.notes)
 
 

@@ -14,7 +14,8 @@ from everycalc.components.base import SOFTNESS
 from everycalc.studies.evaluate import Evaluator
 from tests.conftest import MODELS
 
-# Every test here through both paths: the compiled loop and IDAS (tests/conftest.py).
+# Every test here through both paths, the compiled loop and IDAS (tests/conftest.py),
+# but those marked engine_free: they run no transient, or compare the two engines themselves.
 pytestmark = pytest.mark.usefixtures("both_paths")
 
 KRAKEN = dict(free_speed=6000 * 2 * math.pi / 60, stall_torque=7.09, stall_current=366.0, free_current=2.0)
@@ -26,6 +27,7 @@ def drive(count=4, ratio=6.75, resistance=0.03, limit=80.0, target=None, **load)
             "drive": {"diameter": 0.1016}, "load": {"mass": 56.7} | load, "target": target or {"distance": 5.0}}
 
 
+@pytest.mark.engine_free
 def test_limited_start_picks_the_bus_voltage_near_the_battery_not_the_collapsed_one():
     # At rest each motor holds 80 A at v_lim = 80 A * 12 V / 366 A.  The bus then solves
     # v^2 - E v + R N I v_lim = 0: the high root is the operating point; the low root (and a
@@ -100,6 +102,7 @@ def test_a_battery_that_cannot_feed_the_limit_at_rest_starts_in_brownout():
     assert everycalc.solve(mech).transient.reached
 
 
+@pytest.mark.engine_free
 def test_a_limit_cannot_hold_braking_current_beyond_the_bus_voltage():
     # Back-driven faster than free speed, the motor's back-EMF exceeds the bus: holding -limit
     # would need a terminal voltage above the bus, which an H-bridge cannot apply.  It stops

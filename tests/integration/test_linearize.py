@@ -23,7 +23,7 @@ B_CASE = dict(N=1, G=100, eta=0.8, Ts=0.43, wf=13180 * RPM, Is=53, If=1.8, Vn=12
 def close(a, b, rel):
     a, b = np.asarray(a, float), np.asarray(b, float)
     assert a.shape == b.shape
-    assert np.all(np.abs(a - b) <= rel * np.maximum(np.abs(b), 1e-300) + (b == 0) * 0), (a, b)
+    assert np.all(np.abs(a - b) <= rel * np.abs(b)), (a, b)  # an exact zero must come out exactly zero
 
 
 def hand_case_b(speed, duty=1.0):

@@ -10,7 +10,8 @@ import everycalc
 from tests.conftest import MODELS, RPM
 from tests.integration.test_electrical import hand_model
 
-# Every test here through both paths: the compiled loop and IDAS (tests/conftest.py).
+# Every test here through both paths, the compiled loop and IDAS (tests/conftest.py),
+# but those marked engine_free: they run no transient, or compare the two engines themselves.
 pytestmark = pytest.mark.usefixtures("both_paths")
 
 G0 = 9.80665
@@ -112,6 +113,7 @@ def test_time_falls_as_voltage_rises_without_rebuilding():
     assert times[2] == pytest.approx(1.777, abs=0.0005)
 
 
+@pytest.mark.engine_free
 @pytest.mark.parametrize("count,ratio", [(1, 100), (2, 100), (1, 50), (3, 70)])
 def test_stall_load_scales_with_count_and_ratio(count, ratio):
     spec = {"name": "b", "kind": "linear", "motor": {"name": "BAG", "count": count},
@@ -245,6 +247,7 @@ def test_a_tiny_angle_is_reached_even_when_the_first_window_needs_a_march():
     assert res.time_to_target == pytest.approx(math.sqrt(2e-10 / a0), rel=5e-5)
 
 
+@pytest.mark.engine_free
 def test_an_arm_passing_its_target_inside_a_long_first_window_is_reached():
     # An independent review's case: two Krakens at 1.69:1 swing an arm hanging near its pivot
     # up past a target 0.044 rad on (0.43 s in) and back.  The straight-line estimate of its

@@ -55,7 +55,9 @@ def test_slide_is_bang_bang_with_one_switch():
     mech = everycalc.Mechanism.from_dict(SLIDE)
     r = min_time(mech)
     expected = switching_search(slide_accel, 1.5, r.time_to_target_full_duty)
-    assert r.min_time == pytest.approx(expected, rel=1e-3)
+    # 1e-7: the study refines its mesh until the defects are under 1e-7 of the target and the
+    # free speed (1.1e-9 measured against this search).
+    assert r.min_time == pytest.approx(expected, rel=1e-7)
     tr = r.trajectory
     # Every constraint at its points: duty bounds, rest to rest, the algebraic loop.
     assert np.all(np.abs(tr["duty_cycle"]) <= 1 + 1e-9)
@@ -91,8 +93,11 @@ def test_lift_with_limit_is_no_slower_than_the_best_one_switch_profile():
     mech = everycalc.load(MODELS / "elevator_kraken.toml")
     r = min_time(mech)
     bang_bang = switching_search(kraken_accel, 40 * 0.0254, r.time_to_target_full_duty)
-    # 1e-6: the model rounds the limit's corners over 1e-6 of it; the hand model has sharp ones.
-    assert r.min_time <= bang_bang * (1 + 1e-6)
+    # Where the limit holds the duty has no effect, and elsewhere the motion is linear in the duty:
+    # full duty, then full reverse, is the optimum of the hand model, so the bound holds both ways.
+    # Above, 1e-6: the model rounds the limit's corners over 1e-6 of it (the hand model has sharp
+    # ones), which can only slow it; below, 1e-7: the mesh's defects.  Measured: 1.0e-9 above.
+    assert bang_bang * (1 - 1e-7) <= r.min_time <= bang_bang * (1 + 1e-6)
     assert abs(r.min_time - r.coarse_min_time) < 1e-6 * r.min_time  # the mesh no longer matters
     tr = r.trajectory
     assert np.all(np.abs(tr["duty_cycle"]) <= 1 + 1e-9)

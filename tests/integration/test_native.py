@@ -70,7 +70,14 @@ def test_a_fold_the_compiled_loop_steps_across_is_noticed():
     with native_stderr_quiet():
         res = sim.run(mech.dae.parameters(**{"gearbox.ratio": 20.0, "battery.resistance": 0.04}))
     assert used_idas(sim)
-    assert res.reached and "brownout" in res.notes[0] and "to 6.102 V" in res.notes[0]
+    # The bus it drops to, by hand: the fold is where the limited draw N*I*v_lim meets the
+    # battery's E^2/(4R), v_lim = E^2/(4 R N I), at w/w_free = (v_lim I_s/V_nom - I)/(I_s - I_f);
+    # there the full-duty bus is seed eq 21, (E + R N (I_s - I_f) w/w_free)/(1 + R N I_s/V_nom).
+    E, R, N, I, i_s, i_f, v_nom = 12.5, 0.04, 2, 80.0, 366.0, 2.0, 12.0
+    v_lim = E**2 / (4 * R * N * I)
+    w_rel = (v_lim * i_s / v_nom - I) / (i_s - i_f)
+    bus = (E + R * N * (i_s - i_f) * w_rel) / (1 + R * N * i_s / v_nom)
+    assert res.reached and "brownout" in res.notes[0] and f"to {bus:.4g} V" in res.notes[0]
 
 
 def test_it_can_be_turned_off(monkeypatch):

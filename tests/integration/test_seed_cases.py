@@ -11,13 +11,14 @@ from tests.conftest import FOOT, LBF, MODELS
 pytestmark = pytest.mark.usefixtures("both_paths")
 
 
+# The fixtures take both_paths (module-scoped): each path builds and solves its own.
 @pytest.fixture(scope="module")
-def case_a():
+def case_a(both_paths):
     return everycalc.solve(everycalc.load(MODELS / "case_a_drivetrain.toml"))
 
 
 @pytest.fixture(scope="module")
-def case_b():
+def case_b(both_paths):
     return everycalc.solve(everycalc.load(MODELS / "case_b_elevator.toml"))
 
 

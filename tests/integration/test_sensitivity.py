@@ -54,7 +54,8 @@ def test_time_derivatives_agree_with_finite_differences(model):
     for i, n in enumerate(mech.dae.p_names):
         floor = 1e-9 * T / _step(mech, n, p[i], p) * STEP
         assert s.d_time_to_target[n] == pytest.approx(fd[n], rel=1e-5, abs=floor), n
-        assert s.relative[n] == pytest.approx(p[i] * s.d_time_to_target[n] / s.time_to_target, rel=1e-12)
+        # The relative figure (%/%) against the finite differences too, not against its own fields.
+        assert s.relative[n] == pytest.approx(p[i] * fd[n] / T, rel=1e-5, abs=abs(p[i]) * floor / T), n
 
 
 def test_duty_derivative_under_a_limit_is_from_below():

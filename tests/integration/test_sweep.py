@@ -12,7 +12,7 @@ import everycalc
 from everycalc.studies.design import Axis
 from everycalc.studies.steady_state import steady_state
 from everycalc.studies.sweep import Sweep, sweep
-from tests.conftest import MODELS
+from tests.conftest import MODELS, compiler_found
 from tests.integration.test_optimize import case_b_time
 
 
@@ -99,6 +99,8 @@ def test_two_axes_nest_first_then_second():
 
 def test_compiled_and_virtual_machine_agree():
     """Without a C compiler the same Functions run in CasADi's virtual machine."""
+    if not compiler_found():  # both halves would run in the virtual machine and agree trivially
+        pytest.skip("no C compiler on PATH ($CC or gcc): nothing compiled to compare")
     mech = everycalc.load(MODELS / "elevator_kraken.toml")
     P = _columns(mech, "gearbox.ratio", np.linspace(5, 30, 8))
     a, b = Sweep(mech).columns(P), Sweep(mech, compile=False).columns(P)

@@ -30,10 +30,20 @@ def test_smooth_limits_print_by_name_and_only_by_identity():
     assert text(from_sx(smooth_clamp(x, -hi, hi, hi) - 1)) == "clamp(x, -hi, hi) - 1"
     assert text(from_sx(smooth_clamp(x, lo, hi, size))) == "clamp(x, lo, hi, size)"
     assert text(from_sx(soft_bound(x, -hi, hi, hi))) == "bound(x, -hi, hi)"
-    # The same expansion built by hand is another node: it prints expanded, not by name.
-    w2 = (1e-6 * hi) ** 2
-    above = (x + lo + ca.sqrt((x - lo) ** 2 + w2)) / 2
-    assert "clamp" not in text(from_sx((above + hi - ca.sqrt((above - hi) ** 2 + w2)) / 2))
+    # The same C2 expansion built by hand (components/base.py's clamp, written out from its
+    # docstring) is another node: it prints expanded, not by name, though it is the same function.
+    w = 1e-6 * hi
+
+    def phi(u):
+        return ca.if_else(u <= -1, 0, ca.if_else(u >= 1, u, (u + 1) ** 3 * (3 - u) / 16))
+    below_hi = x - w * phi((x - hi) / w)
+    by_hand = below_hi + w * phi((-hi - below_hi) / w)
+    named = smooth_clamp(x, -hi, hi, hi)
+    f = ca.Function("f", [x, hi], [by_hand - named])
+    for xv in (-3.0, -2.0 - 5e-7, -2.0, 0.3, 2.0 - 3e-7, 2.0 + 1e-7, 5.0):  # corners and beyond
+        assert float(f(xv, 2.0)) == 0.0
+    printed = text(from_sx(by_hand))
+    assert "clamp" not in printed and "bound" not in printed
 
 
 def test_bound_parameters_print_by_name():
