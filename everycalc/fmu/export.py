@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import platform
+import shlex
 import shutil
 import sys
 from pathlib import Path
@@ -60,7 +61,8 @@ def _compiler() -> str:
 def _compile(sources: Path, files: list[str], out: Path, headers: Path) -> None:
     import subprocess
 
-    cmd = [_compiler(), *CFLAGS, f"-I{headers}", f"-I{sources}", *[str(sources / f) for f in files],
+    extra = shlex.split(os.environ.get("EVERYCALC_CFLAGS", ""))  # tools/sanitize.py: the sanitizers
+    cmd = [_compiler(), *CFLAGS, *extra, f"-I{headers}", f"-I{sources}", *[str(sources / f) for f in files],
            "-o", str(out), "-lm"]
     run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode != 0:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -19,6 +20,12 @@ from pathlib import Path
 import casadi as ca
 
 FLAGS = ["-O2", "-fPIC", "-shared"]
+
+
+def flags() -> list[str]:
+    """FLAGS and $EVERYCALC_CFLAGS (tools/sanitize.py builds with the sanitizers through it);
+    part of the cache key, so a library built with other flags is never taken for this one."""
+    return FLAGS + shlex.split(os.environ.get("EVERYCALC_CFLAGS", ""))
 
 
 def cache_dir() -> Path:
@@ -54,7 +61,7 @@ def shared_library(source: str, name: str, build: bool = True) -> Path | None:
     if compiler is None:
         return None
     try:
-        key = hashlib.sha256((source + " ".join(FLAGS) + ca.__version__).encode()).hexdigest()[:20]
+        key = hashlib.sha256((source + " ".join(flags()) + ca.__version__).encode()).hexdigest()[:20]
         folder = cache_dir()
         library, check = folder / f"{name}_{key}.so", folder / f"{name}_{key}.sha256"
         if not _intact(library, check):
@@ -65,7 +72,7 @@ def shared_library(source: str, name: str, build: bool = True) -> Path | None:
                 c_file = Path(tmp) / f"{name}.c"
                 c_file.write_text(source)
                 built, digest = Path(tmp) / "lib.so", Path(tmp) / "lib.sha256"
-                subprocess.run([compiler, *FLAGS, str(c_file), "-o", str(built), "-lm"], check=True,
+                subprocess.run([compiler, *flags(), str(c_file), "-o", str(built), "-lm"], check=True,
                                capture_output=True, timeout=300)
                 digest.write_text(hashlib.sha256(built.read_bytes()).hexdigest())
                 # Atomic: a parallel process sees all of each or nothing (and one that sees the
