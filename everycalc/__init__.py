@@ -55,4 +55,4 @@ def solve(mech: Mechanism, **overrides: float) -> Result:
     """
     sim = Simulator(mech)
     p = mech.dae.parameters(**overrides)
-    return Result(mech, steady_state(mech, p, ev=sim.ev), sim.run(p))
+    return Result(mech, steady_state(mech, p, ev=sim.ev), sim.run(p), p)

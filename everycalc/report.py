@@ -5,6 +5,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from .mechanism import Mechanism
 from .output import pyplot, save_figure
 from .studies.steady_state import SteadyState
@@ -17,34 +19,81 @@ class Result:
     mechanism: Mechanism
     steady_state: SteadyState
     transient: Transient
+    # The parameter vector solved at (None: the file's); the notes read the battery's resistance from it.
+    parameters: np.ndarray | None = None
+
+    def parameter(self, name: str) -> float | None:
+        dae = self.mechanism.dae
+        if name not in dae.p_names:
+            return None
+        p = dae.parameters() if self.parameters is None else self.parameters
+        return float(p[dae.p_names.index(name)])
+
+
+# A battery current past this, with no battery resistance given, gets RESISTANCE_NOTE.
+HIGH_SUPPLY_CURRENT = 100.0
+# The typical figure: WPILib's BatterySim.calculateDefaultBatteryLoadedVoltage uses 12 V and
+# 0.020 ohm ("most batteries are at or below 20 milliohms"), wpilibj/src/main/java/edu/wpi/
+# first/wpilibj/simulation/BatterySim.java in allwpilib.
+RESISTANCE_NOTE = ("no battery resistance is given, so the bus stays at the battery's EMF while the battery "
+                   "delivers {current:.4g} A; a real one sags under that: WPILib's BatterySim takes 0.02 ohm as "
+                   "typical (\"most batteries are at or below 20 milliohms\"); add [battery] resistance = \"0.02 ohm\"")
+
+
+def notes(result: Result) -> list[str]:
+    """What the figures alone do not say (a brownout, an ill-conditioned time, a bus
+    that cannot sag), as the table and the JSON both give them."""
+    out = list(result.steady_state.notes) + list(result.transient.notes)
+    peak = result.transient.peak_supply_current
+    if result.parameter("battery.resistance") == 0 and peak is not None and peak > HIGH_SUPPLY_CURRENT:
+        out.append(RESISTANCE_NOTE.format(current=peak))
+    return out
 
 
 def si_units(mech: Mechanism) -> dict[str, str]:
     """The SI unit of every figure in the JSON output."""
     lin = mech.kind == "linear"
     speed, load, pos = ("m/s", "N", "m") if lin else ("rad/s", "N*m", "rad")
-    return {"free_speed": speed, "adjusted_speed": speed, "loaded_speed": speed,
-            "loaded_current": "A", "stall_load": load, "traction_limited_current": "A",
-            "time_to_target": "s", "final_speed": speed, "peak_current": "A",
-            "peak_supply_current": "A", "min_bus_voltage": "V",
-            "target": speed if mech.target.kind == "speed" else pos}
+    units = {"free_speed": speed, "free_speed_nominal": speed, "adjusted_speed": speed, "loaded_speed": speed,
+             "loaded_current": "A", "stall_load": load, "traction_limited_current": "A",
+             "time_to_target": "s", "final_speed": speed, "peak_current": "A",
+             "peak_supply_current": "A", "min_bus_voltage": "V",
+             "target": speed if mech.target.kind == "speed" else pos}
+    return units | ({"arm": "rad"} if _has_arm(mech) else {})
+
+
+def _has_arm(mech: Mechanism) -> bool:
+    return "arm.start_angle" in mech.dae.p_names
+
+
+def arm_angles(result: Result) -> tuple[float, float | None] | None:
+    """An arm's angle above horizontal at the start and at a position target (rad);
+    None without an arm.  The target angle is the travel from the start."""
+    start = result.steady_state.arm_start_angle
+    if start is None:
+        return None
+    m = result.mechanism
+    return start, start + m.target.value if m.target.kind == "position" else None
 
 
 def to_json(result: Result) -> dict:
-    """SI figures; null where a figure does not apply."""
+    """SI figures; null where a figure does not apply (an arm's adjusted speed: JVN's SLC
+    is a drivetrain's figure)."""
     m = result.mechanism
 
     def clean(d):
         return {k: None if v is None or (isinstance(v, float) and not math.isfinite(v))
                 else (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v)
                 for k, v in d.items()}
+    angles = arm_angles(result)
     return {
         "name": m.name, "kind": m.kind, "units": si_units(m),
         "target": {m.target.key: m.target.value},
+        # The target angle is travel from the start; these are the arm's angles above horizontal.
+        **({"arm": clean({"angle_at_start": angles[0], "angle_at_target": angles[1]})} if angles else {}),
         "steady_state": clean(result.steady_state.as_dict()),
         "transient": clean(result.transient.as_dict()),
-        # What the figures alone do not say: a brownout, an ill-conditioned time.
-        "notes": list(result.steady_state.notes) + list(result.transient.notes),
+        "notes": notes(result),
     }
 
 
@@ -55,6 +104,10 @@ def _fmt(value, unit: str, si_unit: str) -> str:
     return f"{shown:.5g} {unit}"
 
 
+# How the table names what caps the stall load (SteadyState.stall_load_by).
+CAPPED_BY = {"motors": "the motors' stall", "current_limit": "the current limit", "traction": "traction"}
+
+
 def table(result: Result) -> str:
     m, ss, tr = result.mechanism, result.steady_state, result.transient
     du = m.display_units
@@ -62,15 +115,29 @@ def table(result: Result) -> str:
     spd, load, pos = (du["speed"], du["force"], du["position"])
     si_spd, si_load, si_pos = ("m/s", "N", "m") if lin else ("rad/s", "N*m", "rad")
     tgt_unit, tgt_si = (spd, si_spd) if m.target.kind == "speed" else (pos, si_pos)
+    emf, nominal_v = result.parameter("battery.voltage"), result.parameter("motor.nominal_voltage")
+    transient_head = f"Transient from rest to {m.target.key} {_fmt(m.target.value, tgt_unit, tgt_si)}"
+    angles = arm_angles(result)
+    if angles and m.target.kind == "position":
+        transient_head += " of travel"
     rows = [
-        ("Steady state", None),
+        (f"Steady state (battery {emf:g} V)", None),
         ("free speed", _fmt(ss.free_speed, spd, si_spd)),
-        (f"adjusted speed (SLC {m.speed_loss_constant:g})", _fmt(ss.adjusted_speed, spd, si_spd)),
+        # The library's figure, where the battery is at another voltage (at the same, it is the row above).
+        *([(f"free speed at the motor's {nominal_v:g} V", _fmt(ss.free_speed_nominal, spd, si_spd))]
+          if emf != nominal_v else []),
+        # JVN's speed loss constant is a drivetrain's figure: an arm's table has no such row.
+        *([(f"adjusted speed (SLC {m.speed_loss_constant:g})", _fmt(ss.adjusted_speed, spd, si_spd))]
+          if ss.adjusted_speed is not None else []),
         ("loaded speed", _fmt(ss.loaded_speed, spd, si_spd)),
         ("current per motor, loaded", _fmt(ss.loaded_current, "A", "A")),
         ("stall load", _fmt(ss.stall_load, load, si_load)),
+        *([("stall load capped by", CAPPED_BY[ss.stall_load_by])] if ss.stall_load_by else []),
         ("current per motor at traction limit", _fmt(ss.traction_limited_current, "A", "A")),
-        (f"Transient from rest to {m.target.key} {_fmt(m.target.value, tgt_unit, tgt_si)}", None),
+        (transient_head, None),
+        *([("arm angle at start", _fmt(angles[0], pos, si_pos))] if angles else []),
+        *([("arm angle at target", f"{_fmt(angles[1], pos, si_pos)} (travel {_fmt(m.target.value, pos, si_pos)})")]
+          if angles and angles[1] is not None else []),
         ("time to target", _fmt(tr.time_to_target, "s", "s") if tr.reached else f"not reached: {tr.reason}"),
         ("final speed", _fmt(tr.final_speed, spd, si_spd)),
         ("peak current per motor", _fmt(tr.peak_current, "A", "A")),
@@ -81,7 +148,7 @@ def table(result: Result) -> str:
     lines = [f"{m.name} ({m.kind})"]
     for k, v in rows:
         lines.append(k if v is None else f"  {k:<{width}}{v}")
-    lines += [f"  note: {n}" for n in ss.notes + tr.notes]
+    lines += [f"  note: {n}" for n in notes(result)]
     return "\n".join(lines)
 
 

@@ -12,22 +12,39 @@ import numpy as np
 from .mechanism import Mechanism
 from .output import atomic_write, pyplot, save_figure
 from .report import draw_traces
-from .units import from_si
+from .units import from_si, unit_factor
 
 # The SI unit of a parameter -> the display unit key of Mechanism.display_units
 _SHOWN = {"m": "position", "N": "force", "m/s": "speed"}
+
+
+def display_unit(mech: Mechanism, name: str) -> tuple[str, float]:
+    """The unit a parameter is shown in ("" for a dimensionless one) and its size in SI:
+    the file's where it used one (in, lbf) for a linear mechanism's lengths, forces and
+    speeds, else SI."""
+    unit = mech.dae.units.get(name, "")
+    key = _SHOWN.get(unit)
+    if key and mech.kind == "linear" and mech.display_units.get(key) not in (None, unit):
+        du = mech.display_units[key]
+        return du, unit_factor(du)
+    return ("" if unit in ("", "1") else unit), 1.0
 
 
 def shown(mech: Mechanism, name: str, value: float | None) -> str:
     """A parameter value in the file's units where it used them (in, lbf), else SI."""
     if value is None or not math.isfinite(value):
         return "-"
-    unit = mech.dae.units.get(name, "")
-    key = _SHOWN.get(unit)
-    if key and mech.kind == "linear" and mech.display_units.get(key) not in (None, unit):
-        du = mech.display_units[key]
-        return f"{from_si(value, du):.6g} {du}"
-    return f"{value:.6g}" + (f" {unit}" if unit not in ("", "1") else "")
+    unit, size = display_unit(mech, name)
+    if size != 1.0:
+        return f"{from_si(value, unit):.6g} {unit}"
+    return f"{value:.6g}" + (f" {unit}" if unit else "")
+
+
+def per(unit: str) -> str:
+    """'s/in', 's/(N*m)', 's' for a dimensionless parameter."""
+    if not unit:
+        return "s"
+    return f"s/{unit}" if unit.isalpha() else f"s/({unit})"
 
 
 def clean(x):
@@ -80,21 +97,24 @@ def min_time_table(mech: Mechanism, r) -> str:
 
 # -- sensitivity -------------------------------------------------------------------------------
 def sensitivity_table(mech: Mechanism, s) -> str:
+    """Ranked by the relative sensitivity of the time; each dT/dp per the unit its
+    parameter's value is shown in (a radius shown as 1 in: s/in)."""
     lines = [f"{mech.name}: sensitivities at the file's values"]
     lines.append(f"  time to target {s.time_to_target:.6g} s" if s.time_to_target is not None
                  else "  time to target: not reached")
     if s.loaded_speed:
         lines.append(f"  loaded speed   {from_si(s.loaded_speed, mech.display_units['speed']):.6g} "
                      f"{mech.display_units['speed']}")
-    lines.append(f"  {'parameter':<30}{'value':>16}{'dT/dp [s/SI]':>16}{'%/% time':>10}{'%/% speed':>11}")
-    names = list(s.values)
+    lines.append(f"  {'parameter':<30}{'value':>16}{'dT/dp':>22}{'%/% time':>10}{'%/% speed':>11}")
     rel = s.relative or {}
-    order = sorted(names, key=lambda n: -abs(rel.get(n) or 0.0))
+    order = sorted(s.listed, key=lambda n: -abs(rel.get(n) or 0.0))
     for n in order:
-        dt = s.d_time_to_target[n] if s.d_time_to_target else None
+        unit, size = display_unit(mech, n)
+        dt = s.d_time_to_target[n] * size if s.d_time_to_target else None
         rs = (s.relative_loaded_speed or {}).get(n)
         lines.append(f"  {n:<30}{shown(mech, n, s.values[n]):>16}"
-                     f"{'-' if dt is None else f'{dt:.4g}':>16}{'-' if n not in rel else f'{rel[n]:.4g}':>10}"
+                     f"{'-' if dt is None else f'{dt + 0.0:.4g} {per(unit)}':>22}"
+                     f"{'-' if n not in rel else f'{rel[n]:.4g}':>10}"
                      f"{'-' if rs is None else f'{rs:.4g}':>11}")
     return "\n".join(lines + [f"  note: {n}" for n in s.notes])
 

@@ -13,6 +13,13 @@ At controller.duty = 1 the derivative is the one from below (duty decreasing):
 duty cannot exceed 1, and there the terminal voltage sits on the bus voltage, the
 bound an H-bridge cannot pass.  While a current limit holds, the duty does not
 matter; the derivative is what lowering it costs once the limit lets go.
+
+A derivative under ROUNDOFF of its figure per relative change of the parameter is
+the rounding of an exact zero (an arm's loaded speed at -90 deg, where cos is 6e-17,
+not 0, in its arm's mass) and is given as 0, never as -0 or 1e-34.  The table and
+``as_dict`` list the parameters the mechanism has: a load, a resistance or gravity
+the file did not give is a zero placeholder of the model (PLACEHOLDERS), left out
+while it is zero; the attributes keep every parameter.
 """
 from __future__ import annotations
 
@@ -25,6 +32,11 @@ import numpy as np
 from ..mechanism import Mechanism
 from .derivatives import SENSITIVITY_RTOL, TimeDerivative
 from .evaluate import NoOperatingPoint
+
+
+ROUNDOFF = 1e-12
+# Parameters that stand for a part the file may not have, and the value that means it has not.
+PLACEHOLDERS = {"resist.force": 0.0, "resist.torque": 0.0, "load.gravity": 0.0, "battery.resistance": 0.0}
 
 
 @dataclass
@@ -40,10 +52,17 @@ class Sensitivities:
     values: dict[str, float]
     notes: list[str] = field(default_factory=list)
 
+    @property
+    def listed(self) -> list[str]:
+        """The parameters the mechanism has: every one but a placeholder at its nothing-there value."""
+        return [n for n, v in self.values.items() if PLACEHOLDERS.get(n) != v]
+
     def as_dict(self) -> dict:
-        return {"time_to_target": self.time_to_target, "d_time_to_target": self.d_time_to_target,
-                "relative": self.relative, "loaded_speed": self.loaded_speed,
-                "d_loaded_speed": self.d_loaded_speed, "relative_loaded_speed": self.relative_loaded_speed}
+        keep = self.listed
+        only = lambda d: None if d is None else {n: d[n] for n in keep}  # noqa: E731
+        return {"time_to_target": self.time_to_target, "d_time_to_target": only(self.d_time_to_target),
+                "relative": only(self.relative), "loaded_speed": self.loaded_speed,
+                "d_loaded_speed": only(self.d_loaded_speed), "relative_loaded_speed": only(self.relative_loaded_speed)}
 
 
 class SensitivityStudy:
@@ -110,16 +129,13 @@ class SensitivityStudy:
         T = tr.time_to_target if tr.reached else None
         d_time = relative = None
         if grad is not None:
-            d_time = dict(zip(names, map(float, grad)))
-            relative = {n: float(v * g / T) for n, v, g in zip(names, p, grad)}
+            d_time, relative = _derivatives(names, p, grad, T)
         v_l, z, d_speed, rel_speed = *self._running_speed(p), None, None
         if v_l:
             x = self.ev.state(speed=v_l)
             a_p, a_v = (np.array(m).ravel() for m in self._loaded_speed_rates(x, z, p))
             if a_v[0] < 0:
-                dv = -a_p / a_v[0]
-                d_speed = dict(zip(names, map(float, dv)))
-                rel_speed = {n: float(v * d / v_l) for n, v, d in zip(names, p, dv)}
+                d_speed, rel_speed = _derivatives(names, p, -a_p / a_v[0], v_l)
             else:
                 notes.append("no loaded-speed derivative: the acceleration does not fall through zero there")
         else:
@@ -128,6 +144,17 @@ class SensitivityStudy:
             notes.append("the derivatives in controller.duty at duty 1 are one-sided, from below "
                          "(duty cannot exceed 1: the terminal voltage is then the bus voltage)")
         return Sensitivities(T, v_l, d_time, relative, d_speed, rel_speed, dict(zip(names, map(float, p))), notes)
+
+
+def _derivatives(names, p, dy, y) -> tuple[dict[str, float], dict[str, float]]:
+    """(dy/dp, d(ln y)/d(ln p)) by name; round-off of an exact zero as 0, no -0."""
+    d, rel = {}, {}
+    for n, v, g in zip(names, p, dy):
+        r = float(v * g / y)
+        if v != 0 and abs(r) < ROUNDOFF:
+            g, r = 0.0, 0.0
+        d[n], rel[n] = float(g) + 0.0, r + 0.0  # + 0.0: -0.0 becomes 0.0
+    return d, rel
 
 
 def sensitivities(mech: Mechanism, p: np.ndarray | None = None, rtol: float = SENSITIVITY_RTOL) -> Sensitivities:

@@ -1,11 +1,14 @@
 """Steady-state figures: the spreadsheet calculators' numbers, from the same DAE.
 
-Free speed is the seed's eq 23 (motor free speed through the gearing, nominal
-voltage); the others are solved from the full model at the start position, so
-battery resistance, the current limit and traction are in force.
+Free speed is the seed's eq 23 (motor free speed through the gearing) at the
+battery's EMF, the voltage the loaded speed runs from, with the motor's
+nominal-voltage figure beside it; the others are solved from the full model at
+the start position, so battery resistance, the current limit and traction are in
+force, and the stall load says which of them caps it.
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import asdict, dataclass, field
 
 import casadi as ca
@@ -14,21 +17,42 @@ import numpy as np
 from ..mechanism import Mechanism
 from .evaluate import Evaluator, NoOperatingPoint, quiet
 
+# Past these the state at rest is on a cap: the wheels slip by more than this of the
+# output's free speed, or the limit holds the terminal voltage this far under duty x bus
+# (a holding limit leaves the motors a few volts at most of a 12 V bus).
+SLIPPING = 1e-9
+LIMITED = 1e-9
+
+# What caps the stall load (JSON ``stall_load_by``).
+CAPS = ("motors", "current_limit", "traction")
+
 
 @dataclass
 class SteadyState:
-    """SI figures; speeds in m/s or rad/s, loads in N or N*m, currents per motor in A."""
+    """SI figures; speeds in m/s or rad/s, loads in N or N*m, currents per motor in A.
+
+    ``free_speed`` is at the battery's EMF, ``free_speed_nominal`` at the motor's
+    nominal voltage; ``adjusted_speed`` (JVN's SLC x free speed) is None for a
+    rotary mechanism, where the SLC's drivetrain losses do not apply.
+    ``stall_load_by`` is one of CAPS.  ``arm_start_angle`` (rad above horizontal,
+    None without an arm) is where the figures are taken; not a figure of its own,
+    so ``as_dict`` leaves it out as it does the notes.
+    """
     free_speed: float
-    adjusted_speed: float
+    free_speed_nominal: float
+    adjusted_speed: float | None
     loaded_speed: float | None
     loaded_current: float | None
     stall_load: float | None
+    stall_load_by: str | None
     traction_limited_current: float | None
+    arm_start_angle: float | None = None
     notes: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
         d = asdict(self)
         d.pop("notes")
+        d.pop("arm_start_angle")
         return d
 
 
@@ -39,20 +63,25 @@ def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | N
     whole gets the file's range checks unless ``check`` is False, as Simulator.run)."""
     ev = ev or Evaluator(mech)
     p = mech.dae.parameters() if p is None else mech.dae.checked(p) if check else np.asarray(p, dtype=float)
-    free = float(ev.free_fn(p))
-    adjusted = mech.speed_loss_constant * free
+    value = dict(zip(mech.dae.p_names, p))
+    nominal = float(ev.free_fn(p))
+    # The motor's speed is proportional to its terminal voltage: the loaded speed runs
+    # from the battery's EMF, so the free speed it is read against does too.
+    free = nominal * value["battery.voltage"] / value["motor.nominal_voltage"]
+    adjusted = mech.speed_loss_constant * free if mech.kind == "linear" else None
+    start_angle = value.get("arm.start_angle")
     try:
         z_rest = ev.z_at_rest(p)
     except NoOperatingPoint as e:
-        return SteadyState(free, adjusted, None, None, None, None, [f"{e} at rest"])
+        return SteadyState(free, nominal, adjusted, None, None, None, None, None, start_angle, [f"{e} at rest"])
     stall = ev.at(ev.state(), p, z_rest)
+    by = _stall_cap(mech, ev, p, z_rest, stall)
     notes = []
-    traction_current = None
-    if mech.traction:
-        if stall["slip"] > 1e-9:
-            traction_current = stall["motor_current"]
-        else:
-            notes.append("traction never limits: the drive stalls before the wheels slip")
+    traction_current = stall["motor_current"] if by == "traction" else None
+    if mech.traction and by == "current_limit":
+        notes.append("traction never limits: the current limit keeps the drive under the traction limit")
+    elif mech.traction and by == "motors":
+        notes.append("traction never limits: the motors stall before the wheels slip")
 
     loaded, loaded_current = None, None
     try:
@@ -67,7 +96,34 @@ def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | N
         notes.append(f"no running speed: {e} before the load balances the drive")
     if ca.depends_on(mech.dae.odes, mech.dae.expr(mech.position)):
         notes.append("the load changes with position: loaded speed and current are at the start position")
-    return SteadyState(free, adjusted, loaded, loaded_current, stall["effort"], traction_current, notes)
+    return SteadyState(free, nominal, adjusted, loaded, loaded_current, stall["effort"], by, traction_current,
+                       start_angle, notes)
+
+
+def _stall_cap(mech: Mechanism, ev: Evaluator, p, z_rest, stall) -> str:
+    """What caps the drive's effort at rest: the wheels slipping (traction), the
+    limit holding the motors' voltage under the bus (current_limit), or neither
+    (the motors' own stall current, through the battery's resistance)."""
+    if mech.traction and stall["slip"] > SLIPPING:
+        return "traction"
+    if "controller.current_limit" in mech.dae.p_names:
+        v_out, v_full = (float(v) for v in np.array(_voltages(ev)(ev.state(), z_rest, p)).ravel())
+        if v_full - v_out > LIMITED * abs(v_full):
+            return "current_limit"
+    return "motors"
+
+
+_VOLTAGES: "weakref.WeakKeyDictionary[Evaluator, ca.Function]" = weakref.WeakKeyDictionary()
+
+
+def _voltages(ev: Evaluator) -> ca.Function:
+    """(x, z, p) -> (terminal voltage, duty x bus voltage): a limit holds where the first
+    is under the second.  Built once per evaluator (a sweep calls steady_state per point)."""
+    if ev not in _VOLTAGES:
+        dae = ev.dae
+        _VOLTAGES[ev] = ca.Function("voltages", [dae.xs, dae.zs, dae.ps], [ca.vertcat(
+            dae.expr("controller.v_out"), dae.expr("controller.duty") * dae.expr("controller.v_bus"))])
+    return _VOLTAGES[ev]
 
 
 def running_speed(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float, z_rest) -> float | None:

@@ -252,8 +252,8 @@ def test_case_b_json_schema_and_agreement_with_table(case_b_runs):
     d = json.loads(proc.stdout)
     assert set(d) == {"name", "kind", "units", "target", "steady_state", "transient", "notes"}
     assert d["notes"] == []
-    assert set(d["steady_state"]) == {"free_speed", "adjusted_speed", "loaded_speed",
-                                      "loaded_current", "stall_load", "traction_limited_current"}
+    assert set(d["steady_state"]) == {"free_speed", "free_speed_nominal", "adjusted_speed", "loaded_speed",
+                                      "loaded_current", "stall_load", "stall_load_by", "traction_limited_current"}
     assert set(d["transient"]) == {"time_to_target", "reached", "reason", "final_speed",
                                    "peak_current", "peak_supply_current", "min_bus_voltage"}
     assert d["name"] == "Case B: BAG elevator" and d["kind"] == "linear"
@@ -262,8 +262,9 @@ def test_case_b_json_schema_and_agreement_with_table(case_b_runs):
     ss, tr = d["steady_state"], d["transient"]
     assert ss["traction_limited_current"] is None
     assert tr["reached"] is True and tr["reason"] is None
+    assert ss["stall_load_by"] == "motors"
     for k, v in {**ss, **tr}.items():
-        if k not in ("traction_limited_current", "reached", "reason"):
+        if k not in ("traction_limited_current", "reached", "reason", "stall_load_by"):
             assert isinstance(v, float), (k, v)
     rows = _table_rows(table_proc.stdout)
     checks = [("free speed", ss["free_speed"], FOOT), ("adjusted speed (SLC 0.81)", ss["adjusted_speed"], FOOT),
