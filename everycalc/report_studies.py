@@ -105,7 +105,7 @@ def sensitivity_table(mech: Mechanism, s) -> str:
     if s.loaded_speed:
         lines.append(f"  loaded speed   {from_si(s.loaded_speed, mech.display_units['speed']):.6g} "
                      f"{mech.display_units['speed']}")
-    lines.append(f"  {'parameter':<30}{'value':>16}{'dT/dp':>22}{'%/% time':>10}{'%/% speed':>11}")
+    lines.append(f"  {'parameter':<30}{'value':>16}{'dT/dp':>22}{'%/% time':>11}{'%/% speed':>11}")
     rel = s.relative or {}
     order = sorted(s.listed, key=lambda n: -abs(rel.get(n) or 0.0))
     for n in order:
@@ -114,7 +114,7 @@ def sensitivity_table(mech: Mechanism, s) -> str:
         rs = (s.relative_loaded_speed or {}).get(n)
         lines.append(f"  {n:<30}{shown(mech, n, s.values[n]):>16}"
                      f"{'-' if dt is None else f'{dt + 0.0:.4g} {per(unit)}':>22}"
-                     f"{'-' if n not in rel else f'{rel[n]:.4g}':>10}"
+                     f"{'-' if n not in rel else f'{rel[n]:.4g}':>11}"
                      f"{'-' if rs is None else f'{rs:.4g}':>11}")
     return "\n".join(lines + [f"  note: {n}" for n in s.notes])
 

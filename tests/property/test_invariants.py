@@ -109,8 +109,9 @@ def check(mech, p: dict, result):
     assert np.max(bus) <= (e + regeneration) * (1 + 1e-9), (np.max(bus), e, regeneration)
     if not nothing_drives_backwards(mech, p):
         return
-    free = ss.free_speed
-    top = free * e * p["controller.duty"] / p["motor.nominal_voltage"]   # free speed at the EMF
+    free = ss.free_speed_nominal
+    top = free * e * p["controller.duty"] / p["motor.nominal_voltage"]   # free speed at the EMF x duty
+    assert ss.free_speed == pytest.approx(free * e / p["motor.nominal_voltage"], rel=1e-14)
     if ss.loaded_speed is not None:
         assert ss.loaded_speed <= top * (1 + ROUNDING), f"loaded speed {ss.loaded_speed:g} above {top:g}"
     assert np.min(traces["speed"]) >= -1e-6 * free, f"moved backwards: {np.min(traces['speed']):g}"
