@@ -36,8 +36,9 @@ HIGH_SUPPLY_CURRENT = 100.0
 # 0.020 ohm ("most batteries are at or below 20 milliohms"), wpilibj/src/main/java/edu/wpi/
 # first/wpilibj/simulation/BatterySim.java in allwpilib.
 RESISTANCE_NOTE = ("no battery resistance is given, so the bus stays at the battery's EMF while the battery "
-                   "delivers {current:.4g} A; a real one sags under that: WPILib's BatterySim takes 0.02 ohm as "
-                   "typical (\"most batteries are at or below 20 milliohms\"); add [battery] resistance = \"0.02 ohm\"")
+                   "delivers up to {current:.4g} A; a real one sags under that: WPILib's BatterySim takes 0.02 ohm "
+                   "as typical (\"most batteries are at or below 20 milliohms\"); add [battery] resistance = "
+                   "\"0.02 ohm\"")
 
 
 def notes(result: Result) -> list[str]:
