@@ -230,10 +230,14 @@ def test_high_current_with_no_battery_resistance_gets_a_note(write_toml):
 
 def test_no_note_with_a_resistance_or_a_small_current(write_toml):
     mech = everycalc.load(write_toml(TANK.format(mu=1.1, extra='[battery]\nresistance = "0.015 ohm"\n')))
-    assert not any("no battery resistance" in n for n in to_json(everycalc.solve(mech))["notes"])
+    sagging = everycalc.solve(mech)
+    assert sagging.transient.peak_supply_current > 100    # the current is high: the resistance alone keeps the note out
+    assert not any("no battery resistance" in n for n in to_json(sagging)["notes"])
     # The same tank with the resistance given as an override: the note reads the run's parameters.
     plain = everycalc.load(write_toml(TANK.format(mu=1.1, extra=""), "plain.toml"))
-    assert not any("no battery resistance" in n for n in to_json(everycalc.solve(plain, **{"battery.resistance": 0.02}))["notes"])
+    with_r = everycalc.solve(plain, **{"battery.resistance": 0.02})
+    assert with_r.transient.peak_supply_current > 100
+    assert not any("no battery resistance" in n for n in to_json(with_r)["notes"])
     # Case B's BAG stalls at 53 A: under 100 A, no note.
     case_b = everycalc.solve(everycalc.load(MODELS / "case_b_elevator.toml"))
     assert case_b.transient.peak_supply_current < 100 and to_json(case_b)["notes"] == []
