@@ -42,9 +42,31 @@ examples:
 """
 
 
+def package_version() -> str:
+    """The version of the everycalc that runs: a checkout's pyproject.toml when run from one
+    (its metadata, if any, may be another checkout's install), else the installed metadata."""
+    from pathlib import Path
+
+    pyproject = Path(__file__).resolve().parents[2] / "pyproject.toml"
+    if pyproject.is_file():
+        import tomllib
+        try:
+            project = tomllib.loads(pyproject.read_text()).get("project", {})
+        except (OSError, tomllib.TOMLDecodeError):
+            project = {}
+        if project.get("name") == "everycalc" and "version" in project:
+            return str(project["version"])
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("everycalc")
+    except PackageNotFoundError:
+        return "unknown (not installed, and no pyproject.toml beside the package)"
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="everycalc", description=DESCRIPTION, epilog=EXAMPLES,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--version", action="version", version=f"everycalc {package_version()}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for command in COMMANDS:
         command.add_parser(sub).set_defaults(run=command.run)

@@ -51,7 +51,7 @@ def run(args) -> int:
     elif args.json:
         from ..inspection.model import describe
         print(json.dumps(describe(mech, args.file), indent=2))
-    else:
+    elif not args.diagram:  # --diagram alone writes the picture and prints nothing
         from ..inspection.model import lines
         print("\n".join(lines(mech, args.file)))
     if args.diagram:

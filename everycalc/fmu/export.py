@@ -4,7 +4,8 @@ The FMU carries its C sources (with ``buildDescription.xml`` for FMI 3, the
 source list in ``modelDescription.xml`` for FMI 2) and a binary compiled here
 with the system's C compiler.  It is built in a temporary folder, zipped to a
 temporary file beside the target, validated with fmpy, and only then renamed
-into place: a failure leaves no file behind and raises one EveryCalcError line.
+into place (``output.atomic_write``, as every written file: the user's umask
+gives its mode): a failure leaves no file behind and raises one EveryCalcError line.
 """
 from __future__ import annotations
 
@@ -83,6 +84,7 @@ def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
     import tempfile
     import zipfile
 
+    from ..output import atomic_write
     from .codegen import write_sources
     from .interface import describe
     from .model_description import build_description, model_description, model_identifier
@@ -113,19 +115,17 @@ def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
         lib = root / "binaries" / binaries / f"{ident}{suffix}"
         lib.parent.mkdir(parents=True)
         _compile(src, files, lib, Path(fmpy.__file__).parent / "c-code")
-        fd, partial = tempfile.mkstemp(suffix=".fmu.partial", dir=path.parent)
-        os.close(fd)
-        try:
+
+        def zip_and_validate(partial: str) -> None:
             with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
                 for f in sorted(p for p in root.rglob("*") if p.is_file()):
                     zf.write(f, f.relative_to(root).as_posix())
             problems = fmpy.validation.validate_fmu(partial)
             if problems:
                 raise EveryCalcError(f"the exported FMU does not validate: {problems[0]}")
-            os.replace(partial, path)
-        finally:
-            if os.path.exists(partial):
-                os.remove(partial)
+
+        # The one writer of output files: whole or not at all, with the user's umask.
+        atomic_write(path, zip_and_validate)
     return path
 
 
