@@ -134,16 +134,16 @@ def cosimulate(path, controller: Controller, rate: float, stop_time: float,
     """Run the FMU under ``controller`` sampled at ``rate`` Hz from 0 to ``stop_time`` s.
 
     Returns SI traces at the sample times: ``time``, the outputs, and
-    ``duty_cycle`` (applied from each sample on; NaN at the last).
+    ``duty_cycle``, the controller's command at each sample, applied until the next
+    (the last one, at the stop time, has no interval left to apply to).
     """
     times = sample_times(rate, stop_time)
     rows = []
     with CoSimFMU(path, start_values, tolerance) as fmu:
         for k, t in enumerate(times):
             y = fmu.outputs()
-            last = k == len(times) - 1
-            duty = float("nan") if last else checked_duty(controller(t, y))
+            duty = checked_duty(controller(t, y))
             rows.append([t, *(y[n] for n in TRACES[1:-1]), duty])
-            if not last:
+            if k < len(times) - 1:
                 fmu.step(duty, times[k + 1] - t)
     return dict(zip(TRACES, np.array(rows).T))

@@ -69,14 +69,31 @@ def _compile(sources: Path, files: list[str], out: Path, headers: Path) -> None:
         raise EveryCalcError(f"compiling the FMU failed: {first.replace(str(sources) + os.sep, '').strip()}")
 
 
+MARGIN = 1.25   # the default experiment's length over the time to the target
+
+
 def _stop_time(mech: Mechanism) -> float:
-    """The default experiment runs to the target, as ``everycalc solve`` does."""
+    """The default experiment covers the motion to the target, with a margin: the transient
+    study's time to the target; where it is not reached (a speed that settles short), the
+    longer of the study's run and the straight-line estimate of the motion; 1 s (and the
+    margin) of standing still where the drive cannot start."""
+    from ..studies.evaluate import NoOperatingPoint
     from ..studies.transient import Simulator
 
-    run = Simulator(mech).run()
+    sim = Simulator(mech)
+    run = sim.run()
     if run.reached and run.time_to_target:
-        return float(f"{run.time_to_target * 1.05:.3g}")
-    return float(f"{max(float(run.traces['time'][-1]), 1.0):.3g}") if len(run.traces.get("time", [])) else 1.0
+        length = run.time_to_target
+    else:
+        ran = float(run.traces["time"][-1]) if len(run.traces.get("time", [])) else 0.0
+        try:
+            start = sim.probe(mech.dae.parameters())
+            # 1.1 x (distance / running speed + time constant); nothing where it cannot start
+            estimate = sim.scales(start)[1] if start.outputs["accel"] > 0 else 0.0
+        except NoOperatingPoint:
+            estimate = 0.0
+        length = max(ran, estimate) or 1.0   # no motion at all: a second shows it
+    return float(f"{MARGIN * length:.3g}")
 
 
 def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:

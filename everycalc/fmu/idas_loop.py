@@ -90,7 +90,7 @@ class IdasLoop:
     def run(self, controller: Controller, rate: float, stop_time: float,
             start_values: dict | None = None) -> dict[str, np.ndarray]:
         """Traces at the sample times 0, 1/rate, ..., stop_time (SI; duty_cycle the
-        duty applied from each sample on, NaN at the last)."""
+        controller's command at each sample, applied until the next: ``cosimulate``'s)."""
         return self.run_at(controller, sample_times(rate, stop_time), start_values)
 
     def run_at(self, controller: Controller, times, start_values: dict | None = None) -> dict[str, np.ndarray]:
@@ -102,7 +102,7 @@ class IdasLoop:
         for k, t in enumerate(times):
             y = np.array(self.outputs_fn(x, z, p)).ravel()
             outputs = dict(zip(TRACES[1:-1], y.tolist()))
-            duty = float("nan") if k == len(times) - 1 else checked_duty(controller(t, outputs))
+            duty = checked_duty(controller(t, outputs))
             rows.append([t, *y, duty])
             if k == len(times) - 1:
                 break
