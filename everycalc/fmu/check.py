@@ -5,10 +5,13 @@ Model Exchange (fmpy's CVode at a tight tolerance) and Co-Simulation (the
 FMU's own solver at a 10 ms step) at full duty over the default experiment.
 Given the mechanism file, the same run with IDAS (``IdasLoop``) is the
 reference: the largest difference of each output, relative to its range over
-the run, must stay within TOLERANCES.
+the run, must stay within TOLERANCES.  An FMU made from another mechanism (its
+``model_hash`` annotation not the file's) is refused before anything runs; one
+made from the same mechanism with other values is run, and the values named.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,6 +20,7 @@ import numpy as np
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from .idas_loop import TRACES, IdasLoop
+from .interface import DUTY, INPUT
 
 OUTPUTS = TRACES[1:-1]
 ME_RTOL = 1e-10     # CVode's relative tolerance for the Model Exchange run
@@ -29,6 +33,7 @@ class CheckReport:
     problems: list[str]
     stop_time: float
     final: dict[str, dict[str, float]] = field(default_factory=dict)        # interface -> output -> value
+    other_values: list[str] = field(default_factory=list)   # the FMU's start values that are not the file's
     differences: dict[str, dict[str, float]] = field(default_factory=dict)  # interface -> output -> of range
 
     @property
@@ -61,7 +66,11 @@ def check_fmu(path: str | Path, mech: Mechanism | None = None) -> CheckReport:
         md = read_model_description(str(path))
     except Exception as e:
         raise EveryCalcError(f"{path} is not a readable FMU: {e}") from None
+    if mech is not None:
+        _same_mechanism(path, mech)
     report = CheckReport(problems=validate_fmu(str(path)), stop_time=float(md.defaultExperiment.stopTime))
+    if mech is not None:
+        report.other_values = _other_values(md, mech)
     runs = {}
     for kind, opts in (("ModelExchange", {"relative_tolerance": ME_RTOL}), ("CoSimulation", {})):
         try:
@@ -80,10 +89,36 @@ def check_fmu(path: str | Path, mech: Mechanism | None = None) -> CheckReport:
     return report
 
 
+def _same_mechanism(path: Path, mech: Mechanism) -> None:
+    from .interface import model_hash
+    from .model_description import read_model_annotation
+
+    made_from = read_model_annotation(path)
+    if made_from is None:
+        raise EveryCalcError(f"{path} does not say which mechanism it was made from (an FMU of another tool, "
+                             f"or of an older EveryCalc): export the file again and check that FMU.")
+    if made_from.get("hash") != model_hash(mech):
+        raise EveryCalcError(f"{path} was made from another mechanism ({made_from.get('name')}, "
+                             f"{made_from.get('kind')}) than the file's ({mech.name}, {mech.kind}): give the file "
+                             f"it was exported from, or export this file and check that FMU.")
+
+
+def _other_values(md, mech: Mechanism) -> list[str]:
+    """'name: FMU value (file value)' for each parameter and state start that differs."""
+    dae = mech.dae
+    starts = {v.name: float(v.start) for v in md.modelVariables if v.start is not None and v.alias is None}
+    file_values = dict(zip(dae.p_names, map(float, dae.p_values))) | dict(zip(dae.x_names, map(float, dae.x0)))
+    file_values[INPUT] = file_values.pop(DUTY)
+    return [f"{name} {starts[name]:.10g} (file {value:.10g})" for name, value in file_values.items()
+            if name in starts and not math.isclose(starts[name], value, rel_tol=1e-12, abs_tol=1e-300)]
+
+
 def format_report(report: CheckReport, path, mech_file=None) -> str:
     lines = [f"{path}: validation (fmpy validate_fmu): "
              + ("no problems" if not report.problems else f"{len(report.problems)} problem(s)")]
     lines += [f"  {p}" for p in report.problems]
+    if report.other_values:
+        lines.append(f"exported with other values than {mech_file} (SI): " + ", ".join(report.other_values))
     kinds = list(report.final)
     if kinds:
         lines.append(f"full duty from the start to {report.stop_time:g} s (Model Exchange: CVode, rtol {ME_RTOL:g}; "

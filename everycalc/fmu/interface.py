@@ -6,6 +6,9 @@ derivatives, the algebraic unknowns (solved inside the FMU), every parameter
 under the name ``everycalc inspect`` gives it, and the defaults bound to other
 parameters (a traction normal force of ``load.mass*g``) as calculated
 parameters.  The block order is the one ``fmu/templates/config.h.in`` assumes.
+
+``model_hash`` is the mechanism an FMU was made from, its values aside: what
+``fmu check`` compares with the file it is given.
 """
 from __future__ import annotations
 
@@ -17,7 +20,7 @@ import casadi as ca
 from ..mechanism import Mechanism
 
 DUTY = "controller.duty"
-INPUT = "duty_cycle"
+INPUT = "duty_cycle"    # the input's name; DUTY, inspect's name for it, is its alias
 
 # (name, mechanism attribute naming its DAE variable, description)
 OUTPUTS = [
@@ -50,6 +53,7 @@ class Variable:
     min: float | None = None
     max: float | None = None
     expr: ca.SX | None = field(default=None, repr=False)   # in (x, z, p), for the dependencies
+    aliases: list[str] = field(default_factory=list)  # other names of the same value reference
 
 
 @dataclass
@@ -113,7 +117,8 @@ def describe(mech: Mechanism) -> Interface:
     add(name="time", causality="independent", variability="continuous", description="simulation time", unit="s")
     duty_param = dae.p_checks[DUTY]
     add(name=INPUT, causality="input", variability="continuous", unit="1", start=values[DUTY],
-        description="motor command: " + duty_param.doc, min=-1.0, max=1.0, expr=dae.expr(DUTY))
+        description="motor command: " + duty_param.doc, min=-1.0, max=1.0, expr=dae.expr(DUTY),
+        aliases=[DUTY])  # so every name `everycalc inspect` prints is a start value the FMU takes
     outputs = []
     for name, attr, doc in OUTPUTS:
         source = getattr(mech, attr)
@@ -163,3 +168,26 @@ def _bounds(dae, name: str) -> tuple:
 
 def _per_second(unit: str) -> str:
     return {"m": "m/s", "rad": "rad/s", "m/s": "m/s^2", "rad/s": "rad/s^2"}.get(unit, f"{unit}/s")
+
+
+def model_hash(mech: Mechanism) -> str:
+    """A hash of the mechanism's flat DAE with its values left out: the kind, the
+    variables and parameters with their units, the equations, the eliminated
+    assignments and the bound defaults.  Two files that differ only in values (a
+    battery resistance, a mass, another motor's figures: start values of the same FMU)
+    share it; another mechanism (a drivetrain and an arm, an arm with gravity and one
+    without, an inertia given rather than derived) does not."""
+    import hashlib
+    import json
+
+    dae = mech.dae
+    d = dae.describe()
+    structure = {
+        "kind": mech.kind,
+        "states": [(s["name"], s["unit"]) for s in d["states"]],
+        "algebraic": [(z["name"], z["unit"]) for z in d["algebraic"]],
+        "parameters": [(n, dae.units.get(n, "1")) for n in dae.p_names],
+        "outputs": [getattr(mech, attr) for _, attr, _ in OUTPUTS],
+        **{key: d[key] for key in ("equations", "assignments", "bound_parameters")},
+    }
+    return hashlib.sha256(json.dumps(structure, sort_keys=True).encode()).hexdigest()

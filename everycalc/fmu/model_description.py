@@ -12,7 +12,7 @@ import xml.etree.ElementTree as ET
 from datetime import datetime, timezone
 
 from .codegen import compiled_files
-from .interface import Interface, Variable
+from .interface import Interface, Variable, model_hash
 from .structure import model_structure
 
 TOLERANCE = 1e-8       # the default experiment's: what the solver comparisons were made at
@@ -133,11 +133,48 @@ def model_description(iface: Interface, model_identifier: str, token: str, fmi_v
     for v in iface.variables:
         attrs, typed = _variable_attrs(v, fmi3, index)
         if fmi3:
-            ET.SubElement(variables, "Float64", attrs)
+            el = ET.SubElement(variables, "Float64", attrs)
+            for alias in v.aliases:
+                ET.SubElement(el, "Alias", name=alias, description=f"{v.name}, under its everycalc inspect name")
         else:
             ET.SubElement(ET.SubElement(variables, "ScalarVariable", attrs), "Real", typed)
+    if not fmi3:  # FMI 2's aliases: more variables of the same value reference, after the rest
+        for v in iface.variables:   # (the model structure refers to the others by position)
+            for alias in v.aliases:
+                attrs = {"name": alias, "valueReference": str(v.vr), "causality": v.causality,
+                         "variability": v.variability, "description": f"{v.name}, under its everycalc inspect name"}
+                ET.SubElement(ET.SubElement(variables, "ScalarVariable", attrs), "Real",
+                              _variable_attrs(v, fmi3, index)[1])  # an input needs its start, the same
     _structure(root, iface, fmi3, index)
+    _model_annotation(root, iface, fmi3)
     return _serialize(root)
+
+
+ANNOTATION = "org.everycalc"   # the tool's name in the FMU's annotations
+
+
+def _model_annotation(root, iface: Interface, fmi3: bool) -> None:
+    """The hash of the mechanism the FMU was made from (``interface.model_hash``), where
+    ``fmu check`` reads it: FMI 3's last element, FMI 2's before the variables."""
+    if fmi3:
+        holder = ET.SubElement(ET.SubElement(root, "Annotations"), "Annotation", type=ANNOTATION)
+    else:
+        tools = ET.Element("VendorAnnotations")
+        root.insert(list(root).index(root.find("ModelVariables")), tools)
+        holder = ET.SubElement(tools, "Tool", name=ANNOTATION)
+    ET.SubElement(holder, "Model", name=iface.mech.name, kind=iface.mech.kind, hash=model_hash(iface.mech))
+
+
+def read_model_annotation(path) -> dict[str, str] | None:
+    """The ``Model`` annotation of an FMU file (name, kind, hash), or None if it has none."""
+    import zipfile
+
+    with zipfile.ZipFile(path) as zf:
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    for holder in (*root.iterfind("Annotations/Annotation"), *root.iterfind("VendorAnnotations/Tool")):
+        if ANNOTATION in (holder.get("type"), holder.get("name")) and holder.find("Model") is not None:
+            return dict(holder.find("Model").attrib)
+    return None
 
 
 def build_description(model_identifier: str) -> bytes:

@@ -139,8 +139,8 @@ def test_variables_units_and_names(name):
     for out, unit in units.items():
         assert (by_name[out].causality, by_name[out].unit) == ("output", unit)
     for pname, value in described["parameters"].items():
-        if pname == "controller.duty":  # the input duty_cycle instead
-            assert pname not in by_name
+        if pname == "controller.duty":  # the input duty_cycle, under inspect's name as its alias
+            assert (by_name[pname].valueReference, by_name[pname].alias) == (duty.valueReference, duty)
             continue
         v = by_name[pname]
         assert (v.causality, v.variability, float(v.start)) == ("parameter", "fixed", value)
