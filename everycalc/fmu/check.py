@@ -118,7 +118,8 @@ def format_report(report: CheckReport, path, mech_file=None) -> str:
              + ("no problems" if not report.problems else f"{len(report.problems)} problem(s)")]
     lines += [f"  {p}" for p in report.problems]
     if report.other_values:
-        lines.append(f"exported with other values than {mech_file} (SI): " + ", ".join(report.other_values))
+        lines.append(f"exported with other values than {mech_file or 'the mechanism'} (SI): "
+                     + ", ".join(report.other_values))
     kinds = list(report.final)
     if kinds:
         lines.append(f"full duty from the start to {report.stop_time:g} s (Model Exchange: CVode, rtol {ME_RTOL:g}; "

@@ -148,6 +148,23 @@ def test_fmu_check_refuses_an_fmu_of_another_mechanism(tmp_path):
     assert run.returncode == 2 and "another mechanism" in run.stderr
 
 
+def test_fmu_check_refuses_an_fmu_that_does_not_say_its_mechanism(tmp_path):
+    """An FMU without the annotation (another tool's, an older export's): one line, exit 2."""
+    import zipfile
+    bare = tmp_path / "bare.fmu"
+    with zipfile.ZipFile(exported("arm_neo")) as src, zipfile.ZipFile(bare, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                text = data.decode()
+                data = re.sub(r"\s*<Annotations>.*?</Annotations>", "", text, flags=re.S).encode()
+                assert "org.everycalc" not in data.decode()
+            dst.writestr(item, data)
+    run = cli("fmu", "check", bare, ROOT / "models" / "arm_neo.toml")
+    assert (run.returncode, run.stdout, run.stderr.count("\n")) == (2, "", 1), run.stderr
+    assert "does not say which mechanism" in run.stderr
+
+
 def test_fmu_check_runs_the_same_mechanism_with_other_values_and_names_them():
     """Another battery resistance is a start value of the same FMU: checked, not refused;
     the comparison fails (the FMU runs its own values) and the report says which differ."""
