@@ -4,7 +4,8 @@ The FMU carries its C sources (with ``buildDescription.xml`` for FMI 3, the
 source list in ``modelDescription.xml`` for FMI 2) and a binary compiled here
 with the system's C compiler.  It is built in a temporary folder, zipped to a
 temporary file beside the target, validated with fmpy, and only then renamed
-into place: a failure leaves no file behind and raises one EveryCalcError line.
+into place (``output.atomic_write``, as every written file: the user's umask
+gives its mode): a failure leaves no file behind and raises one EveryCalcError line.
 """
 from __future__ import annotations
 
@@ -70,14 +71,31 @@ def _compile(sources: Path, files: list[str], out: Path, headers: Path) -> None:
         raise EveryCalcError(f"compiling the FMU failed: {first.replace(str(sources) + os.sep, '').strip()}")
 
 
+MARGIN = 1.25   # the default experiment's length over the time to the target
+
+
 def _stop_time(mech: Mechanism) -> float:
-    """The default experiment runs to the target, as ``everycalc solve`` does."""
+    """The default experiment covers the motion to the target, with a margin: the transient
+    study's time to the target; where it is not reached (a speed that settles short), the
+    longer of the study's run and the straight-line estimate of the motion; 1 s (and the
+    margin) of standing still where the drive cannot start."""
+    from ..studies.evaluate import NoOperatingPoint
     from ..studies.transient import Simulator
 
-    run = Simulator(mech).run()
+    sim = Simulator(mech)
+    run = sim.run()
     if run.reached and run.time_to_target:
-        return float(f"{run.time_to_target * 1.05:.3g}")
-    return float(f"{max(float(run.traces['time'][-1]), 1.0):.3g}") if len(run.traces.get("time", [])) else 1.0
+        length = run.time_to_target
+    else:
+        ran = float(run.traces["time"][-1]) if len(run.traces.get("time", [])) else 0.0
+        try:
+            start = sim.probe(mech.dae.parameters())
+            # 1.1 x (distance / running speed + time constant); nothing where it cannot start
+            estimate = sim.scales(start)[1] if start.outputs["accel"] > 0 else 0.0
+        except NoOperatingPoint:
+            estimate = 0.0
+        length = max(ran, estimate) or 1.0   # no motion at all: a second shows it
+    return float(f"{MARGIN * length:.3g}")
 
 
 def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
@@ -85,6 +103,7 @@ def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
     import tempfile
     import zipfile
 
+    from ..output import atomic_write
     from .codegen import write_sources
     from .interface import describe
     from .model_description import build_description, model_description, model_identifier
@@ -115,19 +134,17 @@ def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
         lib = root / "binaries" / binaries / f"{ident}{suffix}"
         lib.parent.mkdir(parents=True)
         _compile(src, files, lib, Path(fmpy.__file__).parent / "c-code")
-        fd, partial = tempfile.mkstemp(suffix=".fmu.partial", dir=path.parent)
-        os.close(fd)
-        try:
+
+        def zip_and_validate(partial: str) -> None:
             with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
                 for f in sorted(p for p in root.rglob("*") if p.is_file()):
                     zf.write(f, f.relative_to(root).as_posix())
             problems = fmpy.validation.validate_fmu(partial)
             if problems:
                 raise EveryCalcError(f"the exported FMU does not validate: {problems[0]}")
-            os.replace(partial, path)
-        finally:
-            if os.path.exists(partial):
-                os.remove(partial)
+
+        # The one writer of output files: whole or not at all, with the user's umask.
+        atomic_write(path, zip_and_validate)
     return path
 
 
