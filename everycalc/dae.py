@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import EveryCalcError, shown
+from .components.base import within
 from .units import finite
 
 
@@ -52,6 +53,12 @@ class Dae:
     p_checks: dict = field(default_factory=dict)   # name -> Param: the ranges a value may take
     units: dict[str, str] = field(default_factory=dict)
     derivation: Derivation | None = None
+    # A mechanism file's keys for its parameters, where they differ from the parameter's name:
+    # key -> (parameter, scale), the parameter being scale times the key's value
+    # (drive.diameter -> drive.radius at 0.5).  Set by mechanism.py; a System built in code has none.
+    aliases: dict[str, tuple[str, float]] = field(default_factory=dict)
+    # A name this mechanism lacks -> why, and what adds it ("this mechanism has no current limit; ...").
+    missing: dict[str, str] = field(default_factory=dict)
 
     # -- names -----------------------------------------------------------
     # Each a fresh list of names read once from the symbols (a CasADi call each: 30 of them
@@ -72,11 +79,44 @@ class Dae:
     def _names(self) -> tuple[tuple[str, ...], ...]:
         return tuple(tuple(s.name() for s in syms) for syms in (self.x, self.z, self.p))
 
+    # -- the one place a parameter's name is read -------------------------------
+    def resolve(self, name) -> tuple[str, float]:
+        """(parameter, scale) for a parameter's name (scale 1) or a mechanism file's key
+        (``drive.diameter`` -> ``("drive.radius", 0.5)``): the parameter is scale times a
+        value given under ``name``.  Anything else is an EveryCalcError that says what
+        this mechanism lacks, or suggests only names it has."""
+        if isinstance(name, str):
+            if name in self._names[2]:
+                return name, 1.0
+            if name in self.aliases:
+                return self.aliases[name]
+        raise EveryCalcError(self._unknown(name))
+
+    def unit_of(self, name: str) -> str:
+        """The SI unit of a variable, a parameter or a file key for one ("" if none)."""
+        return self.units.get(self.aliases.get(name, (name,))[0], "")
+
+    def _unknown(self, name) -> str:
+        head = f"{shown(name)} is not a parameter of {shown(self.name)}"
+        if isinstance(name, str) and name in self.missing:
+            return f"{head}: {self.missing[name]}"
+        bound = self.derivation.bound if self.derivation else {}
+        if isinstance(name, str) and name in bound:
+            follows = ", ".join(s.name() for s in ca.symvar(bound[name]))
+            return (f"{head}: here it follows {follows} ({name} = {bound[name]}); "
+                    f"vary {'that' if ',' not in follows else 'those'} instead.")
+        options = list(self._names[2]) + list(self.aliases)
+        close = difflib.get_close_matches(name, options, n=1) if isinstance(name, str) and len(name) < 100 else []
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        return f"{head}.{hint} `everycalc inspect` lists them."
+
     def parameters(self, **overrides: float) -> np.ndarray:
-        """Parameter vector, with values overridden by name (``{"load.mass": 70}``).
+        """Parameter vector, with values overridden by name (``{"load.mass": 70}``) or by
+        the mechanism file's key (``{"drive.diameter": 0.1}``: a radius of 0.05 m), SI.
 
         An override gets the same checks as a value in a mechanism file, so a sweep
-        cannot reach a mass of zero or an efficiency above one.
+        cannot reach a mass of zero or an efficiency above one; a range is given in
+        the name the override used (a diameter's is twice the radius's).
         """
         if not overrides:  # the file's values, checked once (every solve starts here)
             return self._checked_file_values.copy()
@@ -88,14 +128,13 @@ class Dae:
 
     def _parameters(self, overrides: dict) -> np.ndarray:
         values = dict(zip(self.p_names, self.p_values))
+        given: dict[str, str] = {}  # parameter -> the name that set it
         for name, value in overrides.items():
-            if name not in values:
-                close = difflib.get_close_matches(name, list(values), n=1) if len(name) < 100 else []
-                hint = f" Did you mean {close[0]!r}?" if close else ""
-                raise EveryCalcError(f"{shown(name)} is not a parameter of {shown(self.name)}.{hint} "
-                                     f"`everycalc inspect` lists them.")
-            check = self.p_checks.get(name)
-            values[name] = check.validate(name.rsplit(".", 1)[0], value) if check else finite(value, name)
+            param, scale = self.resolve(name)
+            if param in given:
+                raise EveryCalcError(f"{given[param]} and {name} both set {param}; give one.")
+            given[param] = name
+            values[param] = scale * self._value(name, param, scale, value)
         for name, check in self.p_checks.items():
             # A bound on another parameter of the same component (free current below stall current).
             other = f"{name.rsplit('.', 1)[0]}.{check.bounds.below}" if check.bounds.below else None
@@ -103,6 +142,24 @@ class Dae:
                 raise EveryCalcError(f"{name} must be less than {other}, got {values[name]:g} and "
                                      f"{values[other]:g}.")
         return np.array([values[n] for n in self.p_names], dtype=float)
+
+    def _value(self, name: str, param: str, scale: float, value) -> float:
+        """``value`` given under ``name`` (a parameter, or a file key ``scale`` times it),
+        checked against the parameter's range in ``name``'s terms."""
+        check = self.p_checks.get(param)
+        if check is None:
+            return finite(value, name)
+        if name == param:
+            return check.validate(name.rsplit(".", 1)[0], value)
+        if isinstance(value, (bool, str, bytes)) or value is None:
+            raise EveryCalcError(f"{name} must be a number in {check.unit}, got {shown(value)}.")
+        try:
+            number = float(value)
+        except OverflowError:  # an int too large for a float (10**400)
+            number = math.inf
+        except (TypeError, ValueError):
+            raise EveryCalcError(f"{name} must be a number in {check.unit}, got {shown(value)}.") from None
+        return within(name, number, check.bounds.scaled(1 / scale), check.unit)
 
     def checked(self, p) -> np.ndarray:
         """A parameter vector given whole (``Simulator.run(p)``), with the same checks as

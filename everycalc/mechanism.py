@@ -18,7 +18,7 @@ from .errors import EveryCalcError, name, shown
 from .motors import FIGURES, motor_figures
 from .system import System
 from .toml_file import read_toml
-from .units import SI, finite, to_si
+from .units import SI, finite, no_unit, to_si
 
 TARGET = Bounds(1e-10, 1e5)
 # section -> key -> (kind, bounds).  The kind is a dimension, or "str", "bool", "stages".
@@ -40,10 +40,14 @@ SCHEMA = {
     "load": {"mass": ("mass", c.Mass.mass.bounds), "inertia": ("inertia", c.Inertia.inertia.bounds),
              "force": ("force", c.ConstantForce.force.bounds),
              "torque": ("torque", c.ConstantTorque.torque.bounds),
-             "gravity": ("bool", None), "cg_distance": ("length", c.ArmGravity.cg_distance.bounds),
+             "gravity": ("bool", None),
+             # An arm's, as older files gave them (with gravity = true); [arm] now.
+             "cg_distance": ("length", c.ArmGravity.cg_distance.bounds),
              "start_angle": ("angle", c.ArmGravity.start_angle.bounds),
              "spring_rate": ("stiffness", c.Spring.rate.bounds),
              "spring_preload": ("force", c.Spring.preload.bounds)},
+    "arm": {"mass": ("mass", c.ArmGravity.mass.bounds), "cg_distance": ("length", c.ArmGravity.cg_distance.bounds),
+            "start_angle": ("angle", c.ArmGravity.start_angle.bounds)},
     "traction": {"friction_coefficient": ("dimensionless", c.FrictionClamp.friction_coefficient.bounds),
                  "normal_force": ("force", c.FrictionClamp.normal_force.bounds),
                  "radius": ("length", c.FrictionClamp.radius.bounds)},
@@ -54,6 +58,44 @@ TOOTH_COUNT = Bounds(0, 1e6, lo_open=True)  # a tooth count, or a pulley's diame
 MAX_STAGES = 20
 MAX_NAME = 200          # characters in a name
 G = c.rotational.STANDARD_GRAVITY
+ARM = ("mass", "cg_distance", "start_angle")
+
+# File keys whose parameter has another name: key -> (parameter, scale), the parameter
+# being scale times the key's value.  Every other key of a section that becomes components
+# is its parameter's own name; parameter_of is the one map from one to the other.
+RENAMED = {"controller.stator_current_limit": ("controller.current_limit", 1.0),
+           "drive.diameter": ("drive.radius", 0.5),
+           "load.force": ("resist.force", 1.0), "load.torque": ("resist.torque", 1.0),
+           "load.spring_rate": ("spring.rate", 1.0), "load.spring_preload": ("spring.preload", 1.0),
+           **{f"load.{k}": (f"arm.{k}", 1.0) for k in ("cg_distance", "start_angle")}}
+NO_PARAMETER = {"motor.name", "gearbox.stages"}  # a name, a list: what a value cannot be given for
+# The parts a mechanism may lack: its names (file keys and parameters), what the part is,
+# the kind of mechanism it belongs to (None: either), and what adds it.
+PARTS = [
+    (("controller.stator_current_limit", "controller.current_limit"), "current limit", None,
+     "[controller] stator_current_limit"),
+    (("traction.friction_coefficient", "traction.normal_force", "traction.radius"), "traction limit", None,
+     "[traction] friction_coefficient"),
+    (("load.spring_rate", "load.spring_preload", "spring.rate", "spring.preload"), "spring", "linear",
+     "[load] spring_rate"),
+    (tuple(f"{s}.{k}" for s in ("arm", "load") for k in ARM), "arm under gravity", "rotary",
+     "[arm] mass and cg_distance"),
+    (("drive.radius", "drive.diameter"), "drive", "linear", "[drive] diameter"),
+    (("load.inertia",), "inertia", "rotary", "[load] inertia"),
+    (("load.torque", "resist.torque"), "load torque", "rotary", "[load] torque"),
+    (("load.force", "resist.force"), "load force", "linear", "[load] force"),
+]
+
+
+def parameter_of(key: str, kind: str) -> tuple[str, float] | None:
+    """The parameter a mechanism file's ``section.key`` becomes, and its scale (the
+    parameter is scale times the key's value); None for a key that is no parameter."""
+    section, _, name = key.partition(".")
+    if not name or section in ("target", "analysis") or key in NO_PARAMETER or section not in SCHEMA:
+        return None
+    if kind == "rotary" and key in ("load.mass", "load.gravity"):
+        return ("arm.mass", 1.0) if name == "mass" else None  # gravity = true: the arm's
+    return RENAMED.get(key, (key, 1.0))
 
 
 @dataclass
@@ -90,7 +132,9 @@ class Mechanism:
     @property
     def dae(self) -> Dae:
         if self._dae is None:
-            self._dae = self.system.flatten()
+            dae = self.system.flatten()
+            dae.aliases, dae.missing = _names(self.kind, dae)
+            self._dae = dae
         return self._dae
 
     def _repr_latex_(self) -> str:
@@ -111,9 +155,17 @@ class Mechanism:
         return cls.from_dict(read_toml(path))
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Mechanism":
-        spec, written = _read(data)
+    def from_dict(cls, data: dict, *, si: bool = False) -> "Mechanism":
+        """A mechanism from a file's data (sections of keys), with a file's rules: a
+        quantity with a dimension needs its unit (``"2 in"``).  ``si=True`` is the path
+        for code that builds the data in SI numbers: there a bare number is SI."""
+        spec, written = _read(data, si)
         return (_build_linear if spec[""]["kind"] == "linear" else _build_rotary)(spec, written)
+
+    # -- names --------------------------------------------------------------------
+    def resolve(self, name: str) -> tuple[str, float]:
+        """(parameter, scale) for a parameter's name or a file key; see ``Dae.resolve``."""
+        return self.dae.resolve(name)
 
 
 def _suggest(word: str, options) -> str:
@@ -121,7 +173,31 @@ def _suggest(word: str, options) -> str:
     return f" Did you mean {close[0]!r}?" if close else ""
 
 
-def _read(data: dict) -> tuple[dict, dict]:
+def _names(kind: str, dae: Dae) -> tuple[dict, dict]:
+    """The file keys that name this mechanism's parameters under another name (key ->
+    (parameter, scale)), and a sentence for each name it lacks: what the part is and
+    what adds it, or that it belongs to the other kind of mechanism.  A parameter bound
+    to others (an arm's default inertia) is there: Dae.resolve says what it follows."""
+    present = set(dae.p_names)
+    bound = set(dae.derivation.bound) if dae.derivation else set()
+    aliases = {}
+    for section, keys in SCHEMA.items():
+        for key in keys:
+            full = f"{section}.{key}"
+            found = parameter_of(full, kind)
+            if found and found[0] in present and found[0] != full:
+                aliases[full] = found
+    missing = {"gearbox.stages": "the stages are tooth counts; vary gearbox.ratio, their product."}
+    for names, part, belongs, adds in PARTS:
+        for name in names:
+            if name in present or name in aliases or name in bound or (parameter_of(name, kind) or ('',))[0] in bound:
+                continue
+            missing[name] = (f"{name} applies to a {belongs} mechanism; this one is {kind}." if belongs not in (None, kind)
+                             else f"this mechanism has no {part}; add `{adds}`.")
+    return aliases, missing
+
+
+def _read(data: dict, si: bool = False) -> tuple[dict, dict]:
     """Validate keys, units and ranges; return SI values by section and the units written."""
     if not isinstance(data, dict):
         raise EveryCalcError(f"a mechanism is a dict of sections and keys, got {shown(data)}.")
@@ -146,7 +222,7 @@ def _read(data: dict) -> tuple[dict, dict]:
             kind, bounds = SCHEMA[section][key]
             if full == "target.speed" and data.get("kind") == "rotary":
                 kind = "angular_speed"
-            spec[section][key] = _value(full, value, kind, bounds, written)
+            spec[section][key] = _value(full, value, kind, bounds, written, si)
     top = spec[""]
     top.setdefault("name", "mechanism")
     if top.get("kind") not in ("linear", "rotary"):
@@ -155,7 +231,7 @@ def _read(data: dict) -> tuple[dict, dict]:
     return spec, written
 
 
-def _value(key: str, value, kind: str, bounds: Bounds | None, written: dict):
+def _value(key: str, value, kind: str, bounds: Bounds | None, written: dict, si: bool = False):
     if kind == "str":
         if not isinstance(value, str):
             raise EveryCalcError(f"{key} must be a string, got {shown(value)}.")
@@ -172,11 +248,13 @@ def _value(key: str, value, kind: str, bounds: Bounds | None, written: dict):
             raise EveryCalcError(f"{key} = {shown(value)} gives a ratio of {ratio:g}; the ratio must be "
                                  f"{bounds.text()}.")
         return ratio
-    si, unit = to_si(value, kind, key)
+    number, unit = to_si(value, kind, key)
     if unit:
         written.setdefault(kind, unit)
         written[key] = unit
-    return within(key, si, bounds, SI[kind] or "1", value)
+    elif kind != "dimensionless" and (isinstance(value, str) or not si):  # 6 in or 6 m? never guessed
+        raise EveryCalcError(no_unit(key, value, kind))
+    return within(key, number, bounds, SI[kind] or "1", value)
 
 
 def _stages(key: str, value) -> float:
@@ -281,6 +359,8 @@ def _build_linear(spec: dict, written: dict) -> Mechanism:
     for key in ("inertia", "torque", "cg_distance", "start_angle"):
         if key in spec["load"]:
             raise EveryCalcError(f"load.{key} applies to a rotary mechanism; this one is linear.")
+    if spec["arm"]:
+        raise EveryCalcError("[arm] applies to a rotary mechanism; this one is linear.")
     d = spec["drive"]
     if "diameter" in d and "radius" in d:
         raise EveryCalcError("[drive] has both diameter and radius; keep one.")
@@ -315,17 +395,15 @@ def _build_rotary(spec: dict, written: dict) -> Mechanism:
             raise EveryCalcError(f"load.{key} applies to a linear mechanism; this one is rotary (use load.torque).")
     if spec["drive"]:
         raise EveryCalcError("[drive] applies to a linear mechanism; a rotary one turns its load directly.")
-    gravity = ld.get("gravity", False)
-    if gravity:
-        mass = _required(spec, "load", "mass")
-        cg = _required(spec, "load", "cg_distance")
-    if "inertia" not in ld and not gravity:
-        raise EveryCalcError("[load] needs inertia (kg*m^2 about the output axis).")
+    arm_spec = _arm(spec)
+    if "inertia" not in ld and not arm_spec:
+        raise EveryCalcError("[load] needs inertia (kg*m^2 about the output axis), or give [arm] mass and "
+                             "cg_distance (an arm under gravity).")
     s = System(spec[""]["name"])
     mot, gb = _drive_train(spec, s)
     radius = _required(spec, "traction", "radius") if spec["traction"] else None
     out, traction = _traction(spec, s, mot, gb, radius)
-    arm = c.ArmGravity("arm", mass=mass, cg_distance=cg, start_angle=ld.get("start_angle", 0.0)) if gravity else None
+    arm = c.ArmGravity("arm", **({"start_angle": 0.0} | arm_spec)) if arm_spec else None
     # By default a point mass at the centre of gravity, bound to the arm's parameters
     # so that a sweep over the mass or the distance moves the inertia with them.
     inertia = ld["inertia"] if "inertia" in ld else arm.mass * arm.cg_distance**2
@@ -337,6 +415,29 @@ def _build_rotary(spec: dict, written: dict) -> Mechanism:
     return _common(spec, written, s, kind="rotary", target=_target(spec, ("angle", "speed"), "rotary"),
                    position="load.phi", speed="load.w", effort=effort, free_speed=mot.free_speed / gb.ratio,
                    traction=traction)
+
+
+def _arm(spec: dict) -> dict:
+    """An arm under gravity's mass, cg_distance and start_angle: from [arm], or from
+    [load] with gravity = true as older files gave them (the same parameters, arm.*)."""
+    arm, ld = spec["arm"], spec["load"]
+    if arm:
+        old = [k for k in ARM + ("gravity",) if k in ld]
+        if old:
+            raise EveryCalcError(f"load.{old[0]} and [arm] both describe the arm; give the arm in [arm] only "
+                                 f"(gravity is the arm's).")
+        section = "arm"
+    elif ld.get("gravity"):
+        section = "load"
+    else:
+        old = [k for k in ARM if k in ld]
+        if old:
+            raise EveryCalcError(f"load.{old[0]} is an arm's; a rotary load without gravity has none: give "
+                                 f"[arm] mass and cg_distance for an arm, or leave it out.")
+        return {}
+    given = spec[section]
+    return {"mass": _required(spec, section, "mass"), "cg_distance": _required(spec, section, "cg_distance"),
+            **({"start_angle": given["start_angle"]} if "start_angle" in given else {})}
 
 
 def _display_units(kind: str, written: dict) -> dict:

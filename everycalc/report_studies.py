@@ -22,7 +22,7 @@ def shown(mech: Mechanism, name: str, value: float | None) -> str:
     """A parameter value in the file's units where it used them (in, lbf), else SI."""
     if value is None or not math.isfinite(value):
         return "-"
-    unit = mech.dae.units.get(name, "")
+    unit = mech.dae.unit_of(name)
     key = _SHOWN.get(unit)
     if key and mech.kind == "linear" and mech.display_units.get(key) not in (None, unit):
         du = mech.display_units[key]
@@ -136,9 +136,9 @@ def sweep_table(mech: Mechanism, r) -> str:
 def write_sweep_csv(mech: Mechanism, r, path: str | Path) -> None:
     buf = io.StringIO()
     w = csv.writer(buf)
-    units = mech.dae.units
+    unit_of = mech.dae.unit_of
     speed = "m/s" if mech.kind == "linear" else "rad/s"
-    w.writerow([f"{a.name} [{units.get(a.name, '')}]" for a in r.axes]
+    w.writerow([f"{a.name} [{unit_of(a.name)}]" for a in r.axes]
                + ["time_to_target [s]", "reached", f"loaded_speed [{speed}]", "peak_current [A]",
                   "peak_supply_current [A]", "min_bus_voltage [V]"])
     f = r.figures
@@ -153,7 +153,7 @@ def write_sweep_csv(mech: Mechanism, r, path: str | Path) -> None:
 
 # -- plots -------------------------------------------------------------------------------------
 def _axis_values(mech: Mechanism, name: str, values):
-    unit = mech.dae.units.get(name, "")
+    unit = mech.dae.unit_of(name)
     key = _SHOWN.get(unit)
     if key and mech.kind == "linear" and mech.display_units.get(key) not in (None, unit):
         du = mech.display_units[key]

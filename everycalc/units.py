@@ -55,6 +55,12 @@ _DIMENSIONS = {
     "stiffness": ((0, 1, -2, 0, 0), "N/m", "a spring rate, such as \"2000 N/m\""),
     "dimensionless": ((0, 0, 0, 0, 0), "", "a plain number, such as 0.8"),
 }
+# A bare number's likeliest readings, for the message that refuses it (imperial first, as
+# FRC files mix them; a volt, an amp, an ohm and a second have one reading).
+READINGS = {"length": ("in", "m"), "mass": ("lb", "kg"), "time": ("s",), "current": ("A",),
+            "angle": ("deg", "rad"), "force": ("lbf", "N"), "torque": ("N*m", "lbf*in"),
+            "speed": ("ft/s", "m/s"), "angular_speed": ("rpm", "rad/s"), "voltage": ("V",),
+            "resistance": ("ohm",), "inertia": ("lb*in^2", "kg*m^2"), "stiffness": ("lbf/in", "N/m")}
 DIMENSIONS = {k: v[0] for k, v in _DIMENSIONS.items()}
 SI = {k: v[1] for k, v in _DIMENSIONS.items()}
 ASK = {k: v[2] for k, v in _DIMENSIONS.items()}
@@ -98,6 +104,16 @@ def to_si(value, dimension: str, key: str) -> tuple[float, str | None]:
     if unit is not None and dims != DIMENSIONS[dimension]:  # a bare number is SI
         raise EveryCalcError(_wrong_dimension(key, value, dims, dimension))
     return finite(float(number) * factor, key, value), unit
+
+
+def no_unit(key: str, value, dimension: str) -> str:
+    """The message refusing a bare number (``6``, or ``"90"``) for a quantity with a
+    dimension: a file's plain number is never read as SI without a word."""
+    number = repr(value) if not isinstance(value, str) else value.strip()
+    number = number if len(number) <= 24 else f"{float(number):g}"  # 10**300 as 1e+300
+    written = number if not isinstance(value, str) else f'"{number}"'
+    spellings = " or ".join(f'"{number} {u}"' for u in READINGS[dimension])
+    return f"{key} = {written} has no unit: write {spellings}."
 
 
 def from_si(value: float | None, unit: str) -> float | None:

@@ -15,7 +15,7 @@ def add_parser(sub):
                                    "with --min-time, find the fastest rest-to-rest motion over duty cycles.")
     p.add_argument("file", help="mechanism file (.toml)")
     p.add_argument("--vary", action="append", default=[], metavar="NAME",
-                   help="a parameter to optimise, as `everycalc inspect` names it (repeatable)")
+                   help="a parameter to optimise, as `everycalc inspect` or the file names it (repeatable)")
     p.add_argument("--bounds", action="append", default=[], metavar="NAME=LOW:HIGH",
                    help="its range, SI numbers or unit strings (drive.radius=0.5in:2in); "
                         "default a decade either side of the file's value")

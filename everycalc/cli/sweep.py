@@ -17,7 +17,8 @@ def add_parser(sub):
                                    "NAME=START:STOP:COUNT:log (geometric), once or twice.")
     p.add_argument("file", help="mechanism file (.toml)")
     p.add_argument("--vary", action="append", default=[], metavar="NAME=START:STOP:COUNT[:log]",
-                   help="a parameter and its grid; SI numbers or unit strings (repeat for a second)")
+                   help="a parameter (as `everycalc inspect` or the file names it) and its grid; "
+                        "SI numbers or unit strings (repeat for a second)")
     p.add_argument("--json", action="store_true", help="print SI figures as JSON")
     p.add_argument("--csv", metavar="OUT", help="also write one row per point to OUT (.csv)")
     p.add_argument("--plot", metavar="PNG", help="also write the time to target against the grid to PNG")
@@ -66,8 +67,10 @@ def run(args) -> int:
         check_output_path("--plot", args.plot, ".png")
     mech = load(args.file)
     axes = [parse_axis(mech.dae, text) for text in args.vary]
-    if len(axes) == 2 and axes[0].name == axes[1].name:
-        raise EveryCalcError(f"--vary names {axes[0].name} twice; give two different parameters.")
+    if len(axes) == 2 and mech.dae.resolve(axes[0].name)[0] == mech.dae.resolve(axes[1].name)[0]:
+        same = (f"{axes[0].name} twice" if axes[0].name == axes[1].name else
+                f"{axes[0].name} and {axes[1].name}, both {mech.dae.resolve(axes[0].name)[0]}")
+        raise EveryCalcError(f"--vary names {same}; give two different parameters.")
     progress = Progress()
     try:
         with native_stderr_quiet():

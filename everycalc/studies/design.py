@@ -4,7 +4,6 @@ checks a mechanism file gets.  Shared by sweeps, optimisation and their commands
 """
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,14 +16,12 @@ DIMENSION = {unit: dim for dim, unit in SI.items() if unit} | {"1": "dimensionle
 
 
 def check_name(dae: Dae, name: str, continuous: bool = False) -> str:
-    """A parameter name as ``everycalc inspect`` lists it; with ``continuous``, one
-    that can take any value in a range (not a count)."""
-    if name not in dae.p_names:
-        close = difflib.get_close_matches(name, dae.p_names, n=1)
-        hint = f" Did you mean {close[0]!r}?" if close else ""
-        raise EveryCalcError(f"{name!r} is not a parameter of {dae.name}.{hint} "
-                             "`everycalc inspect FILE` lists them.")
-    check = dae.p_checks.get(name)
+    """A parameter's name as ``everycalc inspect`` lists it, or a mechanism file's key
+    for it (``drive.diameter``, ``controller.stator_current_limit``): returned as given,
+    resolved by ``Dae.resolve`` where a value is placed; with ``continuous``, one that
+    can take any value in a range (not a count)."""
+    param, _ = dae.resolve(name)
+    check = dae.p_checks.get(param)
     if continuous and check is not None and check.check == "count":
         raise EveryCalcError(f"{name} is a whole number and cannot vary continuously; sweep it instead "
                              f"(everycalc sweep FILE --vary {name}=1:4:4).")
@@ -32,11 +29,12 @@ def check_name(dae: Dae, name: str, continuous: bool = False) -> str:
 
 
 def value_of(dae: Dae, name: str, text: str, key: str) -> float:
-    """One value of a parameter from text: a plain SI number or a unit string."""
+    """One value under ``name`` from text: a plain SI number or a unit string."""
     text = text.strip()
     if not text:
         raise EveryCalcError(f"{key}: a value is missing; write it as a number or a unit string such as \"2 in\".")
-    unit = dae.units.get(name, "")
+    param, _ = dae.resolve(name)
+    unit = dae.units.get(param, "")
     dim = DIMENSION.get(unit)
     if dim is None:  # a unit the table has no dimension for (m/s^2): plain SI numbers only
         try:
@@ -47,13 +45,21 @@ def value_of(dae: Dae, name: str, text: str, key: str) -> float:
 
 
 def checked(dae: Dae, name: str, value: float) -> float:
-    """The value with the range check a mechanism file gets (a positive mass ...)."""
-    return float(dae.parameters(**{name: value})[dae.p_names.index(name)])
+    """The value with the range check a mechanism file gets (a positive mass ...), in
+    ``name``'s terms (a diameter's range is twice the radius's)."""
+    dae.parameters(**{name: value})
+    return float(value)
+
+
+def file_value(dae: Dae, name: str) -> float:
+    """The file's value under ``name`` (a diameter: twice the radius)."""
+    param, scale = dae.resolve(name)
+    return dae.p_values[dae.p_names.index(param)] / scale
 
 
 @dataclass
 class Range:
-    name: str
+    name: str           # as given: a parameter, or a file key for one (values in its terms)
     lo: float
     hi: float
 
@@ -73,11 +79,11 @@ def parse_range(dae: Dae, text: str, option: str = "--bounds") -> Range:
 
 def default_range(dae: Dae, name: str) -> Range:
     """A decade either side of the file's value, kept inside the parameter's checks."""
-    value = dae.p_values[dae.p_names.index(name)]
+    value = file_value(dae, name)
     if value <= 0:
         raise EveryCalcError(f"{name} is {value:g} in the file, so there is no decade around it; "
                              f"give --bounds {name}=LOW:HIGH.")
-    check = getattr(dae.p_checks.get(name), "check", None)
+    check = getattr(dae.p_checks.get(dae.resolve(name)[0]), "check", None)
     hi = min(10 * value, 1.0) if check in ("fraction", "duty") else 10 * value
     if not value / 10 < hi:
         raise EveryCalcError(f"{name} is at its largest value; give --bounds {name}=LOW:HIGH.")
@@ -86,7 +92,8 @@ def default_range(dae: Dae, name: str) -> Range:
 
 @dataclass
 class Axis:
-    """One varied parameter of a sweep and its values (SI)."""
+    """One varied parameter of a sweep and its values (SI), under the name given: a
+    parameter, or a file key for one (``drive.diameter``: the values are diameters)."""
     name: str
     values: np.ndarray
 
@@ -116,7 +123,7 @@ def parse_axis(dae: Dae, text: str) -> Axis:
     if log and not (start > 0 and stop > 0):
         raise EveryCalcError(f"--vary {text!r}: a geometric (:log) grid needs START and STOP above 0.")
     values = np.geomspace(start, stop, count) if log else np.linspace(start, stop, count)
-    check = getattr(dae.p_checks.get(name), "check", None)
+    check = getattr(dae.p_checks.get(dae.resolve(name)[0]), "check", None)
     if check == "count":
         values = np.round(values, 9)
     for v in values if check == "count" else values[[0, -1]]:  # ranges are intervals: the ends decide

@@ -133,14 +133,16 @@ class _Gradient(ca.Callback):
 class _Objective:
     """The time at u, its gradient, each run cached by u (IPOPT asks for both at a point)."""
 
-    def __init__(self, td: TimeDerivative, base: np.ndarray, index: list[int], scale: _Scale, t_scale: float):
+    def __init__(self, td: TimeDerivative, base: np.ndarray, index: list[int], scale: _Scale, t_scale: float,
+                 factor: np.ndarray):
         self.td, self.base, self.index, self.scale, self.t_scale = td, base, index, scale, t_scale
+        self.factor = factor  # parameter per varied value (0.5: a radius per diameter)
         self.runs: dict[bytes, Transient] = {}
         self.evaluations = 0
 
     def p(self, u):
         p = self.base.copy()
-        p[self.index] = self.scale.to_p(np.clip(u, 0, 1))
+        p[self.index] = self.scale.to_p(np.clip(u, 0, 1)) * self.factor
         return p
 
     def run(self, u) -> Transient:
@@ -158,33 +160,42 @@ class _Objective:
         _, grad, _ = self.td(self.p(u), self.run(u))
         if grad is None:
             return np.full(len(self.index), np.nan)
-        return grad[self.index] * self.scale.dp_du(np.clip(u, 0, 1)) / self.t_scale
+        return grad[self.index] * self.factor * self.scale.dp_du(np.clip(u, 0, 1)) / self.t_scale
 
 
 def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, float]] | None = None,
              sweeper: Sweep | None = None) -> Optimum:
     """Minimise the time to target over the parameters ``vary`` (``everycalc inspect``'s
-    names) within ``bounds`` (SI (low, high) by name; a decade either side of the
+    names, or the file's keys for them: drive.diameter, controller.stator_current_limit)
+    within ``bounds`` (SI (low, high) by name; a decade either side of the
     file's value for any not given).  Returns the best values, the time there, the
     file's values and time, which parameters end on a bound, and any ridge."""
     dae = mech.dae
     if not vary:
         raise EveryCalcError("give at least one parameter to vary, such as --vary gearbox.ratio.")
+    # Names as given (a parameter, or a file key for one: drive.diameter), values in their
+    # terms; a parameter is its name's scale times the value (a radius, half the diameter).
     vary = [check_name(dae, n, continuous=True) for n in vary]
-    if len(set(vary)) != len(vary):
-        raise EveryCalcError("each parameter can be varied once; a name is repeated.")
-    bounds = dict(bounds or {})
-    extra = set(bounds) - set(vary)
-    if extra:
-        raise EveryCalcError(f"--bounds names {sorted(extra)[0]}, which is not varied; add --vary {sorted(extra)[0]}.")
-    ranges = {n: Range(n, *bounds[n]) if n in bounds else default_range(dae, n) for n in vary}
+    placed = [dae.resolve(n) for n in vary]
+    params = [param for param, _ in placed]
+    if len(set(params)) != len(params):
+        raise EveryCalcError("each parameter can be varied once; a name is repeated (or two name one parameter).")
+    given = {}
+    for n, (lo_, hi_) in dict(bounds or {}).items():  # a bound under another name of a varied parameter
+        param, scale = dae.resolve(n)
+        if param not in params:
+            raise EveryCalcError(f"--bounds names {n}, which is not varied; add --vary {n}.")
+        i = params.index(param)
+        given[vary[i]] = (lo_ * scale / placed[i][1], hi_ * scale / placed[i][1])
+    ranges = {n: Range(n, *given[n]) if n in given else default_range(dae, n) for n in vary}
     lo, hi = np.array([ranges[n].lo for n in vary]), np.array([ranges[n].hi for n in vary])
-    index = [dae.p_names.index(n) for n in vary]
+    index = [dae.p_names.index(p) for p in params]
+    factor = np.array([scale for _, scale in placed])
     base = dae.parameters()
     sweeper = sweeper or Sweep(mech, compile="cached")  # a coarse grid does not wait for gcc
     td = TimeDerivative(mech)
     tr0 = sweeper.sim.run(base)
-    baseline = {n: float(base[i]) for n, i in zip(vary, index)} | {
+    baseline = {n: float(base[i] / f) for n, i, f in zip(vary, index, factor)} | {
         "time_to_target": tr0.time_to_target if tr0.reached else None}
     result = dict(baseline=baseline, bounds={n: (float(a), float(b)) for n, a, b in zip(vary, lo, hi)})
 
@@ -194,12 +205,13 @@ def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, fl
     axis = np.linspace(0, 1, k)
     U = np.array(list(itertools.product(axis, repeat=len(vary)))).T
     P = np.repeat(base[:, None], U.shape[1], axis=1)
-    P[index] = scale.to_p(U)
+    P[index] = scale.to_p(U) * factor[:, None]
     cols = sweeper.columns(P)
     if not cols.reached.any():
         j = int(np.argmin(np.sum((P[index] - base[index, None]) ** 2, axis=0)))
-        return Optimum({n: float(v) for n, v in zip(vary, P[index, j])}, None, False,
-                       f"no value in the bounds reaches the target; at {_point(vary, P[index, j])}: {cols.reasons[j]}",
+        at = P[index, j] / factor
+        return Optimum({n: float(v) for n, v in zip(vary, at)}, None, False,
+                       f"no value in the bounds reaches the target; at {_point(vary, at)}: {cols.reasons[j]}",
                        on_bound=[], iterations=0, evaluations=U.shape[1], **result)
     best = int(np.nanargmin(cols.time_to_target))
     t_scale = float(cols.time_to_target[best])
@@ -207,7 +219,7 @@ def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, fl
     # 2. IPOPT inside the best grid point's bracket.
     step = 1 / (k - 1)
     u_lo, u_hi = np.clip(U[:, best] - step, 0, 1), np.clip(U[:, best] + step, 0, 1)
-    obj = _Objective(td, base, index, scale, t_scale)
+    obj = _Objective(td, base, index, scale, t_scale, factor)
     u = ca.MX.sym("u", len(vary))
     f = _Time(obj, len(vary))
     solver = ca.nlpsol("best_design", "ipopt", {"x": u, "f": f(u)}, {
@@ -234,7 +246,7 @@ def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, fl
     ridge = _ridge(td, vary, index, p_opt, tr)
     if ridge:
         notes.append(ridge["note"])
-    return Optimum({n: float(p_opt[i]) for n, i in zip(vary, index)}, float(tr.time_to_target), True, None,
+    return Optimum({n: float(p_opt[i] / f) for n, i, f in zip(vary, index, factor)}, float(tr.time_to_target), True, None,
                    on_bound=on_bound, iterations=iterations, evaluations=U.shape[1] + obj.evaluations,
                    ridge=ridge, notes=notes, transient=tr, **result)
 

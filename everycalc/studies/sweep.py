@@ -105,9 +105,11 @@ def sweep(mech: Mechanism, axes: list[Axis], progress=None, sweeper: Sweep | Non
     shape = tuple(len(a.values) for a in axes)
     base = dae.parameters()
     P = np.repeat(base[:, None], int(np.prod(shape)), axis=1)
+    placed = [dae.resolve(a.name) for a in axes]  # (parameter, scale): a diameter is twice the radius
+    rows = [dae.p_names.index(param) for param, _ in placed]
     for col, point in enumerate(itertools.product(*(a.values for a in axes))):
-        for a, v in zip(axes, point):
-            P[dae.p_names.index(a.name), col] = v
+        for row, (_, scale), v in zip(rows, placed, point):
+            P[row, col] = scale * v
     cols = sweeper.columns(P, progress)
     figures = {k: getattr(cols, k).reshape(shape) for k in Columns.FIGURES}
     best = None

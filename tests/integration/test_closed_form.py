@@ -53,7 +53,7 @@ CASES = [
 @pytest.mark.parametrize("case", CASES)
 def test_distance_time_and_traces(case):
     spec = linear(**case)
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True))
     a, b = coefficients(spec["gearbox"]["ratio"], spec["gearbox"]["efficiency"], spec["drive"]["radius"],
                         spec["motor"]["count"], spec["controller"]["duty"], spec["load"]["force"])
     v_ss, tau = a / b, spec["load"]["mass"] / b
@@ -80,7 +80,7 @@ def test_distance_time_and_traces(case):
 
 def test_speed_target():
     spec = linear(target={"speed": 0.1})
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True))
     a, b = coefficients(100.0, 0.8, 0.0254, 1, 1.0, 400.0)
     v_ss, tau = a / b, spec["load"]["mass"] / b
     assert res.transient.time_to_target == pytest.approx(-tau * math.log(1 - 0.1 / v_ss), rel=1e-8)
@@ -94,7 +94,7 @@ def test_speed_target_near_the_settling_speed_is_flagged_as_sensitive(fraction):
     # here; a speed error e becomes a time error kappa*e, and speeds agree to 5e-8 (above).
     a, b = coefficients(100.0, 0.8, 0.0254, 1, 1.0, 400.0)
     v_ss, tau = a / b, 69.85 / b
-    res = everycalc.solve(everycalc.Mechanism.from_dict(linear(target={"speed": fraction * v_ss}))).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(linear(target={"speed": fraction * v_ss}), si=True)).transient
     t_exact = -tau * math.log(1 - fraction)
     kappa = fraction / ((1 - fraction) * -math.log(1 - fraction))
     assert res.time_to_target == pytest.approx(t_exact, rel=max(1e-8, 5e-8 * kappa))
@@ -108,7 +108,7 @@ def test_rotary_angle_with_load_torque():
     spec = {"name": "flywheel", "kind": "rotary", "motor": dict(MOTOR, count=1),
             "gearbox": {"ratio": 10.0, "efficiency": 0.9}, "load": {"inertia": 0.01, "torque": 1.0},
             "target": {"angle": 50.0}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True))
     a = 10 * 0.9 * 0.43 - 1.0
     b = 100 * 0.9 * 0.43 / MOTOR["free_speed"]
     w_ss, tau = a / b, 0.01 / b

@@ -61,7 +61,7 @@ def hand_model(resistance, limit, count, vb=12.5, vn=12.0, ratio=12.0, eff=0.9, 
 
 def test_bus_voltage_is_seed_eq_21():
     """No limit, duty 1: V_m = (V_b + R*N*(I_s - I_f)*w/w_free) / (1 + R*N*I_s/V_nom)."""
-    mech = everycalc.Mechanism.from_dict(spec(resistance=0.015))
+    mech = everycalc.Mechanism.from_dict(spec(resistance=0.015), si=True)
     ev = Evaluator(mech)
     p = mech.dae.parameters()
     for v in (0.0, 1.0, 2.5):
@@ -71,7 +71,7 @@ def test_bus_voltage_is_seed_eq_21():
 
 
 def test_current_limit_holds_each_motor_at_the_limit_at_stall():
-    mech = everycalc.Mechanism.from_dict(spec(resistance=0.02, limit=40.0))
+    mech = everycalc.Mechanism.from_dict(spec(resistance=0.02, limit=40.0), si=True)
     ev = Evaluator(mech)
     out = ev.at(ev.state(), mech.dae.parameters())
     assert out["motor_current"] == pytest.approx(40.0, rel=1e-10)
@@ -84,7 +84,7 @@ def test_current_limit_holds_each_motor_at_the_limit_at_stall():
 
 @pytest.mark.parametrize("resistance,limit", [(0.02, None), (0.02, 40.0), (0.0, 30.0)])
 def test_time_to_target_matches_hand_written_model(resistance, limit):
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec(resistance, limit)))
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec(resistance, limit), si=True))
     rhs, electrical = hand_model(resistance, limit, 2)
     hit = lambda t, y: y[0] - 3.0  # noqa: E731
     hit.terminal = True
@@ -108,6 +108,6 @@ def test_time_to_target_matches_hand_written_model(resistance, limit):
 
 
 def test_sag_and_limit_slow_the_mechanism():
-    times = [everycalc.solve(everycalc.Mechanism.from_dict(spec(*args))).transient.time_to_target
+    times = [everycalc.solve(everycalc.Mechanism.from_dict(spec(*args), si=True)).transient.time_to_target
              for args in [(0.0, None), (0.02, None), (0.02, 40.0)]]
     assert times[0] < times[1] < times[2]

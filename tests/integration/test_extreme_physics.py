@@ -26,7 +26,7 @@ SLOW = 15.0  # s: a hang guard, far above what these take (the benchmark times t
 
 def solve(spec):
     started = time.perf_counter()
-    result = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    result = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True))
     assert time.perf_counter() - started < SLOW
     return result
 
@@ -119,7 +119,7 @@ def test_a_traction_cap_far_above_the_drive_leaves_case_a_as_without_traction():
             "drive": {"radius": r}, "load": {"mass": m},
             "traction": {"friction_coefficient": 10.0, "normal_force": 1e7}, "target": {"distance": 20 * 0.3048}}
     with pytest.raises(everycalc.EveryCalcError, match=r"traction.friction_coefficient must be in \[0.001, 10\]"):
-        everycalc.Mechanism.from_dict(spec | {"traction": {"friction_coefficient": 1e12}})
+        everycalc.Mechanism.from_dict(spec | {"traction": {"friction_coefficient": 1e12}}, si=True)
     res = solve(spec)
     v_free = CIM2["free_speed"] / ratio * r
     b = 2 * ratio**2 * eff * CIM2["stall_torque"] / (r**2 * CIM2["free_speed"])
@@ -243,7 +243,7 @@ def test_overriding_the_drive_radius_moves_the_traction_limit_with_it():
         data = tomllib.load(f)
     mech = everycalc.load(MODELS / "case_a_drivetrain.toml")
     overridden = everycalc.solve(mech, **{"drive.radius": 0.1016})
-    edited = everycalc.solve(everycalc.Mechanism.from_dict(data | {"drive": {"radius": 0.1016}}))
+    edited = everycalc.solve(everycalc.Mechanism.from_dict(data | {"drive": {"radius": 0.1016}}, si=True))
     assert overridden.transient.time_to_target == edited.transient.time_to_target
     assert overridden.steady_state.traction_limited_current == edited.steady_state.traction_limited_current
 

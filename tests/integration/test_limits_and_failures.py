@@ -30,7 +30,7 @@ def test_limited_start_picks_the_bus_voltage_near_the_battery_not_the_collapsed_
     # At rest each motor holds 80 A at v_lim = 80 A * 12 V / 366 A.  The bus then solves
     # v^2 - E v + R N I v_lim = 0: the high root is the operating point; the low root (and a
     # full-duty state near 2.6 V) are the brownout the continuation from R = 0 avoids.
-    mech = everycalc.Mechanism.from_dict(drive())
+    mech = everycalc.Mechanism.from_dict(drive(), si=True)
     ev, p = Evaluator(mech), mech.dae.parameters()
     v_lim = 80 * 12 / 366
     high = (12 + math.sqrt(144 - 4 * 0.03 * 4 * 80 * v_lim)) / 2
@@ -42,7 +42,7 @@ def test_past_the_fold_the_bus_drops_to_the_full_duty_branch():
     # battery cannot deliver it: the fold is at v_lim = E^2/(4 R N I), so
     # w/w_free = (v_lim*I_s/V_nom - I) / (I_s - I_f).  There the only consistent state is
     # full duty below the limit with the bus low (seed eq 21 for N motors): a brownout.
-    res = everycalc.solve(everycalc.Mechanism.from_dict(drive())).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(drive(), si=True)).transient
     assert res.reached and "brownout" in res.notes[0]
     free = KRAKEN["free_speed"] / 6.75 * 0.0508
     w_rel_fold = (144 / (4 * 0.03 * 4 * 80) * 366 / 12 - 80) / (366 - 2)
@@ -93,7 +93,7 @@ def test_lowest_bus_and_peak_battery_current_over_battery_resistance(resistance)
 def test_a_battery_that_cannot_feed_the_limit_at_rest_starts_in_brownout():
     # 0.2 ohm: E^2/(4R) = 195 W is less than the 420 W the limit asks at rest, so the
     # start is on the full-duty branch, bus at E / (1 + R*N*I_s/V_nom).
-    mech = everycalc.Mechanism.from_dict(drive(count=2, resistance=0.2))
+    mech = everycalc.Mechanism.from_dict(drive(count=2, resistance=0.2), si=True)
     ev, p = Evaluator(mech), mech.dae.parameters()
     bus = ev.at(ev.state(), p, ev.z_at_rest(p))["bus_voltage"]
     assert bus == pytest.approx(12 / (1 + 0.2 * 2 * 366 / 12), rel=1e-9)
@@ -104,7 +104,7 @@ def test_a_limit_cannot_hold_braking_current_beyond_the_bus_voltage():
     # Back-driven faster than free speed, the motor's back-EMF exceeds the bus: holding -limit
     # would need a terminal voltage above the bus, which an H-bridge cannot apply.  It stops
     # at the bus voltage, and the current is what the motor draws there (seed eq 17).
-    mech = everycalc.Mechanism.from_dict(drive(count=1, resistance=0.0, limit=20.0))
+    mech = everycalc.Mechanism.from_dict(drive(count=1, resistance=0.0, limit=20.0), si=True)
     ev, p = Evaluator(mech), mech.dae.parameters()
     v = 1.5 * KRAKEN["free_speed"] / 6.75 * 0.0508
     out = ev.at(ev.state(speed=v), p, guess=ev.z_at_rest(p))
@@ -120,7 +120,7 @@ def test_spring_against_a_limited_drive_rests_at_the_limited_stall_force(limit, 
     spec = {"name": "spring", "kind": "linear", "motor": dict(KRAKEN), "gearbox": {"ratio": 50},
             "controller": {"stator_current_limit": limit}, "drive": {"diameter": 0.0508},
             "load": {"mass": 5.0, "spring_rate": rate, "spring_preload": 10.0}, "target": {"distance": 1.0}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True))
     # At stall under the limit: V = I*V_nom/I_s, torque = T_s*(I - I_f*V/V_nom)/(I_s - I_f).
     v = limit * 12 / 366
     stall = 50 * 7.09 * (limit - 2 * v / 12) / (366 - 2) / 0.0254
@@ -145,7 +145,7 @@ def test_reversing_motion_with_traction_springs_and_limits_obeys_force_and_energ
                 "traction": {"friction_coefficient": mu}, "target": target}
         if limit:
             spec["controller"] = {"stator_current_limit": limit}
-        res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+        res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
         force = min(2 * ratio * 0.9 * 2.41 * min(1.0, (limit or 131) / 131) / r, mu * m * 9.80665)
         s, v = res.traces["position"], res.traces["speed"]
         assert np.all(np.isfinite(v)), spec
@@ -161,7 +161,7 @@ def test_reversing_motion_with_traction_springs_and_limits_obeys_force_and_energ
 def test_a_periodic_motion_that_never_reaches_its_speed_ends_with_a_reason():
     spec = {"name": "spin", "kind": "rotary", "motor": {"name": "NEO"}, "gearbox": {"ratio": 20},
             "load": {"mass": 2.0, "cg_distance": 0.3, "gravity": True}, "target": {"speed": "300 rpm"}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
     assert not res.reached and "not reached within" in res.reason
 
 
@@ -169,7 +169,7 @@ def test_rotary_traction_caps_the_torque():
     spec = {"name": "roller", "kind": "rotary", "motor": {"name": "NEO"}, "gearbox": {"ratio": 5},
             "load": {"inertia": 0.01}, "traction": {"friction_coefficient": 0.5, "normal_force": 20.0,
                                                      "radius": 0.05}, "target": {"speed": "1000 rpm"}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True))
     assert res.steady_state.stall_load == pytest.approx(0.5 * 20 * 0.05, rel=1e-9)
     # Slipping from rest at the cap: constant acceleration cap/J until the drive can follow.
     t = res.transient.traces["time"]
@@ -199,7 +199,7 @@ def test_the_peak_when_a_limit_lets_go_is_found_even_between_the_first_grid_poin
     # A fast, light mechanism lets go long before the first output point; at 1e5:1
     # it lets go 1e-10 s into a run of hours.
     spec = drive(count=2, ratio=ratio, resistance=0.02, limit=80.0, target={"distance": 1.0})
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
     # A kink, met on grids refined ~50x a level, rounded by SOFTNESS (1e-6) in the model.
     assert res.peak_supply_current == pytest.approx(2 * 80, rel=2 * SOFTNESS)
     assert res.min_bus_voltage == pytest.approx(12 - 0.02 * 2 * 80, rel=2 * SOFTNESS)
@@ -251,7 +251,7 @@ def test_a_battery_current_spiking_inside_the_first_refined_interval_is_found():
             "controller": {"stator_current_limit": 2.604628747057934},
             "load": {"mass": 0.8524279104746324, "cg_distance": 0.23180647877101496, "gravity": True,
                      "start_angle": -0.6649189622158502}, "target": {"angle": 2.2654311428517704}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
     assert res.reached
     assert res.peak_supply_current == pytest.approx(4 * 2.604628747057934, rel=2 * SOFTNESS)
 
@@ -268,7 +268,7 @@ def test_a_limit_letting_go_just_before_the_target_has_its_peak():
             "controller": {"stator_current_limit": limit, "duty": duty},
             "load": {"mass": 1.2479777560309404, "cg_distance": 0.4978243457273504, "gravity": True,
                      "start_angle": -2.724333364358496}, "target": {"angle": 0.011487871890069749}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
     assert res.reached
     assert res.peak_supply_current == pytest.approx(5 * limit * duty, rel=2 * SOFTNESS)
 
@@ -286,7 +286,7 @@ def test_a_speed_target_under_the_limit_is_the_closed_form_even_with_a_fold_ahea
     spec = {"name": "lift", "kind": "linear", "motor": dict(KRAKEN, count=n), "gearbox": {"ratio": g, "efficiency": eta},
             "battery": {"voltage": 12.5, "resistance": 0.2}, "controller": {"stator_current_limit": lim},
             "drive": {"radius": r}, "load": {"mass": m, "gravity": True}, "target": {"speed": 0.12787296}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
     a0 = n * g * eta * ts * lim / (i_s * r * m) - 9.80665
     b = n * g * eta * ts * i_f * g / (i_s * r**2 * wf * m)
     assert res.reached and res.notes == []
@@ -304,7 +304,7 @@ def test_a_brownout_at_speed_finds_the_full_duty_state(ratio, distance):
     spec = {"name": "sprint", "kind": "linear", "motor": dict(mc, count=2), "gearbox": {"ratio": ratio, "efficiency": 0.9},
             "battery": {"resistance": 0.2}, "controller": {"stator_current_limit": 20.0},
             "drive": {"radius": 0.0635}, "load": {"mass": 150.0}, "target": {"distance": distance}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
     n, e, rr, lim, i_s, i_f = 2, 12.0, 0.2, 20.0, 266.0, 5.4
     w_rel = (e**2 / (4 * rr * n * lim) * i_s / 12 - lim) / (i_s - i_f)
     bus = (e + rr * n * (i_s - i_f) * w_rel) / (1 + rr * n * i_s / 12)
@@ -319,7 +319,7 @@ def test_a_limit_letting_go_inside_the_first_interval_is_found_though_a_later_sa
     spec = {"name": "lift", "kind": "linear", "motor": dict(KRAKEN, count=2), "gearbox": {"ratio": 200.0, "efficiency": 0.85},
             "battery": {"voltage": 12.5}, "controller": {"stator_current_limit": 40.0}, "drive": {"radius": 0.022225},
             "load": {"mass": 11.34, "gravity": True, "spring_rate": 5000.0}, "target": {"distance": 0.2}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
     assert res.peak_supply_current == pytest.approx(2 * 40.0, rel=2 * SOFTNESS)
 
 
@@ -333,14 +333,14 @@ def case_a_drive(ratio, resistance, mass):
 
 def test_a_limit_letting_go_just_as_the_bus_reaches_half_the_emf():
     # R*N*I = E/2 exactly: release and fold coincide, a cusp IDAS cannot cross in one go.
-    res = everycalc.solve(everycalc.Mechanism.from_dict(case_a_drive(1396.8, 0.05, 69.85))).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(case_a_drive(1396.8, 0.05, 69.85), si=True)).transient
     assert res.peak_supply_current == pytest.approx(120.0, rel=2 * SOFTNESS)
     assert res.min_bus_voltage == pytest.approx(6.0, rel=2 * SOFTNESS)
 
 
 def test_a_brownout_at_rest_is_noted_though_newton_lands_on_full_duty_directly():
     # E^2 = 144 < 4 R N I v_lim = 4*0.12*2*60*(60*12/131): no limited state at rest.
-    res = everycalc.solve(everycalc.Mechanism.from_dict(case_a_drive(69.84, 0.12, 30.0))).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(case_a_drive(69.84, 0.12, 30.0), si=True)).transient
     assert any("starts in brownout" in n for n in res.notes)
     assert res.min_bus_voltage == pytest.approx(12 / (1 + 0.12 * 2 * 131 / 12), rel=1e-9)
 

@@ -28,7 +28,7 @@ def arm(start_deg=-30.0, target_deg=120.0, mass=5.0, cg=0.4, ratio=60.0, count=2
 def test_arm_time_to_angle_matches_scipy(start_deg, target_deg):
     # The second swings over the top and on round: past the top gravity drives the arm
     # above the motors' free speed, and the current changes sign (regenerating).
-    res = everycalc.solve(everycalc.Mechanism.from_dict(arm(start_deg, target_deg)))
+    res = everycalc.solve(everycalc.Mechanism.from_dict(arm(start_deg, target_deg), si=True))
     j, stall, wf = 5.0 * 0.4**2, 2 * 60 * 0.9 * 2.6, NEO["free_speed"]
 
     def rhs(t, y):  # y = (angle travelled, speed); default inertia m*d^2
@@ -46,7 +46,7 @@ def test_a_limited_arm_on_a_sagging_battery_swings_on_round_through_regeneration
     # Reference: the seed's electrical equations by hand (tests/integration/test_electrical.py,
     # with r = 1 so that its "speed" is the output's angular speed) and DOP853.
     spec = arm(-120.0, 400.0) | {"battery": {"resistance": 0.02}, "controller": {"stator_current_limit": 40.0}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
     _, electrical = hand_model(0.02, 40.0, 2, vb=12.0, ratio=60.0, eff=0.9, r=1.0)
 
     def rhs(t, y):
@@ -67,7 +67,7 @@ def test_arm_too_weak_comes_to_rest_where_gravity_equals_stall():
     weight_moment = 5.0 * G0 * 0.4
     ratio = 0.9 * weight_moment / (2 * 0.9 * 2.6)
     spec = arm(start_deg=-60, target_deg=90, ratio=ratio, inertia=0.002)
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True))
     assert not res.transient.reached
     assert "comes to rest" in res.transient.reason
     rest = -math.acos(0.9) - math.radians(-60)     # angle travelled
@@ -78,7 +78,7 @@ def test_spring_comes_to_rest_at_force_balance():
     spec = {"name": "spring", "kind": "linear", "motor": {"name": "BAG"}, "gearbox": {"ratio": 50},
             "drive": {"radius": 0.0254}, "load": {"mass": 5, "spring_rate": 2000, "spring_preload": 100},
             "target": {"distance": 0.75}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True))
     stall = 50 * 0.43 / 0.0254                     # N: BAG stall through 50:1 on a 1 in radius
     assert res.steady_state.stall_load == pytest.approx(stall, rel=1e-12)
     assert not res.transient.reached and "comes to rest" in res.transient.reason
@@ -89,7 +89,7 @@ def test_load_above_stall_is_not_reached_and_says_why():
     spec = {"name": "heavy", "kind": "linear", "motor": {"name": "BAG"}, "gearbox": {"ratio": 100, "efficiency": 0.8},
             "drive": {"diameter": "2 in"}, "load": {"mass": "154 lb", "force": "310 lbf"},
             "target": {"distance": "12 in"}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True))
     assert not res.transient.reached and res.transient.time_to_target is None
     assert "cannot start" in res.transient.reason and "lbf" in res.transient.reason
     assert res.steady_state.loaded_speed == 0.0
@@ -98,7 +98,7 @@ def test_load_above_stall_is_not_reached_and_says_why():
 def test_speed_above_the_running_speed_is_not_reached():
     spec = {"name": "fly", "kind": "rotary", "motor": {"name": "Falcon 500"}, "gearbox": {"ratio": 0.5},
             "load": {"inertia": 0.003}, "target": {"speed": "13000 rpm"}}   # free speed 12760 rpm
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True))
     assert not res.transient.reached and "settles at" in res.transient.reason
     # No load: it settles at the free speed, 6380 rpm / 0.5 (free current costs no torque).
     assert res.transient.final_speed == pytest.approx(6380 * RPM / 0.5, rel=1e-6)
@@ -117,7 +117,7 @@ def test_stall_load_scales_with_count_and_ratio(count, ratio):
     spec = {"name": "b", "kind": "linear", "motor": {"name": "BAG", "count": count},
             "gearbox": {"ratio": ratio, "efficiency": 0.8}, "drive": {"diameter": "2 in"},
             "load": {"mass": "10 lb"}, "target": {"distance": "12 in"}}
-    ss = everycalc.steady_state(everycalc.Mechanism.from_dict(spec))
+    ss = everycalc.steady_state(everycalc.Mechanism.from_dict(spec, si=True))
     assert ss.stall_load == pytest.approx(count * ratio * 0.8 * 0.43 / 0.0254, rel=1e-12)
 
 
@@ -149,7 +149,7 @@ def test_a_mass_override_moves_the_traction_limit_with_the_weight():
 
 def test_a_mass_override_moves_an_arms_default_inertia_with_it():
     # The arm's inertia defaults to m*d^2, bound to arm.mass and arm.cg_distance.
-    mech = everycalc.Mechanism.from_dict(arm())
+    mech = everycalc.Mechanism.from_dict(arm(), si=True)
     for mass, cg in ((3.0, 0.4), (5.0, 0.55)):
         res = everycalc.solve(mech, **{"arm.mass": mass, "arm.cg_distance": cg})
         stall, wf = 2 * 60 * 0.9 * 2.6, NEO["free_speed"]
@@ -183,7 +183,7 @@ def test_a_target_just_below_a_swings_peak_is_reached_between_samples(swing, bel
     sol, t_top, peak = swing
     target = peak - below
     spec = arm(-90.0, 0.0, mass=40.0, cg=0.5, count=1) | {"target": {"angle": target}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
     t_ref = brentq(lambda t: sol.sol(t)[0] - target, 0, t_top, xtol=1e-15)
     w = sol.sol(t_ref)[1]
     assert res.reached, res.reason
@@ -197,7 +197,7 @@ def test_a_target_just_below_a_swings_peak_is_reached_between_samples(swing, bel
 def test_a_target_just_above_a_swings_peak_is_not_reached(swing):
     _, _, peak = swing
     spec = arm(-90.0, 0.0, mass=40.0, cg=0.5, count=1) | {"target": {"angle": peak + 1e-6}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
     assert not res.reached and "comes to rest" in res.reason
 
 
@@ -225,7 +225,7 @@ def test_a_speed_passed_between_samples_at_one_swing_of_several_is_found(spin, t
     t_ref = brentq(lambda t: sol.sol(t)[1] - target, first - 0.1, first, xtol=1e-14)
     spec = {"name": "spin", "kind": "rotary", "motor": dict(NEO, count=1), "gearbox": {"ratio": 20.0, "efficiency": 0.9},
             "load": {"mass": 2.0, "cg_distance": 0.3, "gravity": True}, "target": {"speed": target}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
     assert res.reached and res.time_to_target == pytest.approx(t_ref, rel=1e-6)
 
 
@@ -239,7 +239,7 @@ def test_a_tiny_angle_is_reached_even_when_the_first_window_needs_a_march():
     r_fold = 12**2 / (4 * 2 * 40 * (40 * 12 / 105))
     spec = arm() | {"battery": {"resistance": 0.99 * r_fold}, "controller": {"stator_current_limit": 40.0},
                     "target": {"angle": 1e-10}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec)).transient
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
     a0 = (2 * 60 * 0.9 * 2.6 * 40 / 105 - 5.0 * G0 * 0.4 * math.cos(math.radians(-30))) / (5.0 * 0.4**2)
     assert res.reached, res.reason
     assert res.time_to_target == pytest.approx(math.sqrt(2e-10 / a0), rel=5e-5)
@@ -257,7 +257,7 @@ def test_an_arm_passing_its_target_inside_a_long_first_window_is_reached():
             "controller": {"stator_current_limit": 3.1396419452797257, "duty": 0.48452618055751584},
             "load": {"mass": 3.4237983767402844, "cg_distance": 1.0192109588164555, "gravity": True,
                      "start_angle": -1.6220564682157208}, "target": {"angle": 0.04385677481477632}}
-    mech = everycalc.Mechanism.from_dict(spec)
+    mech = everycalc.Mechanism.from_dict(spec, si=True)
     idas, compiled = everycalc.Simulator(mech, compiled=False).run(), everycalc.Simulator(mech, compiled=True).run()
     assert idas.reached and compiled.reached
     assert idas.time_to_target == pytest.approx(compiled.time_to_target, rel=1e-8)

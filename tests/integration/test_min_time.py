@@ -52,7 +52,7 @@ def slide_accel(v, duty, c=SLIDE):
 
 
 def test_slide_is_bang_bang_with_one_switch():
-    mech = everycalc.Mechanism.from_dict(SLIDE)
+    mech = everycalc.Mechanism.from_dict(SLIDE, si=True)
     r = min_time(mech)
     expected = switching_search(slide_accel, 1.5, r.time_to_target_full_duty)
     assert r.min_time == pytest.approx(expected, rel=1e-3)

@@ -53,7 +53,7 @@ def test_a_run_the_compiled_loop_cannot_vouch_for_goes_to_idas():
     spec = {"name": "sprint", "kind": "linear", "motor": mc, "gearbox": {"ratio": 5.0, "efficiency": 0.9},
             "battery": {"resistance": 0.2}, "controller": {"stator_current_limit": 20.0},
             "drive": {"radius": 0.0635}, "load": {"mass": 150.0}, "target": {"distance": 15.0}}
-    mech = everycalc.Mechanism.from_dict(spec)
+    mech = everycalc.Mechanism.from_dict(spec, si=True)
     sim = everycalc.Simulator(mech, compiled=True)
     with native_stderr_quiet():
         res = sim.run()

@@ -22,16 +22,16 @@ def test_case_b_reaches_idas_as_two_states_and_the_battery_loop():
 def test_traction_and_current_limit_each_add_one_algebraic_unknown():
     base = {"name": "x", "kind": "linear", "motor": {"name": "CIM", "count": 2}, "gearbox": {"ratio": 10},
             "drive": {"radius": 0.05}, "load": {"mass": 50}, "target": {"distance": 1}}
-    assert len(everycalc.Mechanism.from_dict(base).dae.z) == 1
-    assert len(everycalc.Mechanism.from_dict(base | {"traction": {"friction_coefficient": 1.0}}).dae.z) == 2
-    limited = everycalc.Mechanism.from_dict(base | {"controller": {"stator_current_limit": 40}}).dae
+    assert len(everycalc.Mechanism.from_dict(base, si=True).dae.z) == 1
+    assert len(everycalc.Mechanism.from_dict(base | {"traction": {"friction_coefficient": 1.0}}, si=True).dae.z) == 2
+    limited = everycalc.Mechanism.from_dict(base | {"controller": {"stator_current_limit": 40}}, si=True).dae
     assert limited.z_names == ["battery.i", "controller.v_cmd"]   # the voltage the limit asks for
 
 
 def test_a_springs_travel_merges_with_the_bodys():
     spec = {"name": "x", "kind": "linear", "motor": {"name": "BAG"}, "gearbox": {"ratio": 50},
             "drive": {"radius": 0.0254}, "load": {"mass": 5, "spring_rate": 2000}, "target": {"distance": 0.5}}
-    dae = everycalc.Mechanism.from_dict(spec).dae
+    dae = everycalc.Mechanism.from_dict(spec, si=True).dae
     assert dae.x_names == ["load.s", "load.v"]
     assert dae.observed["spring.s"].name() == "load.s"
 
@@ -97,7 +97,7 @@ def test_one_motor_count_drives_the_controllers_too():
     mech = everycalc.Mechanism.from_dict({
         "name": "x", "kind": "linear", "motor": {"name": "NEO", "count": 2}, "gearbox": {"ratio": 10},
         "controller": {"stator_current_limit": 40}, "drive": {"radius": 0.05}, "load": {"mass": 50},
-        "target": {"distance": 1}})
+        "target": {"distance": 1}}, si=True)
     assert "controller.count" not in mech.dae.p_names
     ev = Evaluator(mech)
     p = mech.dae.parameters(**{"motor.count": 3})

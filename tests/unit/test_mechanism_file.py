@@ -91,7 +91,16 @@ def test_missing_file_folder_and_odd_paths(tmp_path):
     ('kind = "linear"\n[load]\nmass = nan\n', ["load.mass = nan is not a finite number"]),
     ('kind = "linear"\n[load]\nmass = -inf\n', ["load.mass = -inf is not a finite number"]),
     ('kind = "linear"\n[load]\nmass = 1e400\n', ["load.mass = inf is not a finite number"]),
-    ('kind = "linear"\n[load]\nmass = 99999999999999999999\n', ["load.mass must be in [0.0001, 100000] kg"]),
+    ('kind = "linear"\n[load]\nmass = "99999999999999999999 kg"\n', ["load.mass must be in [0.0001, 100000] kg"]),
+    # A bare number on a dimensional key is never read as SI (it once was: diameter = 6 a 6 m wheel).
+    ('kind = "linear"\n[load]\nmass = 99999999999999999999\n', ['load.mass = 99999999999999999999 has no unit: write "99999999999999999999 lb"']),
+    ('kind = "linear"\n[drive]\ndiameter = 6\n', ['drive.diameter = 6 has no unit: write "6 in" or "6 m".']),
+    ('kind = "rotary"\n[target]\nangle = "90"\n', ['target.angle = "90" has no unit: write "90 deg" or "90 rad".']),
+    ('kind = "linear"\n[battery]\nvoltage = 12.5\n', ['battery.voltage = 12.5 has no unit: write "12.5 V".']),
+    ('kind = "linear"\n[load]\nforce = 0\n', ['load.force = 0 has no unit: write "0 lbf" or "0 N".']),
+    ('kind = "rotary"\n[load]\ninertia = 0.005\n', ['load.inertia = 0.005 has no unit: write "0.005 lb*in^2" or '
+                                                    '"0.005 kg*m^2".']),
+    ('kind = "rotary"\n[target]\nspeed = 100\n', ['target.speed = 100 has no unit: write "100 rpm" or "100 rad/s".']),
     ('kind = "linear"\n[load]\nmass = "3 kg"\nforce = "1e7 N"\n', ["load.force must be in [-1e+06, 1e+06] N",
                                                                   "'1e7 N' = 1e+07 N"]),
     ('kind = "linear"\n[drive]\ndiameter = "1 mm"\nradius = "1e-6 m"\n', ["drive.radius must be in [1e-05, 10] m"]),
