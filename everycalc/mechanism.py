@@ -91,7 +91,7 @@ def parameter_of(key: str, kind: str) -> tuple[str, float] | None:
     """The parameter a mechanism file's ``section.key`` becomes, and its scale (the
     parameter is scale times the key's value); None for a key that is no parameter."""
     section, _, name = key.partition(".")
-    if not name or section in ("target", "analysis") or key in NO_PARAMETER or section not in SCHEMA:
+    if not name or section in ("", "target", "analysis") or key in NO_PARAMETER or section not in SCHEMA:
         return None
     if kind == "rotary" and key in ("load.mass", "load.gravity"):
         return ("arm.mass", 1.0) if name == "mass" else None  # gravity = true: the arm's

@@ -2,31 +2,22 @@
 
 ``inspect`` shows a parameter in SI and, where the file (or the motor library it
 named) used other units, as written.  The file's keys map onto the parameters the
-builders in mechanism.py create; the map is small and kept here, beside its only
-use, so reading the file stays mechanism.py's business.
+builders in mechanism.py create (``mechanism.parameter_of``, the map every name
+given to a study goes through too).
 """
 from __future__ import annotations
 
 import tomllib
 from pathlib import Path
 
+from ..mechanism import parameter_of
 from ..motors import FIGURES, library
 
-_LOAD = {"force": "resist.force", "torque": "resist.torque", "spring_rate": "spring.rate",
-         "spring_preload": "spring.preload", "cg_distance": "arm.cg_distance",
-         "start_angle": "arm.start_angle", "inertia": "load.inertia"}
-_OTHER = {("gearbox", "stages"): "gearbox.ratio", ("controller", "stator_current_limit"): "controller.current_limit",
-          ("drive", "diameter"): "drive.radius", ("drive", "radius"): "drive.radius"}
-
-
 def _parameter(section: str, key: str, kind: str) -> str | None:
-    if section == "load":
-        return ("load.mass" if kind == "linear" else "arm.mass") if key == "mass" else _LOAD.get(key)
-    if (section, key) in _OTHER:
-        return _OTHER[(section, key)]
-    if section in ("battery", "motor", "gearbox", "controller", "traction") and key not in ("name",):
-        return f"{section}.{key}"
-    return None
+    if (section, key) == ("gearbox", "stages"):
+        return "gearbox.ratio"  # shown as the stages the ratio is the product of
+    found = parameter_of(f"{section}.{key}", kind)  # the one map of file keys to parameters
+    return found[0] if found else None
 
 
 def written(path: str | Path, units: dict[str, str]) -> dict[str, str]:

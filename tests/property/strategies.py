@@ -2,9 +2,10 @@
 
 Valid values are drawn from the ranges the schema accepts (``everycalc.mechanism.SCHEMA``,
 whose bounds are the components' Param declarations), mostly from a typical sub-range so
-most examples solve, sometimes from anywhere in the accepted range, and written either as
-SI numbers or as unit strings.  Conversion factors come from tests/conftest.py, not from
-everycalc.units.
+most examples solve, sometimes from anywhere in the accepted range, and written as a file
+must write them: a quantity with a dimension as a unit string (a bare number there is one
+of the broken values), a dimensionless one as a plain number.  Conversion factors come from
+tests/conftest.py, not from everycalc.units.
 """
 from __future__ import annotations
 
@@ -40,6 +41,7 @@ TYPICAL = {
     "controller.duty": (0.2, 1), "drive.radius": (0.01, 0.1), "drive.diameter": (0.02, 0.2),
     "load.mass": (0.5, 100), "load.inertia": (1e-4, 1), "load.force": (0, 500), "load.torque": (0, 20),
     "load.cg_distance": (0.05, 1), "load.start_angle": (-1.5, 1.5), "load.spring_rate": (0, 2000),
+    "arm.mass": (0.5, 100), "arm.cg_distance": (0.05, 1), "arm.start_angle": (-1.5, 1.5),
     "load.spring_preload": (0, 100), "traction.friction_coefficient": (0.3, 1.5),
     "traction.normal_force": (50, 1000), "traction.radius": (0.02, 0.1), "target.distance": (0.05, 5),
     "target.angle": (0.1, 10), "target.speed": (0.1, 50), "analysis.speed_loss_constant": (0.5, 1),
@@ -87,9 +89,10 @@ def si_value(draw, section: str, key: str):
 
 @st.composite
 def written(draw, si: float, dim: str):
-    """``si`` as a file has it: a plain SI number, or a unit string in one of the spellings."""
+    """``si`` as a file has it: a unit string in one of the spellings (SI among them), or
+    a plain number for a dimensionless key."""
     unit, factor = draw(st.sampled_from(SPELLINGS[dim]))
-    if not unit or draw(st.integers(0, 2)) == 0:
+    if not unit:
         return si
     return f"{si / factor!r} {unit}"
 
@@ -146,12 +149,14 @@ def valid_mechanism(draw):
         put("target", draw(st.sampled_from(["distance", "distance", "speed"])))
     else:
         gravity = draw(st.booleans())
-        if gravity:
-            m["load"] = {"gravity": True}
-            put("load", "mass")
-            put("load", "cg_distance")
+        if gravity:  # an arm: in [arm], or as older files gave it, in [load] with gravity = true
+            section = draw(st.sampled_from(["arm", "arm", "load"]))
+            if section == "load":
+                m["load"] = {"gravity": True}
+            put(section, "mass")
+            put(section, "cg_distance")
             if draw(st.booleans()):
-                put("load", "start_angle")
+                put(section, "start_angle")
         if not gravity or draw(st.booleans()):
             put("load", "inertia")
         if draw(st.integers(0, 2)) == 0:

@@ -38,7 +38,7 @@ def broken(draw):
     """(mechanism, the key the error must name) with one value made wrong."""
     mech = draw(valid_mechanism())
     kind = mech["kind"]
-    how = draw(st.sampled_from(["type", "nonfinite", "range", "dimension", "garbage", "arithmetic",
+    how = draw(st.sampled_from(["type", "nonfinite", "range", "dimension", "garbage", "arithmetic", "bare",
                                 "unknown key", "unknown section"]))
     if how == "unknown key":
         section = draw(st.sampled_from([s for s in SCHEMA if s]))
@@ -51,9 +51,18 @@ def broken(draw):
         return mech, f"[{section}]"
     # A key the mechanism has (or may have) and that applies to its kind.
     present = [(s, k) for s, k in QUANTITIES if k in mech.get(s, {})]
+    if how == "bare":  # a number without its unit, on a key with a dimension: never read as SI
+        present = [(s, k) for s, k in present if dimension(s, k, kind) in SPELLINGS
+                   and dimension(s, k, kind) != "dimensionless"]
     section, key = draw(st.sampled_from(present))
     dim = dimension(section, key, kind)
     b = bounds(section, key)
+    si_unit = SPELLINGS.get(dim, [("", 1.0)])[0][0]  # the SI spelling comes first; stages have none
+    if how == "bare":
+        value = draw(st.sampled_from([1, 6, 0, 0.5, -3.0, 1e3, "90", " 2.5 "]))
+        mech[section][key] = value
+        as_written = f'"{value.strip()}"' if isinstance(value, str) else repr(value)
+        return mech, f"{section}.{key} = {as_written} has no unit"
     if how == "type":
         value = draw(st.sampled_from([True, [1.0, 2.0], {"a": 1}, [[[]]]]))
     elif how == "nonfinite":
@@ -62,6 +71,7 @@ def broken(draw):
         value = draw(st.sampled_from([x for x in (b.lo - abs(b.lo) - 1, b.lo / 10 if b.lo > 0 else None,
                                                   b.hi * 10 + 1, 1e300, -1e300)
                                       if x is not None and not b.holds(x)]))
+        value = f"{value!r} {si_unit}" if si_unit else value
     elif how == "dimension":
         other = draw(st.sampled_from([d for d in SPELLINGS if d not in (dim, "dimensionless")]))
         value = f"3 {draw(st.sampled_from(SPELLINGS[other]))[0]}"

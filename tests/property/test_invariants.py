@@ -131,9 +131,9 @@ def check(mech, p: dict, result):
     assert drawn >= work * (1 - QUADRATURE) - 1e-12 * abs(work), f"drew {drawn:g} J, did {work:g} J of work"
 
 
-def solvable(mech_dict):
+def solvable(mech_dict, si=False):
     try:
-        return everycalc.Mechanism.from_dict(mech_dict)
+        return everycalc.Mechanism.from_dict(mech_dict, si=si)
     except EveryCalcError as e:
         raise AssertionError(f"a valid mechanism was refused: {e}") from None
 
@@ -195,7 +195,7 @@ SPRING_OVERDRIVE = {"kind": "linear", "motor": {"name": "NEO", "count": 2},
         "Case B near stall", "tiny traction cap", "spring overdrive", "wrong steady branch",
         "limited spring", "limited spring with traction"])
 def test_known_cases_obey_physics(mech_dict, overrides):
-    mech = solvable(mech_dict)
+    mech = solvable(mech_dict, si=True)  # written in SI numbers, as code builds them
     check(mech, values(mech, overrides), timed_solve(mech, **overrides))
 
 
@@ -211,16 +211,19 @@ def with_overrides(draw):
     from tests.property.strategies import number_in
     mech_dict = draw(valid_mechanism())
     dae = solvable(mech_dict).dae
-    names = draw(st.lists(st.sampled_from(dae.p_names), max_size=3, unique=True))
+    # A parameter's name, or the file's key for it (drive.diameter: twice the radius).
+    names = draw(st.lists(st.sampled_from(dae.p_names + sorted(dae.aliases)), max_size=3,
+                          unique_by=lambda n: dae.resolve(n)[0]))
     overrides = {}
     for name in names:
-        b = dae.p_checks[name].bounds
+        param, scale = dae.resolve(name)
+        b = dae.p_checks[param].bounds.scaled(1 / scale)
         if b.whole:
             overrides[name] = draw(st.integers(int(b.lo), int(min(b.hi, 8))))
         else:
             lo = b.hi * 1e-9 if b.lo_open and b.lo == 0 else b.lo
             overrides[name] = draw(number_in(lo * (1 + 1e-9) if lo > 0 else lo, b.hi * (1 - 1e-9)))
-    p = dict(zip(dae.p_names, dae.p_values)) | overrides
+    p = dict(zip(dae.p_names, dae.p_values)) | {dae.resolve(n)[0]: v * dae.resolve(n)[1] for n, v in overrides.items()}
     if "motor.free_current" in p and not p["motor.free_current"] < p["motor.stall_current"]:
         overrides["motor.free_current"] = 0.1 * p["motor.stall_current"]
     return mech_dict, overrides
