@@ -43,15 +43,17 @@ __all__ = ["EveryCalcError", "Mechanism", "MinTime", "Optimum", "Result", "Sensi
 
 
 def load(path: str | Path) -> Mechanism:
-    """Read a mechanism file (TOML; quantities as unit strings, plain numbers SI)."""
+    """Read a mechanism file (TOML; every quantity with a dimension as a unit string,
+    "2 in"; a bare number there is refused, never guessed)."""
     return Mechanism.from_file(path)
 
 
 def solve(mech: Mechanism, **overrides: float) -> Result:
     """Steady-state figures and the transient to the target, all SI.
 
-    ``overrides`` set DAE parameters by name (``{"battery.resistance": 0.02}``)
-    without rebuilding anything; ``everycalc inspect`` lists the names.
+    ``overrides`` set DAE parameters by name (``{"battery.resistance": 0.02}``), or by
+    the file's key for one (``{"drive.diameter": 0.1}``: a 0.05 m radius), without
+    rebuilding anything; ``everycalc inspect`` lists the names.
     """
     sim = Simulator(mech)
     p = mech.dae.parameters(**overrides)

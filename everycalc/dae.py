@@ -105,8 +105,11 @@ class Dae:
             follows = ", ".join(s.name() for s in ca.symvar(bound[name]))
             return (f"{head}: here it follows {follows} ({name} = {bound[name]}); "
                     f"vary {'that' if ',' not in follows else 'those'} instead.")
-        options = list(self._names[2]) + list(self.aliases)
+        # Suggest only names this mechanism has; a typo of one it lacks gets what adds that part.
+        options = list(self._names[2]) + list(self.aliases) + list(self.missing)
         close = difflib.get_close_matches(name, options, n=1) if isinstance(name, str) and len(name) < 100 else []
+        if close and close[0] in self.missing:
+            return f"{head}: if {close[0]} is meant, {self.missing[close[0]]}"
         hint = f" Did you mean {close[0]!r}?" if close else ""
         return f"{head}.{hint} `everycalc inspect` lists them."
 
