@@ -97,13 +97,19 @@ ISSUE_EXAMPLES = {
     "overflowing stages": (edit("ratio = 100", "stages = [[1, 1e300], [1, 1e300]]"), ["gearbox.stages", "(0, 1e+06]"]),
     "stall current 1e300": (edit('name = "BAG"', 'name = "BAG"\nstall_current = "1e+300 A"'),
                             ["motor.stall_current", "[0.01, 100000] A"]),
-    "battery resistance 1e300": (BASE + "[battery]\nresistance = 1e300\n", ["battery.resistance", "[0, 1000] ohm"]),
+    # Written bare, as the issue did: now refused for the missing unit (issue 14) before any range.
+    "battery resistance 1e300": (BASE + "[battery]\nresistance = 1e300\n",
+                                 ["battery.resistance = 1e+300 has no unit", '"1e+300 ohm"']),
+    "battery resistance 1e300 ohm": (BASE + '[battery]\nresistance = "1e300 ohm"\n',
+                                     ["battery.resistance", "[0, 1000] ohm"]),
     "friction coefficient 1e12": (CASE_A.replace("friction_coefficient = 1.1", "friction_coefficient = 1e12"),
                                   ["traction.friction_coefficient", "[0.001, 10]"]),
     "a rate without its angle": (edit('name = "BAG"', 'name = "BAG"\nfree_speed = "1380 1/s"'),
                                  ["motor.free_speed", "rpm, rps or Hz"]),
     "NaN mass": (edit('"154 lb"', "nan"), ["load.mass", "not a finite number"]),
-    "huge integer force": (edit('force = "154 lbf"', "force = 1" + "0" * 30), ["load.force", "[-1e+06, 1e+06] N"]),
+    "huge integer force": (edit('force = "154 lbf"', "force = 1" + "0" * 30),
+                           ['load.force = 1e+30 has no unit: write "1e+30 lbf" or "1e+30 N".']),
+    "huge force in N": (edit('force = "154 lbf"', 'force = "1' + "0" * 30 + ' N"'), ["load.force", "[-1e+06, 1e+06] N"]),
     "unit that is no unit": (edit('"154 lb"', '"154 lbs of bricks"'), ["load.mass", "'of' is not a unit"]),
 }
 
