@@ -16,6 +16,7 @@ from .components.base import Bounds, within
 from .dae import Dae
 from .errors import EveryCalcError, name, shown
 from .motors import FIGURES, motor_figures
+from .names import ARM, name_tables
 from .system import System
 from .toml_file import read_toml
 from .units import SI, finite, no_unit, to_si
@@ -58,45 +59,6 @@ TOOTH_COUNT = Bounds(0, 1e6, lo_open=True)  # a tooth count, or a pulley's diame
 MAX_STAGES = 20
 MAX_NAME = 200          # characters in a name
 G = c.rotational.STANDARD_GRAVITY
-ARM = ("mass", "cg_distance", "start_angle")
-
-# File keys whose parameter has another name: key -> (parameter, scale), the parameter
-# being scale times the key's value.  Every other key of a section that becomes components
-# is its parameter's own name; parameter_of is the one map from one to the other.
-RENAMED = {"controller.stator_current_limit": ("controller.current_limit", 1.0),
-           "drive.diameter": ("drive.radius", 0.5),
-           "load.force": ("resist.force", 1.0), "load.torque": ("resist.torque", 1.0),
-           "load.spring_rate": ("spring.rate", 1.0), "load.spring_preload": ("spring.preload", 1.0),
-           **{f"load.{k}": (f"arm.{k}", 1.0) for k in ("cg_distance", "start_angle")}}
-NO_PARAMETER = {"motor.name", "gearbox.stages"}  # a name, a list: what a value cannot be given for
-# The parts a mechanism may lack: its names (file keys and parameters), what the part is,
-# the kind of mechanism it belongs to (None: either), and what adds it.
-PARTS = [
-    (("controller.stator_current_limit", "controller.current_limit"), "current limit", None,
-     "[controller] stator_current_limit"),
-    (("traction.friction_coefficient", "traction.normal_force", "traction.radius"), "traction limit", None,
-     "[traction] friction_coefficient"),
-    (("load.spring_rate", "load.spring_preload", "spring.rate", "spring.preload"), "spring", "linear",
-     "[load] spring_rate"),
-    (tuple(f"{s}.{k}" for s in ("arm", "load") for k in ARM), "arm under gravity", "rotary",
-     "[arm] mass and cg_distance"),
-    (("drive.radius", "drive.diameter"), "drive", "linear", "[drive] diameter"),
-    (("load.inertia",), "inertia", "rotary", "[load] inertia"),
-    (("load.torque", "resist.torque"), "load torque", "rotary", "[load] torque"),
-    (("load.force", "resist.force"), "load force", "linear", "[load] force"),
-]
-
-
-def parameter_of(key: str, kind: str) -> tuple[str, float] | None:
-    """The parameter a mechanism file's ``section.key`` becomes, and its scale (the
-    parameter is scale times the key's value); None for a key that is no parameter."""
-    section, _, name = key.partition(".")
-    if not name or section in ("", "target", "analysis") or key in NO_PARAMETER or section not in SCHEMA:
-        return None
-    if kind == "rotary" and key in ("load.mass", "load.gravity"):
-        return ("arm.mass", 1.0) if name == "mass" else None  # gravity = true: the arm's
-    return RENAMED.get(key, (key, 1.0))
-
 
 @dataclass
 class Target:
@@ -133,7 +95,7 @@ class Mechanism:
     def dae(self) -> Dae:
         if self._dae is None:
             dae = self.system.flatten()
-            dae.aliases, dae.missing = _names(self.kind, dae)
+            dae.aliases, dae.missing = name_tables(self.kind, dae, SCHEMA)
             self._dae = dae
         return self._dae
 
@@ -171,30 +133,6 @@ class Mechanism:
 def _suggest(word: str, options) -> str:
     close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.6) if len(word) < 100 else []
     return f" Did you mean {close[0]!r}?" if close else ""
-
-
-def _names(kind: str, dae: Dae) -> tuple[dict, dict]:
-    """The file keys that name this mechanism's parameters under another name (key ->
-    (parameter, scale)), and a sentence for each name it lacks: what the part is and
-    what adds it, or that it belongs to the other kind of mechanism.  A parameter bound
-    to others (an arm's default inertia) is there: Dae.resolve says what it follows."""
-    present = set(dae.p_names)
-    bound = set(dae.derivation.bound) if dae.derivation else set()
-    aliases = {}
-    for section, keys in SCHEMA.items():
-        for key in keys:
-            full = f"{section}.{key}"
-            found = parameter_of(full, kind)
-            if found and found[0] in present and found[0] != full:
-                aliases[full] = found
-    missing = {"gearbox.stages": "the stages are tooth counts; vary gearbox.ratio, their product."}
-    for names, part, belongs, adds in PARTS:
-        for name in names:
-            if name in present or name in aliases or name in bound or (parameter_of(name, kind) or ('',))[0] in bound:
-                continue
-            missing[name] = (f"{name} applies to a {belongs} mechanism; this one is {kind}." if belongs not in (None, kind)
-                             else f"this mechanism has no {part}; add `{adds}`.")
-    return aliases, missing
 
 
 def _read(data: dict, si: bool = False) -> tuple[dict, dict]:

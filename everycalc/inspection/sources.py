@@ -2,7 +2,7 @@
 
 ``inspect`` shows a parameter in SI and, where the file (or the motor library it
 named) used other units, as written.  The file's keys map onto the parameters the
-builders in mechanism.py create (``mechanism.parameter_of``, the map every name
+builders in mechanism.py create (``names.parameter_of``, the map every name
 given to a study goes through too).
 """
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
-from ..mechanism import parameter_of
+from ..names import parameter_of
 from ..motors import FIGURES, library
 
 def _parameter(section: str, key: str, kind: str) -> str | None:
