@@ -14,8 +14,8 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from .errors import EveryCalcError, shown
 from .components.base import within
+from .errors import EveryCalcError, shown
 from .units import finite
 
 

@@ -60,6 +60,7 @@ MAX_STAGES = 20
 MAX_NAME = 200          # characters in a name
 G = c.rotational.STANDARD_GRAVITY
 
+
 @dataclass
 class Target:
     kind: str       # "position" or "speed"

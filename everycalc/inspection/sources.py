@@ -10,8 +10,9 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
-from ..names import parameter_of
 from ..motors import FIGURES, library
+from ..names import parameter_of
+
 
 def _parameter(section: str, key: str, kind: str) -> str | None:
     if (section, key) == ("gearbox", "stages"):
