@@ -22,7 +22,7 @@ def display_unit(mech: Mechanism, name: str) -> tuple[str, float]:
     """The unit a parameter is shown in ("" for a dimensionless one) and its size in SI:
     the file's where it used one (in, lbf) for a linear mechanism's lengths, forces and
     speeds, else SI."""
-    unit = mech.dae.units.get(name, "")
+    unit = mech.dae.unit_of(name)
     key = _SHOWN.get(unit)
     if key and mech.kind == "linear" and mech.display_units.get(key) not in (None, unit):
         du = mech.display_units[key]
@@ -156,9 +156,9 @@ def sweep_table(mech: Mechanism, r) -> str:
 def write_sweep_csv(mech: Mechanism, r, path: str | Path) -> None:
     buf = io.StringIO()
     w = csv.writer(buf)
-    units = mech.dae.units
+    unit_of = mech.dae.unit_of
     speed = "m/s" if mech.kind == "linear" else "rad/s"
-    w.writerow([f"{a.name} [{units.get(a.name, '')}]" for a in r.axes]
+    w.writerow([f"{a.name} [{unit_of(a.name)}]" for a in r.axes]
                + ["time_to_target [s]", "reached", f"loaded_speed [{speed}]", "peak_current [A]",
                   "peak_supply_current [A]", "min_bus_voltage [V]"])
     f = r.figures
@@ -173,7 +173,7 @@ def write_sweep_csv(mech: Mechanism, r, path: str | Path) -> None:
 
 # -- plots -------------------------------------------------------------------------------------
 def _axis_values(mech: Mechanism, name: str, values):
-    unit = mech.dae.units.get(name, "")
+    unit = mech.dae.unit_of(name)
     key = _SHOWN.get(unit)
     if key and mech.kind == "linear" and mech.display_units.get(key) not in (None, unit):
         du = mech.display_units[key]
