@@ -5,6 +5,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from .mechanism import Mechanism
 from .output import pyplot, save_figure
 from .studies.steady_state import SteadyState
@@ -85,12 +87,30 @@ def table(result: Result) -> str:
     return "\n".join(lines)
 
 
-def draw_traces(axes, t, traces, du) -> None:
+def start_angle(mech: Mechanism) -> float | None:
+    """An arm's angle above horizontal at the start (SI, the file's value), or None where
+    the position is not an arm's (it is then the travel from the start)."""
+    names = [n for n in mech.dae.p_names if n.endswith(".start_angle")]
+    return float(mech.dae.parameters()[mech.dae.p_names.index(names[0])]) if names else None
+
+
+def draw_traces(axes, t, traces, du, start: float | None = None) -> None:
     """Position, speed, the currents and the bus against time on four axes (any others
-    in ``axes`` are the caller's), in the display units ``du``."""
+    in ``axes`` are the caller's), in the display units ``du``.  ``start``: an arm's
+    angle at the start (SI): the first axes then show the arm's angle, the travel
+    beside it on a second scale."""
     conv = lambda v, u: [from_si(x, u) for x in v]  # noqa: E731
-    axes[0].plot(t, conv(traces["position"], du["position"]))
-    axes[0].set_ylabel(f"position [{du['position']}]")
+    unit = du["position"]
+    if start is None:
+        axes[0].plot(t, conv(traces["position"], unit))
+        axes[0].set_ylabel(f"position [{unit}]")
+    else:
+        angle = conv(start + np.asarray(traces["position"]), unit)
+        axes[0].plot(t, angle, label=f"arm angle: {angle[0]:.4g} to {angle[-1]:.4g} {unit}")
+        axes[0].set_ylabel(f"arm angle above horizontal [{unit}]")
+        offset = from_si(start, unit)
+        travel = axes[0].secondary_yaxis("right", functions=(lambda a: a - offset, lambda d: d + offset))
+        travel.set_ylabel(f"travel from the start [{unit}]")
     axes[1].plot(t, conv(traces["speed"], du["speed"]))
     axes[1].set_ylabel(f"speed [{du['speed']}]")
     axes[-2].plot(t, traces["motor_current"], label="per motor")
@@ -114,13 +134,19 @@ def figure(result: Result):
     """The figure ``plot`` writes (a matplotlib Figure)."""
     plt = pyplot()
     m, tr = result.mechanism, result.transient
-    du, tc = m.display_units, tr.traces
+    du, tc = m.display_units, tr.plotted_traces()
     t = tc["time"]
     fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
-    draw_traces(axes, t, tc, du)
+    start = start_angle(m)
+    draw_traces(axes, t, tc, du, start)
     target_ax = axes[1] if m.target.kind == "speed" else axes[0]
     unit = du["speed"] if m.target.kind == "speed" else du["position"]
-    target_ax.axhline(from_si(m.target.value, unit), color="grey", ls="--", label="target")
+    if start is not None and m.target.kind == "position":  # on the arm's angle: start + travel
+        target_ax.axhline(from_si(start + m.target.value, unit), color="grey", ls="--",
+                          label=f"target: {from_si(start + m.target.value, unit):.4g} {unit} "
+                                f"({from_si(m.target.value, unit):.4g} {unit} of travel)")
+    else:
+        target_ax.axhline(from_si(m.target.value, unit), color="grey", ls="--", label="target")
     if tr.reached:
         for ax in axes:
             ax.axvline(tr.time_to_target, color="grey", ls=":")
@@ -128,7 +154,7 @@ def figure(result: Result):
     else:
         title = f"{m.name}: target not reached"
     target_ax.legend(loc="best")
-    _mark_peaks_between_samples(axes[-2], axes[-1], tr)
+    _mark_peaks_between_samples(axes[-2], axes[-1], tr, tc)
     axes[0].set_title(title)
     for ax in axes:
         ax.grid(True, alpha=0.3)
@@ -136,13 +162,14 @@ def figure(result: Result):
     return fig
 
 
-def _mark_peaks_between_samples(current_ax, bus_ax, tr) -> None:
+def _mark_peaks_between_samples(current_ax, bus_ax, tr, tc) -> None:
     """The table's peaks are solved between the samples (studies/peaks.py): a sharp one,
-    a limit letting go, can stand above every plotted sample (the Kraken elevator's
-    battery current: 160 A, its samples' highest 150 A).  Each that stands apart from
-    the samples by more than 0.1% is drawn as a dotted line with its value, so the
-    figure and the table agree."""
-    tc = tr.traces
+    a limit letting go, can stand above the run's samples (the Kraken elevator's battery
+    current under IDAS: 160 A, its samples' highest 149.5 A).  The plotted traces
+    ``tc`` are filled in until they are smooth (studies/dense.py), which brings them to
+    within 0.1% of such a peak on the bundled models; any that still stands apart from
+    the plotted curve by more is drawn as a dotted line with its value, so the figure
+    and the table agree."""
     if not len(tc["time"]) or tr.peak_current is None:
         return
     marks = ((current_ax, tr.peak_current, max(abs(x) for x in tc["motor_current"]), "C0", "per-motor peak", "A"),

@@ -11,7 +11,7 @@ import numpy as np
 
 from .mechanism import Mechanism
 from .output import atomic_write, pyplot, save_figure
-from .report import draw_traces
+from .report import draw_traces, start_angle
 from .units import from_si
 
 # The SI unit of a parameter -> the display unit key of Mechanism.display_units
@@ -203,7 +203,7 @@ def plot_min_time(mech: Mechanism, r, path) -> None:
     tr, du = r.trajectory, mech.display_units
     t = tr["time"]
     fig, axes = plt.subplots(5, 1, figsize=(7, 10), sharex=True)
-    draw_traces(axes, t, tr, du)  # the duty on the third axes, between speed and currents
+    draw_traces(axes, t, tr, du, start_angle(mech))  # the duty on the third axes, between speed and currents
     axes[2].step(t, tr["duty_cycle"], where="pre")
     axes[2].set_ylabel("duty cycle")
     axes[2].set_ylim(-1.1, 1.1)

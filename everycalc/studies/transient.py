@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -30,6 +31,7 @@ from ..mechanism import Mechanism
 from .evaluate import Evaluator, NoOperatingPoint, quiet
 from .integrators import GRID, SIGMA0, Integrators, Run, Stopped, show
 from . import native
+from .dense import dense_traces
 from .peaks import extremes_in_speed, refine_extremes
 from .start import Prober, first_horizon
 from .steady_state import running_speed
@@ -64,6 +66,13 @@ class Transient:
     min_bus_voltage: float | None
     traces: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     notes: list[str] = field(default_factory=list)
+    # The traces filled in for a plot (dense.py), computed only when a plot asks for them.
+    dense: Callable[[], dict[str, np.ndarray]] | None = field(default=None, repr=False, compare=False)
+
+    def plotted_traces(self) -> dict[str, np.ndarray]:
+        """The traces as a plot draws them: the samples, filled in where a straight line
+        between two would stray from the curve (dense.py)."""
+        return self.dense() if self.dense is not None else self.traces
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in ("time_to_target", "reached", "reason", "final_speed",
@@ -287,6 +296,8 @@ class Simulator:
             t_hit, reason, t, X, Y = None, unphysical, t[:bad], X[:, :bad], Y[:, :bad]
         traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
                   "motor_current": Y[2], "supply_current": Y[3], "bus_voltage": Y[4]}
+        dense = (lambda: dense_traces(run.integrators, run.p, t, X, Z[:, :len(t)], ev.i_pos, ev.i_speed)
+                 ) if len(t) > 1 else None
         reached = t_hit is not None
         notes = list(run.notes)
         if run.out_of_work and reached:
@@ -300,7 +311,7 @@ class Simulator:
         if extremes is None or unphysical:
             extremes = [np.max(np.abs(Y[2])), np.max(np.abs(Y[3])), -np.min(Y[4])]
         return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]),
-                         float(extremes[0]), float(extremes[1]), -float(extremes[2]), traces, notes)
+                         float(extremes[0]), float(extremes[1]), -float(extremes[2]), traces, notes, dense)
 
 
 def _unphysical(t, X, Y) -> tuple[int, str | None]:

@@ -184,19 +184,27 @@ def test_plot_writes_png(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["b.png"]   # no temporary left behind
 
 
-def test_plot_marks_the_peaks_solved_between_samples(monkeypatch):
+def test_plot_reaches_the_peaks_solved_between_samples_or_marks_them(monkeypatch):
     # The Kraken elevator's battery current peaks as its limit lets go, between two of IDAS's
-    # samples (their highest is ~150 A): the figure draws the table's 160 A and 9.3 V as lines.
-    # (The compiled run's steps close in on the kink: its samples come within 3e-4 of the peak.)
+    # samples (their highest is ~150 A).  The plotted traces are filled in (studies/dense.py)
+    # until they reach the table's 160 A and 9.3 V within 0.1%: nothing is marked then.  Drawn
+    # from the run's samples alone, the figure marks both as dotted lines with their values.
     monkeypatch.setenv("EVERYCALC_NATIVE", "0")
     import matplotlib
     matplotlib.use("Agg")
     import everycalc
-    from everycalc.report import figure
+    from everycalc.report import _mark_peaks_between_samples, figure
     res = everycalc.solve(everycalc.load(MODELS / "elevator_kraken.toml"))
     tr = res.transient
-    assert max(tr.traces["supply_current"]) < 0.99 * tr.peak_supply_current  # else nothing to mark
+    assert max(tr.traces["supply_current"]) < 0.99 * tr.peak_supply_current  # the samples miss it
     fig = figure(res)
+    current_ax, bus_ax = fig.axes[2], fig.axes[3]
+    drawn = {line.get_label(): line.get_ydata() for line in current_ax.get_lines()}
+    assert max(drawn["supply (battery)"]) == pytest.approx(tr.peak_supply_current, rel=1e-3)
+    assert min(bus_ax.get_lines()[0].get_ydata()) == pytest.approx(tr.min_bus_voltage, rel=1e-3)
+    assert not [line for ax in fig.axes for line in ax.get_lines() if "between samples" in line.get_label()]
+    # The marks, from the samples alone: the supply peak and the lowest bus, each with its value.
+    _mark_peaks_between_samples(current_ax, bus_ax, tr, tr.traces)
     marked = {line.get_label(): line.get_ydata()[0] for ax in fig.axes for line in ax.get_lines()
               if "between samples" in line.get_label()}
     assert marked == {f"supply peak {tr.peak_supply_current:.4g} A (between samples)": tr.peak_supply_current,

@@ -1,0 +1,121 @@
+"""Plots as a person reads them, checked on the figures' matplotlib objects: traces dense
+enough to be smooth, log axes for log grids, contour labels inside the frame, any
+format matplotlib writes, an arm's angle on its axis."""
+import math
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+import everycalc
+from everycalc.studies.dense import CHORD_TOL
+from tests.conftest import MODELS, ROOT
+from tests.integration.test_closed_form import MOTOR, coefficients, linear
+
+ARM = """name = "issue arm"
+kind = "rotary"
+[motor]
+name = "NEO"
+count = 2
+[gearbox]
+ratio = 60
+[battery]
+voltage = "12.5 V"
+resistance = "0.015 ohm"
+[controller]
+stator_current_limit = "40 A"
+[load]
+mass = "4 kg"
+cg_distance = "0.4 m"
+gravity = true
+start_angle = "-90 deg"
+[target]
+angle = "90 deg"
+"""
+
+
+def _chords(t, y, exact):
+    """The largest distance, relative to y's range, between each drawn segment's middle
+    and the exact curve there."""
+    mid = 0.5 * (t[1:] + t[:-1])
+    keep = np.diff(t) > 0
+    chord = 0.5 * (y[1:] + y[:-1])
+    return np.max(np.abs(chord[keep] - exact(mid[keep]))) / np.ptp(y)
+
+
+# --- traces -----------------------------------------------------------------------------------
+
+@pytest.mark.usefixtures("both_paths")
+def test_plotted_traces_are_smooth_against_the_closed_form():
+    # No resistance, no limit: v = v_ss (1 - exp(-t/tau)), x = v_ss (t - tau (1 - exp(-t/tau)))
+    # (tests/test_closed_form.py).  Every drawn segment lies within 0.1% of each trace's range
+    # from the closed form (measured: 6e-5 compiled, 5e-4 IDAS), and every plotted point within
+    # 1e-4 (measured: 1.5e-10 compiled, 2.7e-5 IDAS, whose first interval in distance is long).
+    spec = linear(target={"distance": 2.0})
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    a, b = coefficients(spec["gearbox"]["ratio"], spec["gearbox"]["efficiency"], spec["drive"]["radius"],
+                        1, 1.0, spec["load"]["force"])
+    v_ss, tau = a / b, spec["load"]["mass"] / b
+    x = lambda t: v_ss * (t - tau * (1 - np.exp(-t / tau)))  # noqa: E731
+    v = lambda t: v_ss * (1 - np.exp(-t / tau))               # noqa: E731
+    ratio, radius = spec["gearbox"]["ratio"], spec["drive"]["radius"]
+    i = lambda t: ((MOTOR["stall_current"] - MOTOR["free_current"]) * (1 - ratio * v(t) / (radius * MOTOR["free_speed"]))  # noqa: E731
+                   + MOTOR["free_current"])
+    samples, plotted = res.transient.traces, res.transient.plotted_traces()
+    t = plotted["time"]
+    assert len(t) >= 400 and np.all(np.diff(t) >= 0)
+    assert set(samples["time"]) <= set(t)  # the run's samples are all drawn
+    assert t[-1] == samples["time"][-1]
+    for key, exact in (("position", x), ("speed", v), ("motor_current", i)):
+        y = plotted[key]
+        assert np.max(np.abs(y - exact(t))) <= 1e-4 * np.ptp(y), key       # the points: on the curve
+        assert _chords(t, y, exact) <= CHORD_TOL, key                        # the segments: within 0.1%
+
+
+def _with_target(path, **target):
+    spec = tomllib.loads(path.read_text())
+    spec["target"] = target
+    return everycalc.Mechanism.from_dict(spec)
+
+
+@pytest.mark.usefixtures("both_paths")
+def test_plotted_kraken_traces_pass_through_independent_solves():
+    # The Kraken elevator: a limit that lets go (a corner at 8 ms) and battery sag.  Runs to
+    # intermediate targets, each its own solve ending exactly on its target, give the time
+    # each position and speed is reached: the plotted curve, joined by straight lines as
+    # matplotlib draws it, passes within 0.1% of the trace's range of every one.
+    path = MODELS / "elevator_kraken.toml"
+    res = everycalc.solve(everycalc.load(path))
+    plotted = res.transient.plotted_traces()
+    t = plotted["time"]
+    for key, targets in (("position", [f"{d} in" for d in (0.05, 0.3, 1, 3, 10, 25, 39)]),
+                         ("speed", [f"{s} ft/s" for s in (0.2, 1, 2, 3, 4, 4.4, 4.5)])):
+        span = np.ptp(plotted[key])
+        for target in targets:
+            one = everycalc.solve(_with_target(path, **{"distance" if key == "position" else "speed": target}))
+            value = one.mechanism.target.value
+            drawn = np.interp(one.transient.time_to_target, t, plotted[key])
+            assert abs(drawn - value) <= CHORD_TOL * span, (key, target)
+    # The peaks the table solves between samples are on the drawn curve, within 0.1%.
+    tr = res.transient
+    assert max(plotted["supply_current"]) == pytest.approx(tr.peak_supply_current, rel=CHORD_TOL)
+    assert min(plotted["bus_voltage"]) == pytest.approx(tr.min_bus_voltage, rel=CHORD_TOL)
+
+
+def _all_models(tmp_path):
+    arm = tmp_path / "arm.toml"
+    arm.write_text(ARM)
+    return sorted(MODELS.glob("*.toml")) + [arm]
+
+
+@pytest.mark.usefixtures("both_paths")
+def test_every_model_plots_at_least_400_points_reaching_its_peaks(tmp_path):
+    for path in _all_models(tmp_path):
+        tr = everycalc.solve(everycalc.load(path)).transient
+        plotted = tr.plotted_traces()
+        assert len(plotted["time"]) >= 400, path.name
+        assert max(np.abs(plotted["motor_current"])) == pytest.approx(tr.peak_current, rel=CHORD_TOL), path.name
+        assert max(np.abs(plotted["supply_current"])) == pytest.approx(tr.peak_supply_current, rel=CHORD_TOL)
+        assert min(plotted["bus_voltage"]) == pytest.approx(tr.min_bus_voltage, rel=CHORD_TOL), path.name
