@@ -3,6 +3,7 @@ renamed into place, so a failure (a full disk, an interrupted plot) leaves nothi
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -31,9 +32,22 @@ def pyplot():
     return plt
 
 
+def figure_suffixes() -> tuple[str, ...]:
+    """The file suffixes a figure can be written to: every format matplotlib writes
+    (.png, .svg, .pdf, .eps, .jpg, .tif, .webp, ...), but .pgf without a LaTeX to run it.
+    Asked of matplotlib's base canvas, without pyplot, so checking a name costs little."""
+    from matplotlib.backend_bases import FigureCanvasBase
+    formats = set(FigureCanvasBase.get_supported_filetypes())
+    if not any(shutil.which(tex) for tex in ("xelatex", "pdflatex", "lualatex")):
+        formats.discard("pgf")
+    return tuple(sorted(f".{f}" for f in formats))
+
+
 def save_figure(fig, path: str | Path, dpi: int = 110) -> None:
-    """A matplotlib figure as a PNG at ``path``, atomically; the figure is closed."""
+    """A matplotlib figure at ``path``, atomically, in the format its suffix names
+    (figure_suffixes); the figure is closed."""
+    form = Path(path).suffix.lower().lstrip(".")
     try:
-        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi))
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=form))
     finally:
         pyplot().close(fig)

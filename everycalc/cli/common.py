@@ -10,12 +10,15 @@ from pathlib import Path
 from ..errors import EveryCalcError
 
 
-def check_output_path(option: str, value: str, suffix: str) -> Path:
+def check_output_path(option: str, value: str, suffix: str | tuple[str, ...]) -> Path:
     """An output file the command will write: checked before the work starts, so a
-    typo costs nothing and nothing is half-written."""
+    typo costs nothing and nothing is half-written.  ``suffix``: the one it must end
+    in, or those it may (a figure's: output.figure_suffixes)."""
     out = Path(value)
-    if out.suffix.lower() != suffix:
-        raise EveryCalcError(f"{option} {value!r}: give a file name ending in {suffix}.")
+    allowed = (suffix,) if isinstance(suffix, str) else suffix
+    if out.suffix.lower() not in allowed:
+        ends = allowed[0] if len(allowed) == 1 else f"one of {', '.join(allowed)}"
+        raise EveryCalcError(f"{option} {value!r}: give a file name ending in {ends}.")
     if not out.parent.is_dir():
         raise EveryCalcError(f"{option} {value!r}: folder {str(out.parent)!r} does not exist.")
     return out

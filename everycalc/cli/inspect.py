@@ -5,6 +5,7 @@ import json
 import sys
 
 from ..errors import EveryCalcError
+from ..output import figure_suffixes
 from .common import check_output_path
 
 
@@ -18,9 +19,9 @@ def add_parser(sub):
     p.add_argument("--json", action="store_true", help="print as JSON")
     p.add_argument("--structure", action="store_true",
                    help="the flat system's structure: incidence, block-triangular order, differential index")
-    p.add_argument("--plot", metavar="PNG", help="with --structure: write a spy plot of the incidence in BLT order")
+    p.add_argument("--plot", metavar="FIGURE", help="with --structure: write a spy plot of the incidence in BLT order")
     p.add_argument("--latex", action="store_true", help="print the equations as LaTeX (an aligned environment)")
-    p.add_argument("--diagram", metavar="PNG", help="write a diagram of the components and connections")
+    p.add_argument("--diagram", metavar="FIGURE", help="write a diagram of the components and connections (.png, .svg, .pdf, ...)")
     return p
 
 
@@ -34,7 +35,7 @@ def run(args) -> int:
         raise EveryCalcError("--latex prints the equations alone; leave out --json and --structure.")
     for option, value in (("--plot", args.plot), ("--diagram", args.diagram)):
         if value:
-            check_output_path(option, value, ".png")
+            check_output_path(option, value, figure_suffixes())
     mech = load(args.file)
     if args.structure:
         from ..inspection.structure import structure, structure_lines

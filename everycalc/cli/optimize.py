@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
+from ..output import figure_suffixes
 from .common import check_output_path, native_stderr_quiet
 
 
@@ -21,7 +22,7 @@ def add_parser(sub):
                         "default a decade either side of the file's value")
     p.add_argument("--min-time", action="store_true", help="the minimum-time rest-to-rest motion instead")
     p.add_argument("--json", action="store_true", help="print SI figures as JSON")
-    p.add_argument("--plot", metavar="PNG", help="with --min-time: write the trajectories to PNG")
+    p.add_argument("--plot", metavar="FIGURE", help="with --min-time: write the trajectories (.png, .svg, .pdf, ...)")
     return p
 
 
@@ -34,7 +35,7 @@ def run(args) -> int:
     if args.plot:
         if not args.min_time:
             raise EveryCalcError("--plot draws the minimum-time trajectories; add --min-time.")
-        check_output_path("--plot", args.plot, ".png")
+        check_output_path("--plot", args.plot, figure_suffixes())
     mech = load(args.file)
     if args.min_time:
         if args.vary or args.bounds:

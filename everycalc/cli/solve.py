@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import sys
 
+from ..output import figure_suffixes
 from .common import check_output_path, native_stderr_quiet
 
 
@@ -13,7 +14,7 @@ def add_parser(sub):
                                    "stall load) and the transient from rest to the target.")
     p.add_argument("file", help="mechanism file (.toml)")
     p.add_argument("--json", action="store_true", help="print SI figures as JSON instead of a table")
-    p.add_argument("--plot", metavar="PNG", help="also write a figure of the transient to PNG")
+    p.add_argument("--plot", metavar="FIGURE", help="also write a figure of the transient (.png, .svg, .pdf, ...)")
     return p
 
 
@@ -22,7 +23,7 @@ def run(args) -> int:
     from ..report import plot, table, to_json
 
     if args.plot:
-        check_output_path("--plot", args.plot, ".png")
+        check_output_path("--plot", args.plot, figure_suffixes())
     mech = load(args.file)
     with native_stderr_quiet():
         result = solve(mech)

@@ -7,6 +7,7 @@ import os
 import sys
 import time
 
+from ..output import figure_suffixes
 from .common import check_output_path, native_stderr_quiet
 
 
@@ -20,7 +21,7 @@ def add_parser(sub):
                    help="a parameter and its grid; SI numbers or unit strings (repeat for a second)")
     p.add_argument("--json", action="store_true", help="print SI figures as JSON")
     p.add_argument("--csv", metavar="OUT", help="also write one row per point to OUT (.csv)")
-    p.add_argument("--plot", metavar="PNG", help="also write the time to target against the grid to PNG")
+    p.add_argument("--plot", metavar="FIGURE", help="also write the time to target against the grid (.png, .svg, .pdf, ...)")
     return p
 
 
@@ -63,7 +64,7 @@ def run(args) -> int:
     if args.csv:
         check_output_path("--csv", args.csv, ".csv")
     if args.plot:
-        check_output_path("--plot", args.plot, ".png")
+        check_output_path("--plot", args.plot, figure_suffixes())
     mech = load(args.file)
     axes = [parse_axis(mech.dae, text) for text in args.vary]
     if len(axes) == 2 and axes[0].name == axes[1].name:

@@ -119,3 +119,40 @@ def test_every_model_plots_at_least_400_points_reaching_its_peaks(tmp_path):
         assert max(np.abs(plotted["motor_current"])) == pytest.approx(tr.peak_current, rel=CHORD_TOL), path.name
         assert max(np.abs(plotted["supply_current"])) == pytest.approx(tr.peak_supply_current, rel=CHORD_TOL)
         assert min(plotted["bus_voltage"]) == pytest.approx(tr.min_bus_voltage, rel=CHORD_TOL), path.name
+
+
+# --- formats ------------------------------------------------------------------------------------
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "everycalc.cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT)
+
+
+SIGNATURES = {".png": b"\x89PNG", ".svg": b"<?xml", ".pdf": b"%PDF", ".eps": b"%!PS", ".jpg": b"\xff\xd8\xff"}
+
+
+@pytest.mark.parametrize("suffix", [".svg", ".pdf", ".eps", ".jpg"])
+def test_every_plot_option_writes_the_format_its_suffix_names(tmp_path, suffix):
+    model = MODELS / "case_b_elevator.toml"
+    runs = {"solve": ("solve", model, "--plot"),
+            "sweep": ("sweep", model, "--vary", "gearbox.ratio=10:30:3", "--plot"),
+            "min-time": ("optimize", model, "--min-time", "--plot"),
+            "diagram": ("inspect", model, "--diagram"),
+            "structure": ("inspect", model, "--structure", "--plot")}
+    for name, args in runs.items():
+        out = tmp_path / f"{name}{suffix}"
+        proc = _cli(*args, out)
+        assert proc.returncode == 0, (name, proc.stderr)
+        assert out.read_bytes()[:len(SIGNATURES[suffix])] == SIGNATURES[suffix], name
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{n}{suffix}" for n in runs)  # no temporaries
+
+
+@pytest.mark.parametrize("args", [("solve", "--plot"), ("sweep", "--vary", "gearbox.ratio=10:30:3", "--plot"),
+                                  ("optimize", "--min-time", "--plot"), ("inspect", "--diagram")])
+def test_a_suffix_matplotlib_cannot_write_is_one_line_exit_2(tmp_path, args):
+    out = tmp_path / "figure.docx"
+    proc = _cli(args[0], MODELS / "case_b_elevator.toml", *args[1:], out)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "figure.docx" in proc.stderr and ".svg" in proc.stderr
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
+    assert list(tmp_path.iterdir()) == []
