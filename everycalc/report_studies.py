@@ -158,17 +158,78 @@ def _axis_values(mech: Mechanism, name: str, values):
     if key and mech.kind == "linear" and mech.display_units.get(key) not in (None, unit):
         du = mech.display_units[key]
         return np.array([from_si(v, du) for v in values]), f"{name} [{du}]"
-    return np.asarray(values), f"{name}" + (f" [{unit}]" if unit not in ("", "1") else "")
+    return np.asarray(values, dtype=float), f"{name}" + (f" [{unit}]" if unit not in ("", "1") else "")
+
+
+def is_geometric(values) -> bool:
+    """Whether a grid's values are spaced by a constant ratio (``:log``, or any three or more
+    such values given from Python): its axis is then drawn on a log scale, where its points
+    stand evenly.  Equal ratios to 1e-6, so a count grid rounded to 9 digits still counts;
+    two points are a straight line either way and stay linear."""
+    v = np.asarray(values, dtype=float)
+    if len(v) < 3 or not np.all(v > 0):
+        return False
+    ratios = v[1:] / v[:-1]
+    return bool(abs(ratios[0] - 1) > 1e-6 and np.allclose(ratios, ratios[0], rtol=1e-6, atol=0))
+
+
+def _log_scale(ax, which: str) -> None:
+    """A log scale on ax's ``which`` ("x" or "y") axis with its ticks as plain numbers
+    (3, 4, 6, 10, 20), the steps between decades labelled over a decade and a half or less."""
+    from matplotlib.ticker import LogFormatter
+    getattr(ax, f"set_{which}scale")("log")
+    axis = getattr(ax, f"{which}axis")
+    axis.set_major_formatter(LogFormatter(labelOnlyBase=False))
+    axis.set_minor_formatter(LogFormatter(labelOnlyBase=False, minor_thresholds=(1.5, 0.5)))
+
+
+def _cell_edges(v, geometric: bool):
+    """The edges of a heat map's cells around the grid values v: midway between two, in
+    the axis's own scale (geometric means on a log axis), as far beyond the ends."""
+    u = np.log(v) if geometric else np.asarray(v, dtype=float)
+    mid = 0.5 * (u[1:] + u[:-1])
+    edges = np.concatenate([[2 * u[0] - mid[0]], mid, [2 * u[-1] - mid[-1]]])
+    return np.exp(edges) if geometric else edges
+
+
+def _label_inside(ax, cs, margin: float = 0.08) -> None:
+    """One label on each contour, at the middle of its longest run of points at least
+    ``margin`` of the frame away from its edges, so no label is clipped by the frame
+    (matplotlib's own placement put them on the edges, cut in half)."""
+    to_axes = ax.transData + ax.transAxes.inverted()
+    where = []
+    for segments in cs.allsegs:
+        best = None
+        for seg in segments:
+            if len(seg) < 2:
+                continue
+            inside = np.all((to_axes.transform(seg) > margin) & (to_axes.transform(seg) < 1 - margin), axis=1)
+            runs = np.split(np.arange(len(seg)), np.flatnonzero(np.diff(inside.astype(int))) + 1)
+            for run in runs:
+                if inside[run[0]] and (best is None or len(run) > len(best[1])):
+                    best = (seg, run)
+        if best is not None:
+            seg, run = best
+            where.append(tuple(seg[run[len(run) // 2]]))
+    if where:
+        ax.clabel(cs, fontsize=7, fmt="%.3g", manual=where, inline=True)
 
 
 def plot_sweep(mech: Mechanism, r, path) -> None:
+    """The figure of sweep_figure written to ``path`` (its suffix names the format)."""
+    save_figure(sweep_figure(mech, r), path)
+
+
+def sweep_figure(mech: Mechanism, r):
     """Time to target against the parameter with the best point marked; for two,
-    a heat map with contours."""
+    a heat map with contours.  A geometric grid is drawn on a log axis."""
     plt = pyplot()
     t = r.figures["time_to_target"]
     if len(r.axes) == 1:
         x, label = _axis_values(mech, r.axes[0].name, r.axes[0].values)
         fig, ax = plt.subplots(figsize=(7, 4.5))
+        if is_geometric(x):
+            _log_scale(ax, "x")
         ax.plot(x, t, lw=1.5)
         if r.best:
             ax.plot(x[r.best["index"][0]], r.best["time_to_target"], "o", color="C3",
@@ -180,11 +241,20 @@ def plot_sweep(mech: Mechanism, r, path) -> None:
         x, xl = _axis_values(mech, r.axes[0].name, r.axes[0].values)
         y, yl = _axis_values(mech, r.axes[1].name, r.axes[1].values)
         fig, ax = plt.subplots(figsize=(7, 5.5))
-        mesh = ax.pcolormesh(y, x, np.ma.masked_invalid(t), shading="auto", cmap="viridis_r")
+        log_x, log_y = is_geometric(x), is_geometric(y)
+        # The first parameter on the vertical axis, the second on the horizontal.
+        for which, log in (("x", log_y), ("y", log_x)):
+            if log:
+                _log_scale(ax, which)
+        cells = (_cell_edges(y, log_y), _cell_edges(x, log_x)) if min(len(x), len(y)) > 1 else (y, x)
+        mesh = ax.pcolormesh(*cells, np.ma.masked_invalid(t), shading="flat" if len(cells[0]) > len(y) else "auto",
+                             cmap="viridis_r")
         fig.colorbar(mesh, ax=ax, label="time to target [s]")
+        ax.set_xlim(cells[0][0], cells[0][-1])
+        ax.set_ylim(cells[1][0], cells[1][-1])
         if np.isfinite(t).sum() > 3 and min(t.shape) > 1:
             cs = ax.contour(y, x, np.ma.masked_invalid(t), colors="white", linewidths=0.7)
-            ax.clabel(cs, fontsize=7, fmt="%.3g")
+            _label_inside(ax, cs)
         if r.best:
             i, j = r.best["index"]
             ax.plot(y[j], x[i], "*", ms=14, color="C3", label=f"best: {r.best['time_to_target']:.4g} s")
@@ -194,7 +264,7 @@ def plot_sweep(mech: Mechanism, r, path) -> None:
     ax.set_title(f"{mech.name}: time to target")
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    save_figure(fig, path)
+    return fig
 
 
 def plot_min_time(mech: Mechanism, r, path) -> None:

@@ -156,3 +156,60 @@ def test_a_suffix_matplotlib_cannot_write_is_one_line_exit_2(tmp_path, args):
     assert proc.stderr.strip().count("\n") == 0 and "figure.docx" in proc.stderr and ".svg" in proc.stderr
     assert "Traceback" not in proc.stderr and proc.stdout == ""
     assert list(tmp_path.iterdir()) == []
+
+
+# --- sweeps ------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def case_b_sweeps():
+    from everycalc.studies.design import Axis
+    mech = everycalc.load(MODELS / "case_b_elevator.toml")
+    ratio_log = Axis("gearbox.ratio", np.geomspace(40, 400, 9))
+    ratio_lin = Axis("gearbox.ratio", np.linspace(40, 400, 9))
+    radius = Axis("drive.radius", np.linspace(0.01, 0.03, 7))
+    return mech, {"log": everycalc.sweep(mech, [ratio_log]), "linear": everycalc.sweep(mech, [ratio_lin]),
+                  "log x linear": everycalc.sweep(mech, [ratio_log, radius]),
+                  "linear x linear": everycalc.sweep(mech, [ratio_lin, radius])}
+
+
+def test_a_geometric_grid_is_drawn_on_a_log_axis_and_a_linear_one_stays_linear(case_b_sweeps):
+    from everycalc.report_studies import sweep_figure
+    mech, runs = case_b_sweeps
+    assert sweep_figure(mech, runs["log"]).axes[0].get_xscale() == "log"
+    assert sweep_figure(mech, runs["linear"]).axes[0].get_xscale() == "linear"
+    # The heat map: the first parameter (the ratio) on the vertical axis, the radius across.
+    ax = sweep_figure(mech, runs["log x linear"]).axes[0]
+    assert (ax.get_yscale(), ax.get_xscale()) == ("log", "linear")
+    ax.figure.canvas.draw()
+    # Drawn where a person reads them: the log grid's points stand evenly on the axis
+    # (equal steps in display pixels), and the ticks are plain numbers.
+    grid = runs["log x linear"].axes[0].values
+    rows = ax.transData.transform(np.column_stack([np.full(len(grid), 0.02), grid]))[:, 1]
+    assert np.allclose(np.diff(rows), np.diff(rows)[0], rtol=1e-9)
+    labels = [t.get_text() for t in ax.get_yticklabels() + ax.get_yticklabels(minor=True) if t.get_text()]
+    assert "100" in labels and not [s for s in labels if "times" in s or "^" in s]
+    ax = sweep_figure(mech, runs["linear x linear"]).axes[0]
+    assert (ax.get_yscale(), ax.get_xscale()) == ("linear", "linear")
+
+
+def test_heat_map_contour_labels_lie_inside_the_frame(case_b_sweeps):
+    # The Kraken elevator over ratio (log) and current limit: matplotlib's own placement
+    # (ax.clabel(cs)) put 3 of its 8 labels across the frame's left edge, cut off.
+    from everycalc.report_studies import sweep_figure
+    from everycalc.studies.design import Axis
+    kraken = everycalc.load(MODELS / "elevator_kraken.toml")
+    mech, runs = case_b_sweeps
+    cases = [(mech, runs["log x linear"]), (mech, runs["linear x linear"]),
+             (kraken, everycalc.sweep(kraken, [Axis("gearbox.ratio", np.geomspace(3, 30, 16)),
+                                               Axis("controller.current_limit", np.linspace(30, 120, 31))]))]
+    for name, (mech, run) in enumerate(cases):
+        fig = sweep_figure(mech, run)
+        ax = fig.axes[0]
+        fig.canvas.draw()
+        frame = ax.get_window_extent()
+        labels = [t for t in ax.texts if t.get_text()]
+        assert len(labels) >= 3, name
+        for label in labels:
+            box = label.get_window_extent()
+            assert (frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1), \
+                (name, label.get_text())
