@@ -94,6 +94,13 @@ def start_angle(mech: Mechanism) -> float | None:
     return float(mech.dae.parameters()[mech.dae.p_names.index(names[0])]) if names else None
 
 
+def _shown_angles(*angles: float) -> list[float]:
+    """Angles as a label prints them: one that is rounding next to the others (-90 deg
+    plus 90 deg of travel: -1.3e-14 deg) is 0, and never -0."""
+    size = max(abs(a) for a in angles)
+    return [0.0 if abs(a) <= 1e-9 * size else a + 0.0 for a in angles]
+
+
 def draw_traces(axes, t, traces, du, start: float | None = None) -> None:
     """Position, speed, the currents and the bus against time on four axes (any others
     in ``axes`` are the caller's), in the display units ``du``.  ``start``: an arm's
@@ -106,7 +113,8 @@ def draw_traces(axes, t, traces, du, start: float | None = None) -> None:
         axes[0].set_ylabel(f"position [{unit}]")
     else:
         angle = conv(start + np.asarray(traces["position"]), unit)
-        axes[0].plot(t, angle, label=f"arm angle: {angle[0]:.4g} to {angle[-1]:.4g} {unit}")
+        ends = _shown_angles(angle[0], angle[-1])
+        axes[0].plot(t, angle, label=f"arm angle: {ends[0]:.4g} to {ends[1]:.4g} {unit}")
         axes[0].set_ylabel(f"arm angle above horizontal [{unit}]")
         offset = from_si(start, unit)
         travel = axes[0].secondary_yaxis("right", functions=(lambda a: a - offset, lambda d: d + offset))
@@ -142,9 +150,9 @@ def figure(result: Result):
     target_ax = axes[1] if m.target.kind == "speed" else axes[0]
     unit = du["speed"] if m.target.kind == "speed" else du["position"]
     if start is not None and m.target.kind == "position":  # on the arm's angle: start + travel
-        target_ax.axhline(from_si(start + m.target.value, unit), color="grey", ls="--",
-                          label=f"target: {from_si(start + m.target.value, unit):.4g} {unit} "
-                                f"({from_si(m.target.value, unit):.4g} {unit} of travel)")
+        end = from_si(start + m.target.value, unit)
+        target_ax.axhline(end, color="grey", ls="--", label=f"target: {_shown_angles(end, from_si(start, unit))[0]:.4g} "
+                                                            f"{unit} ({from_si(m.target.value, unit):.4g} {unit} of travel)")
     else:
         target_ax.axhline(from_si(m.target.value, unit), color="grey", ls="--", label="target")
     if tr.reached:

@@ -213,3 +213,33 @@ def test_heat_map_contour_labels_lie_inside_the_frame(case_b_sweeps):
             box = label.get_window_extent()
             assert (frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1), \
                 (name, label.get_text())
+
+
+# --- an arm's angle ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("text, start, travel", [(None, -30.0, 120.0), (ARM, -90.0, 90.0)])
+def test_an_arms_plot_gives_its_angle_with_the_travel_beside_it(tmp_path, text, start, travel):
+    # The files' own figures: NEO arm from -30 deg through 120 deg of travel (to 90 deg above
+    # horizontal); the issue's arm from -90 deg (hanging) through 90 deg (to horizontal).
+    from everycalc.report import figure
+    path = MODELS / "arm_neo.toml"
+    if text is not None:
+        path = tmp_path / "arm.toml"
+        path.write_text(text)
+    res = everycalc.solve(everycalc.load(path))
+    fig = figure(res)
+    ax = fig.axes[0]
+    fig.canvas.draw()
+    line = next(li for li in ax.get_lines() if li.get_label().startswith("arm angle"))
+    angle = line.get_ydata()
+    assert angle[0] == pytest.approx(start, abs=1e-9)
+    assert angle[-1] == pytest.approx(start + travel, rel=1e-9)
+    assert line.get_label() == f"arm angle: {start:.4g} to {start + travel:.4g} deg"
+    assert "angle" in ax.get_ylabel() and "[deg]" in ax.get_ylabel()
+    target = next(li for li in ax.get_lines() if li.get_label().startswith("target"))
+    assert target.get_ydata()[0] == pytest.approx(start + travel, rel=1e-12)
+    # The travel on the second scale: the same line read 0 at the start and the travel at the end.
+    (travel_axis,) = ax.child_axes
+    assert "travel" in travel_axis.get_ylabel()
+    lo, hi = ax.get_ylim()
+    assert travel_axis.get_ylim() == pytest.approx((lo - start, hi - start), rel=1e-12)
