@@ -44,7 +44,7 @@ def dense_traces(integrators, p, t, X, Z, i_pos: int, i_speed: int) -> dict[str,
 
     # Start: every sample, and each interval cut into equal parts no longer than the run / MIN_POINTS.
     duration = t[-1] - t[0] if len(t) > 1 else 0.0
-    if not duration > 0:
+    if not duration > 0 or np.any(np.diff(t) < 0):  # nothing to fill, or no order to fill it in
         return _as_dict(t, traces((X, Z, Y)))
     parts = np.maximum(1, np.ceil(np.diff(t) / (duration / MIN_POINTS))).astype(int)
     parts[np.diff(t) <= 0] = 1
