@@ -151,8 +151,9 @@ def figure(result: Result):
     unit = du["speed"] if m.target.kind == "speed" else du["position"]
     if start is not None and m.target.kind == "position":  # on the arm's angle: start + travel
         end = from_si(start + m.target.value, unit)
-        target_ax.axhline(end, color="grey", ls="--", label=f"target: {_shown_angles(end, from_si(start, unit))[0]:.4g} "
-                                                            f"{unit} ({from_si(m.target.value, unit):.4g} {unit} of travel)")
+        shown = _shown_angles(end, from_si(start, unit))[0]
+        target_ax.axhline(end, color="grey", ls="--",
+                          label=f"target: {shown:.4g} {unit} ({from_si(m.target.value, unit):.4g} {unit} of travel)")
     else:
         target_ax.axhline(from_si(m.target.value, unit), color="grey", ls="--", label="target")
     if tr.reached:

@@ -246,12 +246,14 @@ def sweep_figure(mech: Mechanism, r):
         for which, log in (("x", log_y), ("y", log_x)):
             if log:
                 _log_scale(ax, which)
-        cells = (_cell_edges(y, log_y), _cell_edges(x, log_x)) if min(len(x), len(y)) > 1 else (y, x)
-        mesh = ax.pcolormesh(*cells, np.ma.masked_invalid(t), shading="flat" if len(cells[0]) > len(y) else "auto",
-                             cmap="viridis_r")
+        if min(len(x), len(y)) > 1:  # cells edged in the axes' own scales, the frame on their edges
+            cells = (_cell_edges(y, log_y), _cell_edges(x, log_x))
+            mesh = ax.pcolormesh(*cells, np.ma.masked_invalid(t), shading="flat", cmap="viridis_r")
+            ax.set_xlim(cells[0][0], cells[0][-1])
+            ax.set_ylim(cells[1][0], cells[1][-1])
+        else:
+            mesh = ax.pcolormesh(y, x, np.ma.masked_invalid(t), shading="auto", cmap="viridis_r")
         fig.colorbar(mesh, ax=ax, label="time to target [s]")
-        ax.set_xlim(cells[0][0], cells[0][-1])
-        ax.set_ylim(cells[1][0], cells[1][-1])
         if np.isfinite(t).sum() > 3 and min(t.shape) > 1:
             cs = ax.contour(y, x, np.ma.masked_invalid(t), colors="white", linewidths=0.7)
             _label_inside(ax, cs)

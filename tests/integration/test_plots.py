@@ -1,7 +1,6 @@
 """Plots as a person reads them, checked on the figures' matplotlib objects: traces dense
 enough to be smooth, log axes for log grids, contour labels inside the frame, any
 format matplotlib writes, an arm's angle on its axis."""
-import math
 import subprocess
 import sys
 import tomllib
@@ -61,8 +60,8 @@ def test_plotted_traces_are_smooth_against_the_closed_form():
     x = lambda t: v_ss * (t - tau * (1 - np.exp(-t / tau)))  # noqa: E731
     v = lambda t: v_ss * (1 - np.exp(-t / tau))               # noqa: E731
     ratio, radius = spec["gearbox"]["ratio"], spec["drive"]["radius"]
-    i = lambda t: ((MOTOR["stall_current"] - MOTOR["free_current"]) * (1 - ratio * v(t) / (radius * MOTOR["free_speed"]))  # noqa: E731
-                   + MOTOR["free_current"])
+    torque = lambda t: 1 - ratio * v(t) / (radius * MOTOR["free_speed"])  # noqa: E731  (seed eq 16)
+    i = lambda t: (MOTOR["stall_current"] - MOTOR["free_current"]) * torque(t) + MOTOR["free_current"]  # noqa: E731
     samples, plotted = res.transient.traces, res.transient.plotted_traces()
     t = plotted["time"]
     assert len(t) >= 400 and np.all(np.diff(t) >= 0)
