@@ -53,7 +53,7 @@ def test_plotted_traces_are_smooth_against_the_closed_form():
     # from the closed form (measured: 6e-5 compiled, 5e-4 IDAS), and every plotted point within
     # 1e-4 (measured: 1.5e-10 compiled, 2.7e-5 IDAS, whose first interval in distance is long).
     spec = linear(target={"distance": 2.0})
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec))
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True))
     a, b = coefficients(spec["gearbox"]["ratio"], spec["gearbox"]["efficiency"], spec["drive"]["radius"],
                         1, 1.0, spec["load"]["force"])
     v_ss, tau = a / b, spec["load"]["mass"] / b
