@@ -2,7 +2,8 @@
 
 One module a command (``solve``, ``inspect``, ``motors``, ...), each with
 ``add_parser(subparsers)`` and ``run(args) -> exit code``; this module only
-assembles them and turns an EveryCalcError into one line and exit code 2.
+assembles them and turns an EveryCalcError into one line and exit code 2 (the
+machine's time limit, studies.machine_time, into one line and exit code 1).
 Commands import the API lazily, so ``everycalc --help`` stays quick.
 """
 from __future__ import annotations
@@ -12,6 +13,7 @@ import os
 import sys
 
 from ..errors import EveryCalcError
+from ..studies.machine_time import MachineTimeLimit
 from . import fmu, inspect, linearize, motors, optimize, sensitivity, solve, sweep
 
 # In the order ``everycalc --help`` lists them.
@@ -58,6 +60,9 @@ def main(argv: list[str] | None = None) -> int:
     except EveryCalcError as e:
         print(f"everycalc: error: {e}", file=sys.stderr)
         return 2
+    except MachineTimeLimit as e:  # not the user's input, and no answer: one line, exit 1
+        print(f"everycalc: error: {e}", file=sys.stderr)
+        return 1
     except BrokenPipeError:  # `everycalc inspect ... | head`: the reader left, nothing is wrong
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0

@@ -19,6 +19,7 @@ from ..mechanism import Mechanism
 from ..units import from_si
 from .evaluate import Evaluator, NoOperatingPoint
 from .fast_call import Buffered
+from .machine_time import MACHINE_SECONDS, MachineTimeLimit
 
 GRID = 100              # output points per integration
 CONSISTENT_ROUNDS = 4   # more Newton rounds (two steps each) for a sample whose z is not yet at rounding
@@ -30,7 +31,8 @@ IN_DISTANCE_STEPS = 20_000    # between two output points in distance: a monoton
                                # to cut short, but noise (a traction force blurred by rounding) slows it
 LAST_STRETCH_STEPS = 100_000  # for the last stretch onto a target already bracketed
 MAX_STEPS = 300_000     # IDAS steps for one run (about a second here): every solve ends
-MAX_SECONDS = 4.0       # and, whatever the steps cost, this much wall time at most
+MAX_CALLS = 5_000       # and integrator calls: each costs a start (IDACalcIC) whatever its steps
+# Counted in work, never in time: see machine_time.py for the guard apart.
 
 
 class Stopped(Exception):
@@ -223,7 +225,8 @@ class Run:
     notes: list[str] = field(default_factory=list)  # what a person should know (a brownout)
     start_rates: np.ndarray | None = None           # d(outputs)/dt at rest
     steps: int = 0                                  # IDAS steps taken so far
-    deadline: float = field(default_factory=lambda: time.monotonic() + MAX_SECONDS)
+    calls: int = 0                                  # integrator calls made so far
+    seconds: float = 0.0                            # wall time inside them: the machine's guard only
     out_of_work: bool = False
 
     @property
@@ -237,24 +240,31 @@ class Run:
     def call(self, integrator, x, z, extra_x, extra_p, t_at, budgeted=True):
         """One integrator call in physical units; IDAS failing, or the run's work
         budget spent before the call (unless not ``budgeted``: the last stretch onto
-        a target already passed), becomes Stopped."""
+        a target already passed), becomes Stopped.  The machine's time limit crossed
+        raises MachineTimeLimit, budgeted or not."""
         if budgeted:
             self.check_budget(t_at)
         nx, scale = len(x), self.scale
-        call = self.integrators.fast(integrator, 3, 2)  # x0, z0, p -> xf, zf
+        call = self.integrators.fast(integrator, 3, 2)  # x0, z0, p -> xf, zf (built before the clock)
+        began = time.monotonic()
         try:
             X, Z = call(np.append(x / scale[:nx], extra_x), z / scale[nx:], np.concatenate([self.p, scale, extra_p]))
         except RuntimeError as e:
             raise self.why_stopped(x, z, t_at, e) from None
         finally:
             self.steps += int(call.stats().get("nsteps", 0))
+            self.calls += 1
+            self.seconds += time.monotonic() - began
+            if self.seconds > MACHINE_SECONDS:
+                raise MachineTimeLimit(self.seconds, MACHINE_SECONDS)
         Z = Z.reshape(len(z), -1)
         return X[:nx] * scale[:nx, None], X[nx:], Z * scale[nx:, None]
 
     def check_budget(self, t_at):
-        if self.steps > MAX_STEPS or time.monotonic() > self.deadline:
+        """The work budget: counted in steps and calls, never in time (see MACHINE_SECONDS)."""
+        if self.steps > MAX_STEPS or self.calls >= MAX_CALLS:
             self.out_of_work = True
-            spent = f"{self.steps} integrator steps" if self.steps > MAX_STEPS else f"{MAX_SECONDS:g} s of computing"
+            spent = f"{MAX_STEPS:,} integrator steps" if self.steps > MAX_STEPS else f"{MAX_CALLS:,} integrator calls"
             raise OutOfWork(f"the work budget ({spent}) ran out there")
 
     def why_stopped(self, x, z, t, error: RuntimeError) -> Stopped:

@@ -53,7 +53,8 @@ class Transient:
 
     Peaks and the minimum bus voltage are taken over the output grid, refined
     around an extreme that falls between grid points; None where there is no
-    physical state to take them from (the model has none at rest).
+    physical state to take them from (the model has none at rest), or where the
+    work budget ran out short of the target (the motion's peaks are still ahead).
     """
     time_to_target: float | None
     reached: bool
@@ -297,6 +298,10 @@ class Simulator:
                                    X[ev.i_speed, -1] if self.mech.target.kind == "position" else Y[0, -1])
         if not t.size:
             return Transient(None, False, reason, None, None, None, None, traces, notes)
+        if run.out_of_work and not reached:
+            # Cut short by the budget: the peaks and the lowest bus of the motion are still ahead
+            # (a run stopped at rest would report the currents at rest as its peaks).
+            return Transient(None, False, reason, float(X[ev.i_speed, -1]), None, None, None, traces, notes)
         if extremes is None or unphysical:
             extremes = [np.max(np.abs(Y[2])), np.max(np.abs(Y[3])), -np.min(Y[4])]
         return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]),
