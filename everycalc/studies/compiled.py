@@ -5,7 +5,10 @@ folder (``$EVERYCALC_CACHE``, else ``$XDG_CACHE_HOME/everycalc``, else
 ``~/.cache/everycalc``) under the hash of its generated C source: the same model
 structure finds it again in any later process, whatever the parameter values
 (they are inputs, not constants).  Without a C compiler, or if anything fails,
-the Functions run in CasADi's virtual machine instead: slower, same numbers.
+the Functions run in CasADi's virtual machine instead: slower, same numbers.  The
+compiler is ``$CC`` if set, else gcc; one that runs past COMPILER_SECONDS raises
+MachineTimeLimit (machine_time.py): no answer rather than one that depends on the
+machine's speed.
 """
 from __future__ import annotations
 
@@ -17,6 +20,8 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
+
+from .machine_time import COMPILER_SECONDS, MachineTimeLimit
 
 FLAGS = ["-O2", "-fPIC", "-shared"]
 
@@ -65,8 +70,13 @@ def shared_library(source: str, name: str, build: bool = True) -> Path | None:
                 c_file = Path(tmp) / f"{name}.c"
                 c_file.write_text(source)
                 built, digest = Path(tmp) / "lib.so", Path(tmp) / "lib.sha256"
-                subprocess.run([compiler, *FLAGS, str(c_file), "-o", str(built), "-lm"], check=True,
-                               capture_output=True, timeout=300)
+                try:
+                    subprocess.run([compiler, *FLAGS, str(c_file), "-o", str(built), "-lm"], check=True,
+                                   capture_output=True, timeout=COMPILER_SECONDS)
+                except subprocess.TimeoutExpired:
+                    # A compiler this slow is the machine's limit, not a reason for the run to fall
+                    # back to the virtual machine or IDAS: their figures differ in the last digits.
+                    raise MachineTimeLimit(COMPILER_SECONDS, COMPILER_SECONDS, "compiling, with $CC or gcc") from None
                 digest.write_text(hashlib.sha256(built.read_bytes()).hexdigest())
                 # Atomic: a parallel process sees all of each or nothing (and one that sees the
                 # new library before its hash builds it again, harmlessly).

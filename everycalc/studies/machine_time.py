@@ -9,6 +9,8 @@ crossing it means the machine is too slow to answer, never a result."""
 from __future__ import annotations
 
 MACHINE_SECONDS = 120.0
+COMPILER_SECONDS = 300.0  # for gcc to build one library (a second or a few): past it, no answer
+                          # rather than a silent fall-back to another engine, whose figures differ
 
 
 class MachineTimeLimit(Exception):
@@ -16,7 +18,7 @@ class MachineTimeLimit(Exception):
     command line prints this one line and exits 1).  Not an integrators.Stopped, so
     nothing takes it for the reason of a result."""
 
-    def __init__(self, seconds: float, limit: float = MACHINE_SECONDS):
-        super().__init__(f"the machine's time limit ({limit:g} s of computing in one run) was reached "
-                         f"after {seconds:.3g} s, before the work budget ran out: this machine is too slow or too "
-                         "loaded to finish the run; no result is given")
+    def __init__(self, seconds: float, limit: float = MACHINE_SECONDS, what: str = "computing in one run"):
+        super().__init__(f"the machine's time limit ({limit:g} s of {what}) was reached after {seconds:.3g} s"
+                         f"{', before the work budget ran out' if what.startswith('computing') else ''}: this "
+                         "machine is too slow or too loaded to finish; no result is given")

@@ -20,7 +20,7 @@ import pytest
 
 from everycalc.cli import main
 from everycalc import load
-from everycalc.studies import integrators
+from everycalc.studies import compiled, integrators
 from everycalc.studies.machine_time import MachineTimeLimit
 from everycalc.studies.transient import Simulator
 from tests.conftest import MODELS, ROOT
@@ -205,3 +205,19 @@ def test_step_budget_counts_steps(tmp_path, monkeypatch):
     assert short.as_dict() == again.as_dict()
     assert not short.reached and short.peak_current is None and short.min_bus_voltage is None
     assert full.reached and full.traces["time"][-1] > short.traces["time"][-1]
+
+
+def test_compiler_past_its_limit_is_an_error_not_another_engine(tmp_path, monkeypatch, capsys):
+    """A compiler that does not finish within its limit: one line, exit 1 (not a quiet fall
+    back to IDAS, whose figures differ from the compiled loop's in the last digits)."""
+    script = tmp_path / "stuck-cc"
+    script.write_text("#!/bin/sh\nsleep 3\nexec gcc \"$@\"\n")
+    script.chmod(0o755)
+    monkeypatch.setattr(compiled, "COMPILER_SECONDS", 0.5)
+    monkeypatch.setenv("CC", str(script))
+    monkeypatch.setenv("EVERYCALC_CACHE", str(tmp_path / "empty_cache"))
+    monkeypatch.setenv("EVERYCALC_NATIVE", "1")
+    assert main(["solve", str(MODELS / "case_b_elevator.toml"), "--json"]) == 1
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err.count("\n") == 1 and err.startswith("everycalc: error: the machine's time limit (0.5 s of compiling")
