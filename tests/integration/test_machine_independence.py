@@ -92,10 +92,12 @@ def _slow_compiler(folder: Path) -> str:
 
 @pytest.fixture(scope="module")
 def quiet(files, tmp_path_factory) -> dict[str, dict]:
-    """The figures of a quiet machine, with the compiled loop in the cache (built first)."""
+    """The figures of a quiet machine, with the compiled loop in the cache (built by a first
+    run, whose figures, the build inside it, are the same)."""
     cache = tmp_path_factory.mktemp("cache_quiet")
-    _solve_all(files, _env(cache))
-    return _solve_all(files, _env(cache))
+    building, built = _solve_all(files, _env(cache)), _solve_all(files, _env(cache))
+    assert building == built
+    return built
 
 
 def test_quiet_run_reaches_the_arms_target(quiet):

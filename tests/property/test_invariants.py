@@ -102,7 +102,15 @@ def check(mech, p: dict, result):
     traces = tr.traces
     e, r = p["battery.voltage"], p["battery.resistance"]
     bus, supply = traces["bus_voltage"], traces["supply_current"]
-    assert tr.min_bus_voltage > 0, f"minimum bus voltage {tr.min_bus_voltage:g} V"
+    # Stopped short by the work budget, a run gives no extremes of a motion cut off: the checks
+    # below then hold for the samples it has.
+    cut_short = tr.min_bus_voltage is None
+    if cut_short:
+        assert not tr.reached and "the work budget" in tr.reason and tr.peak_current is None, tr.reason
+    lowest = float(np.min(bus)) if cut_short else tr.min_bus_voltage
+    peak = float(np.max(np.abs(traces["motor_current"]))) if cut_short else tr.peak_current
+    peak_supply = float(np.max(np.abs(supply))) if cut_short else tr.peak_supply_current
+    assert lowest > 0, f"minimum bus voltage {lowest:g} V"
     # What the integrator may leave in a current settling at 0 (the clamps' 1e-6 rounding).
     noise = 1e-6 * p["motor.count"] * p["motor.stall_current"]
     regeneration = r * (max(0.0, -float(np.min(supply))) + noise)
@@ -116,10 +124,10 @@ def check(mech, p: dict, result):
     assert np.min(traces["speed"]) >= -1e-6 * free, f"moved backwards: {np.min(traces['speed']):g}"
     stall = p["motor.stall_current"] * e * p["controller.duty"] / p["motor.nominal_voltage"]
     allowed = min(stall, p.get("controller.current_limit", math.inf))
-    assert tr.peak_current <= allowed * (1 + ROUNDING) + 1e-9 * p["motor.stall_current"], \
-        f"peak current {tr.peak_current:g} A per motor, allowed {allowed:g} A"
+    assert peak <= allowed * (1 + ROUNDING) + 1e-9 * p["motor.stall_current"], \
+        f"peak current {peak:g} A per motor, allowed {allowed:g} A"
     assert np.max(bus) <= e * (1 + 1e-9) + r * noise, f"bus {np.max(bus):g} V above the EMF {e:g} V"
-    if not conserves_energy(p) or tr.peak_supply_current < noise:  # below it: the tolerance's noise
+    if not conserves_energy(p) or peak_supply < noise:  # below it: the tolerance's noise
         return
     t = traces["time"]
     drawn = float(np.sum(np.diff(t) * (bus[1:] * supply[1:] + bus[:-1] * supply[:-1]) / 2))
