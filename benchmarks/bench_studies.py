@@ -207,7 +207,7 @@ def main() -> None:
     print("\nSingle solves of every bundled model against a scipy script of the same physics "
           "(RK45, event, rtol 1e-8; medians of paired rounds)")
     from everycalc.cli.common import native_stderr_quiet
-    print("  (EveryCalc: the compiled loop where it answers, studies/native.py; IDAS alone beside it, for scale)")
+    print("  (EveryCalc: the compiled loop where it answers, simulate/compiled/loop.py; IDAS alone beside it, for scale)")
     for path, script in scripts().items():
         m = everycalc.load(ROOT / "models" / path)
         s1, s_idas = everycalc.Simulator(m), everycalc.Simulator(m, compiled=False)

@@ -2,7 +2,7 @@
 
 The pipeline, one module a stage:
     mechanism file (mechanism.py) -> components (components/) -> connected system
-    and flat DAE (system.py, dae.py) -> studies (studies/) -> result (report.py)
+    and flat DAE (system.py, dae.py) -> engine (simulate/) -> studies (studies/) -> result (report.py)
 
 Python use mirrors the command line::
 
@@ -18,18 +18,24 @@ import importlib
 from pathlib import Path
 
 from .errors import EveryCalcError
+from .inspection import notebook
 from .mechanism import Mechanism, Target
 from .report import Result
-from .studies.steady_state import SteadyState, steady_state
-from .studies.transient import Simulator, Transient, time_to_target
+from .simulate import Simulator, SteadyState, Transient, steady_state, time_to_target
 from .system import System
+
+notebook.install()  # a notebook cell shows a Mechanism or its Dae as its equations
 
 # The design studies and the FMU export, imported on first use (PEP 562): a solve from the
 # command line should not pay for IPOPT's problem builders or the FMU's code generator.
 _LAZY = {"export_fmu": ".fmu.export", "MinTime": ".studies.min_time", "min_time": ".studies.min_time",
          "Optimum": ".studies.optimize", "optimize": ".studies.optimize", "Sensitivities": ".studies.sensitivity",
          "sensitivities": ".studies.sensitivity", "Sweep": ".studies.sweep", "SweepResult": ".studies.sweep",
-         "sweep": ".studies.sweep"}
+         "sweep": ".studies.sweep", "Axis": ".studies.design", "linearize": ".studies.linearize",
+         "LinearModel": ".studies.linearize", "feedforward": ".studies.linearize",
+         "Feedforward": ".studies.linearize", "describe": ".inspection.equations",
+         "structure": ".inspection.structure", "mechanism_latex": ".inspection.latex",
+         "save_diagram": ".inspection.diagram"}
 
 
 def __getattr__(name: str):
@@ -37,9 +43,12 @@ def __getattr__(name: str):
         return getattr(importlib.import_module(_LAZY[name], __name__), name)
     raise AttributeError(f"module 'everycalc' has no attribute {name!r}")
 
-__all__ = ["EveryCalcError", "Mechanism", "MinTime", "Optimum", "Result", "Sensitivities", "Simulator",
-           "SteadyState", "Sweep", "SweepResult", "System", "Target", "Transient", "export_fmu", "load",
-           "min_time", "optimize", "sensitivities", "solve", "steady_state", "sweep", "time_to_target"]
+
+__all__ = ["Axis", "EveryCalcError", "Feedforward", "LinearModel", "Mechanism", "MinTime", "Optimum",
+           "Result", "Sensitivities", "Simulator", "SteadyState", "Sweep", "SweepResult", "System", "Target",
+           "Transient", "describe", "export_fmu", "feedforward", "linearize", "load", "mechanism_latex",
+           "min_time", "optimize", "save_diagram", "sensitivities", "solve", "steady_state", "structure",
+           "sweep", "time_to_target"]
 
 
 def load(path: str | Path) -> Mechanism:

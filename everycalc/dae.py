@@ -229,20 +229,3 @@ class Dae:
         return ca.vertcat(*self.alg) if self.alg else ca.SX(0, 1)
 
     # -- for people ----------------------------------------------------------
-    def describe(self) -> dict:
-        """The flat model as readable equations (``inspect --json`` without the components):
-        states, algebraic unknowns, parameters, the eliminated variables as assignments in a
-        computing order, the derivatives and residuals, and each observed variable in x, z, p."""
-        from .inspection.equations import flat_json, readable
-
-        return flat_json(self, readable(self))
-
-    def _repr_latex_(self) -> str:
-        from .inspection.latex import dae_latex
-
-        return "$$" + dae_latex(self) + "$$"
-
-    def _repr_html_(self) -> str:
-        from .inspection.equations import flat_html
-
-        return flat_html(self)

@@ -100,19 +100,6 @@ class Mechanism:
             self._dae = dae
         return self._dae
 
-    def _repr_latex_(self) -> str:
-        """A notebook cell shows the model: components' equations, connections, the flat system."""
-        from .inspection.latex import mechanism_latex
-
-        return "$$" + mechanism_latex(self) + "$$"
-
-    def _repr_html_(self) -> str:
-        import html
-
-        from .inspection.model import lines
-
-        return f"<pre>{html.escape(chr(10).join(lines(self)))}</pre>"
-
     @classmethod
     def from_file(cls, path: str | Path) -> "Mechanism":
         return cls.from_dict(read_toml(path))

@@ -9,8 +9,8 @@ import numpy as np
 
 from .mechanism import Mechanism
 from .output import pyplot, save_figure
-from .studies.steady_state import SteadyState
-from .studies.transient import Transient
+from .simulate.steady_state import SteadyState
+from .simulate.transient import Transient
 from .units import from_si
 
 
@@ -238,10 +238,10 @@ def figure(result: Result):
 
 
 def _mark_peaks_between_samples(current_ax, bus_ax, tr, tc) -> None:
-    """The table's peaks are solved between the samples (studies/peaks.py): a sharp one,
+    """The table's peaks are solved between the samples (simulate/extremes/peaks.py): a sharp one,
     a limit letting go, can stand above the run's samples (the Kraken elevator's battery
     current under IDAS: 160 A, its samples' highest 149.5 A).  The plotted traces
-    ``tc`` are filled in until they are smooth (studies/dense.py), which brings them to
+    ``tc`` are filled in until they are smooth (simulate/dense.py), which brings them to
     within 0.1% of such a peak on the bundled models; any that still stands apart from
     the plotted curve by more is drawn as a dotted line with its value, so the figure
     and the table agree."""

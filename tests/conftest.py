@@ -28,7 +28,7 @@ PATHS = ("compiled", "idas")
 
 
 def compiler_found() -> bool:
-    """Whether the compiled loop can be built here (studies/compiled.py looks for $CC or gcc)."""
+    """Whether the compiled loop can be built here (simulate/compiled/build.py looks for $CC or gcc)."""
     return shutil.which(os.environ.get("CC", "gcc")) is not None
 
 
@@ -46,7 +46,7 @@ def pytest_generate_tests(metafunc):
 
 @pytest.fixture(scope="module")
 def both_paths(request):
-    """Run the test through the compiled loop (studies/native.py, the default for ordinary
+    """Run the test through the compiled loop (simulate/compiled/loop.py, the default for ordinary
     runs) and through IDAS alone (EVERYCALC_NATIVE=0), each against the same closed forms
     and references.  Module-scoped, so module-scoped fixtures (the seed cases' solves) are
     built under each path too, not once before it is set.  Where no C compiler is found

@@ -1,7 +1,7 @@
 """The C that EveryCalc compiles, run under AddressSanitizer and UndefinedBehaviorSanitizer.
 
 Builds, with ``-fsanitize=address,undefined -fno-sanitize-recover=all``, the compiled loop
-(studies/native.py: the run, its sensitivities and the peak search) and an FMU (FMI 2 and 3,
+(simulate/compiled/loop.py: the run, its sensitivities and the peak search) and an FMU (FMI 2 and 3,
 Model Exchange and Co-Simulation) of every bundled model and of a few variants, runs each,
 and says "clean" only if no sanitizer fired and each check below held:
 

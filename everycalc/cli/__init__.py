@@ -13,7 +13,7 @@ import os
 import sys
 
 from ..errors import EveryCalcError
-from ..studies.machine_time import MachineTimeLimit
+from ..simulate.machine_time import MachineTimeLimit
 from . import fmu, inspect, linearize, motors, optimize, sensitivity, solve, sweep
 
 # In the order ``everycalc --help`` lists them.

@@ -65,7 +65,7 @@ def run(args) -> int:
 def _z_at_start(mech):
     """The algebraic unknowns at the start, for d(alg)/dz's values there (None if the bus
     collapses at rest: the structure is printed all the same)."""
-    from ..studies.evaluate import Evaluator, NoOperatingPoint
+    from ..simulate.evaluate import Evaluator, NoOperatingPoint
     from .common import native_stderr_quiet
 
     if not mech.dae.z:

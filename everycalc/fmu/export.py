@@ -79,8 +79,8 @@ def _stop_time(mech: Mechanism) -> float:
     study's time to the target; where it is not reached (a speed that settles short), the
     longer of the study's run and the straight-line estimate of the motion; 1 s (and the
     margin) of standing still where the drive cannot start."""
-    from ..studies.evaluate import NoOperatingPoint
-    from ..studies.transient import Simulator
+    from ..simulate.evaluate import NoOperatingPoint
+    from ..simulate.transient import Simulator
 
     sim = Simulator(mech)
     run = sim.run()
@@ -153,6 +153,8 @@ def _token(iface, ident: str, fmi_version: int) -> str:
     import hashlib
     import uuid
 
-    text = repr([(v.name, v.start, v.unit) for v in iface.variables]) + str(iface.dae.describe()["equations"])
+    from ..inspection.equations import describe
+
+    text = repr([(v.name, v.start, v.unit) for v in iface.variables]) + str(describe(iface.dae)["equations"])
     digest = hashlib.sha256(f"{ident}:{fmi_version}:{text}".encode()).hexdigest()
     return "{" + str(uuid.UUID(digest[:32])) + "}"

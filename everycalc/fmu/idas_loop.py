@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
-from ..studies.evaluate import Evaluator
+from ..simulate.evaluate import Evaluator
 from .interface import DUTY, INPUT, OUTPUTS
 
 FOLD_RTOL = 1e-9

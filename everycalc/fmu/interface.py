@@ -180,8 +180,10 @@ def model_hash(mech: Mechanism) -> str:
     import hashlib
     import json
 
+    from ..inspection.equations import describe
+
     dae = mech.dae
-    d = dae.describe()
+    d = describe(dae)
     structure = {
         "kind": mech.kind,
         "states": [(s["name"], s["unit"]) for s in d["states"]],

@@ -248,8 +248,15 @@ def _calls(r: Readable):
         stack.extend(e.args)
 
 
+def describe(dae: Dae) -> dict:
+    """The flat model as readable equations (``inspect --json`` without the components):
+    states, algebraic unknowns, parameters, the eliminated variables as assignments in a
+    computing order, the derivatives and residuals, and each observed variable in x, z, p."""
+    return flat_json(dae, readable(dae))
+
+
 def flat_json(dae: Dae, r: Readable) -> dict:
-    """``Dae.describe()``: today's keys (states, algebraic, parameters, equations,
+    """``describe(dae)``: today's keys (states, algebraic, parameters, equations,
     observed), now readable, and the assignments and residuals."""
     return {
         "states": [{"name": n, "unit": u, "start": s} for n, u, s in zip(dae.x_names, dae.x_units, dae.x0)],

@@ -1,4 +1,2 @@
-"""Studies of a mechanism's flat DAE: steady state, the transient to the target (IDAS),
-linearization, and the design studies (sweeps, best design, minimum-time motion,
-sensitivities).  Each module is one study or one piece of one; see docs/transient.md
-and docs/studies.md."""
+"""The design studies, built on the engine (everycalc.simulate): sweeps, best design,
+minimum-time motion, sensitivities and linearization.  See docs/studies.md."""

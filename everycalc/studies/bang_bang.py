@@ -2,7 +2,7 @@
 speed is zero, the switch sized so that it stops at the target.  The minimum-time
 study starts from it and grades its first mesh on it; where its motor current
 reaches or leaves the current limit (a kink of the motion) is located here too.
-IDAS time windows (Integrators.window) from each state."""
+IDAS time windows (Simulator.window) from each state."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -10,8 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..mechanism import Mechanism
-from .integrators import Run, Stopped
-from .transient import Simulator
+from ..simulate import Simulator, Stopped
 
 HALVINGS = 12        # of an IDAS window that fails
 HELD = 1e-5          # the current limit holds where |current| is within this fraction of it,
@@ -52,7 +51,7 @@ class _Windows:
         self.i_duty = names.index("controller.duty")
         self.limit = p[names.index("controller.current_limit")] if "controller.current_limit" in names else None
         self.forward, self.reverse = self.at_duty(p, 1.0), self.at_duty(p, -1.0)
-        self.start = sim.probe(self.forward)
+        self.start = sim.at_rest(self.forward)
         self.scale = sim.scales(self.start)[0]
 
     def at_duty(self, p, duty):
@@ -64,16 +63,14 @@ class _Windows:
         """(t, X, Z) over [0, span] from (x, z); in halves where IDAS cannot cross the
         stretch in one call (a limit letting go on an arm: the corner defeats its
         corrector), as a run's windows march."""
-        I = self.sim.integrators
         try:
-            X, _, Z = Run(I, pp, self.scale).call(I.window, x, z, [], [span], 0.0)
+            return self.sim.window(pp, x, z, span, self.scale)
         except Stopped:
             if depth == HALVINGS:
                 raise
             t1, X1, Z1 = self.window(pp, x, z, span / 2, depth + 1)
             t2, X2, Z2 = self.window(pp, X1[:, -1], Z1[:, -1], span / 2, depth + 1)
             return np.concatenate([t1, span / 2 + t2]), np.hstack([X1, X2]), np.hstack([Z1, Z2])
-        return np.linspace(0, span, X.shape[1] + 1)[1:], X, Z
 
     def held(self, x, z, pp) -> int:
         out = self.ev.at(x, pp, z)

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
-from .evaluate import Evaluator
+from ..simulate import Evaluator
 
 INPUT = "controller.duty"
 TERMINAL = "controller.v_out"           # the terminal voltage the controller applies
@@ -148,7 +148,7 @@ class Linearizer:
 
 def default_points(mech: Mechanism) -> list[tuple[str, float, float]]:
     """At rest at the start, and at the loaded speed (when the mechanism has one)."""
-    from .steady_state import steady_state
+    from ..simulate import steady_state
 
     points = [("at rest at the start", 0.0, 0.0)]
     loaded = steady_state(mech).loaded_speed

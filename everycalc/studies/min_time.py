@@ -30,9 +30,7 @@ from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from .bang_bang import bang_bang, limits_held
 from .collocation import DEGREE, Collocation, Mesh, Solution
-from .evaluate import Evaluator, NoOperatingPoint, quiet
-from .integrators import Stopped
-from .transient import Simulator
+from ..simulate import Evaluator, NoOperatingPoint, Simulator, Stopped, quiet
 
 INTERVALS = 40       # on the first mesh
 DEFECT = 1e-7        # the largest defect left between collocation points, of the target or the free speed

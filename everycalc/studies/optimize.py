@@ -24,10 +24,9 @@ import numpy as np
 
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
-from .derivatives import TimeDerivative, total_rhs_jacobian
+from ..simulate import TimeDerivative, Transient, total_rhs_jacobian
 from .design import Range, check_name, default_range
 from .sweep import Sweep
-from .transient import Transient
 
 GRID = {1: 41, 2: 13, 3: 7}     # coarse points per parameter by how many vary; 4 beyond
 RIDGE_RTOL = 1e-8               # singular values below this (relative): a direction the time does not feel

@@ -30,8 +30,7 @@ import casadi as ca
 import numpy as np
 
 from ..mechanism import Mechanism
-from .derivatives import SENSITIVITY_RTOL, TimeDerivative
-from .evaluate import NoOperatingPoint
+from ..simulate import NoOperatingPoint, SENSITIVITY_RTOL, TimeDerivative
 
 
 ROUNDOFF = 1e-12

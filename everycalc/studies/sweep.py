@@ -2,7 +2,7 @@
 parameters.
 
 Every point is the single solve's answer (``Simulator.run`` and the steady
-state's loaded speed): where the batch path applies (batch.py: dynamics
+state's loaded speed): where the batch path applies (batch/runs.py: dynamics
 independent of position) it computes the points many at a time and hands back
 those it does not follow exactly; the rest are solved one by one.
 """
@@ -14,10 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..mechanism import Mechanism
-from .batch import BatchRuns, batch_applies
+from ..simulate import BatchRuns, Simulator, batch_applies, steady_state
 from .design import Axis
-from .steady_state import steady_state
-from .transient import Simulator
 
 BLOCK = 256             # batch columns between two progress reports
 

@@ -192,7 +192,7 @@ def test_plot_writes_png(tmp_path):
 
 def test_plot_reaches_the_peaks_solved_between_samples_or_marks_them(monkeypatch):
     # The Kraken elevator's battery current peaks as its limit lets go, between two of IDAS's
-    # samples (their highest is ~150 A).  The plotted traces are filled in (studies/dense.py)
+    # samples (their highest is ~150 A).  The plotted traces are filled in (simulate/dense.py)
     # until they reach the table's 160 A and 9.3 V within 0.1%: nothing is marked then.  Drawn
     # from the run's samples alone, the figure marks both as dotted lines with their values.
     monkeypatch.setenv("EVERYCALC_NATIVE", "0")

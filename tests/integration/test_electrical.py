@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, minimize_scalar
 
 import everycalc
-from everycalc.studies.evaluate import Evaluator
+from everycalc.simulate.evaluate import Evaluator
 from tests.conftest import RPM
 
 # Every test here through both paths, the compiled loop and IDAS (tests/conftest.py),

@@ -22,13 +22,13 @@ NEO = dict(free_speed=5676 * RPM, stall_torque=2.6, stall_current=105.0, free_cu
 BAG = dict(free_speed=13180 * RPM, stall_torque=0.43, stall_current=53.0, free_current=1.8)
 CIM2 = dict(free_speed=5330 * RPM, stall_torque=2.41, stall_current=131.0, free_current=2.7, count=2)
 VORTEX = dict(free_speed=6784 * RPM, stall_torque=3.6, stall_current=211.0, free_current=3.6)
-SLOW = 15.0  # s: a hang guard, far above what these take (the benchmark times them)
+SLOW = 15.0  # CPU s: a hang guard, far above what these take (the benchmark times them)
 
 
 def solve(spec):
-    started = time.perf_counter()
+    started = time.process_time()
     result = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True))
-    assert time.perf_counter() - started < SLOW
+    assert time.process_time() - started < SLOW
     return result
 
 
@@ -266,7 +266,7 @@ def test_a_limit_letting_go_a_nanosecond_into_a_heavy_winch_run_has_its_peaks():
 
 @pytest.mark.engine_free
 def test_no_resistance_means_no_bus_collapse_in_a_reason():
-    from everycalc.studies.evaluate import NO_SOLUTION_FOUND, no_operating_point
+    from everycalc.simulate.evaluate import NO_SOLUTION_FOUND, no_operating_point
     mech = everycalc.load(MODELS / "case_b_elevator.toml")
     assert str(no_operating_point(mech.dae, mech.dae.parameters())) == NO_SOLUTION_FOUND
     assert "collapses" in str(no_operating_point(mech.dae, mech.dae.parameters(**{"battery.resistance": 0.1})))

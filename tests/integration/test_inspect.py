@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import everycalc
+from everycalc.inspection.equations import describe
 from everycalc.inspection.model import lines
 from tests.conftest import MODELS
 from tests.readback import evaluate, statements, terms_scale
@@ -113,7 +114,7 @@ def test_json_observed_are_the_flat_daes(path):
     the free parameters) evaluate to the flat DAE's observed variables."""
     mech = everycalc.load(path)
     dae = mech.dae
-    observed = dae.describe()["observed"]
+    observed = describe(dae)["observed"]
     assert set(observed) == set(dae.observed)
     rng = np.random.default_rng(7)
     x, z, p = random_point(dae, rng)

@@ -31,7 +31,7 @@ def loop_sizes_by_hand(mech):
     current limit holds and where it lets go), a perfect matching and the strongly
     connected components of the matched graph (scipy).  The battery has some resistance
     here, as the DAE allows: at exactly 0 ohm the bus loop decouples numerically."""
-    from everycalc.studies.evaluate import Evaluator
+    from everycalc.simulate.evaluate import Evaluator
 
     dae, ev = mech.dae, Evaluator(mech)
     p = dae.parameters(**{"battery.resistance": max(0.01, dae.parameters()[dae.p_names.index("battery.resistance")])})

@@ -11,7 +11,7 @@ import pytest
 
 import everycalc
 from everycalc.components.base import SOFTNESS
-from everycalc.studies.evaluate import Evaluator
+from everycalc.simulate.evaluate import Evaluator
 from tests.conftest import MODELS
 
 # Every test here through both paths, the compiled loop and IDAS (tests/conftest.py),

@@ -9,7 +9,7 @@ import pytest
 
 import everycalc
 from everycalc.cli import main
-from everycalc.studies.evaluate import Evaluator
+from everycalc.simulate.evaluate import Evaluator
 from everycalc.studies.linearize import feedforward, linearize
 from tests.conftest import INCH, LBF, MODELS, POUND, RPM
 

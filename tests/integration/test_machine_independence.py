@@ -20,9 +20,10 @@ import pytest
 
 from everycalc.cli import main
 from everycalc import load
-from everycalc.studies import compiled, integrators
-from everycalc.studies.machine_time import MachineTimeLimit
-from everycalc.studies.transient import Simulator
+from everycalc.simulate.compiled import build as compiled
+from everycalc.simulate.idas import integrators
+from everycalc.simulate.machine_time import MachineTimeLimit
+from everycalc.simulate.transient import Simulator
 from tests.conftest import MODELS, ROOT
 
 # The arm: 2 NEOs, 60:1, 4 kg at 0.4 m, from -90 deg through 90 deg of travel,

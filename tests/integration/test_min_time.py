@@ -22,7 +22,7 @@ from scipy.optimize import brentq
 
 import everycalc
 from everycalc.studies.collocation import DEGREE
-from everycalc.studies.evaluate import Evaluator
+from everycalc.simulate.evaluate import Evaluator
 from everycalc.studies.min_time import min_time
 from tests.conftest import MODELS, RPM
 

@@ -1,11 +1,11 @@
-"""The compiled loop (studies/native.py) against IDAS at rtol 1e-12, a second integrator:
+"""The compiled loop (simulate/compiled/loop.py) against IDAS at rtol 1e-12, a second integrator:
 the bundled models and variants of them, and where it hands a run to IDAS."""
 import numpy as np
 import pytest
 
 import everycalc
 from everycalc.cli.common import native_stderr_quiet
-from everycalc.studies import native
+from everycalc.simulate.compiled import loop as native
 from tests.conftest import MODELS
 
 VARIANTS = [

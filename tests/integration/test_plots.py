@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import everycalc
-from everycalc.studies.dense import CHORD_TOL
+from everycalc.simulate.dense import CHORD_TOL
 from tests.conftest import MODELS, ROOT
 from tests.integration.test_closed_form import MOTOR, coefficients, linear
 

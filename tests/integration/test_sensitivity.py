@@ -11,7 +11,7 @@ import pytest
 
 import everycalc
 from everycalc.studies.sensitivity import sensitivities
-from everycalc.studies.steady_state import steady_state
+from everycalc.simulate.steady_state import steady_state
 from tests.conftest import MODELS
 
 STEP = 1e-4

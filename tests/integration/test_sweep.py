@@ -1,6 +1,6 @@
 """Sweeps: every point is the single solve's, and Case B's the closed form's.
 
-The batch path (studies/batch.py) computes many points at once by a different
+The batch path (simulate/batch/runs.py) computes many points at once by a different
 method (a quadrature in the speed gap, peaks by bisection in speed); each point
 is checked here against ``Simulator.run`` and the steady state, and Case B's
 against the constant-load closed form written out in test_optimize.py.
@@ -10,7 +10,7 @@ import pytest
 
 import everycalc
 from everycalc.studies.design import Axis
-from everycalc.studies.steady_state import steady_state
+from everycalc.simulate.steady_state import steady_state
 from everycalc.studies.sweep import Sweep, sweep
 from tests.conftest import MODELS, compiler_found
 from tests.integration.test_optimize import case_b_time

@@ -17,15 +17,15 @@ from tests.conftest import MODELS
 from tests.property.conftest import examples
 from tests.property.strategies import SPELLINGS, bounds, dimension, to_toml, valid_mechanism
 
-LOAD_SECONDS = 2.0  # reading and checking a file, however bad: far more than it takes
+LOAD_SECONDS = 2.0  # CPU s: reading and checking a file, however bad: far more than it takes
 QUANTITIES = [(s, k) for s, keys in SCHEMA.items() for k, (kind, b) in keys.items() if b is not None]
 
 
 def expect_error(call, key: str | None):
-    start = time.perf_counter()
+    start = time.process_time()
     with pytest.raises(EveryCalcError) as e:
         call()
-    assert time.perf_counter() - start < LOAD_SECONDS
+    assert time.process_time() - start < LOAD_SECONDS
     msg = str(e.value)
     assert len(msg.splitlines()) == 1 and len(msg) < 500, msg
     if key is not None:
@@ -109,12 +109,12 @@ JSONISH = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() |
 @given(st.dictionaries(st.sampled_from(list(SCHEMA) + ["name", "kind", "x"]) | st.text(max_size=8), JSONISH,
                        max_size=6))
 def test_garbage_of_any_shape_is_one_line_or_a_mechanism(data):
-    start = time.perf_counter()
+    start = time.process_time()
     try:
         Mechanism.from_dict(data)
     except EveryCalcError as e:
         assert len(str(e).splitlines()) == 1
-    assert time.perf_counter() - start < LOAD_SECONDS
+    assert time.process_time() - start < LOAD_SECONDS
 
 
 @settings(max_examples=examples("fast"))

@@ -39,7 +39,8 @@ from tests.conftest import MODELS
 from tests.property.conftest import examples
 from tests.property.strategies import valid_mechanism
 
-SOLVE_SECONDS = 5.0   # the issue's bound on any solve
+SOLVE_SECONDS = 5.0   # the issue's bound on any solve: of the process's CPU time, so a machine
+                      # busy with other work (pytest-xdist's other worker) cannot fail it
 ROUNDING = 1e-5       # relative: the clamps' 1e-6 corner rounding, with room
 QUADRATURE = 1e-3     # relative: the trapezoidal rule over the output grid
 
@@ -55,11 +56,11 @@ def timed_solve(mech, **overrides):
     def alarm(signum, frame):
         fired.append(True)
         raise Overtime()
-    old = signal.signal(signal.SIGALRM, alarm)
+    old = signal.signal(signal.SIGPROF, alarm)
     # Again every 0.2 s: CasADi turns an exception raised while its C++ runs into an
     # integrator failure, which the study reports and goes on from.
-    signal.setitimer(signal.ITIMER_REAL, SOLVE_SECONDS, 0.2)
-    start, result = time.perf_counter(), None
+    signal.setitimer(signal.ITIMER_PROF, SOLVE_SECONDS, 0.2)
+    start, result = time.process_time(), None
     try:
         result = everycalc.solve(mech, **overrides)
     except (Overtime, SystemError):   # a C boundary the alarm crossed wraps it in SystemError
@@ -67,9 +68,9 @@ def timed_solve(mech, **overrides):
             raise
         # failed below, outside this handler: the same failure wherever the alarm struck
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
-    elapsed = time.perf_counter() - start
+        signal.setitimer(signal.ITIMER_PROF, 0)
+        signal.signal(signal.SIGPROF, old)
+    elapsed = time.process_time() - start
     assert result is not None and elapsed < SOLVE_SECONDS, f"solve still running after {SOLVE_SECONDS} s"
     return result
 

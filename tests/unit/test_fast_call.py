@@ -1,10 +1,10 @@
-"""Buffered (studies/fast_call.py) against CasADi's ordinary call: the same numbers, the
+"""Buffered (simulate/fast_call.py) against CasADi's ordinary call: the same numbers, the
 same failures, no argument silently read in the wrong order."""
 import casadi as ca
 import numpy as np
 import pytest
 
-from everycalc.studies.fast_call import Buffered
+from everycalc.simulate.fast_call import Buffered
 
 
 def test_matrices_vectors_and_scalars_match_the_ordinary_call():

@@ -6,7 +6,7 @@ import pytest
 import everycalc
 from everycalc import components as c
 from everycalc.errors import EveryCalcError
-from everycalc.studies.evaluate import Evaluator
+from everycalc.simulate.evaluate import Evaluator
 from everycalc.system import System
 from tests.conftest import MODELS
 

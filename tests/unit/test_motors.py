@@ -2,6 +2,7 @@
 import pytest
 
 import everycalc
+from everycalc.inspection.equations import describe
 from everycalc.errors import EveryCalcError
 from everycalc.motors import FIGURES, library, motor_figures
 from tests.conftest import RPM
@@ -68,7 +69,7 @@ mass = "50 kg"
 distance = "1 m"
 """)
     mech = everycalc.load(path)
-    p = mech.dae.describe()["parameters"]
+    p = describe(mech.dae)["parameters"]
     cim = motor_figures("CIM")
     assert p["motor.free_speed"] == pytest.approx(5330 * RPM, rel=1e-12)
     assert cim["free_speed"] == pytest.approx(5310 * RPM, rel=1e-12)   # the library is untouched

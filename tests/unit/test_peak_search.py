@@ -1,4 +1,4 @@
-"""The search in speed for a peak between two samples (studies/peak_search.py), on
+"""The search in speed for a peak between two samples (simulate/extremes/search.py), on
 figures written out here with their maxima known in closed form: a kink between
 two curved branches, the same kink with its corner rounded as the model's clamps
 round it, a smooth peak, and a loop whose Newton solutions part between the ends."""
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from everycalc.studies import peak_search
-from everycalc.studies.peak_search import Bracket, search
+from everycalc.simulate.extremes import search as peak_search
+from everycalc.simulate.extremes.search import Bracket, search
 
 W = 1e-6  # the corner's half-width, as the clamps' SOFTNESS rounds a limit letting go
 

@@ -1,4 +1,4 @@
-"""The one-column CasADi Functions the batch path (batch.py) maps over many
+"""The one-column CasADi Functions the batch path (batch/runs.py) maps over many
 parameter columns, compiled to C as maps of a fixed width.
 
 Speed v is the only state that matters (dynamics independent of position, two
@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import casadi as ca
 
-from ..mechanism import Mechanism
-from .compiled import compiled
-from .evaluate import Evaluator
+from ...mechanism import Mechanism
+from ..compiled.build import compiled
+from ..evaluate import Evaluator
 
 WIDTHS = (256, 16)      # columns per compiled call: wide for sweeps, narrow for a few points
 NEWTON = 3              # Newton steps a stage, from the previous stage's z

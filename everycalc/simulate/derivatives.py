@@ -1,6 +1,6 @@
 """The time to target as a differentiable function of the parameters.
 
-Where the compiled loop followed the run (native.py), the forward sensitivity
+Where the compiled loop followed the run (compiled/loop.py), the forward sensitivity
 equations below, for every parameter at once, are stepped with the motion in C by
 the same Dormand-Prince steps, their errors controlled like the states', and the
 crossing gives dT/dp as below (agreeing with the IDAS way to 1e-9 on the bundled
@@ -36,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from ..mechanism import Mechanism
-from .integrators import SIGMA0
+from .idas.integrators import SIGMA0
 from .transient import Simulator, Transient
 
 RANK_RTOL = 1e-10       # singular values below this (relative) are directions the motion does not feel
@@ -180,7 +180,7 @@ class TimeDerivative:
         scale, horizon, t_char, _ = self.sim.scales(start)
         if transient is None and self.sim.compiled_last:
             # The compiled loop followed this run: the sensitivity equations stepped with it, in C
-            # (native.py), every parameter at once, then the crossing as below.
+            # (compiled/loop.py), every parameter at once, then the crossing as below.
             k = self.I.target_index
             code, _, x_end, S, y_end = self.sim._native_runs.sensitivities(p, ev.state(), start.z, scale, k,
                                                                           target.value, t_char)

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from .integrators import Run
+from ..idas.integrators import Run
 
 SEARCH = 100            # steps at most (each cut to 3/4 at worst: 3e-13 of the bracket)
 RETRIES = 4             # more rounds of Newton steps for a point not yet at rounding (across a kink)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .crossings import last_stretch, touched
-from .evaluate import NoOperatingPoint
+from ..evaluate import NoOperatingPoint
 from .integrators import GRID, OutOfWork, Run, Stopped, show
 from .marching import march
 

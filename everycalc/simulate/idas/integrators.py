@@ -15,11 +15,11 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from ..mechanism import Mechanism
-from ..units import from_si
-from .evaluate import Evaluator, NoOperatingPoint
-from .fast_call import Buffered
-from .machine_time import MACHINE_SECONDS, MachineTimeLimit
+from ...mechanism import Mechanism
+from ...units import from_si
+from ..evaluate import Evaluator, NoOperatingPoint
+from ..fast_call import Buffered
+from ..machine_time import MACHINE_SECONDS, MachineTimeLimit
 
 GRID = 100              # output points per integration
 CONSISTENT_ROUNDS = 4   # more Newton rounds (two steps each) for a sample whose z is not yet at rounding

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .machine_time import COMPILER_SECONDS, MachineTimeLimit
+from ..machine_time import COMPILER_SECONDS, MachineTimeLimit
 
 FLAGS = ["-O2", "-fPIC", "-shared"]
 

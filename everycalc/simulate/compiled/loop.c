@@ -1,14 +1,14 @@
-/* The compiled single solve's loop (studies/native.py): from rest to the target in
+/* The compiled single solve's loop (simulate/compiled/loop.py): from rest to the target in
  * one call, with no Python in between.
  *
- * native.py puts CasADi's generated code of the stage and slopes functions first and
+ * compiled/loop.py puts CasADi's generated code of the stage and slopes functions first and
  * defines NX, NZ, NY (states, algebraic unknowns, outputs), WORK_IW, WORK_W (their
  * work sizes), ROUNDS, CONVERGED, ABSTOL_FRACTION and JUMP.  stage(x, z guess, p) -> (dx/dt, z after Newton
  * steps on the algebraic loop from the guess, the last Newton step relative to z,
  * the outputs at that z).
  *
  * The states are stepped by Dormand-Prince 5(4) with error control (the same
- * method as the batch path's, batch_functions.py); z is solved at every stage from
+ * method as the batch path's, batch/functions.py); z is solved at every stage from
  * the stage before's z until Newton's step is at rounding, so the DAE of index 1 is
  * followed as the ODE it is.  A stage whose Newton steps do not settle rejects the
  * step, which is retried a quarter as long.  The target is located by the secant
@@ -33,7 +33,7 @@ static const double A21 = 1. / 5, A31 = 3. / 40, A32 = 9. / 40, A41 = 44. / 45, 
     E1 = 71. / 57600, E3 = -71. / 16695, E4 = 71. / 1920, E5 = -17253. / 339200, E6 = 22. / 525,
     E7 = -1. / 40;
 
-/* -- the loop: native.py puts it here twice, for the run (N = NE = NX) and for the run with
+/* -- the loop: compiled/loop.py puts it here twice, for the run (N = NE = NX) and for the run with
  * its sensitivities to the parameters (N = NE = NX (1 + n_p), the sensitivities' error
  * measured with the states', NAME(f) f##_sens).  -- loop begin -- */
 
@@ -170,10 +170,10 @@ int NAME(ec_solve)(const double* p, const double* x0, const double* z0, const do
 
 /* -- loop end -- */
 
-/* -- Peaks between samples: peak_search.py's search, in C ----------------------------------
+/* -- Peaks between samples: extremes/search.py's search, in C ----------------------------------
  * slopes(v, z guess, p) -> (the figures |motor current|, |supply current|, -bus at rest but
  * for the speed v, their slopes in v, z after Newton steps, the last step relative to z):
- * Integrators.figure_slopes, generated beside the stage function.  See peak_search.py for
+ * Integrators.figure_slopes, generated beside the stage function.  See extremes/search.py for
  * the method; this is the same, point for point, so the compiled run and IDAS's agree. */
 
 #define SEARCH 100

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .crossings import REFINE_LEVELS
-from .integrators import Run
-from .marching import refine
-from .peak_search import Bracket, search, slopes
+from ..idas.crossings import REFINE_LEVELS
+from ..idas.integrators import Run
+from ..idas.marching import refine
+from .search import Bracket, search, slopes
 
 REFINE_RTOL = 1e-9      # until the extreme stands less than this above its neighbours, relative
 

@@ -5,11 +5,11 @@ but each of its steps costs about 3 us through CasADi, and the solves' hundreds 
 steps made a single solve no faster than a scipy script of the same physics.  For
 the ordinary run (the drive starts, moves the target quantity up to its target,
 and nothing folds) the same DAE is integrated here by Dormand-Prince 5(4) in a
-small C loop (native_driver.c) around the CasADi-generated stage function, the
+small C loop (compiled/loop.c) around the CasADi-generated stage function, the
 algebraic loop solved at every stage by Newton's method: about 1.5 us a step, and
 at rtol 1e-10 closer to the exact time than IDAS at 1e-8 (5e-11 against 6e-9 on the
 bundled models).  The library is built once per model structure with gcc and kept
-in the on-disk cache (compiled.py); parameters are inputs, so any values reuse it.
+in the on-disk cache (compiled/build.py); parameters are inputs, so any values reuse it.
 
 The caller (transient.Simulator) uses the answer only where it can vouch for it
 (see Simulator._native): otherwise, or without a C compiler, the run goes to IDAS.
@@ -23,9 +23,9 @@ import os
 import casadi as ca
 import numpy as np
 
-from ..mechanism import Mechanism
-from .compiled import shared_library
-from .evaluate import Evaluator
+from ...mechanism import Mechanism
+from .build import shared_library
+from ..evaluate import Evaluator
 
 RTOL = 1e-10            # per step: lands 5e-11 from the exact time on the bundled models
 ABSTOL_FRACTION = 1e-2  # of rtol, on the largest size each state has had (as the IDAS windows')
@@ -37,7 +37,7 @@ STIFF = 3_000           # the run's expected length in time constants past which
 NEWTON = 1              # Newton steps a call of the stage function
 ROUNDS = 8              # calls at most a stage, until Newton's last step is under CONVERGED
 CONVERGED = 1e-12       # relative to z (as the traces' samples: Integrators.converged)
-JUMP = 0.1              # the most a stage's z may move from the stage before's, relative (native_driver.c)
+JUMP = 0.1              # the most a stage's z may move from the stage before's, relative (compiled/loop.c)
 FIRST_STEP = 1e-6       # of the time scale; the step control grows it fivefold a step
 T_MAX = 1e6             # time scales: a run that has not got there by then stalls short of it
 
@@ -74,7 +74,7 @@ class NativeRuns:
 
     def __init__(self, mech: Mechanism, ev: Evaluator, figure_slopes: ca.Function, build: bool = True):
         """``figure_slopes``: Integrators.figure_slopes, the point solve of the search for
-        peaks in speed (peak_search.py), compiled here beside the stage function."""
+        peaks in speed (extremes/search.py), compiled here beside the stage function."""
         self.mech, self.ev, dae = mech, ev, mech.dae
         self._slopes = ca.Function("slopes", figure_slopes.sx_in(), figure_slopes.call(figure_slopes.sx_in()))
         self.nx, self.nz, self.ny = len(dae.x), len(dae.z), len(ev.OUTPUTS)
@@ -152,7 +152,7 @@ class NativeRuns:
         defines = {"NX": self.nx, "NZ": self.nz, "NY": self.ny, "WORK_IW": max(f.sz_iw() for f in functions),
                    "WORK_W": max(f.sz_w() for f in functions), "ROUNDS": ROUNDS, "CONVERGED": repr(CONVERGED),
                    "ABSTOL_FRACTION": repr(ABSTOL_FRACTION), "JUMP": repr(JUMP)}
-        driver = importlib.resources.files("everycalc.studies").joinpath("native_driver.c").read_text()
+        driver = importlib.resources.files(__package__).joinpath("loop.c").read_text()
         head, rest = driver.split("-- loop begin -- */", 1)
         loop, tail = rest.split("/* -- loop end -- */", 1)
         copies = [f"#define N {self.nx}\n#define NE {self.nx}\n#define STAGE stage\n#define NAME(f) f\n" + loop,
@@ -164,7 +164,7 @@ class NativeRuns:
 
     def __call__(self, p, x0, z0, scale, i_target: int, target: float, t_char: float):
         """(code, t, X, Z, Y) of the run from (x0, z0) at rest: code 0 where the target
-        is reached (its sample last), else why not (native_driver.c's codes)."""
+        is reached (its sample last), else why not (compiled/loop.c's codes)."""
         code = self._step(self._lib.ec_solve, self._out, self._n, p, x0, z0,
                           FLOOR * np.asarray(scale[:self.nx], dtype=float), i_target, target, t_char)
         n = self._n.value
@@ -180,7 +180,7 @@ class NativeRuns:
     def extremes(self, p, rates, duration: float) -> np.ndarray | None:
         """[largest |motor current|, largest |supply current|, -lowest bus] over the last
         run's samples and between them (peaks.extremes_in_speed, in C: its brackets, and
-        peak_search.py's search in each), or None where the search gives up (the caller
+        extremes/search.py's search in each), or None where the search gives up (the caller
         then leaves the run to IDAS).  ``rates``: d/dt of the three at rest."""
         n = self._n.value
         v = np.ascontiguousarray(self._x[:n, self.ev.i_speed])

@@ -28,10 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..mechanism import Mechanism
-from .batch_functions import WIDTHS, BatchFunctions
-from .evaluate import Evaluator
-from .peaks import REFINE_RTOL
+from ...mechanism import Mechanism
+from .functions import WIDTHS, BatchFunctions
+from ..evaluate import Evaluator
+from ..extremes.peaks import REFINE_RTOL
 
 RTOL = 1e-9             # per step: the single solve (IDAS at rtol 1e-8) lands ~1e-10 from exact
 MAX_STEPS = 2000

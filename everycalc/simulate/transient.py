@@ -1,7 +1,7 @@
 """Transient from rest, and the time the mechanism reaches its target.
 
 An ordinary run (the drive starts, the speed rises all the way to the target,
-nothing folds) goes through the compiled loop of native.py: Dormand-Prince 5(4)
+nothing folds) goes through the compiled loop of compiled/loop.py: Dormand-Prince 5(4)
 in C around the generated DAE, one call.  Every other run, and every run where no
 C compiler is at hand, goes to IDAS, two ways, both ending exactly on the target:
 - when the dynamics do not depend on the position (drivetrains, lifts,
@@ -28,14 +28,14 @@ import casadi as ca
 import numpy as np
 
 from ..mechanism import Mechanism
-from .evaluate import Evaluator, NoOperatingPoint, quiet
-from .integrators import GRID, SIGMA0, Integrators, Run, Stopped, show
-from . import native
+from .compiled import loop as native
 from .dense import dense_traces
-from .peaks import extremes_in_speed, refine_extremes
+from .evaluate import Evaluator, NoOperatingPoint, quiet
+from .extremes.peaks import extremes_in_speed, refine_extremes
+from .idas.integrators import GRID, SIGMA0, Integrators, Run, Stopped, show
+from .idas.windows import windows
 from .start import Prober, first_horizon
 from .steady_state import running_speed
-from .windows import windows
 
 Z_RESOLUTION = 1e3      # z scaled so that its absolute tolerance is this times its resolution
                         # (Prober._function): IDAS's consistency test at each start stops at 0.0033
@@ -84,7 +84,7 @@ class Simulator:
     """IDAS integrators for one mechanism, built on first use and reused across runs."""
 
     def __init__(self, mech: Mechanism, rtol: float = 1e-8, compiled: bool | None = None):
-        """``compiled``: run ordinary solves through the compiled loop (native.py), built
+        """``compiled``: run ordinary solves through the compiled loop (compiled/loop.py), built
         with gcc on first use and cached on disk; None: unless EVERYCALC_NATIVE=0.  Either
         way IDAS takes every run the compiled loop cannot vouch for.  A non-default
         ``rtol`` under the compiled loop's own (1e-10) asks for IDAS (tight references)."""
@@ -193,6 +193,19 @@ class Simulator:
         scale[ev.i_pos] = target.value if target.kind == "position" else free * t_char
         return scale, horizon, t_char, v_run
 
+    def at_rest(self, p: np.ndarray):
+        """The state at rest at parameters p (start.py's Start: z, the outputs, the free
+        speed); raises NoOperatingPoint where the algebraic loop has none."""
+        return self.probe(p)
+
+    def window(self, p: np.ndarray, x, z, span: float, scale: np.ndarray):
+        """IDAS from (x, z) over [0, span] s at parameters p, the states and unknowns
+        scaled by ``scale`` (``scales(at_rest(p))[0]``, reusable for other duties): the
+        window's samples after its start as (t, X, Z), SI.  Raises Stopped where IDAS
+        cannot cross the window (a study then halves it, as a run's windows do)."""
+        X, _, Z = Run(self.integrators, p, scale).call(self.integrators.window, x, z, [], [span], 0.0)
+        return np.linspace(0, span, X.shape[1] + 1)[1:], X, Z
+
     def _creeps(self, run: Run, start) -> str | None:
         """Why the target is not worth integrating to, if the running speed is under
         CREEP of the free speed: the load is then within CREEP of what the drive can
@@ -214,7 +227,7 @@ class Simulator:
                 "to reach, a figure rounding alone moves by more than the solver's tolerance; not integrated")
 
     def _native(self, run: Run, x, start, t_char) -> Transient | None:
-        """The run by the compiled loop (native.py), or None where it cannot vouch for it:
+        """The run by the compiled loop (compiled/loop.py), or None where it cannot vouch for it:
         it did not reach the target (IDAS then finds where and why); a sample is not
         physical; the speed does not rise throughout (the peaks are then searched in
         time); a limit held and the bus came within 1e-6 of half the EMF, where the

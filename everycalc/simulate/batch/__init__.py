@@ -1,0 +1,1 @@
+"""Many parameter vectors at once: the sweeps' runs."""

@@ -1,0 +1,1 @@
+"""The peaks of the currents and the lowest bus, searched between samples."""
