@@ -146,9 +146,14 @@ def describe(mech: Mechanism) -> Interface:
             continue
         param = dae.p_checks.get(name)
         lo, hi = (param.bounds.lo, param.bounds.hi) if param else (-math.inf, math.inf)
+        # The file's keys for it that name it as it is (controller.stator_current_limit), so they
+        # are start values too; one that scales it (drive.diameter, twice the radius) cannot be
+        # an alias of the same value, and the FMU takes the parameter's own name for it.
+        keys = sorted(k for k, (target, scale) in dae.aliases.items() if target == name and scale == 1.0)
         add(name=name, causality="parameter", variability="fixed", initial="exact", start=value,
             unit=units.get(name, "1"), description=param.doc if param else "parameter",
-            min=lo if math.isfinite(lo) else None, max=hi if math.isfinite(hi) else None, expr=sym)
+            min=lo if math.isfinite(lo) else None, max=hi if math.isfinite(hi) else None, expr=sym,
+            aliases=keys)
     calculated = []
     for name, expr, param in bound_parameters(mech):
         calculated.append(expr)

@@ -187,3 +187,15 @@ def test_cosimulate_traces_hold_no_nan_and_the_last_duty_is_the_controllers(vers
         y = {k: run[k][-1] for k in ("position", "speed")}
         assert run["duty_cycle"][-1] == max(-1.0, min(1.0, 8.0 * (0.5 - y["position"]) - 0.5 * y["speed"]))
     assert np.max(np.abs(traces["duty_cycle"] - ref["duty_cycle"])) < 1e-5
+
+
+@pytest.mark.parametrize("version", [3, 2])
+def test_a_file_key_is_a_start_value_of_the_parameter_it_sets(version):
+    # The Kraken elevator's file writes [controller] stator_current_limit = "80 A": set under that
+    # key, 40 A is the limit set under its parameter's name, and the run draws 40 A, not 80.
+    path = str(exported("elevator_kraken", version))
+    opts = dict(stop_time=0.2, output_interval=0.01, output=OUTPUTS, **ME)
+    by_key = simulate_fmu(path, start_values={"controller.stator_current_limit": 40.0}, **opts)
+    by_name = simulate_fmu(path, start_values={"controller.current_limit": 40.0}, **opts)
+    assert all(np.array_equal(by_key[k], by_name[k]) for k in OUTPUTS)
+    assert np.max(by_key["motor_current"]) == pytest.approx(40.0, rel=1e-6)
