@@ -90,6 +90,7 @@ class Mechanism:
     motor_current: str = "motor.i_each"
     supply_current: str = "controller.i_bus"
     bus_voltage: str = "controller.v_bus"
+    keys_given: tuple = ()      # the file's "section.key"s, for showing a parameter by the file's name
     _dae: Dae | None = None
 
     @property
@@ -110,12 +111,20 @@ class Mechanism:
         quantity with a dimension needs its unit (``"2 in"``).  ``si=True`` is the path
         for code that builds the data in SI numbers: there a bare number is SI."""
         spec, written = _read(data, si)
-        return (_build_linear if spec[""]["kind"] == "linear" else _build_rotary)(spec, written)
+        mech = (_build_linear if spec[""]["kind"] == "linear" else _build_rotary)(spec, written)
+        mech.keys_given = tuple(f"{section}.{key}" for section, body in spec.items() if section for key in body)
+        return mech
 
     # -- names --------------------------------------------------------------------
     def resolve(self, name: str) -> tuple[str, float]:
         """(parameter, scale) for a parameter's name or a file key; see ``Dae.resolve``."""
         return self.dae.resolve(name)
+
+    def file_names(self) -> dict[str, tuple[str, float]]:
+        """Parameter -> (the key the file set it by, scale: parameter = scale * key's value),
+        for the parameters the file named otherwise (drive.diameter for drive.radius)."""
+        aliases = self.dae.aliases
+        return {aliases[k][0]: (k, aliases[k][1]) for k in self.keys_given if k in aliases}
 
 
 def _suggest(word: str, options) -> str:

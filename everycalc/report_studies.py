@@ -108,11 +108,14 @@ def sensitivity_table(mech: Mechanism, s) -> str:
     lines.append(f"  {'parameter':<30}{'value':>16}{'dT/dp':>22}{'%/% time':>11}{'%/% speed':>11}")
     rel = s.relative or {}
     order = sorted(s.listed, key=lambda n: -abs(rel.get(n) or 0.0))
+    by_file = mech.file_names()  # a parameter the file set by another key is shown by that key
     for n in order:
-        unit, size = display_unit(mech, n)
-        dt = s.d_time_to_target[n] * size if s.d_time_to_target else None
+        key, scale = by_file.get(n, (n, 1.0))
+        unit, size = display_unit(mech, key)
+        # parameter = scale * key: the key's value is value/scale, and dT/d(key) = scale * dT/dp
+        dt = s.d_time_to_target[n] * scale * size if s.d_time_to_target else None
         rs = (s.relative_loaded_speed or {}).get(n)
-        lines.append(f"  {n:<30}{shown(mech, n, s.values[n]):>16}"
+        lines.append(f"  {key:<30}{shown(mech, key, s.values[n] / scale):>16}"
                      f"{'-' if dt is None else f'{dt + 0.0:.4g} {per(unit)}':>22}"
                      f"{'-' if n not in rel else f'{rel[n]:.4g}':>11}"
                      f"{'-' if rs is None else f'{rs:.4g}':>11}")

@@ -263,22 +263,22 @@ def case_b_sensitivities():
 
 
 def test_sensitivity_derivatives_are_per_the_unit_shown(case_b_sensitivities):
-    """Case B shows the radius as 1 in and the force as 154 lbf: dT/dp in s/in and s/lbf,
-    against central differences of tight solves times the unit's size in SI."""
+    """Case B's file writes diameter = "2 in" and force = "154 lbf": the rows are those keys,
+    with dT/d(diameter) in s/in and dT/dF in s/lbf, against central differences of tight
+    solves over the key's own value (an override by the file's key) times the unit's size."""
     mech, s = case_b_sensitivities
     r = _sensitivity_rows(mech, s)
-    names, p = mech.dae.p_names, mech.dae.parameters()
     tight = everycalc.Simulator(mech, rtol=1e-12)
-    for name, unit, size in (("drive.radius", "s/in", INCH), ("resist.force", "s/lbf", LBF), ("load.mass", "s/kg", 1)):
-        i, h = names.index(name), 1e-4 * p[names.index(name)]
-        up, down = p.copy(), p.copy()
-        up[i] += h
-        down[i] -= h
+    for key, value, unit, size in (("drive.diameter", 2 * INCH, "s/in", INCH), ("load.force", 154 * LBF, "s/lbf", LBF),
+                                   ("load.mass", 154 * 0.45359237, "s/kg", 1)):
+        h = 1e-4 * value
+        up, down = (mech.dae.parameters(**{key: value + d}) for d in (h, -h))
         fd = (tight.run(up).time_to_target - tight.run(down).time_to_target) / (2 * h)
-        value, shown_unit = r[name][1], r[name][2]
+        shown, shown_unit = r[key][1], r[key][2]
         assert shown_unit == unit
-        assert float(value) == pytest.approx(fd * size, rel=1e-3), name
-    assert r["drive.radius"][0] == "1 in" and r["resist.force"][0] == "154 lbf"
+        assert float(shown) == pytest.approx(fd * size, rel=1e-3), key
+    assert r["drive.diameter"][0] == "2 in" and r["load.force"][0] == "154 lbf"
+    assert "drive.radius" not in r and "resist.force" not in r  # one name for each: the file's
 
 
 def test_sensitivity_prints_no_minus_zero_and_no_roundoff(case_b_sensitivities, arm):
@@ -296,7 +296,8 @@ def test_sensitivity_prints_no_minus_zero_and_no_roundoff(case_b_sensitivities, 
     assert _sensitivity_rows(mech, s)["motor.stall_current"][1:] == ("0", "s/A", "0", "0")
     # At -90 deg the arm's weight has no lever arm: its loaded speed does not depend on the mass.
     arm_rows = _sensitivity_rows(arm_mech, sensitivities(arm_mech))
-    assert arm_rows["arm.mass"][4] == "0" and arm_rows["arm.cg_distance"][4] == "0"
+    # This file writes the arm in [load] (the older form): its rows carry the file's keys.
+    assert arm_rows["load.mass"][4] == "0" and arm_rows["load.cg_distance"][4] == "0"
 
 
 def test_sensitivity_lists_only_the_mechanisms_parameters(case_b_sensitivities):
@@ -304,11 +305,12 @@ def test_sensitivity_lists_only_the_mechanisms_parameters(case_b_sensitivities):
     mech = everycalc.load(MODELS / "case_a_drivetrain.toml")
     s = sensitivities(mech)
     listed = set(_sensitivity_rows(mech, s))
-    assert not listed & {"resist.force", "battery.resistance", "load.gravity"}
-    assert set(s.as_dict()["d_time_to_target"]) == listed
-    assert {"motor.count", "traction.friction_coefficient", "drive.radius", "load.mass"} <= listed
+    assert not listed & {"resist.force", "load.force", "battery.resistance", "load.gravity"}
+    by_file = mech.file_names()  # the rows carry the file's names: diameter for the radius
+    assert {by_file.get(n, (n,))[0] for n in s.as_dict()["d_time_to_target"]} == listed
+    assert {"motor.count", "traction.friction_coefficient", "drive.diameter", "load.mass"} <= listed
     # Case B gives a force: listed.  The Kraken elevator gives gravity and a resistance: listed.
     mech_b, s_b = case_b_sensitivities
-    assert "resist.force" in _sensitivity_rows(mech_b, s_b)
+    assert "load.force" in _sensitivity_rows(mech_b, s_b)
     kraken = everycalc.load(MODELS / "elevator_kraken.toml")
     assert {"load.gravity", "battery.resistance"} <= set(sensitivities(kraken).as_dict()["d_time_to_target"])
