@@ -16,6 +16,7 @@ import numpy as np
 
 from .components.base import within
 from .errors import EveryCalcError, shown
+from .names import NO_PARAMETER
 from .units import finite
 
 
@@ -105,6 +106,12 @@ class Dae:
             follows = ", ".join(s.name() for s in ca.symvar(bound[name]))
             return (f"{head}: here it follows {follows} ({name} = {bound[name]}); "
                     f"vary {'that' if ',' not in follows else 'those'} instead.")
+        section = name.partition(".")[0] if isinstance(name, str) else ""
+        if section in ("target", "analysis") or name in NO_PARAMETER:
+            # A file key that says what to compute or names a thing, not a figure of the model.
+            what = {"target": "the target is what a run goes to, not a parameter of the model",
+                    "analysis": "[analysis] says how figures are reported, not a parameter of the model"}
+            return f"{head}: {what.get(section, f'{name} is not a number the model takes')}; `everycalc inspect` lists them."
         # Suggest only names this mechanism has; a typo of one it lacks gets what adds that part.
         options = list(self._names[2]) + list(self.aliases) + list(self.missing)
         close = difflib.get_close_matches(name, options, n=1) if isinstance(name, str) and len(name) < 100 else []

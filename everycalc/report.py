@@ -55,16 +55,17 @@ def si_units(mech: Mechanism) -> dict[str, str]:
     """The SI unit of every figure in the JSON output."""
     lin = mech.kind == "linear"
     speed, load, pos = ("m/s", "N", "m") if lin else ("rad/s", "N*m", "rad")
-    units = {"free_speed": speed, "free_speed_nominal": speed, "adjusted_speed": speed, "loaded_speed": speed,
+    units = {"free_speed": speed, "free_speed_nominal": speed, "loaded_speed": speed,
              "loaded_current": "A", "stall_load": load, "traction_limited_current": "A",
              "time_to_target": "s", "final_speed": speed, "peak_current": "A",
              "peak_supply_current": "A", "min_bus_voltage": "V",
              "target": speed if mech.target.kind == "speed" else pos}
-    return units | ({"arm": "rad"} if _has_arm(mech) else {})
+    slc = {"adjusted_speed": speed} if lin else {}  # JVN's SLC: a drivetrain's figure only (null otherwise)
+    return units | slc | ({"arm": "rad"} if _has_arm(mech) else {})
 
 
 def _has_arm(mech: Mechanism) -> bool:
-    return "arm.start_angle" in mech.dae.p_names
+    return start_angle(mech) is not None
 
 
 def arm_angles(result: Result) -> tuple[float, float | None] | None:
@@ -153,11 +154,13 @@ def table(result: Result) -> str:
     return "\n".join(lines)
 
 
-def start_angle(mech: Mechanism) -> float | None:
-    """An arm's angle above horizontal at the start (SI, the file's value), or None where
-    the position is not an arm's (it is then the travel from the start)."""
+def start_angle(mech: Mechanism, p=None) -> float | None:
+    """An arm's angle above horizontal at the start (SI) at parameters p (the file's by
+    default), or None where the position is not an arm's (it is then the travel from the start)."""
     names = [n for n in mech.dae.p_names if n.endswith(".start_angle")]
-    return float(mech.dae.parameters()[mech.dae.p_names.index(names[0])]) if names else None
+    if not names:
+        return None
+    return float((mech.dae.parameters() if p is None else p)[mech.dae.p_names.index(names[0])])
 
 
 def _shown_angles(*angles: float) -> list[float]:
@@ -211,7 +214,7 @@ def figure(result: Result):
     du, tc = m.display_units, tr.plotted_traces()
     t = tc["time"]
     fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
-    start = start_angle(m)
+    start = start_angle(m, result.parameters)  # the run's, which an override may have moved
     draw_traces(axes, t, tc, du, start)
     target_ax = axes[1] if m.target.kind == "speed" else axes[0]
     unit = du["speed"] if m.target.kind == "speed" else du["position"]

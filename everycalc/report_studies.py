@@ -143,10 +143,11 @@ def sweep_table(mech: Mechanism, r) -> str:
         vals = "".join(f"{shown(mech, a.name, a.values[i]):>22}" for a, i in zip(r.axes, index))
         t = f["time_to_target"][index]
         speed = from_si(f["loaded_speed"][index], du["speed"])
-        lines.append(f"  {vals}{'-' if not np.isfinite(t) else f'{t:.6g}':>12}"
-                     f"{'-' if not np.isfinite(speed) else f'{speed:.5g}':>16}"
-                     f"{f['peak_current'][index]:>10.4g}{f['peak_supply_current'][index]:>10.4g}"
-                     f"{f['min_bus_voltage'][index]:>8.4g}")
+        cells = ((t, ".6g", 12), (speed, ".5g", 16), (f["peak_current"][index], ".4g", 10),
+                 (f["peak_supply_current"][index], ".4g", 10), (f["min_bus_voltage"][index], ".4g", 8))
+        # '-' where a figure does not exist (a run the budget stopped: no peaks), as solve prints it
+        lines.append(f"  {vals}" + "".join(f"{'-' if not np.isfinite(v) else format(v, spec):>{w}}"
+                                           for v, spec, w in cells))
     if r.best:
         at = ", ".join(f"{a.name} = {shown(mech, a.name, r.best[a.name])}" for a in r.axes)
         lines.append(f"  best: {r.best['time_to_target']:.6g} s at {at}")
@@ -200,10 +201,14 @@ def _log_scale(ax, which: str) -> None:
     """A log scale on ax's ``which`` ("x" or "y") axis with its ticks as plain numbers
     (3, 4, 6, 10, 20), the steps between decades labelled over a decade and a half or less."""
     from matplotlib.ticker import LogFormatter
+
+    class Plain(LogFormatter):  # LogFormatter picks the ticks to label; each is then written plain
+        def _num_to_string(self, x, vmin, vmax):  # (its own writes 0.3 as '3e-01')
+            return f"{x:g}"
     getattr(ax, f"set_{which}scale")("log")
     axis = getattr(ax, f"{which}axis")
-    axis.set_major_formatter(LogFormatter(labelOnlyBase=False))
-    axis.set_minor_formatter(LogFormatter(labelOnlyBase=False, minor_thresholds=(1.5, 0.5)))
+    axis.set_major_formatter(Plain(labelOnlyBase=False))
+    axis.set_minor_formatter(Plain(labelOnlyBase=False, minor_thresholds=(1.5, 0.5)))
 
 
 def _cell_edges(v, geometric: bool):

@@ -53,7 +53,7 @@ _DIMENSIONS = {
     "resistance": ((2, 1, -3, -2, 0), "ohm", "a resistance, such as \"0.02 ohm\""),
     "inertia": ((2, 1, 0, 0, 0), "kg*m^2", "an inertia, such as \"0.005 kg*m^2\""),
     "stiffness": ((0, 1, -2, 0, 0), "N/m", "a spring rate, such as \"2000 N/m\""),
-    "dimensionless": ((0, 0, 0, 0, 0), "", "a plain number, such as 0.8"),
+    "dimensionless": ((0, 0, 0, 0, 0), "", "a plain number with no unit (a ratio, an efficiency, a count)"),
 }
 # A bare number's likeliest readings, for the message that refuses it (imperial first, as
 # FRC files mix them; a volt, an amp, an ohm and a second have one reading).

@@ -30,7 +30,7 @@ def run(args) -> int:
 
     if args.plot and not args.structure:
         raise EveryCalcError("--plot draws the structure: give --structure with it "
-                             "(for the component diagram, use --diagram PNG).")
+                             "(for the component diagram, use --diagram FIGURE).")
     if args.latex and (args.json or args.structure):
         raise EveryCalcError("--latex prints the equations alone; leave out --json and --structure.")
     for option, value in (("--plot", args.plot), ("--diagram", args.diagram)):

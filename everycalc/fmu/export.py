@@ -72,13 +72,16 @@ def _compile(sources: Path, files: list[str], out: Path, headers: Path) -> None:
 
 
 MARGIN = 1.25   # the default experiment's length over the time to the target
+CAP = 2.0       # where it is not reached: the longest default, over the estimate of the motion
 
 
 def _stop_time(mech: Mechanism) -> float:
     """The default experiment covers the motion to the target, with a margin: the transient
     study's time to the target; where it is not reached (a speed that settles short), the
-    longer of the study's run and the straight-line estimate of the motion; 1 s (and the
-    margin) of standing still where the drive cannot start."""
+    longer of the study's run and the straight-line estimate of the motion, but at most
+    twice the estimate (an arm swinging short of its target until the work budget ran
+    out had run 3507 s: a default experiment that long kept `fmu check` busy for minutes);
+    1 s (and the margin) of standing still where the drive cannot start."""
     from ..simulate.evaluate import NoOperatingPoint
     from ..simulate.transient import Simulator
 
@@ -94,7 +97,7 @@ def _stop_time(mech: Mechanism) -> float:
             estimate = sim.scales(start)[1] if start.outputs["accel"] > 0 else 0.0
         except NoOperatingPoint:
             estimate = 0.0
-        length = max(ran, estimate) or 1.0   # no motion at all: a second shows it
+        length = (min(max(ran, estimate), CAP * estimate) if estimate else ran) or 1.0  # no motion: a second
     return float(f"{MARGIN * length:.3g}")
 
 

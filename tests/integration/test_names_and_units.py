@@ -200,3 +200,14 @@ def edit_file(path, old, new):
     text = path.read_text()
     assert old in text, old
     return text.replace(old, new, 1)
+
+
+@pytest.mark.parametrize("name, needle", [("target.distance", "the target is what a run goes to"),
+                                          ("motor.name", "not a number the model takes"),
+                                          ("analysis.speed_loss_constant", "how figures are reported")])
+def test_a_file_key_that_is_no_parameter_says_so_and_suggests_nothing(name, needle):
+    # A review's case: --vary target.distance suggested arm.cg_distance, motor.name motor.count.
+    with pytest.raises(EveryCalcError) as e:
+        everycalc.load(MODELS / "case_a_drivetrain.toml").dae.parameters(**{name: 1.0})
+    msg = str(e.value)
+    assert len(msg.splitlines()) == 1 and needle in msg and "Did you mean" not in msg and "cg_distance" not in msg, msg

@@ -242,3 +242,27 @@ def test_an_arms_plot_gives_its_angle_with_the_travel_beside_it(tmp_path, text, 
     assert "travel" in travel_axis.get_ylabel()
     lo, hi = ax.get_ylim()
     assert travel_axis.get_ylim() == pytest.approx((lo - start, hi - start), rel=1e-12)
+
+
+def test_an_arms_plot_starts_where_the_run_started_when_overridden():
+    # A review's case: with the start angle overridden from Python the table said 0 deg while the
+    # figure drew the file's -30 deg.  The figure is the run's: from 0 deg through the 120 deg travel.
+    from everycalc.report import figure
+    res = everycalc.solve(everycalc.load(MODELS / "arm_neo.toml"), **{"arm.start_angle": 0.0})
+    line = next(li for li in figure(res).axes[0].get_lines() if li.get_label().startswith("arm angle"))
+    assert line.get_ydata()[0] == pytest.approx(0.0, abs=1e-9)
+    assert line.get_ydata()[-1] == pytest.approx(120.0, rel=1e-9)
+    assert line.get_label() == "arm angle: 0 to 120 deg"
+
+
+def test_a_log_axis_under_1_has_plain_ticks():
+    # A review's case: a radius in feet on a log axis read '3e-01'; ticks are numbers as written.
+    from everycalc.report_studies import sweep_figure
+    mech = everycalc.load(MODELS / "case_a_drivetrain.toml")
+    r = everycalc.sweep(mech, [everycalc.Axis("gearbox.ratio", np.geomspace(6, 20, 4)),
+                               everycalc.Axis("drive.radius", np.geomspace(0.03, 0.09, 4))])
+    ax = sweep_figure(mech, r).axes[0]
+    ax.figure.canvas.draw()
+    labels = [t.get_text() for t in ax.get_xticklabels() + ax.get_xticklabels(minor=True) if t.get_text()]
+    assert labels and all(float(s) > 0 and "e" not in s for s in labels), labels
+    assert any(float(s) < 1 for s in labels)  # the radius in ft, under 1

@@ -133,7 +133,7 @@ def test_plain_numbers_are_si():
     ("3 mile", "load.mass", "is a length; give a mass"),
     ("2.5 kilonewton", "drive.diameter", "is a force; give a length"),
     ("5 V/s", "battery.voltage", "is a quantity in m^2*kg/(s^4*A); give a voltage"),
-    ("3 m", "gearbox.efficiency", "is a length; give a plain number, such as 0.8"),
+    ("3 m", "gearbox.efficiency", "is a length; give a plain number with no unit"),
     ("90 deg", "gearbox.ratio", "is an angle; give a plain number"),
     ("5", "motor.free_speed", None),     # a bare number is SI: accepted
     ("2 N*m", "motor.free_speed", "is a torque; give an angular speed, such as"),
