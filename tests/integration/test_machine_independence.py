@@ -42,10 +42,9 @@ voltage = "12.5 V"
 resistance = "0.015 ohm"
 [controller]
 stator_current_limit = "40 A"
-[load]
+[arm]
 mass = "4 kg"
 cg_distance = "0.4 m"
-gravity = true
 start_angle = "-90 deg"
 [target]
 angle = "90 deg"
