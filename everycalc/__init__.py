@@ -11,6 +11,15 @@ Python use mirrors the command line::
     result = everycalc.solve(mech)
     result.transient.time_to_target     # s
     result.steady_state.stall_load      # N
+
+Every study takes the mechanism, what it asks, then parameter overrides by name (a
+parameter or a file's key, SI, range-checked as in a file): ``solve(mech, **overrides)``,
+``steady_state(mech, **overrides)``, ``sweep(mech, axes, **overrides)``,
+``optimize(mech, vary, bounds, **overrides)``, ``min_time(mech, **overrides)``,
+``sensitivities(mech, **overrides)``, ``linearize(mech, points, **overrides)``,
+``feedforward(mech, **overrides)``.  Bad input raises EveryCalcError; a study that
+cannot answer returns its result with ``reached`` False and a ``reason``
+(docs/architecture.md, "The public API").
 """
 from __future__ import annotations
 
@@ -28,7 +37,7 @@ notebook.install()  # a notebook cell shows a Mechanism or its Dae as its equati
 
 # The design studies and the FMU export, imported on first use (PEP 562): a solve from the
 # command line should not pay for IPOPT's problem builders or the FMU's code generator.
-_LAZY = {"export_fmu": ".fmu.export", "MinTime": ".studies.min_time", "min_time": ".studies.min_time",
+_LAZY = {"export_fmu": ".fmu.export", "cosimulate": ".fmu.cosim", "MinTime": ".studies.min_time", "min_time": ".studies.min_time",
          "Optimum": ".studies.optimize", "optimize": ".studies.optimize", "Sensitivities": ".studies.sensitivity",
          "sensitivities": ".studies.sensitivity", "Sweep": ".studies.sweep", "SweepResult": ".studies.sweep",
          "sweep": ".studies.sweep", "Axis": ".studies.design", "linearize": ".studies.linearize",
@@ -46,7 +55,7 @@ def __getattr__(name: str):
 
 __all__ = ["Axis", "EveryCalcError", "Feedforward", "LinearModel", "Mechanism", "MinTime", "Optimum",
            "Result", "Sensitivities", "Simulator", "SteadyState", "Sweep", "SweepResult", "System", "Target",
-           "Transient", "describe", "export_fmu", "feedforward", "linearize", "load", "mechanism_latex",
+           "Transient", "cosimulate", "describe", "export_fmu", "feedforward", "linearize", "load", "mechanism_latex",
            "min_time", "optimize", "save_diagram", "sensitivities", "solve", "steady_state", "structure",
            "sweep", "time_to_target"]
 
@@ -60,10 +69,12 @@ def load(path: str | Path) -> Mechanism:
 def solve(mech: Mechanism, **overrides: float) -> Result:
     """Steady-state figures and the transient to the target, all SI.
 
-    ``overrides`` set DAE parameters by name (``{"battery.resistance": 0.02}``), or by
-    the file's key for one (``{"drive.diameter": 0.1}``: a 0.05 m radius), without
-    rebuilding anything; ``everycalc inspect`` lists the names.
+    ``overrides`` set DAE parameters by name (``**{"battery.resistance": 0.02}``), or by
+    the file's key for one (``**{"drive.diameter": 0.1}``: a 0.05 m radius), without
+    rebuilding anything, each checked as a value in a file is; ``everycalc inspect``
+    lists the names.  A target not reached is ``result.transient.reached`` False with its
+    ``reason``, not an error.
     """
     sim = Simulator(mech)
     p = mech.dae.parameters(**overrides)
-    return Result(mech, steady_state(mech, p, ev=sim.ev), sim.run(p), p)
+    return Result(mech, steady_state(mech, p=p, _ev=sim.ev), sim.run(p), p)

@@ -16,6 +16,10 @@ from .units import from_si
 
 @dataclass
 class Result:
+    """What ``everycalc.solve`` answers, SI: the steady-state figures (``SteadyState``:
+    speeds in m/s or rad/s, loads in N or N*m, currents in A per motor) and the transient
+    from rest to the target (``Transient``: the time in s, peaks in A, the bus in V; its
+    ``reached`` False and ``reason`` where the target is not reached), at ``parameters``."""
     mechanism: Mechanism
     steady_state: SteadyState
     transient: Transient

@@ -84,7 +84,7 @@ def optimum_table(mech: Mechanism, o) -> str:
 
 
 def min_time_table(mech: Mechanism, r) -> str:
-    rows = [("minimum time, rest to rest", f"{r.min_time:.6g} s" if r.min_time is not None else "-"),
+    rows = [("minimum time, rest to rest", f"{r.min_time:.6g} s" if r.reached else f"none: {r.reason}"),
             ("time to target at full duty", f"{r.time_to_target_full_duty:.6g} s"
              if r.time_to_target_full_duty is not None else "-"),
             ("on half the intervals", f"{r.coarse_min_time:.6g} s" if r.coarse_min_time is not None else "-"),
@@ -101,7 +101,7 @@ def sensitivity_table(mech: Mechanism, s) -> str:
     parameter's value is shown in (a radius shown as 1 in: s/in)."""
     lines = [f"{mech.name}: sensitivities at the file's values"]
     lines.append(f"  time to target {s.time_to_target:.6g} s" if s.time_to_target is not None
-                 else "  time to target: not reached")
+                 else f"  time to target: not reached: {s.reason}")
     if s.loaded_speed:
         lines.append(f"  loaded speed   {from_si(s.loaded_speed, mech.display_units['speed']):.6g} "
                      f"{mech.display_units['speed']}")

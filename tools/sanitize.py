@@ -81,7 +81,7 @@ def child() -> int:
         sim = everycalc.Simulator(mech, compiled=True)
         with native_stderr_quiet():
             result = sim.run(mech.dae.parameters(**overrides))
-            sens = everycalc.sensitivities(mech, mech.dae.parameters(**overrides))
+            sens = everycalc.sensitivities(mech, **overrides)
         label = f"{name} {overrides or ''}".strip()
         engine = "compiled loop" if sim.compiled_last else "IDAS (the loop declined)"
         ok = result.reached and sens.time_to_target is not None

@@ -44,7 +44,7 @@ def run(args) -> int:
         with native_stderr_quiet():
             result = min_time(mech)
         print(json.dumps(clean(result.as_dict()), indent=2) if args.json else min_time_table(mech, result))
-        if args.plot and result.min_time is not None:
+        if args.plot and result.reached:
             plot_min_time(mech, result, args.plot)
         return 0
     from ..studies.optimize import optimize

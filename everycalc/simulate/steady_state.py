@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from .evaluate import Evaluator, NoOperatingPoint, quiet
 
@@ -36,17 +37,19 @@ class SteadyState:
     rotary mechanism, where the SLC's drivetrain losses do not apply.
     ``stall_load_by`` is one of CAPS.  ``arm_start_angle`` (rad above horizontal,
     None without an arm) is where the figures are taken; not a figure of its own,
-    so ``as_dict`` leaves it out as it does the notes.
+    so ``as_dict`` leaves it out as it does the notes.  A figure that does not exist
+    (no running speed; no operating point at rest, the bus collapsed) is None, and
+    ``notes`` say why.
     """
-    free_speed: float
-    free_speed_nominal: float
-    adjusted_speed: float | None
-    loaded_speed: float | None
-    loaded_current: float | None
-    stall_load: float | None
-    stall_load_by: str | None
-    traction_limited_current: float | None
-    arm_start_angle: float | None = None
+    free_speed: float                           # m/s or rad/s, at the battery's EMF
+    free_speed_nominal: float                   # m/s or rad/s, at the motor's nominal voltage
+    adjusted_speed: float | None                # m/s, JVN's SLC x free speed
+    loaded_speed: float | None                  # m/s or rad/s, where the load balances the drive
+    loaded_current: float | None                # A per motor, there
+    stall_load: float | None                    # N or N*m, the drive's effort at rest
+    stall_load_by: str | None                   # what caps it, one of CAPS
+    traction_limited_current: float | None      # A per motor, where traction caps the stall load
+    arm_start_angle: float | None = None        # rad above horizontal
     notes: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
@@ -57,12 +60,23 @@ class SteadyState:
 
 
 @quiet
-def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | None = None,
-                 check: bool = True) -> SteadyState:
-    """The steady-state figures at parameters p (the file's by default; a vector given
-    whole gets the file's range checks unless ``check`` is False, as Simulator.run)."""
-    ev = ev or Evaluator(mech)
-    p = mech.dae.parameters() if p is None else mech.dae.checked(p) if check else np.asarray(p, dtype=float)
+def steady_state(mech: Mechanism, *, p: np.ndarray | None = None, check: bool = True, _ev: Evaluator | None = None,
+                 **overrides: float) -> SteadyState:
+    """The steady-state figures, SI, at the file's values with ``overrides`` by name (a
+    parameter or a file's key: ``steady_state(mech, **{"battery.voltage": 11})``), each
+    checked as a value in a mechanism file is, as for every study.
+
+    Internal keywords, for a study that calls this one: ``p``, a vector it already made
+    with ``dae.parameters(...)`` (checked the same way unless ``check`` is False: a
+    finite difference steps just outside a range on purpose, as Simulator.run allows),
+    and ``_ev``, the Evaluator it already has (a sweep's, saving its build a point)."""
+    ev = _ev or Evaluator(mech)
+    if p is None:
+        p = mech.dae.parameters(**overrides)
+    elif overrides:
+        raise EveryCalcError(f"give either a parameter vector p or overrides by name ({', '.join(overrides)}), not both.")
+    else:
+        p = mech.dae.checked(p) if check else np.asarray(p, dtype=float)
     value = dict(zip(mech.dae.p_names, p))
     nominal = float(ev.free_fn(p))
     # The motor's speed is proportional to its terminal voltage: the loaded speed runs

@@ -51,20 +51,24 @@ SENSITIVE = 100         # d(ln time)/d(ln target) above which a result says the 
 
 @dataclass
 class Transient:
-    """SI results; currents per motor except ``peak_supply_current`` (battery total).
+    """One run from rest to the target, SI; currents per motor except
+    ``peak_supply_current`` (battery total).  A target never reached is a result, not an
+    error: ``reached`` False, ``reason`` one sentence why, ``time_to_target`` None.
 
     Peaks and the minimum bus voltage are taken over the output grid, refined
     around an extreme that falls between grid points; None where there is no
     physical state to take them from (the model has none at rest), or where the
     work budget ran out short of the target (the motion's peaks are still ahead).
     """
-    time_to_target: float | None
+    time_to_target: float | None        # s
     reached: bool
-    reason: str | None
-    final_speed: float | None
-    peak_current: float | None
-    peak_supply_current: float | None
-    min_bus_voltage: float | None
+    reason: str | None                  # why not, when ``reached`` is False
+    final_speed: float | None           # m/s or rad/s, at the target (or where the run ended)
+    peak_current: float | None          # A per motor
+    peak_supply_current: float | None   # A, the battery's total
+    min_bus_voltage: float | None       # V
+    # The samples: time [s], position [m or rad], speed [m/s or rad/s], motor_current [A per
+    # motor], supply_current [A, battery total], bus_voltage [V].
     traces: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     notes: list[str] = field(default_factory=list)
     # The traces filled in for a plot (dense.py), computed only when a plot asks for them.

@@ -57,6 +57,20 @@ def file_value(dae: Dae, name: str) -> float:
     return dae.p_values[dae.p_names.index(param)] / scale
 
 
+def parameters(dae: Dae, p, overrides: dict) -> np.ndarray:
+    """The parameter vector a study runs at, the one convention of every public study:
+    ``overrides`` by name (a parameter, or a file's key for one), SI, each checked as a
+    value in a mechanism file is (``Dae.parameters``, the same sentence on a value out of
+    range); or ``p``, a vector another study already made with ``dae.parameters(...)``,
+    given the same checks (``Dae.checked``)."""
+    if p is None:
+        return dae.parameters(**overrides)
+    if overrides:
+        raise EveryCalcError(f"give either a parameter vector p or overrides by name "
+                             f"({', '.join(overrides)}), not both.")
+    return dae.checked(p)
+
+
 @dataclass
 class Range:
     name: str           # as given: a parameter, or a file key for one (values in its terms)
@@ -77,9 +91,10 @@ def parse_range(dae: Dae, text: str, option: str = "--bounds") -> Range:
     return Range(name, lo, hi)
 
 
-def default_range(dae: Dae, name: str) -> Range:
-    """A decade either side of the file's value, kept inside the parameter's checks."""
-    value = file_value(dae, name)
+def default_range(dae: Dae, name: str, value: float | None = None) -> Range:
+    """A decade either side of ``value`` (the file's by default), kept inside the
+    parameter's checks."""
+    value = file_value(dae, name) if value is None else value
     if value <= 0:
         raise EveryCalcError(f"{name} is {value:g} in the file, so there is no decade around it; "
                              f"give --bounds {name}=LOW:HIGH.")

@@ -27,6 +27,7 @@ import numpy as np
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from ..simulate import Evaluator
+from .design import parameters
 
 INPUT = "controller.duty"
 TERMINAL = "controller.v_out"           # the terminal voltage the controller applies
@@ -37,16 +38,20 @@ LIFT, ZERO_BELOW = 1e3, 1e-6
 
 @dataclass
 class LinearModel:
-    """d(dx)/dt = A dx + B du, dy = C dx + D du around one operating point (SI)."""
+    """d(dx)/dt = A dx + B du, dy = C dx + D du around one operating point, SI: x the
+    states (``states``: position [m or rad], speed [m/s or rad/s]), u the duty cycle [1],
+    y the ``outputs`` (position, speed, motor current [A per motor], supply current [A,
+    battery total], bus voltage [V]); each entry in its row's unit per its column's
+    (A in 1/s between a position and its speed, B per unit duty)."""
     label: str
-    at: dict[str, float]
+    at: dict[str, float]                # the point: position [m or rad], speed [m/s or rad/s]
     states: list[str]
     outputs: list[str]
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
     D: np.ndarray
-    bus_voltage: float
+    bus_voltage: float                  # V at the point (B_volts = B / bus_voltage: per volt of duty x bus)
     xdot: np.ndarray                    # der(x) at the point: zero only at an equilibrium
     notes: list[str] = field(default_factory=list)
     inputs: tuple[str, ...] = ("duty_cycle",)
@@ -146,29 +151,35 @@ class Linearizer:
         return model
 
 
-def default_points(mech: Mechanism) -> list[tuple[str, float, float]]:
-    """At rest at the start, and at the loaded speed (when the mechanism has one)."""
+def default_points(mech: Mechanism, *, p: np.ndarray | None = None, **overrides: float) -> list[tuple[str, float, float]]:
+    """At rest at the start, and at the loaded speed (when the mechanism has one), at the
+    file's values with ``overrides`` by name (checked as in a file)."""
     from ..simulate import steady_state
 
     points = [("at rest at the start", 0.0, 0.0)]
-    loaded = steady_state(mech).loaded_speed
+    loaded = steady_state(mech, p=parameters(mech.dae, p, overrides)).loaded_speed
     if loaded:
         points.append(("at the loaded speed", 0.0, loaded))
     return points
 
 
-def linearize(mech: Mechanism, points: list[tuple[str, float, float]] | None = None,
-              p: np.ndarray | None = None) -> list[LinearModel]:
-    """The linear model at each (label, position, speed); by default ``default_points``."""
+def linearize(mech: Mechanism, points: list[tuple[str, float, float]] | None = None, *,
+              p: np.ndarray | None = None, **overrides: float) -> list[LinearModel]:
+    """The linear model at each (label, position [m or rad], speed [m/s or rad/s]); by
+    default ``default_points``; at the file's values with ``overrides`` by name (a
+    parameter or a file's key, checked as a value in a file is; ``p``: a vector a study
+    already made with ``dae.parameters``)."""
     lin = Linearizer(mech)
-    return [lin.at(pos, speed, p, label) for label, pos, speed in (points or default_points(mech))]
+    p = parameters(mech.dae, p, overrides)
+    return [lin.at(pos, speed, p, label) for label, pos, speed in (points or default_points(mech, p=p))]
 
 
 @dataclass
 class Feedforward:
-    """WPILib's feedforward constants: V = kS*sgn(v) + kG [* cos(angle) for an arm] + kV*v + kA*a."""
+    """WPILib's feedforward constants: V = kS*sgn(v) + kG [* cos(angle) for an arm] + kV*v + kA*a,
+    in the units ``units`` names (V*s/m or V*s/rad ...)."""
     kind: str            # "simple", "elevator" (a constant load: gravity, a resisting force) or "arm"
-    kS: float
+    kS: float            # V
     kV: float            # V per m/s or per rad/s
     kA: float            # V per m/s^2 or per rad/s^2
     kG: float            # V
@@ -184,15 +195,17 @@ CONVENTION = ("the gearbox efficiency multiplies the whole output torque (seed e
               "too, so kV = {kv} carries no 1/eta; kA and kG do")
 
 
-def feedforward(mech: Mechanism, p: np.ndarray | None = None) -> Feedforward:
+def feedforward(mech: Mechanism, *, p: np.ndarray | None = None, **overrides: float) -> Feedforward:
     """The voltage the motors need, from the model: with a = (V - kG - kV*v)/kA at the terminal
     voltage V, kA = 1/(da/dV) and kV = -kA*(da/dv at constant V), each from the linearization
     in the duty cycle (the battery's sag cancels: both derivatives carry it); kG is the voltage
     that holds the load at rest (for an arm, the cos coefficient: held horizontal minus held
-    vertical).  The limits are lifted: the constants describe the motors and the mechanism."""
+    vertical).  The limits are lifted: the constants describe the motors and the mechanism.
+    At the file's values with ``overrides`` by name (checked as in a file; ``p``: a vector
+    a study already made with ``dae.parameters``)."""
     lin = Linearizer(mech)
     dae = mech.dae
-    p = lin.lifted(dae.parameters() if p is None else p)
+    p = lin.lifted(parameters(dae, p, overrides))
     k = dae.x_names.index(mech.speed)
 
     def at_rest(position: float) -> tuple[float, float, float]:

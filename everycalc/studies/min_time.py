@@ -30,6 +30,7 @@ from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from .bang_bang import bang_bang, limits_held
 from .collocation import DEGREE, Collocation, Mesh, Solution
+from .design import parameters
 from ..simulate import Evaluator, NoOperatingPoint, Simulator, Stopped, quiet
 
 INTERVALS = 40       # on the first mesh
@@ -45,47 +46,57 @@ IPOPT = {"expand": False, "print_time": False,
 
 @dataclass
 class MinTime:
-    """SI; the trajectory at the start and at every collocation point (duty: the
-    interval's); currents per motor except the supply.  ``intervals``: of the final
-    mesh; ``iterations``: IPOPT's, over all the solves of the refinement."""
-    min_time: float | None
-    time_to_target_full_duty: float | None
+    """The minimum-time motion, SI.  ``reached`` False (with ``reason``) where there is
+    none to give: the target is not reached at full duty, no motion starts from rest, or
+    the optimiser found none; the figures it could not give are then None."""
+    min_time: float | None                      # s, the fastest rest-to-rest move to the target
+    time_to_target_full_duty: float | None      # s, the file's run from rest at full duty, beside it
+    # At the start and every collocation point: time [s], duty_cycle [1] (the interval's),
+    # position [m or rad], speed [m/s or rad/s], motor_current [A per motor],
+    # supply_current [A, battery total], bus_voltage [V].
     trajectory: dict[str, np.ndarray]
-    intervals: int
-    iterations: int
-    coarse_min_time: float | None = None
+    intervals: int                              # of the final mesh
+    iterations: int                             # IPOPT's, over all the solves of the refinement
+    coarse_min_time: float | None = None        # s, on half the final intervals: what the mesh still costs
     notes: list[str] = field(default_factory=list)
+    reached: bool = True
+    reason: str | None = None                   # why there is no answer, when ``reached`` is False
 
     def as_dict(self) -> dict:
-        return {"min_time": self.min_time, "time_to_target_full_duty": self.time_to_target_full_duty,
+        return {"min_time": self.min_time, "reached": self.reached, "reason": self.reason,
+                "time_to_target_full_duty": self.time_to_target_full_duty,
                 "intervals": self.intervals, "iterations": self.iterations,
                 "min_time_on_half_the_intervals": self.coarse_min_time, "notes": self.notes,
                 "trajectory": {k: [float(x) for x in v] for k, v in self.trajectory.items()}}
 
 
 @quiet  # IDAS's complaints at a limit's corner, where the bang-bang windows halve
-def min_time(mech: Mechanism, p: np.ndarray | None = None, intervals: int = INTERVALS) -> MinTime:
+def min_time(mech: Mechanism, *, intervals: int = INTERVALS, p: np.ndarray | None = None,
+             **overrides: float) -> MinTime:
     """The fastest rest-to-rest move to the target over duty cycles in [-1, 1] [s],
-    beside the full-duty time to target, with the trajectory (SI); ``intervals`` on
-    the first mesh, before refinement."""
+    beside the full-duty time to target, with the trajectory (SI), at the file's values
+    with ``overrides`` by name (checked as in a file; ``p``: a vector a study already
+    made with ``dae.parameters``); ``intervals`` on the first mesh, before refinement.
+    A target that is not a position is bad input (EveryCalcError); a motion that cannot
+    be found is a result with ``reached`` False and its reason."""
     if mech.target.kind != "position":
         raise EveryCalcError(f"minimum-time motion is rest to rest at a position; this file's target is a "
                              f"{mech.target.key}: give target.distance or target.angle.")
-    p = mech.dae.parameters() if p is None else np.asarray(p, dtype=float)
+    p = parameters(mech.dae, p, overrides)
     full = Simulator(mech).run(p)
     ev = Evaluator(mech)
+    if not full.reached:
+        return _none(intervals, None, f"the target is not reached at full duty: {full.reason}")
     try:
         z_rest = ev.z_at_rest(p)
     except NoOperatingPoint as e:
-        raise EveryCalcError(f"no minimum-time motion: {e} at rest.") from None
-    if not full.reached:
-        return MinTime(None, None, {}, intervals, 0, notes=[f"the target is not reached at full duty: {full.reason}"])
+        return _none(intervals, None, f"no minimum-time motion: {e} at rest")
     t_full = full.time_to_target
     try:
         motion = bang_bang(mech, p, t_full)
     except (Stopped, NoOperatingPoint) as e:
-        return MinTime(None, t_full, {}, intervals, 0, notes=[  # the full-duty run's notes say if it browns out
-            f"no full-duty-then-reverse motion stops at the target to start from: {e}"] + full.notes)
+        return _none(intervals, t_full, f"no full-duty-then-reverse motion stops at the target to start from: {e}",
+                     full.notes)  # the full-duty run's notes say if it browns out
     mesh, durations = graded_mesh(ev, motion, intervals)
     guess = _from_samples(ev, p, mesh, durations, motion)
     x_scale = np.ones(len(mech.dae.x))
@@ -95,7 +106,7 @@ def min_time(mech: Mechanism, p: np.ndarray | None = None, intervals: int = INTE
     solve = lambda m, g: col.solve(m, g, ev.state(), t_full, _bang_bang_duty(m), IPOPT)  # noqa: E731
     sol = solve(mesh, guess)
     if sol is None:
-        return MinTime(None, t_full, {}, mesh.n, 0, notes=["the optimiser found no rest-to-rest motion to the target"])
+        return _none(mesh.n, t_full, "the optimiser found no rest-to-rest motion to the target")
     names = mech.dae.p_names
     limit = p[names.index("controller.current_limit")] if "controller.current_limit" in names else None
     sol, iterations, notes = _refined(col, sol, solve, limit)
@@ -103,6 +114,11 @@ def min_time(mech: Mechanism, p: np.ndarray | None = None, intervals: int = INTE
     coarse = solve(half, col.resampled(sol, half))
     return MinTime(sol.time, t_full, _trajectory(ev, col, sol, z_rest), sol.mesh.n, iterations,
                    coarse_min_time=coarse.time if coarse is not None else None, notes=notes)
+
+
+def _none(intervals: int, t_full: float | None, reason: str, notes: list[str] | None = None) -> MinTime:
+    """No minimum-time motion to give, and why."""
+    return MinTime(None, t_full, {}, intervals, 0, notes=list(notes or []), reached=False, reason=reason)
 
 
 def _refined(col: Collocation, sol: Solution, solve, limit) -> tuple[Solution, int, list[str]]:

@@ -25,7 +25,7 @@ import numpy as np
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from ..simulate import TimeDerivative, Transient, total_rhs_jacobian
-from .design import Range, check_name, default_range
+from .design import Range, check_name, checked, default_range, parameters
 from .sweep import Sweep
 
 GRID = {1: 41, 2: 13, 3: 7}     # coarse points per parameter by how many vary; 4 beyond
@@ -35,19 +35,21 @@ ON_BOUND = 1e-9                 # within this of a bound (relative to the range)
 
 @dataclass
 class Optimum:
-    """SI values by parameter name; ``time_to_target`` None if nothing in the bounds reaches."""
-    optimal: dict[str, float]
-    time_to_target: float | None
+    """The best design, SI.  ``reached`` False (with ``reason``) where nothing in the
+    bounds reaches the target: ``optimal`` is then the grid point nearest the file's
+    values and ``time_to_target`` None."""
+    optimal: dict[str, float]               # the best values by the names varied, SI (a diameter in m)
+    time_to_target: float | None            # s, there
     reached: bool
     reason: str | None
-    baseline: dict
-    bounds: dict[str, tuple[float, float]]
-    on_bound: list[str]
-    iterations: int
-    evaluations: int
-    ridge: dict | None = None
+    baseline: dict                          # the starting values by name and their time_to_target [s] (None: not reached)
+    bounds: dict[str, tuple[float, float]]  # (low, high) by name, SI
+    on_bound: list[str]                     # the names whose optimum is on a bound
+    iterations: int                         # IPOPT's
+    evaluations: int                        # runs: the coarse grid's points and the optimiser's
+    ridge: dict | None = None               # a direction (in ln p, unit length) the time does not feel, and its note
     notes: list[str] = field(default_factory=list)
-    transient: Transient | None = field(default=None, repr=False)
+    transient: Transient | None = field(default=None, repr=False)  # the run at the optimum
 
     def as_dict(self) -> dict:
         return {"optimal": self.optimal, "time_to_target": self.time_to_target, "reached": self.reached,
@@ -162,14 +164,17 @@ class _Objective:
         return grad[self.index] * self.factor * self.scale.dp_du(np.clip(u, 0, 1)) / self.t_scale
 
 
-def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, float]] | None = None,
-             sweeper: Sweep | None = None) -> Optimum:
+def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, float]] | None = None, *,
+             sweeper: Sweep | None = None, p: np.ndarray | None = None, **overrides: float) -> Optimum:
     """Minimise the time to target over the parameters ``vary`` (``everycalc inspect``'s
     names, or the file's keys for them: drive.diameter, controller.stator_current_limit)
-    within ``bounds`` (SI (low, high) by name; a decade either side of the
-    file's value for any not given).  Returns the best values, the time there, the
-    file's values and time, which parameters end on a bound, and any ridge."""
+    within ``bounds`` (SI (low, high) by name, each end checked as a value in a file is;
+    a decade either side of the starting value for any not given), every other parameter
+    at the file's value with ``overrides`` by name (checked the same way; ``p``: a vector
+    a study already made with ``dae.parameters``).  Returns the best values, the time
+    there, the starting values and time, which parameters end on a bound, and any ridge."""
     dae = mech.dae
+    base = parameters(dae, p, overrides)
     if not vary:
         raise EveryCalcError("give at least one parameter to vary, such as --vary gearbox.ratio.")
     # Names as given (a parameter, or a file key for one: drive.diameter), values in their
@@ -185,12 +190,14 @@ def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, fl
         if param not in params:
             raise EveryCalcError(f"--bounds names {n}, which is not varied; add --vary {n}.")
         i = params.index(param)
-        given[vary[i]] = (lo_ * scale / placed[i][1], hi_ * scale / placed[i][1])
-    ranges = {n: Range(n, *given[n]) if n in given else default_range(dae, n) for n in vary}
+        given[vary[i]] = tuple(checked(dae, vary[i], v * scale / placed[i][1]) for v in (lo_, hi_))
+        if not given[vary[i]][0] < given[vary[i]][1]:
+            raise EveryCalcError(f"the bounds of {n} must have the low end below the high end, got {lo_:g} and {hi_:g}.")
+    start = {n: float(base[dae.p_names.index(param)] / scale) for n, (param, scale) in zip(vary, placed)}
+    ranges = {n: Range(n, *given[n]) if n in given else default_range(dae, n, start[n]) for n in vary}
     lo, hi = np.array([ranges[n].lo for n in vary]), np.array([ranges[n].hi for n in vary])
     index = [dae.p_names.index(p) for p in params]
     factor = np.array([scale for _, scale in placed])
-    base = dae.parameters()
     sweeper = sweeper or Sweep(mech, compile="cached")  # a coarse grid does not wait for gcc
     td = TimeDerivative(mech)
     tr0 = sweeper.sim.run(base)

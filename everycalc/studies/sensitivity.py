@@ -31,6 +31,7 @@ import numpy as np
 
 from ..mechanism import Mechanism
 from ..simulate import NoOperatingPoint, SENSITIVITY_RTOL, TimeDerivative
+from .design import parameters
 
 
 ROUNDOFF = 1e-12
@@ -40,16 +41,23 @@ PLACEHOLDERS = {"resist.force": 0.0, "resist.torque": 0.0, "load.gravity": 0.0, 
 
 @dataclass
 class Sensitivities:
-    """SI derivatives per parameter (``everycalc inspect``'s names), and relative ones
-    (dimensionless, percent per percent); None where a figure does not exist."""
-    time_to_target: float | None
-    loaded_speed: float | None
-    d_time_to_target: dict[str, float] | None
-    relative: dict[str, float] | None
-    d_loaded_speed: dict[str, float] | None
-    relative_loaded_speed: dict[str, float] | None
-    values: dict[str, float]
+    """Derivatives per parameter, by ``everycalc inspect``'s names: each dy/dp in the
+    figure's SI unit per the parameter's SI unit (s per m of radius, m/s per V), and the
+    relative ones d(ln y)/d(ln p), dimensionless (percent per percent).  ``reached``
+    False (with ``reason``) where the target is not reached: the time and its
+    derivatives are then None.  A figure that does not exist for this mechanism (no
+    running speed, a time with no derivative where the run browns out) is None, and
+    ``notes`` say why."""
+    time_to_target: float | None                    # s
+    loaded_speed: float | None                      # m/s or rad/s
+    d_time_to_target: dict[str, float] | None       # s per SI unit of each parameter
+    relative: dict[str, float] | None               # d(ln time)/d(ln p), 1
+    d_loaded_speed: dict[str, float] | None         # m/s (rad/s) per SI unit of each parameter
+    relative_loaded_speed: dict[str, float] | None  # d(ln speed)/d(ln p), 1
+    values: dict[str, float]                        # the parameters' values, SI
     notes: list[str] = field(default_factory=list)
+    reached: bool = True                            # the target is reached, so the time has derivatives
+    reason: str | None = None                       # why not, when ``reached`` is False
 
     @property
     def listed(self) -> list[str]:
@@ -59,7 +67,8 @@ class Sensitivities:
     def as_dict(self) -> dict:
         keep = self.listed
         only = lambda d: None if d is None else {n: d[n] for n in keep}  # noqa: E731
-        return {"time_to_target": self.time_to_target, "d_time_to_target": only(self.d_time_to_target),
+        return {"time_to_target": self.time_to_target, "reached": self.reached, "reason": self.reason,
+                "d_time_to_target": only(self.d_time_to_target),
                 "relative": only(self.relative), "loaded_speed": self.loaded_speed,
                 "d_loaded_speed": only(self.d_loaded_speed), "relative_loaded_speed": only(self.relative_loaded_speed)}
 
@@ -124,7 +133,7 @@ class SensitivityStudy:
         p = self.dae.parameters() if p is None else np.asarray(p, dtype=float)
         names = self.dae.p_names
         tr, grad, why = self.time(p)
-        notes = [f"no time-to-target derivative: {why}"] if why else []
+        notes = [f"no time-to-target derivative: {why}"] if why and tr.reached else []
         T = tr.time_to_target if tr.reached else None
         d_time = relative = None
         if grad is not None:
@@ -142,7 +151,8 @@ class SensitivityStudy:
         if "controller.duty" in names and p[names.index("controller.duty")] == 1:
             notes.append("the derivatives in controller.duty at duty 1 are one-sided, from below "
                          "(duty cannot exceed 1: the terminal voltage is then the bus voltage)")
-        return Sensitivities(T, v_l, d_time, relative, d_speed, rel_speed, dict(zip(names, map(float, p))), notes)
+        return Sensitivities(T, v_l, d_time, relative, d_speed, rel_speed, dict(zip(names, map(float, p))), notes,
+                             reached=tr.reached, reason=tr.reason)
 
 
 def _derivatives(names, p, dy, y) -> tuple[dict[str, float], dict[str, float]]:
@@ -156,7 +166,10 @@ def _derivatives(names, p, dy, y) -> tuple[dict[str, float], dict[str, float]]:
     return d, rel
 
 
-def sensitivities(mech: Mechanism, p: np.ndarray | None = None, rtol: float = SENSITIVITY_RTOL) -> Sensitivities:
+def sensitivities(mech: Mechanism, *, rtol: float = SENSITIVITY_RTOL, p: np.ndarray | None = None,
+                  **overrides: float) -> Sensitivities:
     """d(time to target)/dp [s per SI unit of p] and d(loaded speed)/dp [m/s or rad/s
-    per SI unit], with the relative ones, at p (the file's values by default)."""
-    return SensitivityStudy(mech, rtol)(p)
+    per SI unit], with the relative ones, at the file's values with ``overrides`` by name
+    (a parameter or a file's key, checked as a value in a file is; ``p``: a vector a
+    study already made with ``dae.parameters``)."""
+    return SensitivityStudy(mech, rtol)(parameters(mech.dae, p, overrides))

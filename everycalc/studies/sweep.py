@@ -13,9 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from ..simulate import BatchRuns, Simulator, batch_applies, steady_state
-from .design import Axis
+from .design import Axis, checked, parameters
 
 BLOCK = 256             # batch columns between two progress reports
 
@@ -67,7 +68,7 @@ class Sweep:
         slow = np.flatnonzero(~fast)
         for count, j in enumerate(slow):
             tr = self.sim.run(P[:, j])
-            ss = steady_state(self.mech, P[:, j], ev=self.sim.ev)
+            ss = steady_state(self.mech, p=P[:, j], _ev=self.sim.ev)
             if tr.reached:
                 out["time_to_target"][j] = tr.time_to_target
             else:
@@ -85,29 +86,44 @@ class Sweep:
 @dataclass
 class SweepResult:
     """A grid of one or two parameters: each figure has the grid's shape, [i][j] the
-    i-th value of the first axis and the j-th of the second; NaN where the target
-    is not reached.  ``best``: the fastest point, or None if none reaches."""
-    axes: list[Axis]
+    i-th value of the first axis and the j-th of the second; NaN where the target is
+    not reached (``reached`` False there, ``reasons`` says why) or a figure does not
+    exist (no running speed).  Figures (``Columns.FIGURES``), SI: time_to_target [s],
+    loaded_speed and final_speed [m/s or rad/s], peak_current [A per motor],
+    peak_supply_current [A, battery total], min_bus_voltage [V]."""
+    axes: list[Axis]                # the varied parameters and their values, SI in the names given
     figures: dict[str, np.ndarray]
-    reached: np.ndarray
-    reasons: np.ndarray
-    best: dict | None
-    batched: int
+    reached: np.ndarray             # bool, the grid's shape
+    reasons: np.ndarray             # why a point does not reach (None where it does), the grid's shape
+    best: dict | None               # the fastest point: each axis's value, time_to_target [s], index; None if none reaches
+    batched: int                    # points the batch path computed (the rest solved one by one)
 
 
-def sweep(mech: Mechanism, axes: list[Axis], progress=None, sweeper: Sweep | None = None) -> SweepResult:
-    """Figures over the grid of ``axes`` (one or two; values SI, see design.parse_axis),
-    every other parameter at the file's value."""
+def sweep(mech: Mechanism, axes: list[Axis], progress=None, *, sweeper: Sweep | None = None,
+          p: np.ndarray | None = None, **overrides: float) -> SweepResult:
+    """Figures over the grid of ``axes`` (one or two; values SI, in their names' terms,
+    see design.parse_axis), each value checked as in a mechanism file, every other
+    parameter at the file's value with ``overrides`` by name (checked the same way;
+    ``p``: a vector a study already made with ``dae.parameters``).
+    ``progress(done, total)`` is called as points complete."""
     sweeper = sweeper or Sweep(mech)
     dae = mech.dae
     shape = tuple(len(a.values) for a in axes)
-    base = dae.parameters()
-    P = np.repeat(base[:, None], int(np.prod(shape)), axis=1)
+    base = parameters(dae, p, overrides)
     placed = [dae.resolve(a.name) for a in axes]  # (parameter, scale): a diameter is twice the radius
+    if len({param for param, _ in placed}) != len(placed):
+        raise EveryCalcError(f"the axes {', '.join(a.name for a in axes)} set one parameter twice; "
+                             "give two different parameters.")
+    for a in axes:
+        for v in np.asarray(a.values, dtype=float).ravel():  # each value as a file's would be
+            checked(dae, a.name, v)
+    P = np.repeat(base[:, None], int(np.prod(shape)), axis=1)
     rows = [dae.p_names.index(param) for param, _ in placed]
     for col, point in enumerate(itertools.product(*(a.values for a in axes))):
         for row, (_, scale), v in zip(rows, placed, point):
             P[row, col] = scale * v
+    for col in range(P.shape[1]):  # a pair (free current below stall current) across the axes and overrides
+        dae.checked(P[:, col])
     cols = sweeper.columns(P, progress)
     figures = {k: getattr(cols, k).reshape(shape) for k in Columns.FIGURES}
     best = None

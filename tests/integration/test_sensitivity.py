@@ -46,7 +46,7 @@ def test_time_derivatives_agree_with_finite_differences(model):
     implicit function theorem)."""
     mech = everycalc.load(MODELS / model)
     p = mech.dae.parameters()
-    s = sensitivities(mech, p)
+    s = sensitivities(mech, p=p)
     tight = everycalc.Simulator(mech, rtol=1e-12)
     T = tight.run(p).time_to_target
     assert s.time_to_target == pytest.approx(T, rel=1e-9)
@@ -64,7 +64,7 @@ def test_duty_derivative_under_a_limit_is_from_below():
     derivative given is the one from below, and it is said."""
     mech = everycalc.load(MODELS / "elevator_kraken.toml")
     p = mech.dae.parameters()
-    s = sensitivities(mech, p)
+    s = sensitivities(mech, p=p)
     assert any("one-sided, from below" in n for n in s.notes)
     i = mech.dae.p_names.index("controller.duty")
     tight = everycalc.Simulator(mech, rtol=1e-12)
@@ -78,8 +78,8 @@ def test_duty_derivative_under_a_limit_is_from_below():
 def test_loaded_speed_derivatives_agree_with_finite_differences(model):
     mech = everycalc.load(MODELS / model)
     p = mech.dae.parameters()
-    s = sensitivities(mech, p)
-    fd = _finite_differences(mech, p, lambda q: steady_state(mech, q, check=False).loaded_speed)
+    s = sensitivities(mech, p=p)
+    fd = _finite_differences(mech, p, lambda q: steady_state(mech, p=q, check=False).loaded_speed)
     for i, n in enumerate(mech.dae.p_names):
         floor = 1e-10 * s.loaded_speed / _step(mech, n, p[i], p) * STEP
         assert s.d_loaded_speed[n] == pytest.approx(fd[n], rel=1e-5, abs=floor), n

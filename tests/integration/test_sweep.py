@@ -26,7 +26,7 @@ def _agrees_with_single_solves(mech, sweeper, P, cols, rtol_time):
     sim = sweeper.sim
     for j in range(P.shape[1]):
         tr = sim.run(P[:, j])
-        ss = steady_state(mech, P[:, j], ev=sim.ev)
+        ss = steady_state(mech, p=P[:, j], _ev=sim.ev)
         assert cols.reached[j] == tr.reached
         if tr.reached:
             assert cols.time_to_target[j] == pytest.approx(tr.time_to_target, rel=rtol_time)
