@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 import everycalc
-from everycalc.fmu.cosim import cosimulate
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "elevator_kraken.toml"
 RATE = 50.0  # Hz, a roboRIO's main loop
@@ -87,7 +86,7 @@ def main(argv=None) -> None:
     mech = everycalc.load(MODEL)
     with tempfile.TemporaryDirectory() as tmp:
         fmu = everycalc.export_fmu(mech, Path(tmp) / "elevator.fmu")
-        traces = cosimulate(fmu, PositionController(args.setpoint), rate=RATE, stop_time=args.stop_time)
+        traces = everycalc.cosimulate(fmu, PositionController(args.setpoint), rate=RATE, stop_time=args.stop_time)
     print(summary(traces, args.setpoint))
     plot(traces, args.setpoint, args.plot)
     print(f"wrote {args.plot}")
