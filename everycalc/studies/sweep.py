@@ -99,6 +99,30 @@ class SweepResult:
     batched: int                    # points the batch path computed (the rest solved one by one)
 
 
+def _check_grid(dae, axes: list[Axis], base: np.ndarray, rows: list[int], placed) -> None:
+    """Every value of the grid as a file's would be, in a few checks rather than one a
+    point (a sweep's point costs microseconds): a range is an interval, so each axis's
+    ends decide, in the axis's name (the file's sentence); a whole number is checked
+    value by value; and an order two parameters must keep (the free current below the
+    stall current), each axis moving one of them, is at its tightest on a corner of the
+    grid, checked with the overrides in place."""
+    ends = []
+    for a in axes:
+        values = np.asarray(a.values, dtype=float)
+        if values.ndim != 1 or len(values) == 0:
+            raise EveryCalcError(f"the axis {a.name} needs its values as a list of one number or more.")
+        whole = getattr(dae.p_checks.get(dae.resolve(a.name)[0]), "check", None) == "count"
+        lo, hi = np.min(values), np.max(values)
+        for v in np.unique(values) if whole else (lo, hi):
+            checked(dae, a.name, v)
+        ends.append((lo, hi))
+    for corner in itertools.product(*ends):
+        q = base.copy()
+        for row, (_, scale), v in zip(rows, placed, corner):
+            q[row] = scale * v
+        dae.checked(q)
+
+
 def sweep(mech: Mechanism, axes: list[Axis], progress=None, *, sweeper: Sweep | None = None,
           p: np.ndarray | None = None, **overrides: float) -> SweepResult:
     """Figures over the grid of ``axes`` (one or two; values SI, in their names' terms,
@@ -111,19 +135,19 @@ def sweep(mech: Mechanism, axes: list[Axis], progress=None, *, sweeper: Sweep | 
     shape = tuple(len(a.values) for a in axes)
     base = parameters(dae, p, overrides)
     placed = [dae.resolve(a.name) for a in axes]  # (parameter, scale): a diameter is twice the radius
-    if len({param for param, _ in placed}) != len(placed):
+    swept = [param for param, _ in placed]
+    if len(set(swept)) != len(swept):
         raise EveryCalcError(f"the axes {', '.join(a.name for a in axes)} set one parameter twice; "
                              "give two different parameters.")
-    for a in axes:
-        for v in np.asarray(a.values, dtype=float).ravel():  # each value as a file's would be
-            checked(dae, a.name, v)
+    for name in overrides:
+        if dae.resolve(name)[0] in swept:
+            raise EveryCalcError(f"{name} is set by an axis of the sweep; drop the override or the axis.")
+    rows = [dae.p_names.index(param) for param in swept]
+    _check_grid(dae, axes, base, rows, placed)
     P = np.repeat(base[:, None], int(np.prod(shape)), axis=1)
-    rows = [dae.p_names.index(param) for param, _ in placed]
     for col, point in enumerate(itertools.product(*(a.values for a in axes))):
         for row, (_, scale), v in zip(rows, placed, point):
             P[row, col] = scale * v
-    for col in range(P.shape[1]):  # a pair (free current below stall current) across the axes and overrides
-        dae.checked(P[:, col])
     cols = sweeper.columns(P, progress)
     figures = {k: getattr(cols, k).reshape(shape) for k in Columns.FIGURES}
     best = None

@@ -92,6 +92,17 @@ def test_a_sweeps_values_and_an_optimisers_bounds_are_checked_as_in_a_file():
     assert str(e.value) == _file_sentence("gearbox", "efficiency", 1.5)
 
 
+def test_a_sweep_checks_its_grid_with_the_overrides_in_place():
+    """The free current must stay below the stall current: a grid's corner with an override
+    breaks it here (53 A stall for the BAG, lowered to 10 A)."""
+    mech = everycalc.load(CASE_B)
+    axis = [everycalc.Axis("motor.free_current", np.array([1.0, 5.0, 20.0]))]
+    with pytest.raises(EveryCalcError, match="motor.free_current must be less than motor.stall_current, got 20 and 10"):
+        everycalc.sweep(mech, axis, **{"motor.stall_current": 10.0})
+    with pytest.raises(EveryCalcError, match="set by an axis"):
+        everycalc.sweep(mech, axis, **{"motor.free_current": 2.0})
+
+
 def test_an_override_moves_each_study_as_the_file_would():
     """An override by name is the same as a file with that value: the studies' figures at
     battery.voltage = 11 V equal those of the file written with 11 V."""
