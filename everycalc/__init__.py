@@ -14,7 +14,7 @@ Python use mirrors the command line::
 
 Every study takes the mechanism, what it asks, then parameter overrides by name (a
 parameter or a file's key, SI, range-checked as in a file): ``solve(mech, **overrides)``,
-``steady_state(mech, **overrides)``, ``sweep(mech, axes, **overrides)``,
+``steady_state(mech, **overrides)``, ``time_to_target(mech, **overrides)``, ``sweep(mech, axes, **overrides)``,
 ``optimize(mech, vary, bounds, **overrides)``, ``min_time(mech, **overrides)``,
 ``sensitivities(mech, **overrides)``, ``linearize(mech, points, **overrides)``,
 ``feedforward(mech, **overrides)``.  Bad input raises EveryCalcError; a study that
@@ -30,7 +30,7 @@ from .errors import EveryCalcError
 from .inspection import notebook
 from .mechanism import Mechanism, Target
 from .report import Result
-from .simulate import Simulator, SteadyState, Transient, steady_state, time_to_target
+from .simulate import Simulator, SteadyState, Transient, steady_state
 from .system import System
 
 notebook.install()  # a notebook cell shows a Mechanism or its Dae as its equations
@@ -78,3 +78,12 @@ def solve(mech: Mechanism, **overrides: float) -> Result:
     sim = Simulator(mech)
     p = mech.dae.parameters(**overrides)
     return Result(mech, steady_state(mech, p=p, _ev=sim.ev), sim.run(p), p)
+
+
+def time_to_target(mech: Mechanism, *, p=None, **overrides: float) -> Transient:
+    """The run from rest to the target alone (``solve`` without the steady state), SI, at the
+    file's values with ``overrides`` by name, checked as in a file (``p``: a vector made with
+    ``dae.parameters``).  ``Simulator(mech).run(p)`` reuses its integrators across runs."""
+    if p is not None and overrides:
+        raise EveryCalcError(f"give either a parameter vector p or overrides by name ({', '.join(overrides)}), not both.")
+    return Simulator(mech).run(mech.dae.parameters(**overrides) if p is None else p)

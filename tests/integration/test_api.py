@@ -19,7 +19,7 @@ from everycalc.simulate import Evaluator
 
 ROOT = Path(__file__).resolve().parents[2]
 CASE_B = ROOT / "models" / "case_b_elevator.toml"
-STUDIES = ["solve", "steady_state", "sweep", "optimize", "min_time", "sensitivities", "linearize", "feedforward"]
+STUDIES = ["solve", "steady_state", "time_to_target", "sweep", "optimize", "min_time", "sensitivities", "linearize", "feedforward"]
 
 
 def _file_sentence(section: str, key: str, value: float) -> str:
@@ -38,6 +38,7 @@ def _calls(mech):
     axis = [everycalc.Axis("gearbox.ratio", np.array([80.0, 100.0]))]
     return {"solve": lambda **o: everycalc.solve(mech, **o),
             "steady_state": lambda **o: everycalc.steady_state(mech, **o),
+            "time_to_target": lambda **o: everycalc.time_to_target(mech, **o),
             "sweep": lambda **o: everycalc.sweep(mech, axis, **o),
             "optimize": lambda **o: everycalc.optimize(mech, ["gearbox.ratio"], **o),
             "min_time": lambda **o: everycalc.min_time(mech, **o),
