@@ -37,7 +37,8 @@ notebook.install()  # a notebook cell shows a Mechanism or its Dae as its equati
 
 # The design studies and the FMU export, imported on first use (PEP 562): a solve from the
 # command line should not pay for IPOPT's problem builders or the FMU's code generator.
-_LAZY = {"export_fmu": ".fmu.export", "cosimulate": ".fmu.cosim", "MinTime": ".studies.min_time", "min_time": ".studies.min_time",
+_LAZY = {"export_fmu": ".fmu.export", "cosimulate": ".fmu.cosim",
+         "MinTime": ".studies.min_time", "min_time": ".studies.min_time",
          "Optimum": ".studies.optimize", "optimize": ".studies.optimize", "Sensitivities": ".studies.sensitivity",
          "sensitivities": ".studies.sensitivity", "Sweep": ".studies.sweep", "SweepResult": ".studies.sweep",
          "sweep": ".studies.sweep", "Axis": ".studies.design", "linearize": ".studies.linearize",
@@ -85,5 +86,6 @@ def time_to_target(mech: Mechanism, *, p=None, **overrides: float) -> Transient:
     file's values with ``overrides`` by name, checked as in a file (``p``: a vector made with
     ``dae.parameters``).  ``Simulator(mech).run(p)`` reuses its integrators across runs."""
     if p is not None and overrides:
-        raise EveryCalcError(f"give either a parameter vector p or overrides by name ({', '.join(overrides)}), not both.")
+        raise EveryCalcError(f"give either a parameter vector p or overrides by name "
+                             f"({', '.join(overrides)}), not both.")
     return Simulator(mech).run(mech.dae.parameters(**overrides) if p is None else p)

@@ -74,7 +74,8 @@ def steady_state(mech: Mechanism, *, p: np.ndarray | None = None, check: bool = 
     if p is None:
         p = mech.dae.parameters(**overrides)
     elif overrides:
-        raise EveryCalcError(f"give either a parameter vector p or overrides by name ({', '.join(overrides)}), not both.")
+        raise EveryCalcError(f"give either a parameter vector p or overrides by name "
+                             f"({', '.join(overrides)}), not both.")
     else:
         p = mech.dae.checked(p) if check else np.asarray(p, dtype=float)
     value = dict(zip(mech.dae.p_names, p))

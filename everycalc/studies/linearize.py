@@ -151,7 +151,8 @@ class Linearizer:
         return model
 
 
-def default_points(mech: Mechanism, *, p: np.ndarray | None = None, **overrides: float) -> list[tuple[str, float, float]]:
+def default_points(mech: Mechanism, *, p: np.ndarray | None = None,
+                   **overrides: float) -> list[tuple[str, float, float]]:
     """At rest at the start, and at the loaded speed (when the mechanism has one), at the
     file's values with ``overrides`` by name (checked as in a file)."""
     from ..simulate import steady_state

@@ -36,13 +36,13 @@ ON_BOUND = 1e-9                 # within this of a bound (relative to the range)
 @dataclass
 class Optimum:
     """The best design, SI.  ``reached`` False (with ``reason``) where nothing in the
-    bounds reaches the target: ``optimal`` is then the grid point nearest the file's
-    values and ``time_to_target`` None."""
+    bounds reaches the target: ``optimal`` is then the grid point nearest the starting
+    values (the file's, with any overrides) and ``time_to_target`` None."""
     optimal: dict[str, float]               # the best values by the names varied, SI (a diameter in m)
     time_to_target: float | None            # s, there
     reached: bool
     reason: str | None
-    baseline: dict                          # the starting values by name and their time_to_target [s] (None: not reached)
+    baseline: dict                          # the starting values by name, and their time_to_target [s] or None
     bounds: dict[str, tuple[float, float]]  # (low, high) by name, SI
     on_bound: list[str]                     # the names whose optimum is on a bound
     iterations: int                         # IPOPT's
@@ -190,9 +190,11 @@ def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, fl
         if param not in params:
             raise EveryCalcError(f"--bounds names {n}, which is not varied; add --vary {n}.")
         i = params.index(param)
-        given[vary[i]] = tuple(checked(dae, vary[i], v * scale / placed[i][1]) for v in (lo_, hi_))
-        if not given[vary[i]][0] < given[vary[i]][1]:
-            raise EveryCalcError(f"the bounds of {n} must have the low end below the high end, got {lo_:g} and {hi_:g}.")
+        lo_, hi_ = (checked(dae, n, v) for v in (lo_, hi_))  # in the name given, as a file's value
+        given[vary[i]] = (lo_ * scale / placed[i][1], hi_ * scale / placed[i][1])
+        if not lo_ < hi_:
+            raise EveryCalcError(f"the bounds of {n} must have the low end below the high end, "
+                                 f"got {lo_:g} and {hi_:g}.")
     start = {n: float(base[dae.p_names.index(param)] / scale) for n, (param, scale) in zip(vary, placed)}
     ranges = {n: Range(n, *given[n]) if n in given else default_range(dae, n, start[n]) for n in vary}
     lo, hi = np.array([ranges[n].lo for n in vary]), np.array([ranges[n].hi for n in vary])

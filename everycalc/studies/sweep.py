@@ -95,7 +95,7 @@ class SweepResult:
     figures: dict[str, np.ndarray]
     reached: np.ndarray             # bool, the grid's shape
     reasons: np.ndarray             # why a point does not reach (None where it does), the grid's shape
-    best: dict | None               # the fastest point: each axis's value, time_to_target [s], index; None if none reaches
+    best: dict | None               # the fastest point (each axis's value, time_to_target [s], index), or None
     batched: int                    # points the batch path computed (the rest solved one by one)
 
 

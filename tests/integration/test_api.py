@@ -19,7 +19,8 @@ from everycalc.simulate import Evaluator
 
 ROOT = Path(__file__).resolve().parents[2]
 CASE_B = ROOT / "models" / "case_b_elevator.toml"
-STUDIES = ["solve", "steady_state", "time_to_target", "sweep", "optimize", "min_time", "sensitivities", "linearize", "feedforward"]
+STUDIES = ["solve", "steady_state", "time_to_target", "sweep", "optimize", "min_time", "sensitivities", "linearize",
+           "feedforward"]
 
 
 def _file_sentence(section: str, key: str, value: float) -> str:
