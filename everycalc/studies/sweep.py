@@ -13,9 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from ..simulate import BatchRuns, Simulator, batch_applies, steady_state
-from .design import Axis
+from .design import Axis, checked, parameters
 
 BLOCK = 256             # batch columns between two progress reports
 
@@ -67,7 +68,7 @@ class Sweep:
         slow = np.flatnonzero(~fast)
         for count, j in enumerate(slow):
             tr = self.sim.run(P[:, j])
-            ss = steady_state(self.mech, P[:, j], ev=self.sim.ev)
+            ss = steady_state(self.mech, p=P[:, j], _ev=self.sim.ev)
             if tr.reached:
                 out["time_to_target"][j] = tr.time_to_target
             else:
@@ -85,26 +86,65 @@ class Sweep:
 @dataclass
 class SweepResult:
     """A grid of one or two parameters: each figure has the grid's shape, [i][j] the
-    i-th value of the first axis and the j-th of the second; NaN where the target
-    is not reached.  ``best``: the fastest point, or None if none reaches."""
-    axes: list[Axis]
+    i-th value of the first axis and the j-th of the second; NaN where the target is
+    not reached (``reached`` False there, ``reasons`` says why) or a figure does not
+    exist (no running speed).  Figures (``Columns.FIGURES``), SI: time_to_target [s],
+    loaded_speed and final_speed [m/s or rad/s], peak_current [A per motor],
+    peak_supply_current [A, battery total], min_bus_voltage [V]."""
+    axes: list[Axis]                # the varied parameters and their values, SI in the names given
     figures: dict[str, np.ndarray]
-    reached: np.ndarray
-    reasons: np.ndarray
-    best: dict | None
-    batched: int
+    reached: np.ndarray             # bool, the grid's shape
+    reasons: np.ndarray             # why a point does not reach (None where it does), the grid's shape
+    best: dict | None               # the fastest point (each axis's value, time_to_target [s], index), or None
+    batched: int                    # points the batch path computed (the rest solved one by one)
 
 
-def sweep(mech: Mechanism, axes: list[Axis], progress=None, sweeper: Sweep | None = None) -> SweepResult:
-    """Figures over the grid of ``axes`` (one or two; values SI, see design.parse_axis),
-    every other parameter at the file's value."""
+def _check_grid(dae, axes: list[Axis], base: np.ndarray, rows: list[int], placed) -> None:
+    """Every value of the grid as a file's would be, in a few checks rather than one a
+    point (a sweep's point costs microseconds): a range is an interval, so each axis's
+    ends decide, in the axis's name (the file's sentence); a whole number is checked
+    value by value; and an order two parameters must keep (the free current below the
+    stall current), each axis moving one of them, is at its tightest on a corner of the
+    grid, checked with the overrides in place."""
+    ends = []
+    for a in axes:
+        values = np.asarray(a.values, dtype=float)
+        if values.ndim != 1 or len(values) == 0:
+            raise EveryCalcError(f"the axis {a.name} needs its values as a list of one number or more.")
+        whole = getattr(dae.p_checks.get(dae.resolve(a.name)[0]), "check", None) == "count"
+        lo, hi = np.min(values), np.max(values)
+        for v in np.unique(values) if whole else (lo, hi):
+            checked(dae, a.name, v)
+        ends.append((lo, hi))
+    for corner in itertools.product(*ends):
+        q = base.copy()
+        for row, (_, scale), v in zip(rows, placed, corner):
+            q[row] = scale * v
+        dae.checked(q)
+
+
+def sweep(mech: Mechanism, axes: list[Axis], progress=None, *, sweeper: Sweep | None = None,
+          p: np.ndarray | None = None, **overrides: float) -> SweepResult:
+    """Figures over the grid of ``axes`` (one or two; values SI, in their names' terms,
+    see design.parse_axis), each value checked as in a mechanism file, every other
+    parameter at the file's value with ``overrides`` by name (checked the same way;
+    ``p``: a vector a study already made with ``dae.parameters``).
+    ``progress(done, total)`` is called as points complete."""
     sweeper = sweeper or Sweep(mech)
     dae = mech.dae
     shape = tuple(len(a.values) for a in axes)
-    base = dae.parameters()
-    P = np.repeat(base[:, None], int(np.prod(shape)), axis=1)
+    base = parameters(dae, p, overrides)
     placed = [dae.resolve(a.name) for a in axes]  # (parameter, scale): a diameter is twice the radius
-    rows = [dae.p_names.index(param) for param, _ in placed]
+    swept = [param for param, _ in placed]
+    if len(set(swept)) != len(swept):
+        raise EveryCalcError(f"the axes {', '.join(a.name for a in axes)} set one parameter twice; "
+                             "give two different parameters.")
+    for name in overrides:
+        if dae.resolve(name)[0] in swept:
+            raise EveryCalcError(f"{name} is set by an axis of the sweep; drop the override or the axis.")
+    rows = [dae.p_names.index(param) for param in swept]
+    _check_grid(dae, axes, base, rows, placed)
+    P = np.repeat(base[:, None], int(np.prod(shape)), axis=1)
     for col, point in enumerate(itertools.product(*(a.values for a in axes))):
         for row, (_, scale), v in zip(rows, placed, point):
             P[row, col] = scale * v
