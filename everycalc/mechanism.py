@@ -6,6 +6,7 @@ range it needs.  Every problem is one EveryCalcError sentence.
 """
 from __future__ import annotations
 
+import copy
 import difflib
 import math
 from dataclasses import dataclass, field
@@ -91,6 +92,8 @@ class Mechanism:
     supply_current: str = "controller.i_bus"
     bus_voltage: str = "controller.v_bus"
     _dae: Dae | None = None
+    # (data, si) it was built from, for worker processes to build it again (studies/sweep_workers.py)
+    source: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
     def dae(self) -> Dae:
@@ -109,8 +112,11 @@ class Mechanism:
         """A mechanism from a file's data (sections of keys), with a file's rules: a
         quantity with a dimension needs its unit (``"2 in"``).  ``si=True`` is the path
         for code that builds the data in SI numbers: there a bare number is SI."""
+        source = (copy.deepcopy(data), si)
         spec, written = _read(data, si)
-        return (_build_linear if spec[""]["kind"] == "linear" else _build_rotary)(spec, written)
+        mech = (_build_linear if spec[""]["kind"] == "linear" else _build_rotary)(spec, written)
+        mech.source = source
+        return mech
 
     # -- names --------------------------------------------------------------------
     def resolve(self, name: str) -> tuple[str, float]:

@@ -5,19 +5,55 @@ Every point is the single solve's answer (``Simulator.run`` and the steady
 state's loaded speed): where the batch path applies (batch/runs.py: dynamics
 independent of position) it computes the points many at a time and hands back
 those it does not follow exactly; the rest are solved one by one.
+
+The points go in fixed chunks (BLOCK columns where the batch path applies, SOLO
+otherwise: the same chunks whatever the number of processes), computed by this
+process and, for large sweeps or when asked, by worker processes beside it
+(sweep_workers.py); so ``jobs=1`` and ``jobs=4`` give the same figures, exactly.
 """
 from __future__ import annotations
 
 import itertools
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from ..simulate import BatchRuns, Simulator, batch_applies, steady_state
 from .design import Axis
 
-BLOCK = 256             # batch columns between two progress reports
+BLOCK = 256             # batch columns in a chunk (and between two progress reports)
+SOLO = 8                # points in a chunk solved one by one
+# The default (every core) starts workers only for a sweep estimated at WORTH seconds of
+# work or more, twice a worker's start-up (~0.5 s: Python, numpy, CasADi, the mechanism):
+# at about BATCH_POINT s a point on the batch path and SOLVE_POINT one by one, that is
+# 2,000 points of a batch-path mechanism or 200 of another.
+WORTH, BATCH_POINT, SOLVE_POINT = 1.0, 0.5e-3, 5e-3
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:   # not on Linux
+        return os.cpu_count() or 1
+
+
+def check_jobs(jobs) -> int | None:
+    """``jobs`` as given (None: every core, for large sweeps), checked: a whole number from 1."""
+    if jobs is None:
+        return None
+    if isinstance(jobs, str):
+        try:
+            jobs = int(jobs.strip())
+        except ValueError:
+            raise EveryCalcError(f"--jobs must be a whole number of processes from 1, such as --jobs 2; "
+                                 f"got {jobs!r}.") from None
+    if isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs < 1:
+        raise EveryCalcError(f"--jobs must be a whole number of processes from 1, such as --jobs 2; got {jobs!r}.")
+    return int(jobs)
 
 
 @dataclass
@@ -42,27 +78,69 @@ class Columns:
 class Sweep:
     """Runs of one mechanism at many parameter vectors; its solvers are built once."""
 
-    def __init__(self, mech: Mechanism, compile: bool | str = True):
+    def __init__(self, mech: Mechanism, compile: bool | str = True, jobs: int | None = None):
         """``compile``: True compiles the batch path's functions (once; then from the
-        on-disk cache), "cached" uses them compiled only if the cache has them, False never."""
+        on-disk cache), "cached" uses them compiled only if the cache has them, False never.
+        ``jobs``: processes at most, this one included; None every core, for sweeps worth
+        it (see WORTH); 1 this process alone.  Workers start at the first sweep that uses
+        them and stay until ``close()`` or the Sweep is collected."""
         self.mech, self.sim = mech, Simulator(mech)
         self.batch = BatchRuns(mech, compile) if batch_applies(mech, self.sim.in_distance) else None
+        self.compile, self.jobs, self.workers = compile, check_jobs(jobs), None
 
     def columns(self, P: np.ndarray, progress=None) -> Columns:
         """Figures for the parameter columns of P (n_p x N, ``dae.parameters()`` each);
         ``progress(done, total)`` is called as points complete."""
         P = np.asarray(P, dtype=float)
         n = P.shape[1]
+        size = BLOCK if self.batch is not None else SOLO
+        chunks = [P[:, lo:lo + size] for lo in range(0, n, size)]
+        count = self._processes(n, len(chunks))
+        if count > 1:
+            if self.workers is None or len(self.workers.workers) < count - 1:
+                from .sweep_workers import Workers
+                if self.workers is not None:
+                    self.workers.close()
+                self.workers = Workers(self.mech, self.compile, count - 1)
+            parts = self.workers.run(chunks, self.chunk, progress and (lambda done: progress(done, n)))
+        else:
+            parts, done = [], 0
+            for c in chunks:
+                parts.append(self.chunk(c, progress and (lambda k: progress(done + k, n))))
+                done += c.shape[1]
+        return Columns(**{k: np.concatenate([getattr(c, k) for c in parts]) if parts else np.zeros(0)
+                          for k in Columns.FIGURES + ("reached", "fast")},
+                       reasons=[r for c in parts for r in c.reasons], notes=[m for c in parts for m in c.notes])
+
+    def _processes(self, n: int, chunks: int) -> int:
+        """How many processes compute this sweep: one unless it has two chunks or more, and
+        (with the default jobs) enough work to repay a worker's start, or workers already up."""
+        if self.mech.source is None or chunks < 2:   # a Mechanism built by hand: no file data to rebuild it from
+            return 1
+        if self.jobs is not None:
+            return min(self.jobs, chunks)
+        if self.workers is None and n * (BATCH_POINT if self.batch is not None else SOLVE_POINT) < WORTH:
+            return 1
+        return min(cores(), chunks)
+
+    def close(self) -> None:
+        """Ends the worker processes, if any (they end with this process anyway)."""
+        if self.workers is not None:
+            self.workers.close()
+            self.workers = None
+
+    def chunk(self, P: np.ndarray, progress=None) -> Columns:
+        """Figures for one chunk of columns, in this process; ``progress(done)`` within it."""
+        n = P.shape[1]
         out = {k: np.full(n, np.nan) for k in Columns.FIGURES}
         fast = np.zeros(n, bool)
         if self.batch is not None:
-            for lo in range(0, n, BLOCK):
-                b = self.batch(P[:, lo:lo + BLOCK])
-                fast[lo:lo + BLOCK] = b.fast
-                for k in Columns.FIGURES:
-                    out[k][lo:lo + BLOCK] = getattr(b, k)
-                if progress:
-                    progress(min(lo + BLOCK, n) * 0.9, n)
+            b = self.batch(P)
+            fast[:] = b.fast
+            for k in Columns.FIGURES:
+                out[k][:] = getattr(b, k)
+            if progress:
+                progress(n * 0.9)
         reasons, notes = [None] * n, [[] for _ in range(n)]
         slow = np.flatnonzero(~fast)
         for count, j in enumerate(slow):
@@ -77,7 +155,7 @@ class Sweep:
             out["loaded_speed"][j] = np.nan if ss.loaded_speed is None else ss.loaded_speed
             notes[j] = list(tr.notes)
             if progress:
-                progress(n - len(slow) + count + 1, n)
+                progress(n - len(slow) + count + 1)
         reached = np.isfinite(out["time_to_target"])
         return Columns(reached=reached, fast=fast, reasons=reasons, notes=notes, **out)
 
@@ -95,10 +173,14 @@ class SweepResult:
     batched: int
 
 
-def sweep(mech: Mechanism, axes: list[Axis], progress=None, sweeper: Sweep | None = None) -> SweepResult:
+def sweep(mech: Mechanism, axes: list[Axis], progress=None, sweeper: Sweep | None = None,
+          jobs: int | None = None) -> SweepResult:
     """Figures over the grid of ``axes`` (one or two; values SI, see design.parse_axis),
-    every other parameter at the file's value."""
-    sweeper = sweeper or Sweep(mech)
+    every other parameter at the file's value.  ``jobs``: processes at most (None: every
+    core, for sweeps worth it; 1: this process alone), see ``Sweep``."""
+    jobs = check_jobs(jobs)
+    own = sweeper is None
+    sweeper = sweeper or Sweep(mech, jobs=jobs)
     dae = mech.dae
     shape = tuple(len(a.values) for a in axes)
     base = dae.parameters()
@@ -108,7 +190,11 @@ def sweep(mech: Mechanism, axes: list[Axis], progress=None, sweeper: Sweep | Non
     for col, point in enumerate(itertools.product(*(a.values for a in axes))):
         for row, (_, scale), v in zip(rows, placed, point):
             P[row, col] = scale * v
-    cols = sweeper.columns(P, progress)
+    try:
+        cols = sweeper.columns(P, progress)
+    finally:
+        if own:
+            sweeper.close()
     figures = {k: getattr(cols, k).reshape(shape) for k in Columns.FIGURES}
     best = None
     if cols.reached.any():

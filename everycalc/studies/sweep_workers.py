@@ -1,0 +1,201 @@
+"""Worker processes for a sweep: fresh interpreters (``python -m
+everycalc.studies.sweep_workers``), never forks, since CasADi's objects do not
+survive a fork reliably; each builds the mechanism once from the data it was
+built from (``Mechanism.source``) and then computes chunks of parameter columns.
+
+Plain subprocesses talking pickles over their own pipes, rather than
+``multiprocessing``: that would run the caller's main script again in every
+worker (its spawn start method imports ``__main__``), and a script without an
+``if __name__ == "__main__"`` guard would start its sweep a second time there.
+
+The calling process computes chunks too: the workers and it take the next chunk
+from one counter, so a worker still starting takes none, and a chunk's figures
+are the same whoever computes it (a chunk is the same columns in every case).
+A worker that fails or dies hands its chunk back to the caller, which computes
+it, so an error is raised exactly as in one process.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import threading
+import weakref
+from pathlib import Path
+
+
+def fingerprint(mech) -> tuple:
+    """What a rebuilt mechanism must share with the caller's for its figures to be the same."""
+    dae = mech.dae
+    return (mech.kind, mech.name, tuple(dae.p_names), tuple(dae.x_names), tuple(dae.z_names),
+            mech.target.kind, mech.target.value, mech.position, mech.speed, mech.effort)
+
+
+class _Call:
+    """One ``Workers.run``: the chunks, who took which, the results in."""
+
+    def __init__(self, chunks):
+        self.chunks, self.next, self.out, self.handed_back = chunks, 0, {}, []
+        self.lock = threading.Condition()
+
+    def take(self):
+        with self.lock:
+            if self.next >= len(self.chunks):
+                return None
+            self.next += 1
+            return self.next - 1
+
+    def put(self, i, result):
+        with self.lock:
+            if result is None:
+                self.handed_back.append(i)
+            else:
+                self.out[i] = result
+            self.lock.notify_all()
+
+
+class _Worker:
+    """One worker process and the thread in this process that feeds it."""
+
+    def __init__(self, source, compile, expected):
+        parent_r, child_w = os.pipe()
+        child_r, parent_w = os.pipe()
+        root = str(Path(__file__).resolve().parents[2])  # the everycalc this process runs, first on the path
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+        self.proc = subprocess.Popen([sys.executable, "-m", "everycalc.studies.sweep_workers", str(child_r),
+                                      str(child_w)], pass_fds=(child_r, child_w), stdin=subprocess.DEVNULL,
+                                     stdout=subprocess.DEVNULL, env=env)
+        os.close(child_r), os.close(child_w)
+        self.send, self.recv = os.fdopen(parent_w, "wb"), os.fdopen(parent_r, "rb")
+        pickle.dump((source, compile, expected), self.send)
+        self.send.flush()
+        self.calls, self.alive = [], True
+        self.wake = threading.Condition()
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self):
+        try:
+            if pickle.load(self.recv) != "ready":   # a mechanism that did not rebuild the same: no chunks
+                raise EOFError
+            while True:
+                with self.wake:
+                    while not self.calls:
+                        self.wake.wait()
+                    call = self.calls.pop(0)
+                if call is None:
+                    break
+                while (i := call.take()) is not None:
+                    try:
+                        pickle.dump(call.chunks[i], self.send)
+                        self.send.flush()
+                        call.put(i, pickle.load(self.recv))
+                    except BaseException:
+                        call.put(i, None)
+                        raise
+        except Exception:   # the process ended or cannot be read: its chunks are the caller's
+            pass
+        finally:
+            self.alive = False
+            self.close()
+
+    def give(self, call):
+        with self.wake:
+            self.calls.append(call)
+            self.wake.notify()
+
+    def close(self):
+        for f in (self.send, self.recv):
+            try:
+                f.close()
+            except OSError:
+                pass
+
+
+class Workers:
+    """``count`` worker processes for one mechanism, kept for the Sweep's lifetime."""
+
+    def __init__(self, mech, compile, count: int):
+        expected = fingerprint(mech)
+        self.workers = [_Worker(mech.source, compile, expected) for _ in range(count)]
+        weakref.finalize(self, Workers._stop, self.workers)
+
+    def run(self, chunks, compute, progress=None):
+        """``compute(chunk)`` of every chunk, in order; the workers and this process share them."""
+        call = _Call(chunks)
+        live = [w for w in self.workers if w.alive]
+        for w in live:
+            w.give(call)
+        while True:
+            i = call.take()
+            if i is None:
+                with call.lock:
+                    if call.handed_back:
+                        i = call.handed_back.pop(0)
+                    elif len(call.out) == len(chunks):
+                        break
+                    elif not any(w.alive for w in live):   # every worker gone: what they held, here
+                        held = [j for j in range(len(chunks)) if j not in call.out]
+                        call.handed_back.extend(held)
+                        continue
+                    else:
+                        call.lock.wait(0.5)
+                        if progress:
+                            progress(sum(_points(call.chunks[j]) for j in call.out))
+                        continue
+            result = compute(chunks[i])
+            with call.lock:
+                call.out.setdefault(i, result)
+            if progress:
+                progress(sum(_points(call.chunks[j]) for j in call.out))
+        return [call.out[i] for i in range(len(chunks))]
+
+    def close(self):
+        Workers._stop(self.workers)
+
+    @staticmethod
+    def _stop(workers):
+        for w in workers:
+            w.give(None)
+            w.close()
+            if w.proc.poll() is None:
+                w.proc.terminate()
+            try:
+                w.proc.wait(2)
+            except subprocess.TimeoutExpired:
+                w.proc.kill()
+
+
+def _points(chunk) -> int:
+    return chunk.shape[1]
+
+
+def main(read_fd: int, write_fd: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the caller's; it ends the workers
+    recv, send = os.fdopen(read_fd, "rb"), os.fdopen(write_fd, "wb")
+    (data, si), compile, expected = pickle.load(recv)
+    from ..mechanism import Mechanism
+    from .sweep import Sweep
+    mech = Mechanism.from_dict(data, si=si)
+    same = fingerprint(mech) == expected
+    pickle.dump("ready" if same else "different", send)
+    send.flush()
+    if not same:
+        return
+    sweeper = Sweep(mech, compile, jobs=1)
+    while True:
+        try:
+            P = pickle.load(recv)
+        except EOFError:
+            return
+        try:
+            result = sweeper.chunk(P)
+        except Exception:
+            result = None   # the caller computes this chunk itself and raises what it raises
+        pickle.dump(result, send)
+        send.flush()
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]), int(sys.argv[2]))
