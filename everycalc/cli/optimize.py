@@ -7,6 +7,7 @@ import sys
 
 from ..output import figure_suffixes
 from .common import check_output_path, native_stderr_quiet
+from .sweep import add_jobs
 
 
 def add_parser(sub):
@@ -23,6 +24,7 @@ def add_parser(sub):
     p.add_argument("--min-time", action="store_true", help="the minimum-time rest-to-rest motion instead")
     p.add_argument("--json", action="store_true", help="print SI figures as JSON")
     p.add_argument("--plot", metavar="FIGURE", help="with --min-time: write the trajectories (.png, .svg, .pdf, ...)")
+    add_jobs(p)
     return p
 
 
@@ -31,6 +33,9 @@ def run(args) -> int:
     from ..errors import EveryCalcError
     from ..report_studies import clean, min_time_table, optimum_table, plot_min_time
     from ..studies.design import parse_range
+    from ..studies.sweep import check_jobs
+
+    jobs = check_jobs(args.jobs)
 
     if args.plot:
         if not args.min_time:
@@ -56,6 +61,6 @@ def run(args) -> int:
         r = parse_range(mech.dae, text)
         bounds[r.name] = (r.lo, r.hi)
     with native_stderr_quiet():
-        result = optimize(mech, args.vary, bounds)
+        result = optimize(mech, args.vary, bounds, jobs=jobs)
     print(json.dumps(clean(result.as_dict()), indent=2) if args.json else optimum_table(mech, result))
     return 0

@@ -23,7 +23,16 @@ def add_parser(sub):
     p.add_argument("--json", action="store_true", help="print SI figures as JSON")
     p.add_argument("--csv", metavar="OUT", help="also write one row per point to OUT (.csv)")
     p.add_argument("--plot", metavar="FIGURE", help="also write the time to target against the grid (.png, .svg, .pdf, ...)")
+    add_jobs(p)
     return p
+
+
+def add_jobs(p):
+    """``--jobs N``, for sweep and optimize's coarse grid (studies/sweep.py: WORTH)."""
+    p.add_argument("--jobs", metavar="N", help="processes to compute the points, this one included "
+                   "(default: every core, with worker processes only for grids of about a second's "
+                   "work or more, 2,000 points of a mechanism on the batch path or 200 of another; "
+                   "--jobs 1: this process alone); the figures are the same for any N")
 
 
 class Progress:
@@ -58,8 +67,9 @@ def run(args) -> int:
     from ..errors import EveryCalcError
     from ..report_studies import plot_sweep, sweep_json, sweep_table, write_sweep_csv
     from ..studies.design import parse_axis
-    from ..studies.sweep import sweep
+    from ..studies.sweep import check_jobs, sweep
 
+    jobs = check_jobs(args.jobs)
     if not args.vary or len(args.vary) > 2:
         raise EveryCalcError("give one or two --vary NAME=START:STOP:COUNT, such as --vary gearbox.ratio=20:300:50.")
     if args.csv:
@@ -75,7 +85,7 @@ def run(args) -> int:
     progress = Progress()
     try:
         with native_stderr_quiet():
-            result = sweep(mech, axes, progress)
+            result = sweep(mech, axes, progress, jobs=jobs)
     finally:
         progress.close()
     print(json.dumps(sweep_json(mech, result), indent=2) if args.json else sweep_table(mech, result))

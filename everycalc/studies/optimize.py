@@ -163,11 +163,12 @@ class _Objective:
 
 
 def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, float]] | None = None,
-             sweeper: Sweep | None = None) -> Optimum:
+             sweeper: Sweep | None = None, jobs: int | None = None) -> Optimum:
     """Minimise the time to target over the parameters ``vary`` (``everycalc inspect``'s
     names, or the file's keys for them: drive.diameter, controller.stator_current_limit)
     within ``bounds`` (SI (low, high) by name; a decade either side of the
-    file's value for any not given).  Returns the best values, the time there, the
+    file's value for any not given); ``jobs``: processes for the coarse grid (see
+    ``Sweep``).  Returns the best values, the time there, the
     file's values and time, which parameters end on a bound, and any ridge."""
     dae = mech.dae
     if not vary:
@@ -191,7 +192,7 @@ def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, fl
     index = [dae.p_names.index(p) for p in params]
     factor = np.array([scale for _, scale in placed])
     base = dae.parameters()
-    sweeper = sweeper or Sweep(mech, compile="cached")  # a coarse grid does not wait for gcc
+    sweeper = sweeper or Sweep(mech, compile="cached", jobs=jobs)  # a coarse grid does not wait for gcc
     td = TimeDerivative(mech)
     tr0 = sweeper.sim.run(base)
     baseline = {n: float(base[i] / f) for n, i, f in zip(vary, index, factor)} | {

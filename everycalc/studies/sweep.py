@@ -97,11 +97,7 @@ class Sweep:
         chunks = [P[:, lo:lo + size] for lo in range(0, n, size)]
         count = self._processes(n, len(chunks))
         if count > 1:
-            if self.workers is None or len(self.workers.workers) < count - 1:
-                from .sweep_workers import Workers
-                if self.workers is not None:
-                    self.workers.close()
-                self.workers = Workers(self.mech, self.compile, count - 1)
+            self._start(count)
             parts = self.workers.run(chunks, self.chunk, progress and (lambda done: progress(done, n)))
         else:
             parts, done = [], 0
@@ -122,6 +118,23 @@ class Sweep:
         if self.workers is None and n * (BATCH_POINT if self.batch is not None else SOLVE_POINT) < WORTH:
             return 1
         return min(cores(), chunks)
+
+    def _start(self, count: int) -> None:
+        if self.workers is None or len(self.workers.workers) < count - 1:
+            from .sweep_workers import Workers
+            if self.workers is not None:
+                self.workers.close()
+            self.workers = Workers(self.mech, self.compile, count - 1)
+
+    def start(self, processes: int | None = None) -> int:
+        """Starts the workers now, for ``processes`` in all (default ``jobs``, else every
+        core), and waits until they are ready (to time sweeps without their start-up);
+        returns how many workers are up (0 for a Mechanism without ``source``)."""
+        count = processes or self.jobs or cores()
+        if self.mech.source is None or count < 2:
+            return 0
+        self._start(count)
+        return self.workers.wait()
 
     def close(self) -> None:
         """Ends the worker processes, if any (they end with this process anyway)."""

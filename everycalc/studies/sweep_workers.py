@@ -38,6 +38,7 @@ class _Call:
 
     def __init__(self, chunks):
         self.chunks, self.next, self.out, self.handed_back = chunks, 0, {}, []
+        self.by_workers = 0     # chunks the workers computed
         self.lock = threading.Condition()
 
     def take(self):
@@ -51,8 +52,9 @@ class _Call:
         with self.lock:
             if result is None:
                 self.handed_back.append(i)
-            else:
+            elif i not in self.out:
                 self.out[i] = result
+                self.by_workers += 1
             self.lock.notify_all()
 
 
@@ -71,7 +73,7 @@ class _Worker:
         self.send, self.recv = os.fdopen(parent_w, "wb"), os.fdopen(parent_r, "rb")
         pickle.dump((source, compile, expected), self.send)
         self.send.flush()
-        self.calls, self.alive = [], True
+        self.calls, self.alive, self.ready = [], True, threading.Event()
         self.wake = threading.Condition()
         threading.Thread(target=self._serve, daemon=True).start()
 
@@ -79,6 +81,7 @@ class _Worker:
         try:
             if pickle.load(self.recv) != "ready":   # a mechanism that did not rebuild the same: no chunks
                 raise EOFError
+            self.ready.set()
             while True:
                 with self.wake:
                     while not self.calls:
@@ -98,6 +101,7 @@ class _Worker:
             pass
         finally:
             self.alive = False
+            self.ready.set()
             self.close()
 
     def give(self, call):
@@ -119,7 +123,14 @@ class Workers:
     def __init__(self, mech, compile, count: int):
         expected = fingerprint(mech)
         self.workers = [_Worker(mech.source, compile, expected) for _ in range(count)]
+        self.last_by_workers = 0    # chunks of the last run the workers computed
         weakref.finalize(self, Workers._stop, self.workers)
+
+    def wait(self, timeout: float = 60.0) -> int:
+        """Waits until every worker is ready or gone; how many are ready."""
+        for w in self.workers:
+            w.ready.wait(timeout)
+        return sum(w.alive and w.ready.is_set() for w in self.workers)
 
     def run(self, chunks, compute, progress=None):
         """``compute(chunk)`` of every chunk, in order; the workers and this process share them."""
@@ -149,6 +160,7 @@ class Workers:
                 call.out.setdefault(i, result)
             if progress:
                 progress(sum(_points(call.chunks[j]) for j in call.out))
+        self.last_by_workers = call.by_workers
         return [call.out[i] for i in range(len(chunks))]
 
     def close(self):

@@ -1,0 +1,103 @@
+"""Sweeps on several processes (studies/sweep.py, sweep_workers.py): the figures are
+one process's, exactly, point for point; the progress counts the workers' points;
+without a C compiler it still works; a bad --jobs is one line and exit 2.
+
+Each test starts one worker (~0.4 s) and waits until it is ready, so that it
+computes chunks here rather than the calling process doing them all first."""
+import numpy as np
+import pytest
+
+import everycalc
+from everycalc.cli import main
+from everycalc.errors import EveryCalcError
+from everycalc.studies.sweep import BLOCK, Sweep, check_jobs, sweep
+from everycalc.studies.design import Axis
+from tests.conftest import MODELS
+from tests.integration.test_optimize import case_b_time
+
+CASE_B, ARM = MODELS / "case_b_elevator.toml", MODELS / "arm_neo.toml"
+
+
+def _columns(mech, values):
+    P = np.repeat(mech.dae.parameters()[:, None], len(values), axis=1)
+    P[mech.dae.p_names.index("gearbox.ratio")] = values
+    return P
+
+
+def _same(a, b):
+    for k in a.FIGURES + ("reached", "fast"):
+        x, y = getattr(a, k), getattr(b, k)
+        assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True), k   # exact, NaN where NaN
+    assert a.reasons == b.reasons and a.notes == b.notes
+
+
+def _on_two(mech, P):
+    """Columns of P by this process and one worker, with the progress it reported."""
+    sweeper = Sweep(mech, jobs=2)
+    try:
+        assert sweeper.start() == 1
+        calls = []
+        cols = sweeper.columns(P, lambda done, total: calls.append((done, total)))
+        assert sweeper.workers.last_by_workers >= 1   # the worker did compute some of it
+    finally:
+        sweeper.close()
+    return cols, calls
+
+
+def test_two_processes_give_one_process_figures_exactly():
+    """Case B on the batch path, two chunks; ratios from 45, below 50.6 of which the motor
+    cannot lift (F r / (eta T_stall): the single solve's reasons), and the reached points
+    on the closed form."""
+    mech = everycalc.load(CASE_B)
+    ratios = np.linspace(45, 300, BLOCK + 44)
+    P = _columns(mech, ratios)
+    one = Sweep(mech, jobs=1).columns(P)
+    two, calls = _on_two(mech, P)
+    _same(one, two)
+    assert np.array_equal(two.reached, ratios > 50.6)
+    assert all(r for r, ok in zip(two.reasons, two.reached) if not ok)
+    exact = np.array([case_b_time(g) for g in ratios[two.reached]])
+    assert np.max(np.abs(two.time_to_target[two.reached] / exact - 1)) < 1e-9
+    n = len(ratios)
+    done = [d for d, _ in calls]
+    assert calls[-1] == (n, n) and done == sorted(done) and all(t == n for _, t in calls)
+
+
+def test_single_solved_points_on_two_processes_and_without_a_compiler(monkeypatch, tmp_path):
+    """The arm (no batch path: every point a single solve, in chunks of SOLO) with no C
+    compiler and an empty compile cache, in this process and in the worker (it inherits
+    the environment): IDAS alone, the same figures as one process."""
+    monkeypatch.setenv("CC", "/nonexistent")
+    monkeypatch.setenv("EVERYCALC_CACHE", str(tmp_path))
+    mech = everycalc.load(ARM)
+    P = _columns(mech, np.linspace(30, 90, 10))
+    one = Sweep(mech, jobs=1)
+    assert one.batch is None
+    two, _ = _on_two(mech, P)
+    _same(one.columns(P), two)
+    assert two.reached.all()
+    assert not list(tmp_path.iterdir())   # nothing was compiled
+
+
+def test_small_sweeps_stay_in_this_process_by_default():
+    mech = everycalc.load(CASE_B)
+    sweeper = Sweep(mech)
+    r = sweep(mech, [Axis("gearbox.ratio", np.linspace(60, 150, 600))], sweeper=sweeper)
+    assert sweeper.workers is None and r.reached.all()   # 600 points: under a second's work
+
+
+@pytest.mark.parametrize("bad", ["0", "-1", "x", "1.5", ""])
+def test_bad_jobs_is_one_line_exit_2(bad, capsys):
+    for command in (["sweep", str(CASE_B), "--vary", "gearbox.ratio=60:150:3"],
+                    ["optimize", str(CASE_B), "--vary", "gearbox.ratio"]):
+        assert main(command + ["--jobs", bad]) == 2
+        out, err = capsys.readouterr()
+        assert out == "" and len(err.splitlines()) == 1 and "--jobs" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("bad", [0, -2, 2.0, True, "two"])
+def test_bad_jobs_in_python(bad):
+    with pytest.raises(EveryCalcError, match="--jobs"):
+        check_jobs(bad)
+    with pytest.raises(EveryCalcError, match="--jobs"):
+        sweep(everycalc.load(CASE_B), [Axis("gearbox.ratio", np.array([60.0]))], jobs=bad)
