@@ -205,8 +205,11 @@ def main(read_fd: int, write_fd: int) -> None:
             result = sweeper.chunk(P)
         except Exception:
             result = None   # the caller computes this chunk itself and raises what it raises
-        pickle.dump(result, send)
-        send.flush()
+        try:
+            pickle.dump(result, send)
+            send.flush()
+        except OSError:   # the caller has gone (it ended, or was killed): so does the worker
+            return
 
 
 if __name__ == "__main__":
