@@ -96,8 +96,7 @@ class Sweep:
         size = BLOCK if self.batch is not None else SOLO
         chunks = [P[:, lo:lo + size] for lo in range(0, n, size)]
         count = self._processes(n, len(chunks))
-        if count > 1:
-            self._start(count)
+        if count > 1 and self._start(count):
             parts = self.workers.run(chunks, self.chunk, progress and (lambda done: progress(done, n)))
         else:
             parts, done = [], 0
@@ -119,12 +118,16 @@ class Sweep:
             return 1
         return min(cores(), chunks)
 
-    def _start(self, count: int) -> None:
+    def _start(self, count: int) -> bool:
+        """Whether ``count - 1`` workers (or more) are up or starting, starting them if not."""
         if self.workers is None or len(self.workers.workers) < count - 1:
             from .sweep_workers import Workers
-            if self.workers is not None:
-                self.workers.close()
-            self.workers = Workers(self.mech, self.compile, count - 1)
+            self.close()
+            try:
+                self.workers = Workers(self.mech, self.compile, count - 1)
+            except OSError:   # no process to be had (a limit on them): this one computes it all
+                return False
+        return True
 
     def start(self, processes: int | None = None) -> int:
         """Starts the workers now, for ``processes`` in all (default ``jobs``, else every
@@ -133,8 +136,7 @@ class Sweep:
         count = processes or self.jobs or cores()
         if self.mech.source is None or count < 2:
             return 0
-        self._start(count)
-        return self.workers.wait()
+        return self.workers.wait() if self._start(count) else 0
 
     def close(self) -> None:
         """Ends the worker processes, if any (they end with this process anyway)."""

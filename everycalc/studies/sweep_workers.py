@@ -122,7 +122,13 @@ class Workers:
 
     def __init__(self, mech, compile, count: int):
         expected = fingerprint(mech)
-        self.workers = [_Worker(mech.source, compile, expected) for _ in range(count)]
+        self.workers = []
+        try:
+            for _ in range(count):
+                self.workers.append(_Worker(mech.source, compile, expected))
+        except OSError:
+            Workers._stop(self.workers)
+            raise
         self.last_by_workers = 0    # chunks of the last run the workers computed
         weakref.finalize(self, Workers._stop, self.workers)
 
@@ -155,11 +161,16 @@ class Workers:
                         if progress:
                             progress(sum(_points(call.chunks[j]) for j in call.out))
                         continue
-            result = compute(chunks[i])
+            try:
+                result = compute(chunks[i])
+            except BaseException:
+                with call.lock:
+                    call.next = len(chunks)   # the workers take no more of a sweep that has failed
+                raise
             with call.lock:
                 call.out.setdefault(i, result)
-            if progress:
-                progress(sum(_points(call.chunks[j]) for j in call.out))
+                if progress:
+                    progress(sum(_points(call.chunks[j]) for j in call.out))
         self.last_by_workers = call.by_workers
         return [call.out[i] for i in range(len(chunks))]
 

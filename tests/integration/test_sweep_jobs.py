@@ -31,14 +31,17 @@ def _same(a, b):
     assert a.reasons == b.reasons and a.notes == b.notes
 
 
-def _on_two(mech, P):
-    """Columns of P by this process and one worker, with the progress it reported."""
+def _on_two(mech, P, then=None):
+    """Columns of P by this process and one worker, with the progress it reported;
+    ``then(sweeper)`` before the worker is closed."""
     sweeper = Sweep(mech, jobs=2)
     try:
         assert sweeper.start() == 1
         calls = []
         cols = sweeper.columns(P, lambda done, total: calls.append((done, total)))
         assert sweeper.workers.last_by_workers >= 1   # the worker did compute some of it
+        if then:
+            then(sweeper)
     finally:
         sweeper.close()
     return cols, calls
@@ -66,15 +69,23 @@ def test_two_processes_give_one_process_figures_exactly():
 def test_single_solved_points_on_two_processes_and_without_a_compiler(monkeypatch, tmp_path):
     """The arm (no batch path: every point a single solve, in chunks of SOLO) with no C
     compiler and an empty compile cache, in this process and in the worker (it inherits
-    the environment): IDAS alone, the same figures as one process."""
+    the environment): IDAS alone, the same figures as one process; and again once the
+    worker has been killed."""
     monkeypatch.setenv("CC", "/nonexistent")
     monkeypatch.setenv("EVERYCALC_CACHE", str(tmp_path))
     mech = everycalc.load(ARM)
     P = _columns(mech, np.linspace(30, 90, 10))
     one = Sweep(mech, jobs=1)
     assert one.batch is None
-    two, _ = _on_two(mech, P)
-    _same(one.columns(P), two)
+    alone = one.columns(P)
+
+    def worker_killed(sweeper):   # its chunks fall to this process: the same figures again
+        sweeper.workers.workers[0].proc.kill()
+        sweeper.workers.workers[0].proc.wait()
+        _same(alone, sweeper.columns(P))
+        assert sweeper.workers.last_by_workers == 0
+    two, _ = _on_two(mech, P, worker_killed)
+    _same(alone, two)
     assert two.reached.all()
     assert not list(tmp_path.iterdir())   # nothing was compiled
 
