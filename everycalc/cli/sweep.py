@@ -30,9 +30,10 @@ def add_parser(sub):
 def add_jobs(p):
     """``--jobs N``, for sweep and optimize's coarse grid (studies/sweep.py: WORTH)."""
     p.add_argument("--jobs", metavar="N", help="processes to compute the points, this one included "
-                   "(default: every core, with worker processes only for grids of about a second's "
-                   "work or more, 2,000 points of a mechanism on the batch path or 200 of another; "
-                   "--jobs 1: this process alone); the figures are the same for any N")
+                   "(default: every core, with worker processes only for grids of about a second's work "
+                   "or more: 2,000 points where the motion does not depend on position (lifts, "
+                   "drivetrains), 200 otherwise (arms); --jobs 1: this process alone); the figures are "
+                   "the same for any N")
 
 
 class Progress:
