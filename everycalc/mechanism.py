@@ -112,10 +112,9 @@ class Mechanism:
         """A mechanism from a file's data (sections of keys), with a file's rules: a
         quantity with a dimension needs its unit (``"2 in"``).  ``si=True`` is the path
         for code that builds the data in SI numbers: there a bare number is SI."""
-        source = (copy.deepcopy(data), si)
         spec, written = _read(data, si)
         mech = (_build_linear if spec[""]["kind"] == "linear" else _build_rotary)(spec, written)
-        mech.source = source
+        mech.source = (copy.deepcopy(data), si)   # once checked: a mechanism's data is shallow
         return mech
 
     # -- names --------------------------------------------------------------------
