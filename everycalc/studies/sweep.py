@@ -192,7 +192,8 @@ def sweep(mech: Mechanism, axes: list[Axis], progress=None, sweeper: Sweep | Non
           jobs: int | None = None) -> SweepResult:
     """Figures over the grid of ``axes`` (one or two; values SI, see design.parse_axis),
     every other parameter at the file's value.  ``jobs``: processes at most (None: every
-    core, for sweeps worth it; 1: this process alone), see ``Sweep``."""
+    core, for sweeps worth it; 1: this process alone), see ``Sweep``; a ``sweeper`` given
+    keeps its own ``jobs`` and its workers."""
     jobs = check_jobs(jobs)
     own = sweeper is None
     sweeper = sweeper or Sweep(mech, jobs=jobs)
