@@ -6,6 +6,7 @@ range it needs.  Every problem is one EveryCalcError sentence.
 """
 from __future__ import annotations
 
+import copy
 import difflib
 import math
 from dataclasses import dataclass, field
@@ -92,6 +93,8 @@ class Mechanism:
     bus_voltage: str = "controller.v_bus"
     keys_given: tuple = ()      # the file's "section.key"s, for showing a parameter by the file's name
     _dae: Dae | None = None
+    # (data, si) it was built from, for worker processes to build it again (studies/sweep_workers.py)
+    source: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
     def dae(self) -> Dae:
@@ -113,6 +116,7 @@ class Mechanism:
         spec, written = _read(data, si)
         mech = (_build_linear if spec[""]["kind"] == "linear" else _build_rotary)(spec, written)
         mech.keys_given = tuple(f"{section}.{key}" for section, body in spec.items() if section for key in body)
+        mech.source = (copy.deepcopy(data), si)   # once checked: a mechanism's data is shallow
         return mech
 
     # -- names --------------------------------------------------------------------

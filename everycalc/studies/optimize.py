@@ -165,14 +165,16 @@ class _Objective:
 
 
 def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, float]] | None = None, *,
-             sweeper: Sweep | None = None, p: np.ndarray | None = None, **overrides: float) -> Optimum:
+             sweeper: Sweep | None = None, jobs: int | None = None, p: np.ndarray | None = None,
+             **overrides: float) -> Optimum:
     """Minimise the time to target over the parameters ``vary`` (``everycalc inspect``'s
     names, or the file's keys for them: drive.diameter, controller.stator_current_limit)
     within ``bounds`` (SI (low, high) by name, each end checked as a value in a file is;
     a decade either side of the starting value for any not given), every other parameter
     at the file's value with ``overrides`` by name (checked the same way; ``p``: a vector
-    a study already made with ``dae.parameters``).  Returns the best values, the time
-    there, the starting values and time, which parameters end on a bound, and any ridge."""
+    a study already made with ``dae.parameters``); ``jobs``: processes for the coarse grid
+    (see ``Sweep``).  Returns the best values, the time there, the starting values and
+    time, which parameters end on a bound, and any ridge."""
     dae = mech.dae
     base = parameters(dae, p, overrides)
     if not vary:
@@ -200,7 +202,7 @@ def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, fl
     lo, hi = np.array([ranges[n].lo for n in vary]), np.array([ranges[n].hi for n in vary])
     index = [dae.p_names.index(p) for p in params]
     factor = np.array([scale for _, scale in placed])
-    sweeper = sweeper or Sweep(mech, compile="cached")  # a coarse grid does not wait for gcc
+    sweeper = sweeper or Sweep(mech, compile="cached", jobs=jobs)  # a coarse grid does not wait for gcc
     td = TimeDerivative(mech)
     tr0 = sweeper.sim.run(base)
     baseline = {n: float(base[i] / f) for n, i, f in zip(vary, index, factor)} | {
