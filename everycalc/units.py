@@ -106,6 +106,16 @@ def to_si(value, dimension: str, key: str) -> tuple[float, str | None]:
     return finite(float(number) * factor, key, value), unit
 
 
+def with_unit(text: str, dimension: str, key: str) -> float:
+    """The SI number of a quantity given on the command line, with a file's rule: a number
+    for a quantity with a dimension needs its unit (``--vary drive.diameter=4:8:3`` read as
+    metres was a 4 m wheel); a dimensionless one stays a plain number."""
+    value, unit = to_si(text, dimension, key)
+    if unit is None and dimension != "dimensionless":
+        raise EveryCalcError(no_unit(key, text, dimension))
+    return value
+
+
 def no_unit(key: str, value, dimension: str) -> str:
     """The message refusing a bare number (``6``, or ``"90"``) for a quantity with a
     dimension: a file's plain number is never read as SI without a word."""

@@ -28,7 +28,7 @@ def add_parser(sub):
 
 def parse_point(text: str, kind: str) -> tuple[str, float, float]:
     """'position=0.3 m, speed=1 m/s' -> (label, position, speed) in SI."""
-    from ..units import to_si
+    from ..units import with_unit
 
     values = {"position": 0.0, "speed": 0.0}
     for item in text.split(","):
@@ -36,7 +36,7 @@ def parse_point(text: str, kind: str) -> tuple[str, float, float]:
         key = key.strip()
         if not sep or key not in KEYS:
             raise EveryCalcError(f"--at {text!r}: give position=... and/or speed=..., such as --at \"speed=1 m/s\".")
-        values[key] = to_si(value.strip(), KEYS[key][kind], f"--at {key}")[0]
+        values[key] = with_unit(value.strip(), KEYS[key][kind], f"--at {key}")
     return f"at {text.strip()}", values["position"], values["speed"]
 
 

@@ -19,7 +19,7 @@ def add_parser(sub):
     p.add_argument("--vary", action="append", default=[], metavar="NAME",
                    help="a parameter to optimise, as `everycalc inspect` or the file names it (repeatable)")
     p.add_argument("--bounds", action="append", default=[], metavar="NAME=LOW:HIGH",
-                   help="its range, SI numbers or unit strings (drive.radius=0.5in:2in); "
+                   help="its range, with units as in a file (drive.radius=0.5in:2in; a plain number for a ratio); "
                         "default a decade either side of the file's value")
     p.add_argument("--min-time", action="store_true", help="the minimum-time rest-to-rest motion instead")
     p.add_argument("--json", action="store_true", help="print SI figures as JSON")

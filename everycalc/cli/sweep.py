@@ -19,7 +19,7 @@ def add_parser(sub):
     p.add_argument("file", help="mechanism file (.toml)")
     p.add_argument("--vary", action="append", default=[], metavar="NAME=START:STOP:COUNT[:log]",
                    help="a parameter (as `everycalc inspect` or the file names it) and its grid; "
-                        "SI numbers or unit strings (repeat for a second)")
+                        "with units as in a file, a plain number for a ratio (repeat for a second)")
     p.add_argument("--json", action="store_true", help="print SI figures as JSON")
     p.add_argument("--csv", metavar="OUT", help="also write one row per point to OUT (.csv)")
     p.add_argument("--plot", metavar="FIGURE", help="also write the time to target against the grid (.png, .svg, .pdf, ...)")

@@ -1,6 +1,7 @@
 """What a design study varies: parameter names checked against the DAE, ranges and
-grids read from text (SI numbers or unit strings), every value given the same
-checks a mechanism file gets.  Shared by sweeps, optimisation and their commands.
+grids read from text (unit strings, as in a file; plain numbers for dimensionless
+parameters), every value given the same checks a mechanism file gets.  Shared by
+sweeps, optimisation and their commands.
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import numpy as np
 
 from ..dae import Dae
 from ..errors import EveryCalcError
-from ..units import SI, to_si
+from ..units import SI, with_unit
 
 DIMENSION = {unit: dim for dim, unit in SI.items() if unit} | {"1": "dimensionless"}
 
@@ -29,7 +30,8 @@ def check_name(dae: Dae, name: str, continuous: bool = False) -> str:
 
 
 def value_of(dae: Dae, name: str, text: str, key: str) -> float:
-    """One value under ``name`` from text: a plain SI number or a unit string."""
+    """One value under ``name`` from text: a unit string (a plain number only where the
+    parameter is dimensionless, as in a file)."""
     text = text.strip()
     if not text:
         raise EveryCalcError(f"{key}: a value is missing; write it as a number or a unit string such as \"2 in\".")
@@ -41,7 +43,7 @@ def value_of(dae: Dae, name: str, text: str, key: str) -> float:
             return float(text)
         except ValueError:
             raise EveryCalcError(f"{key} = {text!r}: give {name} as a plain number in {unit}.") from None
-    return to_si(text, dim, key)[0]
+    return with_unit(text, dim, key)
 
 
 def checked(dae: Dae, name: str, value: float) -> float:
@@ -133,6 +135,8 @@ def parse_axis(dae: Dae, text: str) -> Axis:
         count = 0
     if count < 1 or str(count) != parts[2].strip():
         raise EveryCalcError(f"--vary {text!r}: COUNT must be a whole number of points, 1 or more.")
+    if count == 1 and start != stop:  # one point cannot be both ends: STOP would go unused
+        raise EveryCalcError(f"--vary {text!r}: COUNT 1 is one point; give START and STOP equal, or 2 points or more.")
     if count > 1 and start == stop:
         raise EveryCalcError(f"--vary {text!r}: START and STOP are equal; give a range or COUNT 1.")
     if log and not (start > 0 and stop > 0):

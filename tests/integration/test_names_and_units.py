@@ -51,7 +51,7 @@ def test_optimize_by_the_file_key_of_the_current_limit():
     by_key = run("optimize", KRAKEN, "--vary", "controller.stator_current_limit",
                  "--bounds", "controller.stator_current_limit=40A:120A", "--json")
     by_name = run("optimize", KRAKEN, "--vary", "controller.current_limit",
-                  "--bounds", "controller.current_limit=40:120", "--json")
+                  "--bounds", "controller.current_limit=40 A:120 A", "--json")
     assert by_key.returncode == 0 and by_name.returncode == 0, (by_key.stderr, by_name.stderr)
     k, n = json.loads(by_key.stdout), json.loads(by_name.stdout)
     assert k["reached"] and k["bounds"] == {"controller.stator_current_limit": [40.0, 120.0]}
@@ -211,3 +211,14 @@ def test_a_file_key_that_is_no_parameter_says_so_and_suggests_nothing(name, need
         everycalc.load(MODELS / "case_a_drivetrain.toml").dae.parameters(**{name: 1.0})
     msg = str(e.value)
     assert len(msg.splitlines()) == 1 and needle in msg and "Did you mean" not in msg and "cg_distance" not in msg, msg
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["sweep", CASE_B, "--vary", "drive.diameter=4:8:3"], 'write "4 in" or "4 m"'),
+    (["optimize", CASE_B, "--vary", "drive.diameter", "--bounds", "drive.diameter=4:8"], 'write "4 in" or "4 m"'),
+    (["linearize", MODELS / "arm_neo.toml", "--at", "position=45"], 'write "45 deg" or "45 rad"'),
+    (["sweep", CASE_B, "--vary", "gearbox.ratio=5:15:1"], "COUNT 1 is one point")])
+def test_the_command_line_guesses_no_unit_either(args, needle):
+    # A review's case: bare numbers on the command line were SI, so --vary drive.diameter=4:8:3
+    # swept 4 to 8 m wheels (536 ft/s) and --at position=45 was 45 rad.  As in a file: refused.
+    assert_one_line_error(run(*args), needle)

@@ -11,7 +11,7 @@ CASE_B, KRAKEN = MODELS / "case_b_elevator.toml", MODELS / "elevator_kraken.toml
 
 BAD = {
     "unknown parameter": (["optimize", CASE_B, "--vary", "gearbox.ration"], ["gearbox.ration", "'gearbox.ratio'"]),
-    "unknown in a sweep": (["sweep", CASE_B, "--vary", "load.mas=1:2:3"], ["load.mas", "'load.mass'"]),
+    "unknown in a sweep": (["sweep", CASE_B, "--vary", "load.mas=1 kg:2 kg:3"], ["load.mas", "'load.mass'"]),
     "empty bounds": (["optimize", CASE_B, "--vary", "gearbox.ratio", "--bounds", "gearbox.ratio="],
                      ["gearbox.ratio"]),
     "empty low end": (["optimize", CASE_B, "--vary", "gearbox.ratio", "--bounds", "gearbox.ratio=:300"],
@@ -29,11 +29,11 @@ BAD = {
     "grid with zero points": (["sweep", CASE_B, "--vary", "gearbox.ratio=20:300:0"], ["COUNT"]),
     "grid without =": (["sweep", CASE_B, "--vary", "gearbox.ratio"], ["NAME=START:STOP:COUNT"]),
     "grid with a bad scale": (["sweep", CASE_B, "--vary", "gearbox.ratio=20:300:5:exp"], [":log"]),
-    "log grid through zero": (["sweep", CASE_B, "--vary", "resist.force=0:10:5:log"], [":log"]),
+    "log grid through zero": (["sweep", CASE_B, "--vary", "resist.force=0 N:10 N:5:log"], [":log"]),
     "grid out of range": (["sweep", CASE_B, "--vary", "gearbox.ratio=-5:300:5"], ["gearbox.ratio"]),
     "a count grid of fractions": (["sweep", CASE_B, "--vary", "motor.count=1:2:3"], ["motor.count", "whole"]),
-    "three grids": (["sweep", CASE_B, "--vary", "gearbox.ratio=1:2:2", "--vary", "load.mass=1:2:2",
-                     "--vary", "drive.radius=0.01:0.02:2"], ["one or two"]),
+    "three grids": (["sweep", CASE_B, "--vary", "gearbox.ratio=1:2:2", "--vary", "load.mass=1 kg:2 kg:2",
+                     "--vary", "drive.radius=0.01 m:0.02 m:2"], ["one or two"]),
     "min-time with a speed target": None,
 }
 
@@ -51,7 +51,7 @@ def test_min_time_needs_a_position_target(write_toml):
 
 def test_sweep_json_csv_and_plot(tmp_path):
     csv, png = tmp_path / "s.csv", tmp_path / "s.png"
-    proc = run("sweep", CASE_B, "--vary", "gearbox.ratio=40:160:4", "--vary", "load.mass=50:70:3", "--json",
+    proc = run("sweep", CASE_B, "--vary", "gearbox.ratio=40:160:4", "--vary", "load.mass=50 kg:70 kg:3", "--json",
                "--csv", csv, "--plot", png)
     assert proc.returncode == 0, proc.stderr
     d = json.loads(proc.stdout)
