@@ -1,5 +1,6 @@
 """The engine: one parameter vector in, one run out.
 
+    algebra.py       the algebraic loop symbolically: Newton steps on z, derivatives with z following
     evaluate.py      point solves: the algebraic loop at a state, the outputs there
     start.py         the state at rest and the run's scales
     steady_state.py  free and loaded speed, stall load, the currents at them
@@ -16,9 +17,10 @@ public methods; nothing here imports a study.
 """
 import importlib
 
+from .algebra import along_the_loop, newton_steps
 from .evaluate import Evaluator, NoOperatingPoint, quiet
 from .idas.integrators import Stopped
-from .steady_state import SteadyState, steady_state
+from .steady_state import SteadyState, free_speed_at_emf, loaded_point, steady_state
 from .transient import Simulator, Transient, time_to_target
 
 # What only some studies need, imported on first use (PEP 562): a solve need not build them.
@@ -33,5 +35,5 @@ def __getattr__(name: str):
 
 
 __all__ = ["BatchRuns", "Evaluator", "NoOperatingPoint", "SENSITIVITY_RTOL", "Simulator", "SteadyState", "Stopped",
-           "TimeDerivative", "Transient", "batch_applies", "quiet", "steady_state", "time_to_target",
-           "total_rhs_jacobian"]
+           "TimeDerivative", "Transient", "along_the_loop", "batch_applies", "free_speed_at_emf", "loaded_point",
+           "newton_steps", "quiet", "steady_state", "time_to_target", "total_rhs_jacobian"]

@@ -36,6 +36,7 @@ import casadi as ca
 import numpy as np
 
 from ..mechanism import Mechanism
+from .algebra import along_the_loop
 from .idas.integrators import SIGMA0
 from .transient import Simulator, Transient
 
@@ -44,12 +45,8 @@ SENSITIVITY_RTOL = 1e-10
 
 
 def total_rhs_jacobian(dae) -> ca.SX:
-    """d(ode)/dp with z following (x, p) through 0 = alg (implicit function theorem)."""
-    f_p = ca.jacobian(dae.odes, dae.ps)
-    if not dae.z:
-        return f_p
-    g_z = ca.jacobian(dae.algs, dae.zs)
-    return f_p - ca.jacobian(dae.odes, dae.zs) @ ca.solve(g_z, ca.jacobian(dae.algs, dae.ps))
+    """d(ode)/dp with z following (x, p) through 0 = alg (algebra.along_the_loop)."""
+    return along_the_loop(dae, dae.odes, dae.ps)
 
 
 class TimeDerivative:

@@ -19,10 +19,15 @@ import numpy as np
 
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
+from .algebra import along_the_loop
 
 # Residuals are torques, forces and currents of any size (a 14000:1 gearbox stalls at
 # 1e5 N*m), so convergence is on the step, with the residual test as a backstop.
 ROOT_OPTS = {"abstol": 1e-9, "abstolStep": 1e-12, "max_iter": 100}
+# The second continuation's current limit, as a multiple of the file's: 1000x the limit is
+# more than any motor draws (a limit of 1 A or more), yet small enough that the clamp's
+# arithmetic keeps its precision.  The FMU's C reads it from here (fmu/codegen.py).
+NO_LIMIT_FACTOR = 1e3
 NO_OPERATING_POINT = ("the bus voltage collapses: the battery cannot deliver, through its resistance, "
                       "the power the motors draw")
 # With no battery resistance the bus cannot collapse: Newton's method failed for another reason
@@ -63,6 +68,16 @@ class NoOperatingPoint(EveryCalcError):
     (the battery cannot deliver, through its resistance, the power asked of it)."""
 
 
+def continuation_starts(p_names) -> list[np.ndarray]:
+    """The starting points of the continuation that finds z at rest, as multiples of p:
+    zero battery resistance (the branch a current limit holds), then, with a limit, the
+    limit NO_LIMIT_FACTOR times the file's (the full-duty branch, a brownout)."""
+    starts = [np.array([0.0 if n == "battery.resistance" else 1.0 for n in p_names])]
+    if "controller.current_limit" in p_names:
+        starts.append(np.array([NO_LIMIT_FACTOR if n == "controller.current_limit" else 1.0 for n in p_names]))
+    return starts
+
+
 class Evaluator:
     """Numbers from a mechanism's DAE at a given state and parameter vector."""
 
@@ -74,14 +89,7 @@ class Evaluator:
         self.dae = dae = mech.dae
         self.i_pos = dae.x_names.index(mech.position)
         self.i_speed = dae.x_names.index(mech.speed)
-        # Starting points for the continuation at rest: zero battery resistance (the
-        # branch a limit holds), and no current limit (the full-duty branch).
-        self.continuations = [np.array([0.0 if n == "battery.resistance" else 1.0 for n in dae.p_names])]
-        if "controller.current_limit" in dae.p_names:
-            # 1000x the limit is more than any motor draws (a limit of 1 A or more), yet
-            # small enough that the clamp's arithmetic keeps its precision.
-            self.continuations.append(np.array([1e3 if n == "controller.current_limit" else 1.0
-                                                for n in dae.p_names]))
+        self.continuations = continuation_starts(dae.p_names)
 
     @cached_property
     def free_fn(self) -> ca.Function:
@@ -101,13 +109,7 @@ class Evaluator:
     def output_rates(self) -> ca.SX:
         """d(outputs)/dt along the DAE: z follows x through 0 = alg, so
         dz/dt = -(dg/dz)^-1 (dg/dx) f (the implicit function theorem)."""
-        dae, y = self.dae, self.output_exprs
-        f = dae.odes
-        ydot = ca.jtimes(y, dae.xs, f)
-        if dae.z:
-            zdot = -ca.solve(ca.jacobian(dae.algs, dae.zs), ca.jtimes(dae.algs, dae.xs, f))
-            ydot += ca.jtimes(y, dae.zs, zdot)
-        return ydot
+        return along_the_loop(self.dae, self.output_exprs, self.dae.xs, self.dae.odes)
 
     @cached_property
     def outputs_fn(self) -> ca.Function:
@@ -141,8 +143,14 @@ class Evaluator:
 
     def z_at_rest(self, p: np.ndarray) -> np.ndarray:
         """The operating point at rest, continued from zero battery resistance or,
-        if the battery cannot feed the limited motors, from full duty (a brownout)."""
+        if the battery cannot feed the limited motors, from full duty (a brownout):
+        continuation_starts."""
         return self.z_continued(self.state(), p)
+
+    def continuation_points(self, start):
+        """The multiples of p a continuation from ``start`` (one of ``continuations``) solves z
+        at, in turn, before p itself: its start with no battery resistance, then its start."""
+        return start * self.continuations[0], start
 
     def z_continued(self, x: np.ndarray, p: np.ndarray, skip: int = 0) -> np.ndarray:
         """z at x, by the first continuation (after ``skip``) that converges.
@@ -151,12 +159,13 @@ class Evaluator:
         resistance: there the bus is the battery's EMF and the loop is all but
         linear, so Newton converges from z = 0 even at speed, where it may not
         with the resistance in (a brownout found mid-run)."""
-        no_r = self.continuations[0]
         for start in self.continuations[skip:]:
             try:
-                z = np.zeros(len(self.dae.z))
-                for point in (start * no_r, start) if np.any(start != start * no_r) else (start,):
-                    z = self.z_solver()(z, x, p * point)
+                z, before = np.zeros(len(self.dae.z)), None
+                for point in self.continuation_points(start):
+                    if before is None or np.any(point != before):  # a point solved already is not solved again
+                        z = self.z_solver()(z, x, p * point)
+                    before = point
                 z = np.array(self.z_solver()(z, x, p)).ravel()
             except RuntimeError:
                 continue

@@ -53,7 +53,9 @@ class Prober:
 
         One call instead of six: each CasADi call from Python costs tens of
         microseconds, as much as the evaluation itself.  z at rest is continued
-        from the parameters p * continue_from (see Evaluator.z_at_rest).  The half-speed
+        through the points of Evaluator.continuation_points (the same path as Evaluator.z_continued;
+        a point equal to the one before it, as for the first continuation, is solved again
+        from its own solution: the rootfinder stops at once).  The half-speed
         point only sizes the first window, so its solve may fail without harm.
 
         The resolution of z: rounding leaves each residual nonzero by its rounding
@@ -68,7 +70,9 @@ class Prober:
         free = ev.free_fn(p)
         rest = ca.DM(ev.state())
         half = rest + 0.5 * free * ca.DM([float(i == ev.i_speed) for i in range(len(dae.x))])
-        z_start = ev.z_solver()(ca.DM.zeros(len(dae.z)), rest, p * start)
+        z_start = ca.DM.zeros(len(dae.z))
+        for point in ev.continuation_points(start):  # as Evaluator.z_continued
+            z_start = ev.z_solver()(z_start, rest, p * point)
         z = ev.z_solver()(z_start, rest, p)
         z_half = ev.z_solver(strict=False)(z, half, p)
         ode = ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])

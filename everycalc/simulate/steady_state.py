@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 
 from ..mechanism import Mechanism
+from .algebra import along_the_loop
 from .evaluate import Evaluator, NoOperatingPoint, quiet
 
 # Past these the state at rest is on a cap: the wheels slip by more than this of the
@@ -64,10 +65,7 @@ def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | N
     ev = ev or Evaluator(mech)
     p = mech.dae.parameters() if p is None else mech.dae.checked(p) if check else np.asarray(p, dtype=float)
     value = dict(zip(mech.dae.p_names, p))
-    nominal = float(ev.free_fn(p))
-    # The motor's speed is proportional to its terminal voltage: the loaded speed runs
-    # from the battery's EMF, so the free speed it is read against does too.
-    free = nominal * value["battery.voltage"] / value["motor.nominal_voltage"]
+    nominal, free = float(ev.free_fn(p)), free_speed_at_emf(ev, p)
     adjusted = mech.speed_loss_constant * free if mech.kind == "linear" else None
     start_angle = value.get("arm.start_angle")
     try:
@@ -100,6 +98,14 @@ def steady_state(mech: Mechanism, p: np.ndarray | None = None, ev: Evaluator | N
                        start_angle, notes)
 
 
+def free_speed_at_emf(ev: Evaluator, p) -> float:
+    """The free speed at the battery's EMF.  The motor's speed is proportional to its
+    terminal voltage: the loaded speed runs from the EMF, so the free speed it is read
+    against (and bracketed by: loaded_point) does too."""
+    names = ev.dae.p_names
+    return float(ev.free_fn(p)) * p[names.index("battery.voltage")] / p[names.index("motor.nominal_voltage")]
+
+
 def _stall_cap(mech: Mechanism, ev: Evaluator, p, z_rest, stall) -> str:
     """What caps the drive's effort at rest: the wheels slipping (traction), the
     limit holding the motors' voltage under the bus (current_limit), or neither
@@ -127,23 +133,62 @@ def _voltages(ev: Evaluator) -> ca.Function:
 
 
 def running_speed(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float, z_rest) -> float | None:
-    """Running speed: where the acceleration at the start position falls to zero.
+    """Running speed: where the acceleration at the start position falls to zero (see
+    loaded_point); 0.0 where the drive does not accelerate at rest, None where it never stops."""
+    return loaded_point(ev, p, free, accel_at_rest, z_rest)[0]
 
-    The drive's output falls with speed (motor curve, flat at a current limit or
-    a traction cap), so the acceleration is monotone and bisection is safe
-    across the corners where Newton's method would stall.
+
+def loaded_point(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float, z_rest):
+    """(running speed, z there): the root of the acceleration at the start position, the
+    one definition every study uses; (0.0, z_rest) where the drive does not accelerate at
+    rest, (None, None) where it still accelerates at 2^60 x 1.5 free speeds.
+
+    The drive's output falls with speed (motor curve, flat at a current limit or a
+    traction cap), so the acceleration is monotone: bracketed from 1.5 free speeds
+    (doubled while the drive still accelerates), the root is found by Newton's method
+    with da/dv along the loop, bisecting wherever a step leaves the bracket (the corners
+    and flat stretches where Newton alone would stall): ~8 evaluations, where bisection
+    alone took ~45.  Ends where a step moves v by under 4e-15 of it, or the bracket is
+    under 1e-13 of it (then its middle).  NoOperatingPoint passes through.
     """
     if accel_at_rest <= 0:
-        return 0.0
-    accel = lambda v: ev.at(ev.state(speed=v), p, guess=z_rest)["accel"]  # noqa: E731
+        return 0.0, z_rest
+
+    def accel(v, z):
+        out = ev.at(ev.state(speed=v), p, guess=z)
+        return out["accel"], out["z"]
     lo, hi = 0.0, 1.5 * free
     for _ in range(60):
-        if accel(hi) < 0:
+        a, z = accel(hi, z_rest)
+        if a < 0:
             break
         lo, hi = hi, 2 * hi
     else:
-        return None
-    while hi - lo > 1e-13 * hi:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if accel(mid) > 0 else (lo, mid)
-    return 0.5 * (lo + hi)
+        return None, None
+    v = hi
+    slope_fn = _accel_slope(ev)
+    for _ in range(100):
+        a, z = accel(v, z)
+        lo, hi = (v, hi) if a > 0 else (lo, v)
+        slope = float(np.array(slope_fn(ev.state(speed=v), z, p)).ravel()[0])
+        newton = v - a / slope if slope < 0 else np.nan
+        v_new = newton if lo <= newton <= hi else 0.5 * (lo + hi)
+        if abs(v_new - v) <= 4e-15 * v:
+            return v_new, z
+        if hi - lo <= 1e-13 * hi:
+            break
+        v = v_new
+    v = 0.5 * (lo + hi)
+    return v, accel(v, z)[1]
+
+
+_SLOPES: "weakref.WeakKeyDictionary[Evaluator, ca.Function]" = weakref.WeakKeyDictionary()
+
+
+def _accel_slope(ev: Evaluator) -> ca.Function:
+    """(x, z, p) -> da/dv at the start position, z following v through 0 = alg."""
+    if ev not in _SLOPES:
+        dae = ev.dae
+        _SLOPES[ev] = ca.Function("accel_slope", [dae.xs, dae.zs, dae.ps],
+                                  [along_the_loop(dae, dae.odes[ev.i_speed], dae.xs)[:, ev.i_speed]])
+    return _SLOPES[ev]

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..simulate import newton_steps
+
 DEGREE = 3
 TAU = np.array(ca.collocation_points(DEGREE, "radau"))
 NODES = np.append(0.0, TAU)          # the interval's start, then its collocation points
@@ -138,8 +140,7 @@ class Collocation:
         x, z = dae.xs, dae.zs
         self.dae_u = ca.Function("dae_u", [x, z, u], [f[:self.nx], f[self.nx:]])
         self.outputs = ca.Function("outputs_u", [x, z, u], [ca.substitute(outputs, dae.ps, pu)])
-        alg = f[self.nx:]
-        self.newton_step = ca.Function("newton_step", [x, z, u], [z - ca.solve(ca.jacobian(alg, z), alg)])
+        self.newton_step = ca.Function("newton_step", [x, z, u], [newton_steps(dae, x, z, pu, 1)[0]])
         self.interval = self._interval_equations()
         self.defect = self._defect()
 

@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from ..mechanism import Mechanism
-from ..simulate import NoOperatingPoint, SENSITIVITY_RTOL, TimeDerivative
+from ..simulate import NoOperatingPoint, SENSITIVITY_RTOL, TimeDerivative, along_the_loop, free_speed_at_emf, loaded_point
 
 
 ROUNDOFF = 1e-12
@@ -76,49 +76,19 @@ class SensitivityStudy:
         """(x, z, p) -> (da/dp, da/dv) along 0 = alg, a the acceleration."""
         dae, ev = self.dae, self.ev
         a = dae.odes[ev.i_speed]
-        a_x, a_p = ca.jacobian(a, dae.xs)[ev.i_speed], ca.jacobian(a, dae.ps)
-        if dae.z:
-            g_z = ca.jacobian(dae.algs, dae.zs)
-            a_z = ca.jacobian(a, dae.zs)
-            a_x -= a_z @ ca.solve(g_z, ca.jacobian(dae.algs, dae.xs)[:, ev.i_speed])
-            a_p -= a_z @ ca.solve(g_z, ca.jacobian(dae.algs, dae.ps))
-        return ca.Function("loaded_speed_rates", [dae.xs, dae.zs, dae.ps], [a_p, a_x])
+        return ca.Function("loaded_speed_rates", [dae.xs, dae.zs, dae.ps],
+                           [along_the_loop(dae, a, dae.ps), along_the_loop(dae, a, dae.xs)[:, ev.i_speed]])
 
     def _running_speed(self, p):
-        """The loaded speed of steady_state._loaded_speed (same bracket: 1.5 free speeds,
-        doubled while the drive still accelerates), by Newton's method with da/dv from
-        the implicit function theorem, bisecting where a step leaves the bracket: the same
-        root in ~8 evaluations instead of ~45.  (v, z there), or (None, None)."""
+        """The loaded speed and z there, as steady_state.loaded_point finds it (the one
+        definition), or (None, None) where there is none."""
         ev = self.ev
         try:
             z = ev.z_at_rest(p)
+            v, z = loaded_point(ev, p, free_speed_at_emf(ev, p), ev.at(ev.state(), p, z)["accel"], z)
         except NoOperatingPoint:
             return None, None
-        if ev.at(ev.state(), p, z)["accel"] <= 0:
-            return None, None
-
-        def accel(v, z):
-            out = ev.at(ev.state(speed=v), p, guess=z)
-            return out["accel"], out["z"]
-        lo, hi = 0.0, 1.5 * float(ev.free_fn(p))
-        for _ in range(60):
-            a, z_hi = accel(hi, z)
-            if a < 0:
-                break
-            lo, hi = hi, 2 * hi
-        else:
-            return None, None
-        v, z = hi, z_hi
-        for _ in range(60):
-            a, z = accel(v, z)
-            lo, hi = (v, hi) if a > 0 else (lo, v)
-            slope = float(np.array(self._loaded_speed_rates(ev.state(speed=v), z, p)[1]).ravel()[0])
-            step = v - a / slope if slope < 0 else np.nan
-            v_new = step if lo <= step <= hi else 0.5 * (lo + hi)
-            if abs(v_new - v) <= 4e-15 * v:
-                return v_new, z
-            v = v_new
-        return v, z
+        return (v, z) if v else (None, None)
 
     def __call__(self, p: np.ndarray | None = None) -> Sensitivities:
         p = self.dae.parameters() if p is None else np.asarray(p, dtype=float)

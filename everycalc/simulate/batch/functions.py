@@ -12,6 +12,7 @@ import casadi as ca
 
 from ...mechanism import Mechanism
 from ..compiled.build import compiled
+from ..algebra import along_the_loop, newton_steps, residual
 from ..evaluate import Evaluator
 
 WIDTHS = (256, 16)      # columns per compiled call: wide for sweeps, narrow for a few points
@@ -35,7 +36,6 @@ class BatchFunctions:
         self.mech, self.ev, self.dae, self.rtol = mech, Evaluator(mech), mech.dae, rtol
         self.nz, self.n_p = len(self.dae.z), len(self.dae.p)
         dae = self.dae
-        self._g = ca.Function("g", [dae.zs, dae.xs, dae.ps], [dae.algs, ca.jacobian(dae.algs, dae.zs)])
         self._a = ca.Function("a", [dae.xs, dae.zs, dae.ps], [dae.odes[self.ev.i_speed]])
         one = [getattr(self, f"_{n}")() for n in NAMES]
         maps = [f.map(f"{f.name()}_{w}", "serial", w, [], []) for w in WIDTHS for f in one]
@@ -50,22 +50,17 @@ class BatchFunctions:
         return ca.vertcat(*[v if i == self.ev.i_speed else x0[i] for i in range(len(x0))])
 
     def _newton(self, z, x, p, steps):
-        """z after Newton steps on 0 = alg(x, z, p), and the residual there."""
+        """z after Newton steps on 0 = alg(x, z, p) (algebra.newton_steps), and the residual there."""
         if not self.nz:
             return z, ca.SX(0, 1)
-        for _ in range(steps):
-            r, jac = self._g(z, x, p)
-            z = z - ca.solve(jac, r)
-        return z, self._g(z, x, p)[0]
+        z, _ = newton_steps(self.dae, x, z, p, steps)
+        return z, residual(self.dae, x, z, p)
 
     def _d_dv(self, e, x, z, p):
-        """de/dv with z following v through 0 = alg (implicit function theorem)."""
-        dae, i = self.dae, self.ev.i_speed
-        f = ca.Function("e", [dae.xs, dae.zs, dae.ps], [e, ca.jacobian(e, dae.xs)[:, i]]
-                        + ([ca.jacobian(e, dae.zs), ca.jacobian(dae.algs, dae.zs), ca.jacobian(dae.algs, dae.xs)[:, i]]
-                           if self.nz else []))
-        out = f(x, z, p)
-        return out[1] - out[2] @ ca.solve(out[3], out[4]) if self.nz else out[1]
+        """de/dv with z following v through 0 = alg (algebra.along_the_loop)."""
+        dae = self.dae
+        return ca.Function("de_dv", [dae.xs, dae.zs, dae.ps], [along_the_loop(dae, e, dae.xs)[:, self.ev.i_speed]])(
+            x, z, p)
 
     def _syms(self):
         return ca.SX.sym("z", self.nz), ca.SX.sym("p", self.n_p), ca.SX.sym("zscale", self.nz)

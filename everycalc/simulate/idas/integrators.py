@@ -17,6 +17,7 @@ import numpy as np
 
 from ...mechanism import Mechanism
 from ...units import from_si
+from ..algebra import along_the_loop, newton_steps
 from ..evaluate import Evaluator, NoOperatingPoint
 from ..fast_call import Buffered
 from ..machine_time import MACHINE_SECONDS, MachineTimeLimit
@@ -147,13 +148,8 @@ class Integrators:
         # Two Newton steps, written out: from 1e-4 they reach rounding, at a fraction
         # of a rootfinder call's cost per sample.
         dae = self.dae
-        g = ca.Function("g", [dae.zs, dae.xs, dae.ps], [dae.algs, ca.jacobian(dae.algs, dae.zs)])
         zg, x, p = ca.SX.sym("z", len(dae.z)), ca.SX.sym("x", len(dae.x)), ca.SX.sym("p", len(dae.p))
-        z, step = zg, ca.SX(0)
-        for _ in range(2 if dae.z else 0):
-            r, jac = g(z, x, p)
-            dz = ca.solve(jac, r)
-            z, step = z - dz, ca.mmax(ca.fabs(dz) / (1 + ca.fabs(z)))
+        z, step = newton_steps(dae, x, zg, p, 2)
         return ca.Function("consistent", [zg, x, p], [z, self.ev.outputs_fn(x, z, p), step])
 
     @cached_property
@@ -168,17 +164,9 @@ class Integrators:
         x = ca.vertcat(*[v if i == ev.i_speed else x0 for i, x0 in enumerate(ev.state())])
         y = ev.output_exprs
         y = ca.vertcat(ca.fabs(y[2]), ca.fabs(y[3]), -y[4])
-        dy = ca.jacobian(y, dae.xs)[:, ev.i_speed]
-        if dae.z:
-            g_z = ca.jacobian(dae.algs, dae.zs)
-            dy -= ca.mtimes(ca.jacobian(y, dae.zs), ca.solve(g_z, ca.jacobian(dae.algs, dae.xs)[:, ev.i_speed]))
+        dy = along_the_loop(dae, y, dae.xs)[:, ev.i_speed]
         at = ca.Function("figures", [dae.xs, dae.zs, dae.ps], [y, dy])
-        g = ca.Function("g", [dae.xs, dae.zs, dae.ps], [dae.algs, ca.jacobian(dae.algs, dae.zs)])
-        z, step = zg, ca.SX(0)
-        for _ in range(4 if dae.z else 0):  # from the last bisection point's z: quadratic from there
-            r, jac = g(x, z, p)
-            dz = ca.solve(jac, r)
-            z, step = z - dz, ca.mmax(ca.fabs(dz) / (1 + ca.fabs(z)))
+        z, step = newton_steps(dae, x, zg, p, 4)  # from the last bisection point's z: quadratic from there
         y_v, dy_v = at(x, z, p)
         return ca.Function("figure_slopes", [v, zg, p], [y_v, dy_v, z, step])
 
