@@ -30,7 +30,8 @@ import casadi as ca
 import numpy as np
 
 from ..mechanism import Mechanism
-from ..simulate import NoOperatingPoint, SENSITIVITY_RTOL, TimeDerivative, along_the_loop, free_speed_at_emf, loaded_point
+from ..simulate import (NoOperatingPoint, SENSITIVITY_RTOL, TimeDerivative, along_the_loop, free_speed_at_emf,
+                        loaded_point)
 
 
 ROUNDOFF = 1e-12

@@ -4,8 +4,10 @@ For a mechanism whose dynamics do not depend on position (drivetrains, lifts,
 flywheels) with two states, the motion is a scalar autonomous ODE in the speed v:
 speed rises monotonically from rest towards the running speed v_run, and every
 figure of the run is a function of v alone.  So, for N parameter columns at once:
-- the loaded speed v_run: the root of the acceleration, by Newton's method in a
-  bracket (steady_state.py bisects; both end on the same root to ~1e-14);
+- the loaded speed v_run: the root of the acceleration, by the method of
+  steady_state.loaded_point (Newton's method in its bracket, bisecting where a step
+  leaves it), vectorised: every column's step is one compiled call together (both
+  end on the same root to ~1e-14: tests/unit/test_engine_kernels.py);
 - the time to target: the integration in sigma = sqrt(s / target) of
   transient.py (dv/dsigma = a 2 sigma D / v, dt/dsigma = 2 sigma D / v, from the
   same series start), by Dormand-Prince 5(4), each column with its own step size,
@@ -108,9 +110,12 @@ class BatchRuns:
         return Batch(fast, keep(T), keep(v_end), keep(peaks[0]), keep(peaks[1]), keep(-peaks[2]), keep(v_run))
 
     def _running_speed(self, P, free, z_rest, zscale, fast):
-        """The acceleration's root (the loaded speed) and k = -da/dv there: the
-        bracket of steady_state._loaded_speed (1.5 free speeds, doubled until the
-        drive falls short), then Newton's method, bisecting where it leaves the bracket."""
+        """The acceleration's root (the loaded speed) and k = -da/dv there, as
+        steady_state.loaded_point finds it (1.5 free speeds, doubled until the drive
+        falls short, then Newton's method, bisecting where it leaves the bracket), over
+        all columns at once: each round is one call of the compiled map for every column
+        still moving, where loaded_point's scalar loop would be a Python call per column
+        and step, the cost the batch path exists to avoid."""
         n = P.shape[1]
         v_run, k = np.full(n, np.nan), np.full(n, np.nan)
         cols = np.flatnonzero(fast)
