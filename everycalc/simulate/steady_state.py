@@ -154,12 +154,15 @@ def loaded_point(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float
     if accel_at_rest <= 0:
         return 0.0, z_rest
 
-    def accel(v, z):
-        out = ev.at(ev.state(speed=v), p, guess=z)
+    def accel(v):
+        # z from z at rest every time, never from the point before: past the free speed the
+        # drive regenerates, and chained from there Newton lands on a steady state of the
+        # wrong branch (a loaded speed 1.5x the free speed: tests/property, "wrong steady branch").
+        out = ev.at(ev.state(speed=v), p, guess=z_rest)
         return out["accel"], out["z"]
     lo, hi = 0.0, 1.5 * free
     for _ in range(60):
-        a, z = accel(hi, z_rest)
+        a, z = accel(hi)
         if a < 0:
             break
         lo, hi = hi, 2 * hi
@@ -168,7 +171,7 @@ def loaded_point(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float
     v = hi
     slope_fn = _accel_slope(ev)
     for _ in range(100):
-        a, z = accel(v, z)
+        a, z = accel(v)
         lo, hi = (v, hi) if a > 0 else (lo, v)
         slope = float(np.array(slope_fn(ev.state(speed=v), z, p)).ravel()[0])
         newton = v - a / slope if slope < 0 else np.nan
@@ -179,7 +182,7 @@ def loaded_point(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float
             break
         v = v_new
     v = 0.5 * (lo + hi)
-    return v, accel(v, z)[1]
+    return v, accel(v)[1]
 
 
 _SLOPES: "weakref.WeakKeyDictionary[Evaluator, ca.Function]" = weakref.WeakKeyDictionary()

@@ -149,3 +149,19 @@ def test_a_drive_that_cannot_lift_its_load_has_running_speed_zero():
     ev, p = Evaluator(mech), mech.dae.parameters()
     z = ev.z_at_rest(p)
     assert loaded_point(ev, p, free_speed_at_emf(ev, p), -1.0, z) == (0.0, z)
+
+
+def test_the_sensitivity_study_and_steady_state_share_the_running_speed_on_a_two_branch_loop():
+    # tests/property/test_invariants.py's "wrong steady branch" (found by hypothesis): with 1 ohm,
+    # a 20 A limit and traction, Newton's z chained from 1.5 free speeds lands on a regenerating
+    # steady state above the free speed.  Every path starts each point's z from rest's.
+    spec = {"kind": "rotary", "motor": {"name": "Falcon 500"}, "gearbox": {"ratio": 1.0},
+            "battery": {"resistance": 1.0}, "controller": {"stator_current_limit": 20.085536923187668},
+            "load": {"inertia": 1.0}, "target": {"angle": 1.0},
+            "traction": {"friction_coefficient": 1.2840254166877414, "normal_force": 148.4131591025766,
+                         "radius": 0.01831563888873418}}
+    mech = everycalc.Mechanism.from_dict(spec, si=True)
+    ss = everycalc.steady_state(mech)
+    assert 0 < ss.loaded_speed < ss.free_speed
+    p = mech.dae.parameters()
+    assert SensitivityStudy(mech)._running_speed(p)[0] == ss.loaded_speed
