@@ -147,8 +147,8 @@ def loaded_point(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float
     traction cap), so the acceleration is monotone: bracketed from 1.5 free speeds
     (doubled while the drive still accelerates), the root is found by Newton's method
     with da/dv along the loop, bisecting wherever a step leaves the bracket (the corners
-    and flat stretches where Newton alone would stall): ~8 evaluations, where bisection
-    alone took ~45.  Ends where a step moves v by under 4e-15 of it, or the bracket is
+    and flat stretches where Newton alone would stall): 2 to 3 evaluations on the bundled
+    models (the acceleration all but linear in v), where bisection alone took 45.  Ends where a step moves v by under 4e-15 of it, or the bracket is
     under 1e-13 of it (then its middle).  NoOperatingPoint passes through.
     """
     if accel_at_rest <= 0:
@@ -168,10 +168,8 @@ def loaded_point(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float
         lo, hi = hi, 2 * hi
     else:
         return None, None
-    v = hi
-    slope_fn = _accel_slope(ev)
+    v, slope_fn = hi, _accel_slope(ev)  # a and z are the bracket's end's
     for _ in range(100):
-        a, z = accel(v)
         lo, hi = (v, hi) if a > 0 else (lo, v)
         slope = float(np.array(slope_fn(ev.state(speed=v), z, p)).ravel()[0])
         newton = v - a / slope if slope < 0 else np.nan
@@ -181,6 +179,7 @@ def loaded_point(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float
         if hi - lo <= 1e-13 * hi:
             break
         v = v_new
+        a, z = accel(v)
     v = 0.5 * (lo + hi)
     return v, accel(v)[1]
 

@@ -131,10 +131,12 @@ def test_the_running_speed_of_every_path_is_the_closed_form(resistance, count, m
     monkeypatch.setattr(ev, "at", lambda *a, **k: calls.append(1) or at(*a, **k))
     z = ev.z_at_rest(p)
     found, z_found = loaded_point(ev, p, free_speed_at_emf(ev, p), at(ev.state(), p, z)["accel"], z)
+    # The acceleration is linear in v here: the bracket's end, one Newton step, its check
+    # (bisection took 45).
+    assert len(calls) <= 3
+    monkeypatch.undo()
     assert found == pytest.approx(v, rel=1e-13)
     assert abs(ev.at(ev.state(speed=found), p, z_found)["accel"]) < 1e-11
-    assert len(calls) <= 12  # Newton: ~8 evaluations, where bisection took ~45
-    monkeypatch.undo()
     assert running_speed(ev, p, free_speed_at_emf(ev, p), 1.0, z) == found
     assert everycalc.steady_state(mech).loaded_speed == pytest.approx(v, rel=1e-13)
     assert SensitivityStudy(mech)._running_speed(p)[0] == pytest.approx(v, rel=1e-13)
