@@ -14,6 +14,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from ..simulate.evaluate import Evaluator
 from .interface import DUTY, Interface
 
 GENERATED = "model_functions"
@@ -60,6 +61,15 @@ def _c_double(x: float) -> str:
     return repr(float(x)) if math.isfinite(x) else ("INFINITY" if x > 0 else "-INFINITY")
 
 
+def no_limit_factor(iface: Interface) -> float:
+    """The factor the Python side's continuation without the current limit multiplies it
+    by (Evaluator.continuations: the limit's entry of the second start), so model.c's
+    continuation is the same; 1 (unused: I_LIMIT is -1) for a model without a limit."""
+    i_limit = iface.index("controller.current_limit")
+    starts = Evaluator(iface.mech).continuations
+    return float(starts[1][i_limit]) if i_limit >= 0 and len(starts) > 1 else 1.0
+
+
 def config_header(iface: Interface, model_identifier: str, token: str) -> str:
     dae = iface.dae
     template = (source_files() / "templates" / "config.h.in").read_text()
@@ -69,7 +79,7 @@ def config_header(iface: Interface, model_identifier: str, token: str) -> str:
         model_identifier=model_identifier, token=token,
         nx=len(dae.x), nz=len(dae.z), np=len(dae.p), ny=len(iface.outputs), nc=len(iface.calculated),
         i_duty=iface.index(DUTY), i_resistance=iface.index("battery.resistance"),
-        i_limit=iface.index("controller.current_limit"),
+        i_limit=iface.index("controller.current_limit"), no_limit_factor=_c_double(no_limit_factor(iface)),
         x_start=_c_list(map(float, dae.x0)), x_nominal=_c_list(map(float, iface.x_nominal)),
         p_start=_c_list(map(float, dae.p_values)),
         p_lo=_c_list([_c_double(b[0]) for b in iface.p_bounds], str),
@@ -84,7 +94,7 @@ def config_header(iface: Interface, model_identifier: str, token: str) -> str:
 
 
 # The shipped generic sources each FMU carries, and the C files compiled of them.
-COMMON = ["model.h", "model.c", "state.c", "solver.h", "solver.c"]
+COMMON = ["model.h", "model.c", "state.c", "solver.h", "solver.c", "dopri5.h", "dopri5.c"]
 WRAPPER = {3: ["fmi3_functions.c", "fmi3_unsupported.c"], 2: ["fmi2_functions.c"]}
 
 

@@ -17,9 +17,6 @@
 #define NEWTON_ABSTOL 1e-9
 #define NEWTON_STEPTOL 1e-12
 #define NEWTON_MAX_ITER 100
-/* The continuation that leaves the current limit out: 1000x the limit is more
- * than any motor draws, small enough for the clamp to keep its precision. */
-#define NO_LIMIT_FACTOR 1e3
 #define DEFAULT_RTOL 1e-8
 
 #define MAX2(a, b) ((a) > (b) ? (a) : (b))

@@ -6,34 +6,21 @@
  * the limits' corners, rounded over 1e-6 of their size, which error control
  * crosses with a few short steps.  The step size is carried from one
  * communication step to the next, so a 1 ms master costs one or two steps per
- * call and a 100 ms master the steps the accuracy needs.
+ * call and a 100 ms master the steps the accuracy needs.  The method itself
+ * (tableau, step, step-size control) is dopri5.c, shared with the compiled loop.
  */
 #include "solver.h"
+#include "dopri5.h"
 
 #include <math.h>
 #include <string.h>
 
-#define SAFETY 0.9
-#define GROW_MAX 5.0
-#define SHRINK_MIN 0.2
 #define MAX_STEPS 500000
 /* The steps aim at a tenth of the tolerance asked: a step across a limit's
  * corner (rounded over 1e-6 of its size) has an error its embedded estimate
  * underrates, by up to a few hundred times at 1e-8 (an arm's 40 A limit letting
  * go: 2.9e-6 of the speed's range), and by about ten at a tenth of it. */
 #define TOLERANCE_FACTOR 0.1
-
-static const double A[7][6] = {
-    {0},
-    {1.0 / 5},
-    {3.0 / 40, 9.0 / 40},
-    {44.0 / 45, -56.0 / 15, 32.0 / 9},
-    {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729},
-    {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656},
-    {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84},
-};
-/* The fifth-order solution minus the embedded fourth-order one. */
-static const double E[7] = {71.0 / 57600, 0, -71.0 / 16695, 71.0 / 1920, -17253.0 / 339200, 22.0 / 525, -1.0 / 40};
 
 /* Weights: the absolute tolerance is the relative one times each state's
  * nominal value, as CVode's is in fmpy, so metres and radians weigh alike. */
@@ -60,11 +47,19 @@ static double initial_step(Instance *S, const double *f0, double remaining) {
     return fmin(100 * h0, h1);
 }
 
+/* The stages' z: scratch, and the step's end's kept (z_new) as the next anchor. */
+typedef struct { Instance *S; double *z, *z_new; } Stages;
+
+static int stage_rates(void *ctx, int stage, const double *x, double *dx) {
+    Stages *st = ctx;
+    return model_rhs(st->S, x, stage == DP_STAGES - 1 ? st->z_new : st->z, dx) != ST_OK;
+}
+
 int solver_advance(Instance *S, double t_end) {
     int status = model_update(S);
     if (status != ST_OK) return status;
     model_accept(S);  /* the inputs may have changed since the last step: the stages start from here */
-    double k[7][NX], xs[NX], x_new[NX], err[NX], z[ALLOC(NZ)], z_new[ALLOC(NZ)];
+    double k[DP_STAGES][NX], x_new[NX], err[NX], z[ALLOC(NZ)], z_new[ALLOC(NZ)];
     double t = S->d.time;
     memcpy(k[0], S->d.dx, sizeof k[0]);
     if (!(S->d.h > 0)) S->d.h = initial_step(S, k[0], t_end - t);
@@ -78,38 +73,22 @@ int solver_advance(Instance *S, double t_end) {
         double h = S->d.h;
         int last = t + 1.01 * h >= t_end;  /* no sliver of a step left before t_end */
         if (last) h = t_end - t;
-        int failed = 0;
-        for (int s = 1; s < 7 && !failed; s++) {
-            for (int i = 0; i < NX; i++) {
-                double sum = 0;
-                for (int j = 0; j < s; j++) sum += A[s][j] * k[j][i];
-                xs[i] = S->d.x[i] + h * sum;
-            }
-            if (s == 6) memcpy(x_new, xs, sizeof x_new);  /* the last stage is at the new point (FSAL) */
-            failed = model_rhs(S, xs, s == 6 ? z_new : z, k[s]) != ST_OK;
-        }
-        double e = HUGE_VAL;
-        if (!failed) {
-            for (int i = 0; i < NX; i++) {
-                double sum = 0;
-                for (int j = 0; j < 7; j++) sum += E[j] * k[j][i];
-                err[i] = h * sum;
-            }
-            e = weighted_norm(S, err, S->d.x, x_new);
-        }
+        Stages stages = {S, z, z_new};
+        int failed = dp_step(NX, stage_rates, &stages, S->d.x, h, k[0], x_new, err) != 0;
+        double e = failed ? HUGE_VAL : weighted_norm(S, err, S->d.x, x_new);
         if (e <= 1.0) {
-            double grow = e > 0 ? fmin(GROW_MAX, fmax(SHRINK_MIN, SAFETY * pow(e, -0.2))) : GROW_MAX;
+            double grow = dp_factor(e);
             if (rejected) grow = fmin(grow, 1.0);
             /* A step cut short to land on t_end says nothing about the next one. */
             S->d.h = last ? fmax(S->d.h, h * grow) : h * grow;
             t = last ? t_end : t + h;
             memcpy(S->d.x, x_new, sizeof x_new);
             memcpy(S->d.anchor, z_new, sizeof S->d.anchor);
-            memcpy(k[0], k[6], sizeof k[0]);
+            memcpy(k[0], k[DP_STAGES - 1], sizeof k[0]);
             rejected = 0;
         } else {
             /* A stage with no solution of the loop (past a fold) or too large an error. */
-            S->d.h = h * (failed ? 0.25 : fmax(SHRINK_MIN, SAFETY * pow(e, -0.2)));
+            S->d.h = h * (failed ? DP_FAILED_SHRINK : dp_factor(e));
             rejected = 1;
             if (S->d.h < 1e-14 * fmax(1.0, fabs(t))) {
                 S->d.time = t;

@@ -56,8 +56,10 @@ def compiled(functions: list[ca.Function], name: str, build: bool = True) -> tup
         return functions, False
 
 
-def shared_library(source: str, name: str, build: bool = True) -> Path | None:
+def shared_library(source: str, name: str, build: bool = True, beside: dict[str, str] | None = None) -> Path | None:
     """The shared library of the C ``source``, from the cache or built there with gcc;
+    ``beside``: more files by name (headers the sources include, and C files compiled and
+    linked with it), written into the same folder and part of the cache key;
     None without a compiler, where the build fails, or where the cache lacks it and
     ``build`` is False.  Beside each library its content's hash: a file that does not
     match it (damaged on disk) is never loaded (a truncated one kills the process that
@@ -66,7 +68,9 @@ def shared_library(source: str, name: str, build: bool = True) -> Path | None:
     if compiler is None:
         return None
     try:
-        key = hashlib.sha256((source + " ".join(flags()) + ca.__version__).encode()).hexdigest()[:20]
+        beside = dict(beside or {})
+        files = "".join(f"\0{k}\0{beside[k]}" for k in sorted(beside))
+        key = hashlib.sha256((source + files + " ".join(flags()) + ca.__version__).encode()).hexdigest()[:20]
         folder = cache_dir()
         library, check = folder / f"{name}_{key}.so", folder / f"{name}_{key}.sha256"
         if not _intact(library, check):
@@ -76,9 +80,12 @@ def shared_library(source: str, name: str, build: bool = True) -> Path | None:
             with tempfile.TemporaryDirectory(dir=folder) as tmp:
                 c_file = Path(tmp) / f"{name}.c"
                 c_file.write_text(source)
+                for other, text in beside.items():
+                    (Path(tmp) / other).write_text(text)
+                units = [str(c_file)] + [str(Path(tmp) / k) for k in sorted(beside) if k.endswith(".c")]
                 built, digest = Path(tmp) / "lib.so", Path(tmp) / "lib.sha256"
                 try:
-                    subprocess.run([compiler, *flags(), str(c_file), "-o", str(built), "-lm"], check=True,
+                    subprocess.run([compiler, *flags(), *units, "-o", str(built), "-lm"], check=True,
                                    capture_output=True, timeout=COMPILER_SECONDS)
                 except subprocess.TimeoutExpired:
                     # A compiler this slow is the machine's limit, not a reason for the run to fall

@@ -24,8 +24,9 @@ import casadi as ca
 import numpy as np
 
 from ...mechanism import Mechanism
-from .build import shared_library
 from ..evaluate import Evaluator
+from ..extremes.search import CONVERGED, FIGURES, HIDDEN, RETRIES, SAME_ROOT, SEARCH
+from .build import shared_library
 
 RTOL = 1e-10            # per step: lands 5e-11 from the exact time on the bundled models
 ABSTOL_FRACTION = 1e-2  # of rtol, on the largest size each state has had (as the IDAS windows')
@@ -36,7 +37,7 @@ STIFF = 3_000           # the run's expected length in time constants past which
                         # took 20,000 of them), an implicit one's are not
 NEWTON = 1              # Newton steps a call of the stage function
 ROUNDS = 8              # calls at most a stage, until Newton's last step is under CONVERGED
-CONVERGED = 1e-12       # relative to z (as the traces' samples: Integrators.converged)
+# CONVERGED (Newton's last step, relative to z, at which z is solved) is extremes/search.py's.
 JUMP = 0.1              # the most a stage's z may move from the stage before's, relative (compiled/loop.c)
 FIRST_STEP = 1e-6       # of the time scale; the step control grows it fivefold a step
 T_MAX = 1e6             # time scales: a run that has not got there by then stalls short of it
@@ -50,15 +51,16 @@ def _dense(f: ca.Function) -> ca.Function:
     return ca.Function(f.name(), args, [ca.densify(o) for o in f.call(args)])
 
 
-def _load(source: str, build: bool):
-    """The library of ``source`` loaded (every entry point there), or None: IDAS runs.
-    (A damaged file never gets here: shared_library checks its content's hash.)"""
-    library = shared_library(source, "everycalc_native", build)
+def _load(source: str, beside: dict[str, str], build: bool):
+    """The library of the model's ``source`` and the generic files ``beside`` it, loaded
+    (every entry point there), or None: IDAS runs.  (A damaged file never gets here:
+    shared_library checks its content's hash.)"""
+    library = shared_library(source, "everycalc_native", build, beside)
     if library is None:
         return None
     try:
         lib = ctypes.CDLL(str(library))
-        lib.ec_solve, lib.ec_solve_sens, lib.ec_extremes  # noqa: B018
+        lib.ec_solve, lib.ec_extremes, lib.ec_model  # noqa: B018
         return lib
     except (OSError, AttributeError):
         return None
@@ -67,6 +69,24 @@ def _load(source: str, build: bool):
 def enabled() -> bool:
     """EVERYCALC_NATIVE=0 sends every run to IDAS (the tests of the IDAS path use it)."""
     return os.environ.get("EVERYCALC_NATIVE", "1") != "0"
+
+
+def _generic_sources() -> dict[str, str]:
+    """The files the model's unit is linked with: loop.c and loop.h beside this module, and
+    the Dormand-Prince pair the FMUs use too (fmu/src, shipped as everycalc.fmu_sources)."""
+    from ...fmu.codegen import source_files  # here: the FMU package is not loaded for a run otherwise
+    here = importlib.resources.files(__package__)
+    fmu = source_files() / "src"
+    return {"loop.c": here.joinpath("loop.c").read_text(), "loop.h": here.joinpath("loop.h").read_text(),
+            "dopri5.c": (fmu / "dopri5.c").read_text(), "dopri5.h": (fmu / "dopri5.h").read_text()}
+
+
+def _buffers(nx: int, nz: int, ny: int):
+    """The arrays one run's samples go to (t, x, z, y: MAX_STEPS + 2 samples, as ec_solve
+    keeps at most), and their pointers."""
+    cap = MAX_STEPS + 2
+    arrays = (np.empty(cap), np.empty((cap, nx)), np.empty((cap, max(nz, 1))), np.empty((cap, ny)))
+    return arrays, [a.ctypes.data_as(_REAL) for a in arrays]
 
 
 class NativeRuns:
@@ -79,24 +99,27 @@ class NativeRuns:
         self._slopes = ca.Function("slopes", figure_slopes.sx_in(), figure_slopes.call(figure_slopes.sx_in()))
         self.nx, self.nz, self.ny = len(dae.x), len(dae.z), len(ev.OUTPUTS)
         self._lib = None
-        lib = _load(self._source(), build)
+        lib = _load(self._source(), _generic_sources(), build)
         if lib is not None:
+            lib.ec_model.restype = ctypes.c_void_p
+            lib.ec_model.argtypes = [ctypes.c_int]
+            self._run_model, self._sens_model = lib.ec_model(0), lib.ec_model(1)  # loop.h EcModel
             lib.ec_solve.restype = ctypes.c_int
-            # p, x0, z0, floor; i_target, i_speed; target, rtol, h0, t_max; max_steps; ts, xs, zs, ys; n
-            lib.ec_solve.argtypes = ([_REAL] * 4 + [ctypes.c_int] * 2 + [ctypes.c_double] * 4 + [ctypes.c_int]
-                                     + [_REAL] * 4 + [ctypes.POINTER(ctypes.c_int)])
-            # p, n; v, y, z, rates; duration; best
+            # model; p, x0, z0, floor; i_target, i_speed; target, rtol, h0, t_max; max_steps;
+            # ts, xs, zs, ys; their capacities; n
+            lib.ec_solve.argtypes = ([ctypes.c_void_p] + [_REAL] * 4 + [ctypes.c_int] * 2 + [ctypes.c_double] * 4
+                                     + [ctypes.c_int] + [_REAL] * 4 + [ctypes.c_long] * 4
+                                     + [ctypes.POINTER(ctypes.c_int)])
+            # model; p, n; v, y, z, rates; duration; best, its length
             lib.ec_extremes.restype = ctypes.c_int
-            lib.ec_extremes.argtypes = [_REAL, ctypes.c_int] + [_REAL] * 4 + [ctypes.c_double, _REAL]
-            lib.ec_solve_sens.restype = ctypes.c_int
-            lib.ec_solve_sens.argtypes = lib.ec_solve.argtypes
+            lib.ec_extremes.argtypes = ([ctypes.c_void_p, _REAL, ctypes.c_int] + [_REAL] * 4
+                                        + [ctypes.c_double, _REAL, ctypes.c_int])
             self._lib = lib
             self._sens_buffers = None
-            cap = MAX_STEPS + 2
-            self._t, self._x = np.empty(cap), np.empty((cap, self.nx))
-            self._z, self._y = np.empty((cap, max(self.nz, 1))), np.empty((cap, self.ny))
+            self._buffers = _buffers(self.nx, self.nz, self.ny)
+            self._t, self._x, self._z, self._y = self._buffers[0]
             self._n = ctypes.c_int()
-            self._out = [a.ctypes.data_as(_REAL) for a in (self._t, self._x, self._z, self._y)]
+            self._out = self._buffers[1]
 
     @property
     def available(self) -> bool:
@@ -141,6 +164,8 @@ class NativeRuns:
         return ca.Function("sens_stage", [xa, zg, p], [ca.vertcat(xdot, ca.vec(A @ S + B)), z, step])
 
     def _source(self) -> str:
+        """The model's translation unit: CasADi's code of its functions, and the two EcModels
+        (loop.h) that hand them to loop.c, with the settings from the Python constants."""
         n_all = self.nx * (1 + len(self.mech.dae.p))
         # Dense outputs: generated code writes a sparse output's nonzeros only, and the C reads
         # vectors whole (a sensitivity that is zero by structure came back as stale memory).
@@ -149,33 +174,40 @@ class NativeRuns:
         gen = ca.CodeGenerator("stage.c", {"with_header": False})
         for f in functions:
             gen.add(f)
-        defines = {"NX": self.nx, "NZ": self.nz, "NY": self.ny, "WORK_IW": max(f.sz_iw() for f in functions),
-                   "WORK_W": max(f.sz_w() for f in functions), "ROUNDS": ROUNDS, "CONVERGED": repr(CONVERGED),
-                   "ABSTOL_FRACTION": repr(ABSTOL_FRACTION), "JUMP": repr(JUMP)}
-        driver = importlib.resources.files(__package__).joinpath("loop.c").read_text()
-        head, rest = driver.split("-- loop begin -- */", 1)
-        loop, tail = rest.split("/* -- loop end -- */", 1)
-        copies = [f"#define N {self.nx}\n#define NE {self.nx}\n#define STAGE stage\n#define NAME(f) f\n" + loop,
-                  f"#undef N\n#undef NE\n#undef STAGE\n#undef NAME\n#define N {n_all}\n#define NE {n_all}\n"
-                  "#define STAGE sens_stage\n"
-                  "#define NAME(f) f##_sens\n" + loop]
-        return (gen.dump() + "".join(f"#define {k} {v}\n" for k, v in defines.items()) + head + "-- loop begin -- */\n"
-                + "".join(copies) + tail)
+        rows = [Evaluator.OUTPUTS.index(name) for name in FIGURES]
+        settings = (f"{{{ROUNDS}, {CONVERGED!r}, {JUMP!r}, {ABSTOL_FRACTION!r}, {SEARCH}, {RETRIES}, "
+                    f"{SAME_ROOT!r}, {HIDDEN!r}}}")
+        models = [f"{{{n}, {self.nz}, {self.ny}, {{{', '.join(map(str, rows))}}}, {name}, outputs, slopes, "
+                  f"{name}_work, outputs_work, slopes_work, {settings}}}"
+                  for n, name in ((self.nx, "stage"), (n_all, "sens_stage"))]
+        return (gen.dump() + '\n#include "loop.h"\n\n'
+                f"_Static_assert({len(FIGURES)} == EC_FIGURES, \"the figures searched: extremes/search.py FIGURES\");\n"
+                f"_Static_assert({self._slopes.size1_out(0)} == EC_FIGURES, \"one slope a figure\");\n"
+                + "".join(f"_Static_assert({r} < {self.ny}, \"a figure's row among the outputs\");\n" for r in rows)
+                + f"_Static_assert({rows[-1]} == {Evaluator.OUTPUTS.index('bus_voltage')}, "
+                  "\"the last figure is the bus, taken negated\");\n"
+                "static const EcModel MODELS[2] = {\n    " + ",\n    ".join(models) + "};\n\n"
+                "/* The model's run (0) or its run with the sensitivities (1), for ec_solve and ec_extremes. */\n"
+                "CASADI_SYMBOL_EXPORT const EcModel* ec_model(int sensitivities) "
+                "{ return &MODELS[sensitivities != 0]; }\n")
 
     def __call__(self, p, x0, z0, scale, i_target: int, target: float, t_char: float):
         """(code, t, X, Z, Y) of the run from (x0, z0) at rest: code 0 where the target
         is reached (its sample last), else why not (compiled/loop.c's codes)."""
-        code = self._step(self._lib.ec_solve, self._out, self._n, p, x0, z0,
+        code = self._step(self._run_model, self._buffers, self._n, p, x0, z0,
                           FLOOR * np.asarray(scale[:self.nx], dtype=float), i_target, target, t_char)
         n = self._n.value
         return (code, self._t[:n].copy(), self._x[:n].T.copy(), self._z[:n, :self.nz].T.copy(),
                 self._y[:n].T.copy())
 
-    def _step(self, solve, out, n, p, x0, z0, floor, i_target: int, target: float, t_char: float) -> int:
-        """One call of the loop (ec_solve or ec_solve_sens) into the buffers ``out``."""
+    def _step(self, model, buffers, n, p, x0, z0, floor, i_target: int, target: float, t_char: float) -> int:
+        """One call of the loop (the run's model or the sensitivities') into ``buffers``
+        (_buffers: the arrays and their pointers), their capacities passed for ec_solve to check."""
         args = [np.ascontiguousarray(a, dtype=float) for a in (p, x0, z0 if self.nz else np.zeros(1), floor)]
-        return solve(*(a.ctypes.data_as(_REAL) for a in args), i_target, self.ev.i_speed, target, RTOL,
-                     FIRST_STEP * t_char, T_MAX * t_char, MAX_STEPS, *out, ctypes.byref(n))
+        arrays, out = buffers
+        return self._lib.ec_solve(model, *(a.ctypes.data_as(_REAL) for a in args), i_target, self.ev.i_speed,
+                                  target, RTOL, FIRST_STEP * t_char, T_MAX * t_char, MAX_STEPS, *out,
+                                  *(a.size for a in arrays), ctypes.byref(n))
 
     def extremes(self, p, rates, duration: float) -> np.ndarray | None:
         """[largest |motor current|, largest |supply current|, -lowest bus] over the last
@@ -184,11 +216,12 @@ class NativeRuns:
         then leaves the run to IDAS).  ``rates``: d/dt of the three at rest."""
         n = self._n.value
         v = np.ascontiguousarray(self._x[:n, self.ev.i_speed])
-        best = np.empty(3)
+        best = np.empty(len(FIGURES))
         r = np.ascontiguousarray(rates, dtype=float)
         pp = np.ascontiguousarray(p, dtype=float)
-        code = self._lib.ec_extremes(pp.ctypes.data_as(_REAL), n, v.ctypes.data_as(_REAL), self._out[3], self._out[2],
-                                     r.ctypes.data_as(_REAL), duration, best.ctypes.data_as(_REAL))
+        code = self._lib.ec_extremes(self._run_model, pp.ctypes.data_as(_REAL), n, v.ctypes.data_as(_REAL),
+                                     self._out[3], self._out[2], r.ctypes.data_as(_REAL), duration,
+                                     best.ctypes.data_as(_REAL), best.size)
         return None if code else best
 
     def sensitivities(self, p, x0, z0, scale, i_target: int, target: float, t_char: float):
@@ -199,10 +232,8 @@ class NativeRuns:
         n_p = len(self.mech.dae.p)
         n_all = self.nx * (1 + n_p)
         if self._sens_buffers is None:
-            cap = MAX_STEPS + 2
-            bufs = (np.empty(cap), np.empty((cap, n_all)), np.empty((cap, max(self.nz, 1))), np.empty((cap, self.ny)))
-            self._sens_buffers = (bufs, [a.ctypes.data_as(_REAL) for a in bufs])
-        (t, x, z, y), out = self._sens_buffers
+            self._sens_buffers = _buffers(n_all, self.nz, self.ny)
+        t, x, z, y = self._sens_buffers[0]
         # The sensitivities' errors measured like the states' (the steps then differ from the
         # run's a little: its time moves by ~1e-10), absolutely against the size dx_i/dp_j has
         # where p_j matters, x_i / p_j (per unit of p_j where it is zero): a component that
@@ -213,7 +244,7 @@ class NativeRuns:
         floor = np.concatenate([FLOOR * x_scale, (x_scale[:, None] / size[None, :]).T.ravel()])
         xa = np.concatenate([np.asarray(x0, dtype=float), np.zeros(self.nx * n_p)])  # x0 does not depend on p
         n = ctypes.c_int()  # its own count: extremes() reads the run's
-        code = self._step(self._lib.ec_solve_sens, out, n, p, xa, z0, floor, i_target, target, t_char)
+        code = self._step(self._sens_model, self._sens_buffers, n, p, xa, z0, floor, i_target, target, t_char)
         last = n.value - 1
         end = x[last]
         return code, t[last], end[:self.nx].copy(), end[self.nx:].reshape(n_p, self.nx).T.copy(), y[last].copy()

@@ -1,0 +1,63 @@
+/* The compiled single solve's interface (loop.c), and what loop.c needs of CasADi's
+ * generated code: its number types and its functions' calling convention.  loop.py
+ * generates the model's translation unit (CasADi's code of the stage functions and an
+ * EcModel describing them, with the run's settings from the Python constants) and
+ * links it with loop.c and fmu/src/dopri5.c; loop.c compiles on its own. */
+#ifndef EVERYCALC_LOOP_H
+#define EVERYCALC_LOOP_H
+
+/* As CasADi's generated code defines them (macros, so both may be seen in one unit). */
+#ifndef casadi_real
+#define casadi_real double
+#endif
+#ifndef casadi_int
+#define casadi_int long long int
+#endif
+
+typedef int (*EcFunction)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
+typedef int (*EcWork)(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+
+/* The figures whose peaks are searched, in this order: |motor current|, |supply
+ * current| and -bus voltage (its lowest); the last is the one taken negated. */
+#define EC_FIGURES 3
+#define EC_BUS_FIGURE (EC_FIGURES - 1)
+
+/* The constants of the run and of the search, from loop.py's and extremes/search.py's. */
+typedef struct {
+    int rounds;               /* stage calls at most, until Newton's last step is under converged */
+    double converged;         /* Newton's last step, relative to z, at which z is solved */
+    double jump;              /* the most a stage's z may move from the stage before's, relative */
+    double abstol_fraction;   /* of rtol, on the largest size each state has had */
+    int search;               /* the peak search's steps at most */
+    int retries;              /* its further rounds of Newton steps for a point */
+    double same_root;         /* two Newton solutions closer than this (relative) are one root */
+    double hidden;            /* what a bracket may still hide, relative to the figure */
+} EcSettings;
+
+/* One model's functions, each (x, z guess, p) -> ... (loop.py _stage, _sens_stage,
+ * _outputs, Integrators.figure_slopes), with their work-size queries. */
+typedef struct {
+    int nx;                   /* states stepped: the model's, or with their sensitivities */
+    int nz, ny;               /* algebraic unknowns; outputs (Evaluator.OUTPUTS) */
+    int figure_row[EC_FIGURES]; /* each figure's row of the outputs */
+    EcFunction stage;         /* (x, z guess, p) -> (dx/dt, z after Newton steps, the last step) */
+    EcFunction outputs;       /* (x, z, p) -> the outputs */
+    EcFunction slopes;        /* (v, z guess, p) -> (figures, their slopes in v, z, the last step) */
+    EcWork stage_work, outputs_work, slopes_work;
+    EcSettings settings;
+} EcModel;
+
+/* Codes of ec_solve: EC_REACHED the target reached; the others why not. */
+enum {
+    EC_REACHED = 0, EC_MAX_STEPS = 1, EC_NO_START = 2, EC_STEP_VANISHED = 3, EC_PAST_T_MAX = 4,
+    EC_SPEED_FELL = 5, EC_BUFFER_FULL = 6, EC_BAD_CALL = 7
+};
+
+/* See loop.c.  cap_t, cap_x, cap_z, cap_y: how many numbers ts, xs, zs, ys hold. */
+int ec_solve(const EcModel *m, const double *p, const double *x0, const double *z0, const double *floor,
+             int i_target, int i_speed, double target, double rtol, double h0, double t_max, int max_steps,
+             double *ts, double *xs, double *zs, double *ys, long cap_t, long cap_x, long cap_z, long cap_y, int *n);
+int ec_extremes(const EcModel *m, const double *p, int n, const double *v, const double *y, const double *z,
+                const double *rates, double duration, double *best, int n_best);
+
+#endif
