@@ -95,11 +95,13 @@ static int stage_rates(void *ctx, int stage, const double *x, double *dx) {
     return rates(c, x, c->z, dx, stage == DP_STAGES - 1 ? c->y : 0);
 }
 
-/* Sample n (t, x, z, y) into the buffers, if they hold it: 0, else EC_BUFFER_FULL. */
-static int keep(const EcModel *m, int n, double t, const casadi_real *x, const casadi_real *z,
+/* Sample *n (t, x, z, y) into the buffers and *n one up, if they hold it: 0, else EC_BUFFER_FULL. */
+static int keep(const EcModel *m, int *count, double t, const casadi_real *x, const casadi_real *z,
                 const casadi_real *y, double *ts, double *xs, double *zs, double *ys, const long *cap) {
+    const int n = *count;
     long k = (long)n + 1;
     if (k > cap[0] || k * m->nx > cap[1] || k * m->nz > cap[2] || k * m->ny > cap[3]) return EC_BUFFER_FULL;
+    *count = n + 1;
     ts[n] = t;
     memcpy(xs + (size_t)n * m->nx, x, sizeof(casadi_real) * m->nx);
     if (m->nz) memcpy(zs + (size_t)n * m->nz, z, sizeof(casadi_real) * m->nz);
@@ -137,7 +139,7 @@ int ec_solve(const EcModel *m, const double *p, const double *x0, const double *
     for (int i = 0; i < N; ++i) top[i] = EC_MAX(fabs(x0[i]), floor[i]);
     memcpy(z, z0, sizeof(casadi_real) * NZ);
     if (rates(&c, x, z, k, y)) return EC_NO_START;
-    if (keep(m, (*n)++, t, x, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
+    if (keep(m, n, t, x, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
     for (int steps = 0; steps < max_steps; ++steps) {
         if (!(h > 1e-14 * EC_MAX(t, h0))) return EC_STEP_VANISHED;
         memcpy(z_acc, z, sizeof(casadi_real) * NZ);
@@ -166,7 +168,7 @@ int ec_solve(const EcModel *m, const double *p, const double *x0, const double *
                 lo = hi; s_lo = s_hi; hi = hx; s_hi = xn[i_target] - target;
             }
             if (!(fabs(s_hi) <= 1e-13 * fabs(target))) return EC_STEP_VANISHED;
-            if (keep(m, (*n)++, t + hx, xn, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
+            if (keep(m, n, t + hx, xn, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
             return EC_REACHED;
         }
         t += h;
@@ -174,7 +176,7 @@ int ec_solve(const EcModel *m, const double *p, const double *x0, const double *
         memcpy(k, k + (DP_STAGES - 1) * N, sizeof(casadi_real) * N);
         if (x[i_speed] < top[i_speed] * (1 - 1e-9)) return EC_SPEED_FELL;
         for (int i = 0; i < N; ++i) top[i] = EC_MAX(top[i], fabs(x[i]));
-        if (keep(m, (*n)++, t, x, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
+        if (keep(m, n, t, x, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
         if (t > t_max) return EC_PAST_T_MAX;
         h *= dp_factor(e);
     }

@@ -1,0 +1,111 @@
+"""Every C file the package compiles, compiled on its own: each .c and .h of the FMU's generic
+sources (fmu/src) and of the compiled loop (simulate/compiled), with only the per-model files
+they are documented to read beside them (the FMU's config.h and model_functions.h, written
+for a bundled model by everycalc/fmu/codegen.py; the FMI headers fmpy ships), and the compiled
+loop's generated unit of that model, with warnings as errors.  A file that needs to be cut or
+pasted into another to compile fails here."""
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+import everycalc
+from everycalc.fmu import codegen
+from everycalc.fmu.interface import describe
+from everycalc.simulate import Evaluator
+from everycalc.simulate.compiled import loop
+from everycalc.simulate.extremes import search
+from tests.conftest import MODELS
+
+ROOT = Path(__file__).resolve().parents[2]
+FMU_SRC = ROOT / "fmu" / "src"
+LOOP_SRC = ROOT / "everycalc" / "simulate" / "compiled"
+FLAGS = ["-fsyntax-only", "-std=c11", "-Wall", "-Wextra", "-Werror", "-pedantic-errors"]
+GCC = shutil.which("gcc")
+pytestmark = pytest.mark.skipif(GCC is None, reason="no gcc on PATH: the C sources cannot be compiled here")
+
+
+@pytest.fixture(scope="module")
+def per_model(tmp_path_factory) -> Path:
+    """config.h and model_functions.{c,h} of the Kraken elevator (a current limit, a battery
+    resistance), as an FMU export writes them."""
+    folder = tmp_path_factory.mktemp("per_model")
+    iface = describe(everycalc.load(MODELS / "elevator_kraken.toml"))
+    (folder / "config.h").write_text(codegen.config_header(iface, "kraken", "{token}"))
+    codegen.write_generated(iface, folder)
+    return folder
+
+
+def fmi_headers() -> Path:
+    fmpy = pytest.importorskip("fmpy")
+    return Path(fmpy.__file__).parent / "c-code"
+
+
+def syntax(path: Path, *include: Path, language: str = "c") -> subprocess.CompletedProcess:
+    cmd = [GCC, *FLAGS, *(f"-I{d}" for d in include), "-x", language, str(path)]
+    return subprocess.run(cmd, capture_output=True, text=True)
+
+
+def test_the_sources_are_all_here():
+    # The lists below are the folders' files: a new one is compiled too, or this says so.
+    assert {p.name for p in FMU_SRC.glob("*.[ch]")} >= {"dopri5.c", "dopri5.h", "solver.c", "model.c"}
+    assert {p.name for p in LOOP_SRC.glob("*.[ch]")} == {"loop.c", "loop.h"}
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in FMU_SRC.glob("*.[ch]")))
+def test_each_fmu_source_compiles_on_its_own(name, per_model):
+    done = syntax(FMU_SRC / name, per_model, fmi_headers(), FMU_SRC)
+    assert done.returncode == 0, done.stderr
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in LOOP_SRC.glob("*.[ch]")))
+def test_each_compiled_loop_source_compiles_on_its_own(name):
+    # loop.c reads the shared Dormand-Prince header from the FMU's sources, nothing per model.
+    done = syntax(LOOP_SRC / name, LOOP_SRC, FMU_SRC)
+    assert done.returncode == 0, done.stderr
+
+
+def test_the_loops_generated_unit_compiles_on_its_own(tmp_path):
+    mech = everycalc.load(MODELS / "elevator_kraken.toml")
+    sim = everycalc.Simulator(mech)
+    runs = loop.NativeRuns(mech, sim.ev, sim.integrators.figure_slopes, build=False)
+    unit = tmp_path / "model.c"
+    unit.write_text(runs._source())
+    # CasADi's own code is not pedantic C (unused parameters): the unit without -Werror's extras.
+    cmd = [GCC, "-fsyntax-only", "-std=c11", "-Werror=implicit-function-declaration", f"-I{LOOP_SRC}", str(unit)]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+
+
+def test_a_wrong_figure_count_is_refused_by_the_compiler(tmp_path):
+    # The figure rows are asserted statically: a unit whose slopes have another count fails to build.
+    mech = everycalc.load(MODELS / "elevator_kraken.toml")
+    sim = everycalc.Simulator(mech)
+    runs = loop.NativeRuns(mech, sim.ev, sim.integrators.figure_slopes, build=False)
+    unit = tmp_path / "model.c"
+    unit.write_text(runs._source().replace("_Static_assert(3 == EC_FIGURES", "_Static_assert(4 == EC_FIGURES"))
+    done = subprocess.run([GCC, "-fsyntax-only", "-std=c11", f"-I{LOOP_SRC}", str(unit)], capture_output=True, text=True)
+    assert done.returncode != 0 and "the figures searched" in done.stderr
+
+
+def test_the_constants_the_c_shares_with_python_are_defined_once(per_model):
+    # The peak search's and the continuation's constants live in Python; the C gets them written
+    # (the loop's EcSettings, the FMU's config.h), never #defined again in a source.
+    shared = ("SEARCH", "RETRIES", "SAME_ROOT", "HIDDEN", "CONVERGED", "JUMP", "ROUNDS", "ABSTOL_FRACTION",
+              "NO_LIMIT_FACTOR")
+    for path in [*FMU_SRC.glob("*.[ch]"), *LOOP_SRC.glob("*.[ch]")]:
+        defined = re.findall(r"^\s*#\s*define\s+(\w+)", path.read_text(), flags=re.M)
+        assert not set(defined) & set(shared), path.name
+    mech = everycalc.load(MODELS / "elevator_kraken.toml")
+    factor = float(Evaluator(mech).continuations[1][mech.dae.p_names.index("controller.current_limit")])
+    assert factor == 1e3   # the issue's "the limit x1000"
+    assert f"#define NO_LIMIT_FACTOR {factor!r}" in (per_model / "config.h").read_text()
+    sim = everycalc.Simulator(mech)
+    unit = loop.NativeRuns(mech, sim.ev, sim.integrators.figure_slopes, build=False)._source()
+    settings = (f"{{{loop.ROUNDS}, {search.CONVERGED!r}, {loop.JUMP!r}, {loop.ABSTOL_FRACTION!r}, {search.SEARCH}, "
+                f"{search.RETRIES}, {search.SAME_ROOT!r}, {search.HIDDEN!r}}}")
+    assert unit.count(settings) == 2   # the run's EcModel and the sensitivities'
+    rows = ", ".join(str(Evaluator.OUTPUTS.index(name)) for name in search.FIGURES)
+    assert unit.count(f"{{{rows}}}") == 2
