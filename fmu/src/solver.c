@@ -7,7 +7,7 @@
  * crosses with a few short steps.  The step size is carried from one
  * communication step to the next, so a 1 ms master costs one or two steps per
  * call and a 100 ms master the steps the accuracy needs.  The method itself
- * (tableau, step, step-size control) is dopri5.c, shared with the compiled loop.
+ * (tableau, step, step-size control) is dopri5.h, shared with the compiled loop.
  */
 #include "solver.h"
 #include "dopri5.h"

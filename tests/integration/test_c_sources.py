@@ -50,7 +50,7 @@ def syntax(path: Path, *include: Path, language: str = "c") -> subprocess.Comple
 
 def test_the_sources_are_all_here():
     # The lists below are the folders' files: a new one is compiled too, or this says so.
-    assert {p.name for p in FMU_SRC.glob("*.[ch]")} >= {"dopri5.c", "dopri5.h", "solver.c", "model.c"}
+    assert {p.name for p in FMU_SRC.glob("*.[ch]")} >= {"dopri5.h", "solver.c", "model.c"}
     assert {p.name for p in LOOP_SRC.glob("*.[ch]")} == {"loop.c", "loop.h"}
 
 

@@ -8,7 +8,7 @@
  * stage(x, z guess, p) -> (dx/dt, z after Newton steps on the algebraic loop from the
  * guess, the last Newton step relative to z); outputs(x, z, p) -> the outputs.
  *
- * The states are stepped by Dormand-Prince 5(4) with error control (fmu/src/dopri5.c,
+ * The states are stepped by Dormand-Prince 5(4) with error control (fmu/src/dopri5.h,
  * the FMU's method too); z is solved at every stage from the stage before's z until
  * Newton's step is at rounding, so the DAE of index 1 is followed as the ODE it is.  A
  * stage whose Newton steps do not settle rejects the step, which is retried a quarter
@@ -32,7 +32,14 @@ typedef struct {
     casadi_int *iw;
     casadi_real *w;
     casadi_real *z, *y;     /* the stages' z (each from the one before's), the outputs at the step's end */
+    casadi_real *znew, *guess; /* rates()'s scratch, nz + 1 each */
 } Ctx;
+
+/* Small vectors copied in line (memcpy of a size known only at run time is a library call:
+ * several a stage, a tenth of the stage's cost on the Kraken elevator). */
+static inline void copy(casadi_real *to, const casadi_real *from, int n) {
+    for (int i = 0; i < n; ++i) to[i] = from[i];
+}
 
 /* The largest work sizes of m's functions (at least the arguments and results loop.c passes). */
 static void work_sizes(const EcModel *m, casadi_int *sz) {
@@ -52,8 +59,8 @@ static void work_sizes(const EcModel *m, casadi_int *sz) {
     const casadi_real *arg_[sz_[0]];                                                           \
     casadi_real *res_[sz_[1]];                                                                 \
     casadi_int iw_[sz_[2]];                                                                    \
-    casadi_real w_[sz_[3]];                                                                    \
-    Ctx c = {model, params, arg_, res_, iw_, w_, 0, 0}
+    casadi_real w_[sz_[3]], scratch_[2 * ((model)->nz + 1)];                                   \
+    Ctx c = {model, params, arg_, res_, iw_, w_, 0, 0, scratch_, scratch_ + (model)->nz + 1}
 
 /* dx/dt at x, z solved from its guess (updated in place), the outputs in y if given:
  * 0 if Newton's steps settled, no further than jump (relative) from the guess, and
@@ -64,13 +71,13 @@ static void work_sizes(const EcModel *m, casadi_int *sz) {
 static int rates(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot, casadi_real *y) {
     const EcModel *m = c->m;
     const EcSettings *s = &m->settings;
-    casadi_real step, znew[m->nz + 1], guess[m->nz + 1];
-    memcpy(guess, z, sizeof(casadi_real) * m->nz);
+    casadi_real step, *znew = c->znew, *guess = c->guess;
+    copy(guess, z, m->nz);
     for (int k = 0; k < s->rounds; ++k) {
         c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
         c->res[0] = xdot; c->res[1] = znew; c->res[2] = &step;
         if (m->stage(c->arg, c->res, c->iw, c->w, 0)) return 1;
-        memcpy(z, znew, sizeof(casadi_real) * m->nz);
+        copy(z, znew, m->nz);
         if (step < s->converged) {
             for (int i = 0; i < m->nz; ++i)
                 if (!(fabs(z[i] - guess[i]) <= s->jump * (1 + fabs(guess[i])))) return 1;
@@ -103,9 +110,9 @@ static int keep(const EcModel *m, int *count, double t, const casadi_real *x, co
     if (k > cap[0] || k * m->nx > cap[1] || k * m->nz > cap[2] || k * m->ny > cap[3]) return EC_BUFFER_FULL;
     *count = n + 1;
     ts[n] = t;
-    memcpy(xs + (size_t)n * m->nx, x, sizeof(casadi_real) * m->nx);
-    if (m->nz) memcpy(zs + (size_t)n * m->nz, z, sizeof(casadi_real) * m->nz);
-    memcpy(ys + (size_t)n * m->ny, y, sizeof(casadi_real) * m->ny);
+    copy(xs + (size_t)n * m->nx, x, m->nx);
+    copy(zs + (size_t)n * m->nz, z, m->nz);
+    copy(ys + (size_t)n * m->ny, y, m->ny);
     return 0;
 }
 
@@ -135,16 +142,16 @@ int ec_solve(const EcModel *m, const double *p, const double *x0, const double *
     double t = 0, h = h0;
     const double abstol_fraction = m->settings.abstol_fraction;
     c.z = z; c.y = y;
-    memcpy(x, x0, sizeof(casadi_real) * N);
+    copy(x, x0, N);
     for (int i = 0; i < N; ++i) top[i] = EC_MAX(fabs(x0[i]), floor[i]);
-    memcpy(z, z0, sizeof(casadi_real) * NZ);
+    copy(z, z0, NZ);
     if (rates(&c, x, z, k, y)) return EC_NO_START;
     if (keep(m, n, t, x, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
     for (int steps = 0; steps < max_steps; ++steps) {
         if (!(h > 1e-14 * EC_MAX(t, h0))) return EC_STEP_VANISHED;
-        memcpy(z_acc, z, sizeof(casadi_real) * NZ);
+        copy(z_acc, z, NZ);
         if (dp_step(N, stage_rates, &c, x, h, k, xn, err)) {
-            memcpy(z, z_acc, sizeof(casadi_real) * NZ);
+            copy(z, z_acc, NZ);
             h *= DP_FAILED_SHRINK;
             continue;
         }
@@ -153,7 +160,7 @@ int ec_solve(const EcModel *m, const double *p, const double *x0, const double *
             e = EC_MAX(e, fabs(err[i]) / (rtol * (abstol_fraction * EC_MAX(top[i], fabs(xn[i]))
                                                   + EC_MAX(fabs(x[i]), fabs(xn[i])))));
         if (!(e <= 1)) {
-            memcpy(z, z_acc, sizeof(casadi_real) * NZ);
+            copy(z, z_acc, NZ);
             h *= dp_factor(e);
             continue;
         }
@@ -163,7 +170,7 @@ int ec_solve(const EcModel *m, const double *p, const double *x0, const double *
             for (int it = 0; it < 40 && !(fabs(s_hi) <= 1e-15 * fabs(target)); ++it) {
                 hx = hi - s_hi * (hi - lo) / (s_hi - s_lo);
                 if (!(hx > 0 && hx <= h)) hx = 0.5 * (lo + hi);
-                memcpy(z, z_acc, sizeof(casadi_real) * NZ);
+                copy(z, z_acc, NZ);
                 if (dp_step(N, stage_rates, &c, x, hx, k, xn, err)) return EC_STEP_VANISHED;
                 lo = hi; s_lo = s_hi; hi = hx; s_hi = xn[i_target] - target;
             }
@@ -172,8 +179,8 @@ int ec_solve(const EcModel *m, const double *p, const double *x0, const double *
             return EC_REACHED;
         }
         t += h;
-        memcpy(x, xn, sizeof(casadi_real) * N);
-        memcpy(k, k + (DP_STAGES - 1) * N, sizeof(casadi_real) * N);
+        copy(x, xn, N);
+        copy(k, k + (DP_STAGES - 1) * N, N);
         if (x[i_speed] < top[i_speed] * (1 - 1e-9)) return EC_SPEED_FELL;
         for (int i = 0; i < N; ++i) top[i] = EC_MAX(top[i], fabs(x[i]));
         if (keep(m, n, t, x, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
@@ -196,7 +203,7 @@ typedef struct { double y, dy; casadi_real *z; } Point;
 static int point(Ctx *c, int figure, double v, const casadi_real *guess, Point *out) {
     const EcModel *m = c->m;
     casadi_real y[EC_FIGURES], dy[EC_FIGURES], step, zin[m->nz + 1];
-    memcpy(zin, guess, sizeof(casadi_real) * m->nz);
+    copy(zin, guess, m->nz);
     for (int k = 0; k <= m->settings.retries; ++k) {
         c->arg[0] = &v; c->arg[1] = zin; c->arg[2] = c->p;
         c->res[0] = y; c->res[1] = dy; c->res[2] = out->z; c->res[3] = &step;
@@ -205,7 +212,7 @@ static int point(Ctx *c, int figure, double v, const casadi_real *guess, Point *
             out->y = y[figure]; out->dy = dy[figure];
             return !(isfinite(out->y) && isfinite(out->dy));
         }
-        memcpy(zin, out->z, sizeof(casadi_real) * m->nz);
+        copy(zin, out->z, m->nz);
     }
     return 1;
 }
@@ -241,8 +248,8 @@ static int search_one(Ctx *c, int figure, double a, double b, double ya, double 
     double da = pa.dy, db = pb.dy, curvature = NAN, last = NAN;
     int guarded = 1;
     if (!(da > 0 && db < 0)) return 0;  /* its largest value is at an end: a sample */
-    memcpy(za, za0, sizeof(casadi_real) * nz);
-    memcpy(zb, zb0, sizeof(casadi_real) * nz);
+    copy(za, za0, nz);
+    copy(zb, zb0, nz);
     for (int it = 0; it < s->search; ++it) {
         double w = b - a, jump = da - db, secant = da / jump, meet, eps, c1, c2;
         if (curvature * w >= 0.5 * jump) {
@@ -261,23 +268,23 @@ static int search_one(Ctx *c, int figure, double a, double b, double ya, double 
         if (bad) {  /* Newton's steps did not settle at a point well away from the middle: halve instead */
             c1 = c2 = 0.5 * (a + b); last = NAN; guarded = 1;
             if (point(c, figure, c1, za, &p1a) || point(c, figure, c1, zb, &p1b)) return 1;
-            p2a.y = p1a.y; p2a.dy = p1a.dy; memcpy(p2a.z, p1a.z, sizeof(casadi_real) * nz);
-            p2b.y = p1b.y; p2b.dy = p1b.dy; memcpy(p2b.z, p1b.z, sizeof(casadi_real) * nz);
+            p2a.y = p1a.y; p2a.dy = p1a.dy; copy(p2a.z, p1a.z, nz);
+            p2b.y = p1b.y; p2b.dy = p1b.dy; copy(p2b.z, p1b.z, nz);
         }
         if (!same_root(m, p1a.z, p1b.z) || !same_root(m, p2a.z, p2b.z)) return 1;
         double y1 = p1a.y, y2 = p2a.y, d1 = p1a.dy, d2 = p2a.dy, bend = NAN;
         *top = EC_MAX(*top, EC_MAX(y1, y2));
         if (d1 <= 0) {
             if (c2 > c1) bend = (d2 - d1) / (c2 - c1);
-            b = c1; yb = y1; db = d1; memcpy(zb, p1a.z, sizeof(casadi_real) * nz);
+            b = c1; yb = y1; db = d1; copy(zb, p1a.z, nz);
         } else if (d2 <= 0) {
             double left = c1 > a ? (d1 - da) / (c1 - a) : NAN, right = b > c2 ? (db - d2) / (b - c2) : NAN;
             bend = left != left ? right : right != right ? left : (fabs(left) >= fabs(right) ? left : right);
-            a = c1; ya = y1; da = d1; memcpy(za, p1a.z, sizeof(casadi_real) * nz);
-            b = c2; yb = y2; db = d2; memcpy(zb, p2a.z, sizeof(casadi_real) * nz);
+            a = c1; ya = y1; da = d1; copy(za, p1a.z, nz);
+            b = c2; yb = y2; db = d2; copy(zb, p2a.z, nz);
         } else {
             if (c2 > c1) bend = (d2 - d1) / (c2 - c1);
-            a = c2; ya = y2; da = d2; memcpy(za, p2a.z, sizeof(casadi_real) * nz);
+            a = c2; ya = y2; da = d2; copy(za, p2a.z, nz);
         }
         if (bend == bend) curvature = fabs(bend);
         double width = b - a;

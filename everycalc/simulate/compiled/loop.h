@@ -2,7 +2,7 @@
  * generated code: its number types and its functions' calling convention.  loop.py
  * generates the model's translation unit (CasADi's code of the stage functions and an
  * EcModel describing them, with the run's settings from the Python constants) and
- * links it with loop.c and fmu/src/dopri5.c; loop.c compiles on its own. */
+ * links it with loop.c (which includes fmu/src/dopri5.h); loop.c compiles on its own. */
 #ifndef EVERYCALC_LOOP_H
 #define EVERYCALC_LOOP_H
 

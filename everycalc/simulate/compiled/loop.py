@@ -73,12 +73,12 @@ def enabled() -> bool:
 
 def _generic_sources() -> dict[str, str]:
     """The files the model's unit is linked with: loop.c and loop.h beside this module, and
-    the Dormand-Prince pair the FMUs use too (fmu/src, shipped as everycalc.fmu_sources)."""
+    the Dormand-Prince header the FMUs use too (fmu/src, shipped as everycalc.fmu_sources)."""
     from ...fmu.codegen import source_files  # here: the FMU package is not loaded for a run otherwise
     here = importlib.resources.files(__package__)
     fmu = source_files() / "src"
     return {"loop.c": here.joinpath("loop.c").read_text(), "loop.h": here.joinpath("loop.h").read_text(),
-            "dopri5.c": (fmu / "dopri5.c").read_text(), "dopri5.h": (fmu / "dopri5.h").read_text()}
+            "dopri5.h": (fmu / "dopri5.h").read_text()}
 
 
 def _buffers(nx: int, nz: int, ny: int):
