@@ -74,7 +74,8 @@ def test_the_loops_generated_unit_compiles_on_its_own(tmp_path):
     unit = tmp_path / "model.c"
     unit.write_text(runs._source())
     # CasADi's own code is not pedantic C (unused parameters): the unit without -Werror's extras.
-    cmd = [GCC, "-fsyntax-only", "-std=c11", "-Werror=implicit-function-declaration", f"-I{LOOP_SRC}", str(unit)]
+    cmd = [GCC, "-fsyntax-only", "-std=c11", "-Werror=implicit-function-declaration", f"-I{LOOP_SRC}", f"-I{FMU_SRC}",
+           str(unit)]
     done = subprocess.run(cmd, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
 
@@ -86,7 +87,8 @@ def test_a_wrong_figure_count_is_refused_by_the_compiler(tmp_path):
     runs = loop.NativeRuns(mech, sim.ev, sim.integrators.figure_slopes, build=False)
     unit = tmp_path / "model.c"
     unit.write_text(runs._source().replace("_Static_assert(3 == EC_FIGURES", "_Static_assert(4 == EC_FIGURES"))
-    done = subprocess.run([GCC, "-fsyntax-only", "-std=c11", f"-I{LOOP_SRC}", str(unit)], capture_output=True, text=True)
+    done = subprocess.run([GCC, "-fsyntax-only", "-std=c11", f"-I{LOOP_SRC}", f"-I{FMU_SRC}", str(unit)],
+                          capture_output=True, text=True)
     assert done.returncode != 0 and "the figures searched" in done.stderr
 
 

@@ -62,7 +62,7 @@ def test_the_codes_of_a_call_that_does_not_fit():
     x0, z0, floor = np.zeros(n_x), np.zeros(max(runs.nz, 1)), np.full(n_x, 1e-12)
     n = ctypes.c_int(5)
     for i_target in (n_x, -1):  # a target state out of range: EC_BAD_CALL, no sample
-        code = runs._step(runs._run_model, runs._buffers, n, p, x0, z0, floor, i_target, 0.3048, 1.0)
+        code = runs._step(runs._lib.ec_solve_run, runs._buffers, n, p, x0, z0, floor, i_target, 0.3048, 1.0)
         assert code == 7 and n.value == 0, i_target
     n = runs._n  # the first run's samples, for the search
     # A figures' array of another length than EC_FIGURES is refused before anything is written.
@@ -76,3 +76,31 @@ def test_the_codes_of_a_call_that_does_not_fit():
                                      runs._out[3], runs._out[2], rates.ctypes.data_as(real), 1.0,
                                      best.ctypes.data_as(real), length)
         assert code == 1 and np.all(best == SENTINEL)
+
+
+def test_the_loop_specialised_to_the_model_is_the_generic_one():
+    # ec_solve_run is loop.c's loop with the model's EcModel a constant (for speed); ec_solve the
+    # same source taking the EcModel as an argument: the same run, bit for bit.
+    mech, sim, _ = built()
+    runs = sim._native_runs
+    seen = {}
+    call = runs._step
+
+    def spy(solve, buffers, n, *rest):
+        seen["rest"] = rest
+        return call(solve, buffers, n, *rest)
+
+    runs._step = spy
+    with native_stderr_quiet():
+        sim.run()
+    specialised = [a[:runs._n.value].copy() for a in runs._buffers[0]]
+    model = runs._run_model
+
+    def generic(*args):
+        return runs._lib.ec_solve(model, *args)
+
+    n = ctypes.c_int()
+    fresh = native._buffers(runs.nx, runs.nz, runs.ny)
+    assert call(generic, fresh, n, *seen["rest"]) == 0 and n.value == runs._n.value
+    for a, b in zip(specialised, fresh[0]):
+        assert np.array_equal(a, b[:n.value])

@@ -58,8 +58,8 @@ def compiled(functions: list[ca.Function], name: str, build: bool = True) -> tup
 
 def shared_library(source: str, name: str, build: bool = True, beside: dict[str, str] | None = None) -> Path | None:
     """The shared library of the C ``source``, from the cache or built there with gcc;
-    ``beside``: more files by name (headers the sources include, and C files compiled and
-    linked with it), written into the same folder and part of the cache key;
+    ``beside``: more files by name that the source includes, written into the same folder
+    and part of the cache key;
     None without a compiler, where the build fails, or where the cache lacks it and
     ``build`` is False.  Beside each library its content's hash: a file that does not
     match it (damaged on disk) is never loaded (a truncated one kills the process that
@@ -82,10 +82,9 @@ def shared_library(source: str, name: str, build: bool = True, beside: dict[str,
                 c_file.write_text(source)
                 for other, text in beside.items():
                     (Path(tmp) / other).write_text(text)
-                units = [str(c_file)] + [str(Path(tmp) / k) for k in sorted(beside) if k.endswith(".c")]
                 built, digest = Path(tmp) / "lib.so", Path(tmp) / "lib.sha256"
                 try:
-                    subprocess.run([compiler, *flags(), *units, "-o", str(built), "-lm"], check=True,
+                    subprocess.run([compiler, *flags(), str(c_file), "-o", str(built), "-lm"], check=True,
                                    capture_output=True, timeout=COMPILER_SECONDS)
                 except subprocess.TimeoutExpired:
                     # A compiler this slow is the machine's limit, not a reason for the run to fall

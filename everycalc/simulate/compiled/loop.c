@@ -20,6 +20,15 @@
 #include <math.h>
 #include <string.h>
 
+/* The loop's parts inlined into solve(), and solve() into each EC_SPECIALISED entry point: a
+ * model's unit that includes this file after its EcModel gets the loop with the model's sizes
+ * and functions as constants (direct calls, fixed arrays), as fast as a loop written for it. */
+#if defined(__GNUC__)
+#define EC_INLINE static inline __attribute__((always_inline))
+#else
+#define EC_INLINE static inline
+#endif
+
 #define EC_MAX(a, b) ((a) > (b) ? (a) : (b))
 #define EC_MIN(a, b) ((a) < (b) ? (a) : (b))
 
@@ -37,12 +46,12 @@ typedef struct {
 
 /* Small vectors copied in line (memcpy of a size known only at run time is a library call:
  * several a stage, a tenth of the stage's cost on the Kraken elevator). */
-static inline void copy(casadi_real *to, const casadi_real *from, int n) {
+EC_INLINE void copy(casadi_real *to, const casadi_real *from, int n) {
     for (int i = 0; i < n; ++i) to[i] = from[i];
 }
 
 /* The largest work sizes of m's functions (at least the arguments and results loop.c passes). */
-static void work_sizes(const EcModel *m, casadi_int *sz) {
+EC_INLINE void work_sizes(const EcModel *m, casadi_int *sz) {
     EcWork works[3] = {m->stage_work, m->outputs_work, m->slopes_work};
     sz[0] = 3; sz[1] = 4; sz[2] = 1; sz[3] = 1;
     for (int f = 0; f < 3; ++f) {
@@ -68,7 +77,7 @@ static void work_sizes(const EcModel *m, casadi_int *sz) {
  * further away is another branch of the loop (past a fold, the full-duty state),
  * which the step must not cross into unnoticed; smaller steps then either keep to
  * the branch or vanish at the fold, and IDAS takes the run over. */
-static int rates(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot, casadi_real *y) {
+EC_INLINE int rates(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot, casadi_real *y) {
     const EcModel *m = c->m;
     const EcSettings *s = &m->settings;
     casadi_real step, *znew = c->znew, *guess = c->guess;
@@ -97,13 +106,13 @@ static int rates(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot
 }
 
 /* dopri5.h's stage function: z carried from stage to stage, the outputs at the step's end. */
-static int stage_rates(void *ctx, int stage, const double *x, double *dx) {
+EC_INLINE int stage_rates(void *ctx, int stage, const double *x, double *dx) {
     Ctx *c = ctx;
     return rates(c, x, c->z, dx, stage == DP_STAGES - 1 ? c->y : 0);
 }
 
 /* Sample *n (t, x, z, y) into the buffers and *n one up, if they hold it: 0, else EC_BUFFER_FULL. */
-static int keep(const EcModel *m, int *count, double t, const casadi_real *x, const casadi_real *z,
+EC_INLINE int keep(const EcModel *m, int *count, double t, const casadi_real *x, const casadi_real *z,
                 const casadi_real *y, double *ts, double *xs, double *zs, double *ys, const long *cap) {
     const int n = *count;
     long k = (long)n + 1;
@@ -130,9 +139,10 @@ static int keep(const EcModel *m, int *count, double t, const casadi_real *x, co
  * absolute abstol_fraction of that times the largest size it has had (floor[i] at
  * least): a speed creeping at 1e-9 of the free speed is followed to rtol of itself,
  * as the time windows rescale theirs (windows.py). */
-int ec_solve(const EcModel *m, const double *p, const double *x0, const double *z0, const double *floor,
-             int i_target, int i_speed, double target, double rtol, double h0, double t_max, int max_steps,
-             double *ts, double *xs, double *zs, double *ys, long cap_t, long cap_x, long cap_z, long cap_y, int *n) {
+EC_INLINE int solve(const EcModel *m, const double *p, const double *x0, const double *z0, const double *floor,
+                    int i_target, int i_speed, double target, double rtol, double h0, double t_max, int max_steps,
+                    double *ts, double *xs, double *zs, double *ys, long cap_t, long cap_x, long cap_z, long cap_y,
+                    int *n) {
     const int N = m->nx, NZ = m->nz;
     const long cap[4] = {cap_t, cap_x, cap_z, cap_y};
     *n = 0;
@@ -188,6 +198,23 @@ int ec_solve(const EcModel *m, const double *p, const double *x0, const double *
         h *= dp_factor(e);
     }
     return EC_MAX_STEPS;
+}
+
+/* ec_solve (loop.h) for the model MODEL (a constant expression in the including unit): the
+ * entry point NAME, with ec_solve's arguments but the model. */
+#define EC_SPECIALISED(NAME, MODEL)                                                                        \
+    int NAME(const double *p, const double *x0, const double *z0, const double *floor, int i_target,       \
+             int i_speed, double target, double rtol, double h0, double t_max, int max_steps, double *ts,   \
+             double *xs, double *zs, double *ys, long cap_t, long cap_x, long cap_z, long cap_y, int *n) {   \
+        return solve(MODEL, p, x0, z0, floor, i_target, i_speed, target, rtol, h0, t_max, max_steps, ts, xs, \
+                     zs, ys, cap_t, cap_x, cap_z, cap_y, n);                                               \
+    }
+
+int ec_solve(const EcModel *m, const double *p, const double *x0, const double *z0, const double *floor,
+             int i_target, int i_speed, double target, double rtol, double h0, double t_max, int max_steps,
+             double *ts, double *xs, double *zs, double *ys, long cap_t, long cap_x, long cap_z, long cap_y, int *n) {
+    return solve(m, p, x0, z0, floor, i_target, i_speed, target, rtol, h0, t_max, max_steps, ts, xs, zs, ys, cap_t,
+                 cap_x, cap_z, cap_y, n);
 }
 
 /* -- Peaks between samples: extremes/search.py's search, in C ----------------------------------

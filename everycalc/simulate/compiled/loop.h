@@ -1,8 +1,9 @@
 /* The compiled single solve's interface (loop.c), and what loop.c needs of CasADi's
  * generated code: its number types and its functions' calling convention.  loop.py
  * generates the model's translation unit (CasADi's code of the stage functions and an
- * EcModel describing them, with the run's settings from the Python constants) and
- * links it with loop.c (which includes fmu/src/dopri5.h); loop.c compiles on its own. */
+ * EcModel describing them, with the run's settings from the Python constants), which
+ * includes loop.c after them and specialises its loop to them (EC_SPECIALISED); loop.c
+ * (with fmu/src/dopri5.h) compiles on its own. */
 #ifndef EVERYCALC_LOOP_H
 #define EVERYCALC_LOOP_H
 
@@ -53,7 +54,8 @@ enum {
     EC_SPEED_FELL = 5, EC_BUFFER_FULL = 6, EC_BAD_CALL = 7
 };
 
-/* See loop.c.  cap_t, cap_x, cap_z, cap_y: how many numbers ts, xs, zs, ys hold. */
+/* See loop.c.  cap_t, cap_x, cap_z, cap_y: how many numbers ts, xs, zs, ys hold.  (A model's
+ * unit also exports ec_solve_run and ec_solve_sens: the same with its EcModels built in.) */
 int ec_solve(const EcModel *m, const double *p, const double *x0, const double *z0, const double *floor,
              int i_target, int i_speed, double target, double rtol, double h0, double t_max, int max_steps,
              double *ts, double *xs, double *zs, double *ys, long cap_t, long cap_x, long cap_z, long cap_y, int *n);

@@ -60,7 +60,7 @@ def _load(source: str, beside: dict[str, str], build: bool):
         return None
     try:
         lib = ctypes.CDLL(str(library))
-        lib.ec_solve, lib.ec_extremes, lib.ec_model  # noqa: B018
+        lib.ec_solve, lib.ec_solve_run, lib.ec_solve_sens, lib.ec_extremes, lib.ec_model  # noqa: B018
         return lib
     except (OSError, AttributeError):
         return None
@@ -72,7 +72,7 @@ def enabled() -> bool:
 
 
 def _generic_sources() -> dict[str, str]:
-    """The files the model's unit is linked with: loop.c and loop.h beside this module, and
+    """The files the model's unit includes: loop.c and loop.h beside this module, and
     the Dormand-Prince header the FMUs use too (fmu/src, shipped as everycalc.fmu_sources)."""
     from ...fmu.codegen import source_files  # here: the FMU package is not loaded for a run otherwise
     here = importlib.resources.files(__package__)
@@ -104,12 +104,14 @@ class NativeRuns:
             lib.ec_model.restype = ctypes.c_void_p
             lib.ec_model.argtypes = [ctypes.c_int]
             self._run_model, self._sens_model = lib.ec_model(0), lib.ec_model(1)  # loop.h EcModel
-            lib.ec_solve.restype = ctypes.c_int
-            # model; p, x0, z0, floor; i_target, i_speed; target, rtol, h0, t_max; max_steps;
-            # ts, xs, zs, ys; their capacities; n
-            lib.ec_solve.argtypes = ([ctypes.c_void_p] + [_REAL] * 4 + [ctypes.c_int] * 2 + [ctypes.c_double] * 4
-                                     + [ctypes.c_int] + [_REAL] * 4 + [ctypes.c_long] * 4
-                                     + [ctypes.POINTER(ctypes.c_int)])
+            # p, x0, z0, floor; i_target, i_speed; target, rtol, h0, t_max; max_steps;
+            # ts, xs, zs, ys; their capacities; n.  ec_solve_run and ec_solve_sens: loop.c's loop
+            # specialised to the run and to the run with its sensitivities; ec_solve: the same loop
+            # for the EcModel given first (tests/integration/test_compiled_loop_bounds.py).
+            solve_args = ([_REAL] * 4 + [ctypes.c_int] * 2 + [ctypes.c_double] * 4 + [ctypes.c_int] + [_REAL] * 4
+                          + [ctypes.c_long] * 4 + [ctypes.POINTER(ctypes.c_int)])
+            for solve, first in ((lib.ec_solve_run, []), (lib.ec_solve_sens, []), (lib.ec_solve, [ctypes.c_void_p])):
+                solve.restype, solve.argtypes = ctypes.c_int, first + solve_args
             # model; p, n; v, y, z, rates; duration; best, its length
             lib.ec_extremes.restype = ctypes.c_int
             lib.ec_extremes.argtypes = ([ctypes.c_void_p, _REAL, ctypes.c_int] + [_REAL] * 4
@@ -187,27 +189,29 @@ class NativeRuns:
                 + f"_Static_assert({rows[-1]} == {Evaluator.OUTPUTS.index('bus_voltage')}, "
                   "\"the last figure is the bus, taken negated\");\n"
                 "static const EcModel MODELS[2] = {\n    " + ",\n    ".join(models) + "};\n\n"
-                "/* The model's run (0) or its run with the sensitivities (1), for ec_solve and ec_extremes. */\n"
-                "CASADI_SYMBOL_EXPORT const EcModel* ec_model(int sensitivities) "
-                "{ return &MODELS[sensitivities != 0]; }\n")
+                "/* The loop, written once (loop.c), specialised below to this model's run and its run\n"
+                " * with the sensitivities: the EcModels are constants here. */\n"
+                '#include "loop.c"\n\n'
+                "EC_SPECIALISED(ec_solve_run, &MODELS[0])\nEC_SPECIALISED(ec_solve_sens, &MODELS[1])\n\n"
+                "/* The model's run (0) or its run with the sensitivities (1), for ec_extremes and ec_solve. */\n"
+                "const EcModel* ec_model(int sensitivities) { return &MODELS[sensitivities != 0]; }\n")
 
     def __call__(self, p, x0, z0, scale, i_target: int, target: float, t_char: float):
         """(code, t, X, Z, Y) of the run from (x0, z0) at rest: code 0 where the target
         is reached (its sample last), else why not (compiled/loop.c's codes)."""
-        code = self._step(self._run_model, self._buffers, self._n, p, x0, z0,
+        code = self._step(self._lib.ec_solve_run, self._buffers, self._n, p, x0, z0,
                           FLOOR * np.asarray(scale[:self.nx], dtype=float), i_target, target, t_char)
         n = self._n.value
         return (code, self._t[:n].copy(), self._x[:n].T.copy(), self._z[:n, :self.nz].T.copy(),
                 self._y[:n].T.copy())
 
-    def _step(self, model, buffers, n, p, x0, z0, floor, i_target: int, target: float, t_char: float) -> int:
-        """One call of the loop (the run's model or the sensitivities') into ``buffers``
-        (_buffers: the arrays and their pointers), their capacities passed for ec_solve to check."""
+    def _step(self, solve, buffers, n, p, x0, z0, floor, i_target: int, target: float, t_char: float) -> int:
+        """One call of the loop (ec_solve_run or ec_solve_sens) into ``buffers`` (_buffers: the
+        arrays and their pointers), their capacities passed for the loop to check."""
         args = [np.ascontiguousarray(a, dtype=float) for a in (p, x0, z0 if self.nz else np.zeros(1), floor)]
         arrays, out = buffers
-        return self._lib.ec_solve(model, *(a.ctypes.data_as(_REAL) for a in args), i_target, self.ev.i_speed,
-                                  target, RTOL, FIRST_STEP * t_char, T_MAX * t_char, MAX_STEPS, *out,
-                                  *(a.size for a in arrays), ctypes.byref(n))
+        return solve(*(a.ctypes.data_as(_REAL) for a in args), i_target, self.ev.i_speed, target, RTOL,
+                     FIRST_STEP * t_char, T_MAX * t_char, MAX_STEPS, *out, *(a.size for a in arrays), ctypes.byref(n))
 
     def extremes(self, p, rates, duration: float) -> np.ndarray | None:
         """[largest |motor current|, largest |supply current|, -lowest bus] over the last
@@ -244,7 +248,7 @@ class NativeRuns:
         floor = np.concatenate([FLOOR * x_scale, (x_scale[:, None] / size[None, :]).T.ravel()])
         xa = np.concatenate([np.asarray(x0, dtype=float), np.zeros(self.nx * n_p)])  # x0 does not depend on p
         n = ctypes.c_int()  # its own count: extremes() reads the run's
-        code = self._step(self._sens_model, self._sens_buffers, n, p, xa, z0, floor, i_target, target, t_char)
+        code = self._step(self._lib.ec_solve_sens, self._sens_buffers, n, p, xa, z0, floor, i_target, target, t_char)
         last = n.value - 1
         end = x[last]
         return code, t[last], end[:self.nx].copy(), end[self.nx:].reshape(n_p, self.nx).T.copy(), y[last].copy()
