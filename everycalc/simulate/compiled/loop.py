@@ -186,8 +186,8 @@ class NativeRuns:
                 f"_Static_assert({len(FIGURES)} == EC_FIGURES, \"the figures searched: extremes/search.py FIGURES\");\n"
                 f"_Static_assert({self._slopes.size1_out(0)} == EC_FIGURES, \"one slope a figure\");\n"
                 + "".join(f"_Static_assert({r} < {self.ny}, \"a figure's row among the outputs\");\n" for r in rows)
-                + f"_Static_assert({rows[-1]} == {Evaluator.OUTPUTS.index('bus_voltage')}, "
-                  "\"the last figure is the bus, taken negated\");\n"
+                + f"_Static_assert(EC_BUS_FIGURE == {FIGURES.index('bus_voltage')}, "
+                  "\"loop.c takes figure EC_BUS_FIGURE negated: the bus\");\n"
                 "static const EcModel MODELS[2] = {\n    " + ",\n    ".join(models) + "};\n\n"
                 "/* The loop, written once (loop.c), specialised below to this model's run and its run\n"
                 " * with the sensitivities: the EcModels are constants here. */\n"
