@@ -33,7 +33,7 @@ def shrink(runs, samples: int):
     whole = [np.full(2 * samples * k, SENTINEL) for k in (1, nx, nz, ny)]
     arrays = (whole[0][:samples], whole[1][:samples * nx].reshape(samples, nx),
               whole[2][:samples * nz].reshape(samples, nz), whole[3][:samples * ny].reshape(samples, ny))
-    runs._buffers = (arrays, [a.ctypes.data_as(native._REAL) for a in arrays])
+    runs._buffers = (arrays, [a.ctypes.data_as(native._REAL) for a in arrays] + [ctypes.c_long(a.size) for a in arrays])
     runs._t, runs._x, runs._z, runs._y = arrays
     runs._out = runs._buffers[1]
     return whole, samples

@@ -83,10 +83,10 @@ def _generic_sources() -> dict[str, str]:
 
 def _buffers(nx: int, nz: int, ny: int):
     """The arrays one run's samples go to (t, x, z, y: MAX_STEPS + 2 samples, as ec_solve
-    keeps at most), and their pointers."""
+    keeps at most), and ec_solve's arguments for them: their pointers, then their capacities."""
     cap = MAX_STEPS + 2
     arrays = (np.empty(cap), np.empty((cap, nx)), np.empty((cap, max(nz, 1))), np.empty((cap, ny)))
-    return arrays, [a.ctypes.data_as(_REAL) for a in arrays]
+    return arrays, [a.ctypes.data_as(_REAL) for a in arrays] + [ctypes.c_long(a.size) for a in arrays]
 
 
 class NativeRuns:
@@ -207,11 +207,10 @@ class NativeRuns:
 
     def _step(self, solve, buffers, n, p, x0, z0, floor, i_target: int, target: float, t_char: float) -> int:
         """One call of the loop (ec_solve_run or ec_solve_sens) into ``buffers`` (_buffers: the
-        arrays and their pointers), their capacities passed for the loop to check."""
+        arrays, and their pointers and capacities, passed for the loop to check)."""
         args = [np.ascontiguousarray(a, dtype=float) for a in (p, x0, z0 if self.nz else np.zeros(1), floor)]
-        arrays, out = buffers
         return solve(*(a.ctypes.data_as(_REAL) for a in args), i_target, self.ev.i_speed, target, RTOL,
-                     FIRST_STEP * t_char, T_MAX * t_char, MAX_STEPS, *out, *(a.size for a in arrays), ctypes.byref(n))
+                     FIRST_STEP * t_char, T_MAX * t_char, MAX_STEPS, *buffers[1], ctypes.byref(n))
 
     def extremes(self, p, rates, duration: float) -> np.ndarray | None:
         """[largest |motor current|, largest |supply current|, -lowest bus] over the last
