@@ -14,7 +14,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..simulate.evaluate import Evaluator
+from ..simulate.evaluate import NO_LIMIT_FACTOR
 from .interface import DUTY, Interface
 
 GENERATED = "model_functions"
@@ -63,11 +63,9 @@ def _c_double(x: float) -> str:
 
 def no_limit_factor(iface: Interface) -> float:
     """The factor the Python side's continuation without the current limit multiplies it
-    by (Evaluator.continuations: the limit's entry of the second start), so model.c's
-    continuation is the same; 1 (unused: I_LIMIT is -1) for a model without a limit."""
-    i_limit = iface.index("controller.current_limit")
-    starts = Evaluator(iface.mech).continuations
-    return float(starts[1][i_limit]) if i_limit >= 0 and len(starts) > 1 else 1.0
+    by (evaluate.NO_LIMIT_FACTOR), so model.c's continuation is the same; 1 (unused:
+    I_LIMIT is -1) for a model without a limit."""
+    return NO_LIMIT_FACTOR if iface.index("controller.current_limit") >= 0 else 1.0
 
 
 def config_header(iface: Interface, model_identifier: str, token: str) -> str:

@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from ...mechanism import Mechanism
+from ..algebra import along_the_loop, newton_steps
 from ..evaluate import Evaluator
 from ..extremes.search import CONVERGED, FIGURES, HIDDEN, RETRIES, SAME_ROOT, SEARCH
 from .build import shared_library
@@ -131,12 +132,7 @@ class NativeRuns:
         """(x, z guess, p) -> (dx/dt, z after NEWTON steps, the last step relative to z)."""
         dae, ev = self.mech.dae, self.ev
         x, zg, p = ca.SX.sym("x", self.nx), ca.SX.sym("z", self.nz), ca.SX.sym("p", len(dae.p))
-        g = ca.Function("g", [dae.xs, dae.zs, dae.ps], [dae.algs, ca.jacobian(dae.algs, dae.zs)])
-        z, step = zg, ca.SX(0)
-        for _ in range(NEWTON if self.nz else 0):
-            r, jac = g(x, z, p)
-            dz = ca.solve(jac, r)
-            z, step = z - dz, ca.mmax(ca.fabs(dz) / (1 + ca.fabs(z)))
+        z, step = newton_steps(dae, x, zg, p, NEWTON)
         ode = ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])
         return ca.Function("stage", [x, zg, p], [ode(x, z, p), z, step])
 
@@ -153,11 +149,7 @@ class NativeRuns:
         (z following (x, p) through 0 = alg: the implicit function theorem), the
         forward sensitivity equations, stepped with the motion."""
         dae, nx, n_p = self.mech.dae, self.nx, len(self.mech.dae.p)
-        f_x, f_p = ca.jacobian(dae.odes, dae.xs), ca.jacobian(dae.odes, dae.ps)
-        if self.nz:
-            g_z, f_z = ca.jacobian(dae.algs, dae.zs), ca.jacobian(dae.odes, dae.zs)
-            f_x = f_x - f_z @ ca.solve(g_z, ca.jacobian(dae.algs, dae.xs))
-            f_p = f_p - f_z @ ca.solve(g_z, ca.jacobian(dae.algs, dae.ps))
+        f_x, f_p = along_the_loop(dae, dae.odes, dae.xs), along_the_loop(dae, dae.odes, dae.ps)
         rates = ca.Function("sens_rates", [dae.xs, dae.zs, dae.ps], [f_x, f_p])
         xa, zg, p = ca.SX.sym("x", nx * (1 + n_p)), ca.SX.sym("z", self.nz), ca.SX.sym("p", n_p)
         xdot, z, step = stage(xa[:nx], zg, p)
