@@ -17,9 +17,10 @@ matter; the derivative is what lowering it costs once the limit lets go.
 A derivative under ROUNDOFF of its figure per relative change of the parameter is
 the rounding of an exact zero (an arm's loaded speed at -90 deg, where cos is 6e-17,
 not 0, in its arm's mass) and is given as 0, never as -0 or 1e-34.  The table and
-``as_dict`` list the parameters the mechanism has: a load, a resistance or gravity
-the file did not give is a zero placeholder of the model (PLACEHOLDERS), left out
-while it is zero; the attributes keep every parameter.
+``as_dict`` list the parameters the mechanism has: a load, a resistance, gravity or a
+motor count the file did not give is a placeholder of the model (PLACEHOLDERS), left out
+while it has its nothing-there value; one the file gave is listed whatever its value;
+the attributes keep every parameter.
 """
 from __future__ import annotations
 
@@ -37,7 +38,10 @@ from .design import parameters
 
 ROUNDOFF = 1e-12
 # Parameters that stand for a part the file may not have, and the value that means it has not.
-PLACEHOLDERS = {"resist.force": 0.0, "resist.torque": 0.0, "load.gravity": 0.0, "battery.resistance": 0.0}
+# A parameter the file gave is listed whatever its value (a resistance written as "0 ohm"
+# has a derivative worth knowing: 9.8 s/ohm on a 0.32 s flywheel).
+PLACEHOLDERS = {"resist.force": 0.0, "resist.torque": 0.0, "load.gravity": 0.0, "battery.resistance": 0.0,
+                "motor.count": 1.0}
 
 
 @dataclass
@@ -59,11 +63,12 @@ class Sensitivities:
     notes: list[str] = field(default_factory=list)
     reached: bool = True                            # the target is reached, so the time has derivatives
     reason: str | None = None                       # why not, when ``reached`` is False
+    given: frozenset = frozenset()                  # the parameters the file set (Mechanism.keys_given)
 
     @property
     def listed(self) -> list[str]:
         """The parameters the mechanism has: every one but a placeholder at its nothing-there value."""
-        return [n for n, v in self.values.items() if PLACEHOLDERS.get(n) != v]
+        return [n for n, v in self.values.items() if n in self.given or PLACEHOLDERS.get(n) != v]
 
     def as_dict(self) -> dict:
         keep = self.listed
@@ -122,8 +127,10 @@ class SensitivityStudy:
         if "controller.duty" in names and p[names.index("controller.duty")] == 1:
             notes.append("the derivatives in controller.duty at duty 1 are one-sided, from below "
                          "(duty cannot exceed 1: the terminal voltage is then the bus voltage)")
+        given = frozenset(self.mech.resolve(k)[0] for k in self.mech.keys_given if k in self.mech.dae.aliases
+                          or k in names)
         return Sensitivities(T, v_l, d_time, relative, d_speed, rel_speed, dict(zip(names, map(float, p))), notes,
-                             reached=tr.reached, reason=tr.reason)
+                             reached=tr.reached, reason=tr.reason, given=given)
 
 
 def _derivatives(names, p, dy, y) -> tuple[dict[str, float], dict[str, float]]:

@@ -314,3 +314,22 @@ def test_sensitivity_lists_only_the_mechanisms_parameters(case_b_sensitivities):
     assert "load.force" in _sensitivity_rows(mech_b, s_b)
     kraken = everycalc.load(MODELS / "elevator_kraken.toml")
     assert {"load.gravity", "battery.resistance"} <= set(sensitivities(kraken).as_dict()["d_time_to_target"])
+
+
+def test_sensitivity_lists_what_the_file_gave_even_at_zero_and_no_count_it_did_not(write_toml):
+    # A review's case: a flywheel whose file writes resistance = "0 ohm" hid dT/dR = 9.8 s/ohm
+    # (worth 0.2 s at a real 0.02 ohm), and a file with no count listed motor.count.
+    path = write_toml('name = "flywheel"\nkind = "rotary"\n[motor]\nname = "Kraken X60"\n[gearbox]\nratio = 1\n'
+                      '[battery]\nresistance = "0 ohm"\n[load]\ninertia = "0.002 kg*m^2"\n[target]\nspeed = "5000 rpm"\n')
+    mech = everycalc.load(path)
+    s = sensitivities(mech)
+    rows = _sensitivity_rows(mech, s)
+    assert "battery.resistance" in rows and "battery.resistance" in s.as_dict()["d_time_to_target"]
+    assert "motor.count" not in rows
+    # The derivative shown against central differences of solves at +-1 mohm (one side is out of
+    # range at 0: the forward difference, which the linear sag makes exact to the step's order).
+    tight = everycalc.Simulator(mech, rtol=1e-12)
+    h = 1e-4
+    fd = (tight.run(mech.dae.parameters(**{"battery.resistance": h})).time_to_target
+          - tight.run(mech.dae.parameters()).time_to_target) / h
+    assert float(rows["battery.resistance"][1]) == pytest.approx(fd, rel=1e-2)
