@@ -1,5 +1,5 @@
 """Worker processes for a sweep: fresh interpreters (``python -m
-everycalc.studies.sweep_workers``), never forks, since CasADi's objects do not
+everycalc.studies.sweep_process``, the program each runs), never forks, since CasADi's objects do not
 survive a fork reliably; each builds the mechanism once from the data it was
 built from (``Mechanism.source``) and then computes chunks of parameter columns.
 
@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import os
 import pickle
-import signal
 import subprocess
 import sys
 import threading
@@ -66,7 +65,7 @@ class _Worker:
         child_r, parent_w = os.pipe()
         root = str(Path(__file__).resolve().parents[2])  # the everycalc this process runs, first on the path
         env = dict(os.environ, PYTHONPATH=os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
-        self.proc = subprocess.Popen([sys.executable, "-m", "everycalc.studies.sweep_workers", str(child_r),
+        self.proc = subprocess.Popen([sys.executable, "-m", "everycalc.studies.sweep_process", str(child_r),
                                       str(child_w)], pass_fds=(child_r, child_w), stdin=subprocess.DEVNULL,
                                      stdout=subprocess.DEVNULL, env=env)
         os.close(child_r), os.close(child_w)
@@ -192,36 +191,3 @@ class Workers:
 
 def _points(chunk) -> int:
     return chunk.shape[1]
-
-
-def main(read_fd: int, write_fd: int) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the caller's; it ends the workers
-    recv, send = os.fdopen(read_fd, "rb"), os.fdopen(write_fd, "wb")
-    (data, si), compile, expected = pickle.load(recv)
-    from ..mechanism import Mechanism
-    from .sweep import Sweep
-    mech = Mechanism.from_dict(data, si=si)
-    same = fingerprint(mech) == expected
-    pickle.dump("ready" if same else "different", send)
-    send.flush()
-    if not same:
-        return
-    sweeper = Sweep(mech, compile, jobs=1)
-    while True:
-        try:
-            P = pickle.load(recv)
-        except EOFError:
-            return
-        try:
-            result = sweeper.chunk(P)
-        except Exception:
-            result = None   # the caller computes this chunk itself and raises what it raises
-        try:
-            pickle.dump(result, send)
-            send.flush()
-        except OSError:   # the caller has gone (it ended, or was killed): so does the worker
-            return
-
-
-if __name__ == "__main__":
-    main(int(sys.argv[1]), int(sys.argv[2]))
