@@ -119,7 +119,8 @@ def test_initial_unknowns_depend_on_what_perturbing_the_start_shows(name, start)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     base = {vr[k]: v for k, v in start.items()} | {vr["duty_cycle"]: 0.9}
     unknowns = {u.variable.valueReference: {d.valueReference for d in u.dependencies} for u in md.initialUnknowns}
-    names = {v.valueReference: v.name for v in md.modelVariables}
+    # Each value reference by its own name (an alias, the file's key for a parameter, shares it).
+    names = {v.valueReference: v.name for v in md.modelVariables if v.alias is None}
 
     def initial(values):
         fmu.instantiate()
@@ -132,8 +133,8 @@ def test_initial_unknowns_depend_on_what_perturbing_the_start_shows(name, start)
         return out
 
     try:
-        knowns = [v for v in md.modelVariables
-                  if v.causality in ("parameter", "input") or (v.causality == "local" and v.initial == "exact")]
+        knowns = [v for v in md.modelVariables if v.alias is None and
+                  (v.causality in ("parameter", "input") or (v.causality == "local" and v.initial == "exact"))]
         y0 = initial(base)
         moved = {}
         for v in knowns:
