@@ -132,7 +132,7 @@ def extreme_cases(everycalc) -> None:
         walls = []
         for _ in range(3):
             t0 = time.perf_counter()
-            res = everycalc.solve(everycalc.Mechanism.from_dict({"name": label} | spec))
+            res = everycalc.solve(everycalc.Mechanism.from_dict({"name": label} | spec, si=True))
             walls.append(time.perf_counter() - t0)
         wall, tr = statistics.median(walls), res.transient
         outcome = f"reached in {tr.time_to_target:.6g} s" if tr.reached else f"not reached: {tr.reason[:60]}..."

@@ -13,6 +13,28 @@ INCH, FOOT, POUND = 0.0254, 0.3048, 0.45359237
 LBF = POUND * 9.80665
 RPM = 2 * math.pi / 60
 
+# Issue 14's arm, a user's correct file: 2 NEOs, 60:1, 4 kg at 0.4 m, from -90 deg (hanging)
+# through 90 deg of travel (to horizontal), 40 A, 12.5 V through 0.015 ohm.
+ISSUE_ARM = """name = "issue 14 arm"
+kind = "rotary"
+[motor]
+name = "NEO"
+count = 2
+[gearbox]
+ratio = 60
+[battery]
+voltage = "12.5 V"
+resistance = "0.015 ohm"
+[controller]
+stator_current_limit = "40 A"
+[arm]
+mass = "4 kg"
+cg_distance = "0.4 m"
+start_angle = "-90 deg"
+[target]
+angle = "90 deg"
+"""
+
 
 @pytest.fixture
 def write_toml(tmp_path):

@@ -18,33 +18,13 @@ import pytest
 import everycalc
 from everycalc.report import table, to_json
 from everycalc.studies.sensitivity import sensitivities
-from tests.conftest import INCH, LBF, MODELS, POUND, ROOT, RPM
+from tests.conftest import INCH, ISSUE_ARM, LBF, MODELS, POUND, ROOT, RPM
 
 G = 9.80665
 NEO = dict(free_speed=5676 * RPM, stall_torque=2.6, stall_current=105.0, free_current=1.8)
 FALCON = dict(free_speed=6380 * RPM, stall_torque=4.69, stall_current=257.0, free_current=1.5)
 
-# The issue's arm: 2 NEOs, 60:1, 4 kg at 0.4 m, from -90 deg through 90 deg, 40 A, 12.5 V, 0.015 ohm.
-ARM = """name = "issue arm"
-kind = "rotary"
-[motor]
-name = "NEO"
-count = 2
-[gearbox]
-ratio = 60
-[battery]
-voltage = "12.5 V"
-resistance = "0.015 ohm"
-[controller]
-stator_current_limit = "40 A"
-[load]
-mass = "4 kg"
-cg_distance = "0.4 m"
-gravity = true
-start_angle = "-90 deg"
-[target]
-angle = "90 deg"
-"""
+ARM = ISSUE_ARM  # tests/conftest.py
 
 # The issue's tank drive: 4 Falcons, 8.45:1, 6 in wheels, 125 lb, mu 1.1; {extra} adds a section.
 TANK = """name = "tank"
@@ -296,8 +276,7 @@ def test_sensitivity_prints_no_minus_zero_and_no_roundoff(case_b_sensitivities, 
     assert _sensitivity_rows(mech, s)["motor.stall_current"][1:] == ("0", "s/A", "0", "0")
     # At -90 deg the arm's weight has no lever arm: its loaded speed does not depend on the mass.
     arm_rows = _sensitivity_rows(arm_mech, sensitivities(arm_mech))
-    # This file writes the arm in [load] (the older form): its rows carry the file's keys.
-    assert arm_rows["load.mass"][4] == "0" and arm_rows["load.cg_distance"][4] == "0"
+    assert arm_rows["arm.mass"][4] == "0" and arm_rows["arm.cg_distance"][4] == "0"
 
 
 def test_sensitivity_lists_only_the_mechanisms_parameters(case_b_sensitivities):

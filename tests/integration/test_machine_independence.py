@@ -24,31 +24,12 @@ from everycalc.simulate.compiled import build as compiled
 from everycalc.simulate.idas import integrators
 from everycalc.simulate.machine_time import MachineTimeLimit
 from everycalc.simulate.transient import Simulator
-from tests.conftest import MODELS, ROOT
+from tests.conftest import ISSUE_ARM, MODELS, ROOT
 
 # The issue's arm: 2 NEOs, 60:1, 4 kg at 0.4 m, from -90 deg through 90 deg of travel,
 # a 40 A limit, 12.5 V through 0.015 ohm.  Its compiled answer is declined (its speed dips
 # as gravity grows), so IDAS runs after the build: the case the old budget broke.
-ARM = """\
-name = "issue 14 arm"
-kind = "rotary"
-[motor]
-name = "NEO"
-count = 2
-[gearbox]
-ratio = 60
-[battery]
-voltage = "12.5 V"
-resistance = "0.015 ohm"
-[controller]
-stator_current_limit = "40 A"
-[arm]
-mass = "4 kg"
-cg_distance = "0.4 m"
-start_angle = "-90 deg"
-[target]
-angle = "90 deg"
-"""
+ARM = ISSUE_ARM  # tests/conftest.py
 ARM_TIME = 0.19164  # s: the issue's figure from a quiet machine, printed to 5 digits
 COMPILER_DELAY = 5  # s a compile takes: more than the whole of the old 4 s budget
 BUSY = 4            # busy processes: twice the cores of the CI machine

@@ -10,29 +10,10 @@ import pytest
 
 import everycalc
 from everycalc.simulate.dense import CHORD_TOL
-from tests.conftest import MODELS, ROOT
+from tests.conftest import ISSUE_ARM, MODELS, ROOT
 from tests.integration.test_closed_form import MOTOR, coefficients, linear
 
-ARM = """name = "issue arm"
-kind = "rotary"
-[motor]
-name = "NEO"
-count = 2
-[gearbox]
-ratio = 60
-[battery]
-voltage = "12.5 V"
-resistance = "0.015 ohm"
-[controller]
-stator_current_limit = "40 A"
-[load]
-mass = "4 kg"
-cg_distance = "0.4 m"
-gravity = true
-start_angle = "-90 deg"
-[target]
-angle = "90 deg"
-"""
+ARM = ISSUE_ARM  # tests/conftest.py
 
 
 def _chords(t, y, exact):
