@@ -23,6 +23,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from .evaluate import FIGURE_ROWS
+
 MIN_POINTS = 400        # segments at least, evenly in time: a 7 in figure is about 700 pixels wide
 CHORD_TOL = 1e-3        # of a trace's range: the most a drawn segment may stray from the curve
 SMOOTH = 0.5 * CHORD_TOL  # asked at the segment's middle
@@ -40,7 +42,7 @@ def dense_traces(integrators, p, t, X, Z, i_pos: int, i_speed: int) -> dict[str,
     knots = _Knots(t, X, Z, rates)
 
     def traces(i_samples):
-        return np.vstack([i_samples[0][i_pos], i_samples[0][i_speed], i_samples[2][2:5]])
+        return np.vstack([i_samples[0][i_pos], i_samples[0][i_speed], i_samples[2][FIGURE_ROWS]])
 
     # Start: every sample, and each interval cut into equal parts no longer than the run / MIN_POINTS.
     duration = t[-1] - t[0] if len(t) > 1 else 0.0

@@ -78,11 +78,20 @@ def continuation_starts(p_names) -> list[np.ndarray]:
     return starts
 
 
+# slip: of a traction clamp, relative to the free speed at the gearbox output
+OUTPUTS = ("accel", "effort", "motor_current", "supply_current", "bus_voltage", "slip")
+# The three figures a run reports the extremes of, in this order everywhere (the peak
+# searches in Python and C), and their rows: every path reads them from here, none by number.
+FIGURES = ("motor_current", "supply_current", "bus_voltage")
+MOTOR, SUPPLY, BUS = (OUTPUTS.index(k) for k in FIGURES)
+FIGURE_ROWS = slice(MOTOR, BUS + 1)
+assert (SUPPLY, BUS) == (MOTOR + 1, MOTOR + 2)  # contiguous: FIGURE_ROWS is the three
+
+
 class Evaluator:
     """Numbers from a mechanism's DAE at a given state and parameter vector."""
 
-    # slip: of a traction clamp, relative to the free speed at the gearbox output
-    OUTPUTS = ("accel", "effort", "motor_current", "supply_current", "bus_voltage", "slip")
+    OUTPUTS = OUTPUTS  # the module's, as the class has always named them
 
     def __init__(self, mech: Mechanism):
         self.mech = mech

@@ -30,7 +30,7 @@ import numpy as np
 from ..mechanism import Mechanism
 from .compiled import loop as native
 from .dense import dense_traces
-from .evaluate import Evaluator, NoOperatingPoint, quiet
+from .evaluate import BUS, FIGURE_ROWS, MOTOR, SUPPLY, Evaluator, NoOperatingPoint, quiet
 from .extremes.peaks import extremes_in_speed, refine_extremes
 from .idas.integrators import GRID, SIGMA0, Integrators, Run, Stopped, show
 from .idas.windows import windows
@@ -108,7 +108,7 @@ class Simulator:
         # acceleration alone), their peaks too are searched in speed, not refined in time.
         others = [x for i, x in enumerate(dae.x) if i != self.ev.i_speed]
         self.currents_of_speed = not others or not ca.depends_on(
-            ca.vertcat(dae.algs, self.ev.output_exprs[2:5]), ca.vertcat(*others))
+            ca.vertcat(dae.algs, self.ev.output_exprs[FIGURE_ROWS]), ca.vertcat(*others))
 
     @quiet
     def run(self, p: np.ndarray | None = None, check: bool = True) -> Transient:
@@ -249,9 +249,9 @@ class Simulator:
         # The speed rising throughout, but for the steps' own error (1e-10 a step) where it has all
         # but reached its running speed.
         if (code != 0 or not (np.all(np.diff(t) > 0) and np.all(np.diff(v) > -1e-9 * v.max()))
-                or not np.isfinite(Y).all() or Y[4].min() <= 0):
+                or not np.isfinite(Y).all() or Y[BUS].min() <= 0):
             return None
-        extremes = self._native_runs.extremes(run.p, run.start_rates[2:5], float(t[-1]))
+        extremes = self._native_runs.extremes(run.p, run.start_rates[FIGURE_ROWS], float(t[-1]))
         if extremes is None:
             return None
         # The limited branch folds where the bus reaches half the EMF, onto the full-duty one
@@ -260,7 +260,7 @@ class Simulator:
         # E/2 is plain sag: nothing folds).
         i_limit = self.probe.i_limit
         limit = run.p[i_limit] if i_limit is not None else math.inf
-        if np.max(np.abs(Y[2])) >= (1 - 1e-3) * limit and -extremes[2] <= 0.5 * run.p[self.probe.i_emf] * (1 + 1e-6):
+        if np.max(np.abs(Y[MOTOR])) >= (1 - 1e-3) * limit and -extremes[2] <= 0.5 * run.p[self.probe.i_emf] * (1 + 1e-6):
             return None
         return self._result(run, [t], [X], [Z], float(t[-1]), None, known=(Z, Y), extremes=extremes)
 
@@ -313,7 +313,7 @@ class Simulator:
         if unphysical:  # never a figure from states the model cannot be in: the run ends before them
             t_hit, reason, t, X, Y = None, unphysical, t[:bad], X[:, :bad], Y[:, :bad]
         traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
-                  "motor_current": Y[2], "supply_current": Y[3], "bus_voltage": Y[4]}
+                  "motor_current": Y[MOTOR], "supply_current": Y[SUPPLY], "bus_voltage": Y[BUS]}
         dense = (lambda: dense_traces(run.integrators, run.p, t, X, Z[:, :len(t)], ev.i_pos, ev.i_speed)
                  ) if len(t) > 1 else None
         reached = t_hit is not None
@@ -331,7 +331,7 @@ class Simulator:
             # (a run stopped at rest would report the currents at rest as its peaks).
             return Transient(None, False, reason, float(X[ev.i_speed, -1]), None, None, None, traces, notes)
         if extremes is None or unphysical:
-            extremes = [np.max(np.abs(Y[2])), np.max(np.abs(Y[3])), -np.min(Y[4])]
+            extremes = [np.max(np.abs(Y[MOTOR])), np.max(np.abs(Y[SUPPLY])), -np.min(Y[BUS])]
         return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]),
                          float(extremes[0]), float(extremes[1]), -float(extremes[2]), traces, notes, dense)
 
@@ -340,9 +340,9 @@ def _unphysical(t, X, Y) -> tuple[int, str | None]:
     """The first sample no solution of the model can have, and why: figures that are
     not finite, a bus at or below zero volts (the spurious root of the controller's
     power balance, v_bus * i_bus = v_out * i_out, when regenerating)."""
-    if np.isfinite(X).all() and np.isfinite(Y).all() and Y[4].min() > 0:  # every solve: the quick test first
+    if np.isfinite(X).all() and np.isfinite(Y).all() and Y[BUS].min() > 0:  # every solve: the quick test first
         return len(t), None
-    bad = np.flatnonzero(~np.all(np.isfinite(np.vstack([X, Y])), axis=0) | (Y[4] <= 0))
+    bad = np.flatnonzero(~np.all(np.isfinite(np.vstack([X, Y])), axis=0) | (Y[BUS] <= 0))
     if bad[0] == 0:
         return 0, "the model has no finite state at rest with these figures"
     return int(bad[0]), (f"the integrator left the model's physical states at t = {t[bad[0]]:.6g} s (bus voltage "

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..evaluate import BUS, FIGURE_ROWS, MOTOR, SUPPLY
 from ..idas.crossings import REFINE_LEVELS
 from ..idas.integrators import Run
 from ..idas.marching import refine
@@ -25,7 +26,7 @@ def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
     just as the bus reaches half the EMF): the caller then refines in time.  (The compiled
     run's own, in C, is native.NativeRuns.extremes: the same brackets, the same search.)"""
     v = X[run.ev.i_speed]
-    values = np.vstack([np.abs(Y[2]), np.abs(Y[3]), -Y[4]])
+    values = np.vstack([np.abs(Y[MOTOR]), np.abs(Y[SUPPLY]), -Y[BUS]])
     best = values.max(axis=1)
     d = values[:, 1:] - values[:, :-1]
     mid = values[:, 1:-1]
@@ -43,7 +44,7 @@ def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
     r = run.start_rates  # d/dt at rest, of the same sign as d/dv there (the speed rises from rest)
     # ... and enough to move the figure over the run's ``duration`` (a bus with no battery
     # resistance has a rate of 1e-17: rounding, not a rise)
-    (i0, s0, b0), (ri, rs, rb) = Y[2:5, 0].tolist(), r[2:5].tolist()  # plain floats: this runs every solve
+    (i0, s0, b0), (ri, rs, rb) = Y[FIGURE_ROWS, 0].tolist(), r[FIGURE_ROWS].tolist()  # plain floats: this runs every solve
     rising = (i0 * ri > 0 or (i0 == 0 and ri != 0), s0 * rs > 0 or (s0 == 0 and rs != 0), rb < 0)
     for row, (rises, rate, y0) in enumerate(zip(rising, (ri, rs, rb), (i0, s0, b0))):
         if rises and abs(rate) * duration > 1e-12 * (1 + abs(y0)):  # rising from rest: the first interval may hide it
@@ -76,11 +77,11 @@ def refine_extremes(run: Run, t, X, Z, Y):
     lets go) or a bus that falls has its extreme after the start, maybe before the
     first grid point: that first interval is refined too."""
     r = run.start_rates if run.start_rates is not None else np.zeros(len(run.ev.OUTPUTS))
-    leaves_start = [Y[2, 0] * r[2] > 0, Y[3, 0] * r[3] > 0, r[4] < 0]
-    start_rates = np.abs(r[2:5])  # how fast each figure leaves its value at rest
+    leaves_start = [Y[MOTOR, 0] * r[MOTOR] > 0, Y[SUPPLY, 0] * r[SUPPLY] > 0, r[BUS] < 0]
+    start_rates = np.abs(r[FIGURE_ROWS])  # how fast each figure leaves its value at rest
     for level in range(REFINE_LEVELS if run.scale is not None else 0):
-        values = np.abs(Y[2:5])
-        values[2] = -Y[4]  # the bus: its lowest
+        values = np.abs(Y[FIGURE_ROWS])
+        values[2] = -Y[BUS]  # the bus (the third figure): its lowest
         where = _extreme_intervals(values, level == 0, leaves_start, t, start_rates)
         # Not across a brownout's jump (two samples at one time): its extreme is
         # sampled exactly, at the fold, and IDAS cannot integrate through it.

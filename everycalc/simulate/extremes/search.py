@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from ..evaluate import FIGURES  # noqa: F401  (re-exported: compiled/loop.py reads it here)
 from ..idas.integrators import Run
 
 SEARCH = 100            # steps at most (each cut to 3/4 at worst: 3e-13 of the bracket)
@@ -32,10 +33,10 @@ RETRIES = 4             # more rounds of Newton steps for a point not yet at rou
 CONVERGED = 1e-12       # Newton's last step, relative to z, at which z is solved
 SAME_ROOT = 1e-9        # two Newton solutions closer than this (relative) are one root
 HIDDEN = 1e-12          # until slope times width, what the bracket may hide, is below this of the figure
-# The figures searched, by their names in Evaluator.OUTPUTS: the largest |motor current| and
-# |supply current|, and the lowest bus voltage (searched as -bus).  The compiled loop's search
-# (compiled/loop.c) gets these constants and the figures' rows from here (compiled/loop.py).
-FIGURES = ("motor_current", "supply_current", "bus_voltage")
+# The figures searched (evaluate.FIGURES, by their names in Evaluator.OUTPUTS): the largest
+# |motor current| and |supply current|, and the lowest bus voltage (searched as -bus).  The
+# compiled loop's search (compiled/loop.c) gets these constants and the figures' rows from
+# here (compiled/loop.py).
 
 
 class Bracket:
