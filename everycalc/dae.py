@@ -14,7 +14,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from .components.base import within
+from .components.base import as_number, within
 from .errors import EveryCalcError, shown
 from .names import NO_PARAMETER
 from .units import finite
@@ -161,15 +161,7 @@ class Dae:
             return finite(value, name)
         if name == param:
             return check.validate(name.rsplit(".", 1)[0], value)
-        if isinstance(value, (bool, str, bytes)) or value is None:
-            raise EveryCalcError(f"{name} must be a number in {check.unit}, got {shown(value)}.")
-        try:
-            number = float(value)
-        except OverflowError:  # an int too large for a float (10**400)
-            number = math.inf
-        except (TypeError, ValueError):
-            raise EveryCalcError(f"{name} must be a number in {check.unit}, got {shown(value)}.") from None
-        return within(name, number, check.bounds.scaled(1 / scale), check.unit)
+        return within(name, as_number(name, value, check.unit), check.bounds.scaled(1 / scale), check.unit)
 
     def checked(self, p) -> np.ndarray:
         """A parameter vector given whole (``Simulator.run(p)``), with the same checks as

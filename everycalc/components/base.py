@@ -87,16 +87,21 @@ class Param:
     def validate(self, comp_name: str, value) -> float:
         """``value`` as a float in range, or an EveryCalcError naming ``comp_name.name``."""
         key = f"{comp_name}.{self.name}"
-        unit = f" in {self.unit}" if self.unit != "1" else ""
-        if isinstance(value, (bool, str, bytes)) or value is None:
-            raise EveryCalcError(f"{key} must be a number{unit}, got {shown(value)}.")
-        try:
-            number = float(value)
-        except OverflowError:   # an int too large for a float (10**400)
-            number = math.inf
-        except (TypeError, ValueError):
-            raise EveryCalcError(f"{key} must be a number{unit}, got {shown(value)}.") from None
-        return within(key, number, self.bounds, self.unit, value)
+        return within(key, as_number(key, value, self.unit), self.bounds, self.unit, value)
+
+
+def as_number(key: str, value, unit: str) -> float:
+    """``value`` as a float (an int too large for one, 10**400, as inf, for the range check
+    to refuse), or an EveryCalcError: a bool, a string or None is no number."""
+    wanted = f"{key} must be a number{f' in {unit}' if unit not in ('', '1') else ''}, got {shown(value)}."
+    if isinstance(value, (bool, str, bytes)) or value is None:
+        raise EveryCalcError(wanted)
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf
+    except (TypeError, ValueError):
+        raise EveryCalcError(wanted) from None
 
 
 def within(key: str, number: float, bounds: Bounds, unit: str, written=None) -> float:
