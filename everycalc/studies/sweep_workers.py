@@ -178,15 +178,19 @@ class Workers:
 
     @staticmethod
     def _stop(workers):
+        # The process first, then its pipes: closing a pipe another thread is reading from
+        # waits for that read (CPython's buffered reader), so a worker busy on a chunk, or
+        # stuck, held the caller's Ctrl-C until it answered (a review's case: over 90 s).
         for w in workers:
             w.give(None)
-            w.close()
             if w.proc.poll() is None:
                 w.proc.terminate()
             try:
                 w.proc.wait(2)
             except subprocess.TimeoutExpired:
                 w.proc.kill()
+                w.proc.wait()
+            w.close()
 
 
 def _points(chunk) -> int:

@@ -76,8 +76,10 @@ static inline int dp_step(int n, DpRates rates, void *ctx, const double *x, doub
 }
 
 /* The next step over this one from its error norm e (1: on the tolerance): the
- * classical DP_SAFETY e^(-1/5), within [DP_SHRINK_MIN, DP_GROW_MAX]. */
+ * classical DP_SAFETY e^(-1/5), within [DP_SHRINK_MIN, DP_GROW_MAX]; a norm that is
+ * not a number shrinks the step (fmax would take it for no error and grow it fivefold). */
 static inline double dp_factor(double e) {
+    if (!(e == e)) return DP_SHRINK_MIN;
     return fmin(DP_GROW_MAX, fmax(DP_SHRINK_MIN, DP_SAFETY * pow(fmax(e, 1e-10), -0.2)));
 }
 
