@@ -67,28 +67,28 @@ def test_each_compiled_loop_source_compiles_on_its_own(name):
     assert done.returncode == 0, done.stderr
 
 
-def test_the_loops_generated_unit_compiles_on_its_own(tmp_path):
+def _compile_generated_unit(tmp_path, edit=lambda src: src):
+    """gcc -fsyntax-only on the Kraken elevator's generated unit (after ``edit``).  CasADi's
+    own code is not pedantic C (unused parameters): the unit without -Werror's extras."""
     mech = everycalc.load(MODELS / "elevator_kraken.toml")
     sim = everycalc.Simulator(mech)
     runs = loop.NativeRuns(mech, sim.ev, sim.integrators.figure_slopes, build=False)
     unit = tmp_path / "model.c"
-    unit.write_text(runs._source())
-    # CasADi's own code is not pedantic C (unused parameters): the unit without -Werror's extras.
+    unit.write_text(edit(runs._source()))
     cmd = [GCC, "-fsyntax-only", "-std=c11", "-Werror=implicit-function-declaration", f"-I{LOOP_SRC}", f"-I{FMU_SRC}",
            str(unit)]
-    done = subprocess.run(cmd, capture_output=True, text=True)
+    return subprocess.run(cmd, capture_output=True, text=True)
+
+
+def test_the_loops_generated_unit_compiles_on_its_own(tmp_path):
+    done = _compile_generated_unit(tmp_path)
     assert done.returncode == 0, done.stderr
 
 
 def test_a_wrong_figure_count_is_refused_by_the_compiler(tmp_path):
     # The figure rows are asserted statically: a unit whose slopes have another count fails to build.
-    mech = everycalc.load(MODELS / "elevator_kraken.toml")
-    sim = everycalc.Simulator(mech)
-    runs = loop.NativeRuns(mech, sim.ev, sim.integrators.figure_slopes, build=False)
-    unit = tmp_path / "model.c"
-    unit.write_text(runs._source().replace("_Static_assert(3 == EC_FIGURES", "_Static_assert(4 == EC_FIGURES"))
-    done = subprocess.run([GCC, "-fsyntax-only", "-std=c11", f"-I{LOOP_SRC}", f"-I{FMU_SRC}", str(unit)],
-                          capture_output=True, text=True)
+    done = _compile_generated_unit(tmp_path, lambda src: src.replace("_Static_assert(3 == EC_FIGURES",
+                                                                     "_Static_assert(4 == EC_FIGURES"))
     assert done.returncode != 0 and "the figures searched" in done.stderr
 
 
