@@ -30,6 +30,9 @@ class Mechanism:
     name_tables: Callable | None = field(default=None, repr=False)
     _dae: Dae | None = None
     brownout: object = None     # mechanism/brownout.py's BrownoutSettings: a [brownout] section, else None
+    # The modes switched at events (hybrid.py's Automaton): a brownout, a supply limit's
+    # timer, a wheel's slip latch; () for a mechanism without modes.
+    automata: tuple = ()
     # (data, si, components) it was built from, for worker processes to build it again
     # (studies/sweep_workers.py)
     source: tuple | None = field(default=None, repr=False, compare=False)

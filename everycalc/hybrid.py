@@ -1,0 +1,86 @@
+"""Modes switched at events: the hybrid part of a mechanism, one description for every engine.
+
+A mechanism is one flat DAE plus zero or more automata.  An automaton owns some of
+the DAE's parameters (its *mode parameters*, e.g. each controller's ``enabled``,
+components/modes.py): each of its modes gives them fixed values, so within a mode
+the DAE is smooth and any engine integrates it as it integrates a mechanism without
+modes.  Between modes the automaton moves at events:
+
+  - a transition leaves ``source`` for ``target`` when its ``guard`` indicator is
+    positive (a state event: the indicator's zero crossing, located exactly), but not
+    before ``dwell`` seconds have passed in ``source`` (a time event); with no guard
+    it fires when the dwell ends, with a guard positive already then it fires then;
+  - the first transition listed that may fire, fires; at a switch the state x is
+    kept, the algebraic unknowns z are solved again with the new mode's parameters,
+    and the transitions of the new mode are checked at once (a chain of instantaneous
+    switches, bounded by CHAIN);
+  - several automata run side by side, each in its own mode; their events are merged
+    in time order.
+
+An indicator is a scalar expression of the flat DAE's x, z and p (built from the
+DAE's symbols once it is flat, so it reads any variable by its inspect name): a
+brownout's is ``voltage - bus`` while enabled, ``bus - recovery`` while off.  The
+same table drives IDAS's windows (simulate/idas/events.py), the compiled loop (C,
+compiled/loop.c) and the FMU (its event indicators in Model Exchange, its own steps
+in Co-Simulation), so a mode means the same thing everywhere.
+
+What each automaton reports (the intervals a mode was in force, for the result's
+JSON: ``transient.brownouts``, ``transient.supply_limit``, ``transient.slip``) is
+named by ``report``: the modes whose intervals the result lists; two intervals that
+meet (a switch out of the mode and straight back at one time) are one.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import casadi as ca
+
+CHAIN = 8          # instantaneous switches allowed at one time before the run says it chatters
+
+
+@dataclass(frozen=True)
+class Transition:
+    source: str                 # the mode it leaves
+    target: str                 # the mode it enters
+    guard: str | None = None    # an indicator of the automaton: fires when it is > 0; None: the dwell alone
+    dwell: float = 0.0          # s: the least time spent in ``source`` before it may fire
+
+
+@dataclass(frozen=True)
+class Automaton:
+    name: str                               # "brownout", "supply_limit", "slip": the result's key
+    parameters: tuple[str, ...]             # the DAE's mode parameters, by name
+    modes: dict[str, tuple[float, ...]]     # mode -> the parameters' values in it
+    initial: str
+    transitions: tuple[Transition, ...]
+    # indicator name -> the expression, built from the flat DAE once it exists
+    indicators: dict[str, Callable] = field(default_factory=dict)   # name -> (dae) -> ca.SX scalar
+    report: tuple[str, ...] = ()            # the modes whose intervals the result lists
+
+    def __post_init__(self):
+        for mode, values in self.modes.items():
+            if len(values) != len(self.parameters):
+                raise ValueError(f"automaton {self.name}: mode {mode} gives {len(values)} values "
+                                 f"for {len(self.parameters)} parameters")
+        names = set(self.modes)
+        for t in self.transitions:
+            if t.source not in names or t.target not in names:
+                raise ValueError(f"automaton {self.name}: transition {t.source} -> {t.target} names an unknown mode")
+            if t.guard is not None and t.guard not in self.indicators:
+                raise ValueError(f"automaton {self.name}: transition {t.source} -> {t.target} has no indicator {t.guard}")
+        if self.initial not in names:
+            raise ValueError(f"automaton {self.name}: initial mode {self.initial} is not one of its modes")
+
+
+def indicator_function(dae, automata: tuple[Automaton, ...]) -> tuple[ca.Function, list[tuple[int, str]]]:
+    """(x, z, p) -> every indicator of every automaton, one column; with the list of
+    (automaton index, indicator name) giving each row.  The one function every engine
+    evaluates (the compiled loop and the FMU get it generated as C)."""
+    rows, exprs = [], []
+    for a, automaton in enumerate(automata):
+        for name, build in automaton.indicators.items():
+            rows.append((a, name))
+            exprs.append(build(dae))
+    out = ca.vertcat(*exprs) if exprs else ca.SX(0, 1)
+    return ca.Function("indicators", [dae.xs, dae.zs, dae.ps], [out]), rows
