@@ -60,3 +60,28 @@ def read(section, value) -> BrownoutSettings | None:
                                  f"{', '.join(KEYS)}.")
     read_ = {k: value(f"brownout.{k}", v, *KEYS[k]) for k, v in section.items()}
     return settings(read_ | {"neutral": read_.get("neutral", "coast")})
+
+
+def automata(s: BrownoutSettings | None, roles) -> tuple:
+    """The rule of ``s`` as hybrid.py's automata, one per supply: "on" (every controller
+    on it enabled) and "off" (all disabled), the outputs going off when the bus falls
+    under ``voltage`` and on again once ``off_time`` has passed and the bus is above
+    ``recovery``.  A re-enable whose bus is at once under ``voltage`` goes off again at
+    that instant (the automaton's chain of switches): the model has no motor inductance."""
+    from ..hybrid import Automaton, Transition
+    if s is None:
+        return ()
+    out = []
+    for supply in roles.supplies:
+        modes = tuple(f"{c.component}.enabled" for c in roles.controllers if c.supply == supply.component)
+        if not modes:
+            continue
+        bus = supply.bus
+        out.append(Automaton(
+            name="brownout", parameters=modes, modes={"on": (1.0,) * len(modes), "off": (0.0,) * len(modes)},
+            initial="on",
+            transitions=(Transition("on", "off", "under"), Transition("off", "on", "recovered", s.off_time)),
+            indicators={"under": lambda dae, bus=bus: s.voltage - dae.expr(bus),
+                        "recovered": lambda dae, bus=bus: dae.expr(bus) - s.recovery},
+            report=("off",)))
+    return tuple(out)
