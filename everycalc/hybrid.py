@@ -84,3 +84,36 @@ def indicator_function(dae, automata: tuple[Automaton, ...]) -> tuple[ca.Functio
             exprs.append(build(dae))
     out = ca.vertcat(*exprs) if exprs else ca.SX(0, 1)
     return ca.Function("indicators", [dae.xs, dae.zs, dae.ps], [out]), rows
+
+
+@dataclass(frozen=True)
+class Switch:
+    """One event of a run: automaton ``automaton`` (its index in mech.automata) left
+    ``source`` for ``target`` at time ``t``.  Every engine returns its run's switches in
+    time order; the result's intervals are read from them (``intervals``)."""
+    t: float
+    automaton: int
+    source: str
+    target: str
+
+
+def intervals(switches: list[Switch], index: int, automaton: Automaton) -> list[list]:
+    """The intervals [start, end] that automaton ``index`` spent in its ``report`` modes
+    (end None: still in one when the run ended); intervals that meet are one."""
+    out: list[list] = []
+    inside = automaton.initial in automaton.report
+    if inside:
+        out.append([0.0, None])
+    for s in switches:
+        if s.automaton != index:
+            continue
+        entering, leaving = s.target in automaton.report, s.source in automaton.report
+        if entering and not inside:
+            if out and out[-1][1] == s.t:
+                out[-1][1] = None      # back at once: the interval goes on
+            else:
+                out.append([s.t, None])
+        elif leaving and not entering and inside:
+            out[-1][1] = s.t
+        inside = entering or (inside and not leaving)
+    return out
