@@ -54,6 +54,18 @@ def crossing(run: Run, t0: float, x0, z0, h_max: float, level: float, f0: float,
     (x0, z0) at t0 (the bus minus the level is f0 there and f1 at t0 + h_max, of opposite
     signs): (t, x, z) there, or None where IDAS cannot cross the stretch."""
     rate = bus_rate_fn(run.ev)
+
+    def bus_over(x, z, p):
+        bus, dbus = (float(v) for v in rate(x, z, p))
+        return bus - level, dbus
+    return crossing_of(run, t0, x0, z0, h_max, bus_over, f0, f1)
+
+
+def crossing_of(run: Run, t0: float, x0, z0, h_max: float, fn, f0: float, f1: float):
+    """The time in (t0, t0 + h_max] at which f crosses zero, integrating from (x0, z0) at
+    t0; ``fn(x, z, p)`` gives (f, df/dt along the DAE), f is f0 at t0 and f1 at
+    t0 + h_max, of opposite signs: (t, x, z) there, or None where IDAS cannot cross the
+    stretch.  Newton's steps in h, kept inside the bracket the trials narrow."""
     lo, hi, flo = 0.0, h_max, f0
     h = h_max * f0 / (f0 - f1) if f0 != f1 else 0.5 * h_max
     x, z = None, None
@@ -64,15 +76,14 @@ def crossing(run: Run, t0: float, x0, z0, h_max: float, level: float, f0: float,
         except Stopped:
             return None
         x, z = X[:, -1], Z[:, -1]
-        bus, dbus = (float(v) for v in rate(x, z, run.p))
-        f = bus - level
+        f, df = fn(x, z, run.p)
         if f == 0:
             break
         if (f > 0) == (flo > 0):
             lo, flo = h, f
         else:
             hi = h
-        step = f / dbus if dbus != 0 else np.inf
+        step = f / df if df != 0 else np.inf
         new = h - step
         if not lo < new < hi:
             new = 0.5 * (lo + hi)
@@ -145,6 +156,59 @@ def _hidden_dip(run, t, X, Z, level):
         t = np.concatenate([t[:j], fine[0], t[j + 1:]])
         X, Z = np.hstack([X[:, :j], fine[1], X[:, j + 1:]]), np.hstack([Z[:, :j], fine[2], Z[:, j + 1:]])
     return None
+
+
+def acted(mech, out) -> list[Brownout]:
+    """The brownouts of a run under [brownout] (idas/events.py's Hybrid): the intervals
+    each brownout automaton spent with the outputs off (hybrid.intervals), the lowest bus
+    in each that at which they went off (the level, or lower at a re-enable that browned
+    out at once), in time order."""
+    found = [b for a, automaton in enumerate(mech.automata) if automaton.name == "brownout"
+             for b in _acted(mech, out, a)]
+    return sorted(found, key=lambda b: b.start)
+
+
+def _acted(mech, out, a: int) -> list[Brownout]:
+    from ..hybrid import intervals
+    automaton, dae = mech.automata[a], mech.dae
+    bus = ca.Function("bus", [dae.xs, dae.zs, dae.ps], [dae.expr(_bus_of(mech, automaton))])
+    going_off = [(s.t, float(bus(*left))) for s, left in zip(out.switches, out.left)
+                 if s.automaton == a and s.target in automaton.report and s.source not in automaton.report]
+    return [Brownout(start, end, min(v for t, v in going_off if start <= t and (end is None or t <= end)))
+            for start, end in intervals(out.switches, a, automaton)]
+
+
+def _bus_of(mech, automaton) -> str:
+    """The bus a brownout automaton watches: the supply of the controllers it switches."""
+    controller = automaton.parameters[0].removesuffix(".enabled")
+    supply = next(c.supply for c in mech.roles.controllers if c.component == controller)
+    return next(s.bus for s in mech.roles.supplies if s.component == supply)
+
+
+def never_recovers(mech, out, a: int, mode: str, state) -> str | None:
+    """Why the run ends, if brownout automaton ``a`` is off past its off_time with the bus,
+    which with every output on the supply off is the battery's EMF, at or under recovery:
+    it never comes back (None: it may)."""
+    automaton = mech.automata[a]
+    if mode not in automaton.report:
+        return None
+    dae = mech.dae
+    bus = float(ca.Function("bus", [dae.xs, dae.zs, dae.ps], [dae.expr(_bus_of(mech, automaton))])(*state))
+    if bus > mech.brownout.recovery:
+        return None
+    start = _acted(mech, out, a)[-1].start
+    return (f"the outputs went off in a brownout at t = {start:.6g} s and the bus, {bus:.4g} V with them off, "
+            f"never recovers above {mech.brownout.recovery:g} V (brownout.recovery)")
+
+
+def no_progress(mech, out, a: int) -> str:
+    """Why a run whose brownout automaton ``a`` goes off again at every re-enable, the state
+    unmoved, is not reached."""
+    b = _acted(mech, out, a)[-1]
+    return (f"the controllers brown out at every re-enable from t = {b.start:.6g} s and the mechanism makes no "
+            f"progress: re-enabled, the bus falls at once to {b.min_bus_voltage:.4g} V, under "
+            f"{mech.brownout.voltage:g} V (brownout.voltage); this model has no motor inductance, so a re-enabled "
+            "output draws its full current at once")
 
 
 def note(intervals: list[Brownout], level: float = ROBORIO_2) -> str | None:

@@ -28,7 +28,7 @@ import casadi as ca
 import numpy as np
 
 from ..mechanism import Mechanism
-from .brownouts import Brownout, acted_note, note as brownout_note, under
+from .brownouts import Brownout, acted, acted_note, note as brownout_note, under
 from .compiled import loop as native
 from .dense import dense_traces
 from .evaluate import BUS, FIGURE_ROWS, MOTOR, SUPPLY, Evaluator, NoOperatingPoint, quiet
@@ -78,6 +78,8 @@ class Transient:
     # Where the bus was under the roboRIO's brownout level (brownouts.py); with [brownout],
     # where the outputs were off (idas/events.py).
     brownouts: list[Brownout] = field(default_factory=list)
+    # A run with modes (mech.automata): its switches in time order (hybrid.Switch).
+    switches: list = field(default_factory=list, repr=False)
 
     def plotted_traces(self) -> dict[str, np.ndarray]:
         """The traces as a plot draws them: the samples, filled in where a straight line
@@ -157,7 +159,7 @@ class Simulator:
             creeping = self._creeps(run, start)
             if creeping:
                 return self._result(run, ts, xs, zs, None, creeping)
-        if mech.brownout is not None:  # modes switched at events: IDAS's windows (idas/events.py)
+        if mech.automata:  # modes switched at events: IDAS's windows (idas/events.py)
             return self._hybrid(run, x, start, horizon, t_char)
         if self._compiled and self.currents_of_speed and not run.notes and horizon < native.STIFF * t_char:
             done = self._native(run, x, start, t_char)
@@ -273,20 +275,21 @@ class Simulator:
         return self._result(run, [t], [X], [Z], float(t[-1]), None, known=(Z, Y), extremes=extremes)
 
     def _hybrid(self, run: Run, x, start, horizon, t_char) -> Transient:
-        """A run under [brownout]'s rule (idas/events.py): its samples carry the outputs of
-        their own mode, so the figures are those of the samples and the events."""
+        """A run with modes (mech.automata, idas/events.py): its samples carry the outputs of
+        their own modes, so the figures are those of the samples and the events; what the
+        switches mean (the brownouts) is read from them."""
         ev = self.ev
-        out = hybrid(run, self.mech.brownout, x, start.z, horizon, t_char, start.free, start.outputs["accel"])
+        out = hybrid(run, start, horizon, t_char)
         t, X, Y = np.concatenate(out.ts), np.hstack(out.xs), np.hstack(out.ys)
         traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
                   "motor_current": Y[MOTOR], "supply_current": Y[SUPPLY], "bus_voltage": Y[BUS]}
         reached = out.t_hit is not None
-        notes = list(run.notes)
-        if out.brownouts:
-            notes.append(acted_note(self.mech.brownout, out.brownouts))
+        notes, brownouts = list(run.notes), acted(self.mech, out)
+        if brownouts:
+            notes.append(acted_note(self.mech.brownout, brownouts))
         return Transient(out.t_hit, reached, out.reason, float(X[ev.i_speed, -1]),
                          float(np.max(np.abs(Y[MOTOR]))), float(np.max(np.abs(Y[SUPPLY]))), float(np.min(Y[BUS])),
-                         traces, notes, None, out.brownouts)
+                         traces, notes, None, brownouts, out.switches)
 
     def _in_distance(self, run: Run, x, start, horizon, ts, xs, zs) -> Transient:
         """From rest to the target with sigma = sqrt(s / target) as independent variable.
