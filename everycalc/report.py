@@ -10,7 +10,7 @@ import numpy as np
 from .mechanism import Mechanism
 from .output import pyplot, save_figure
 from .report_supply import note as supply_note
-from .report_supply import supply_limit_held
+from .report_supply import lower_limit_rows, supply_limit_held
 from .simulate.steady_state import SteadyState
 from .simulate.transient import Transient
 from .units import from_si
@@ -163,6 +163,7 @@ def table(result: Result) -> str:
         ("minimum bus voltage", _fmt(tr.min_bus_voltage, "V", "V")),
         *([("brownouts (outputs off)" if m.brownout is not None else "bus under 6.75 V (roboRIO 2)",
             brownout_row(tr.brownouts))] if tr.brownouts else []),
+        *lower_limit_rows(result),
     ]
     width = max(len(k) for k, v in rows if v is not None) + 2
     lines = [f"{m.name} ({m.kind})"]

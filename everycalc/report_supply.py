@@ -16,15 +16,19 @@ LIFTED = 1e6
 
 
 def supply_limit_held(result) -> dict | None:
-    """{"held": [[start, end], ...], "lower_limit_from": None, "lower_limit_until": None}, or
-    None for a mechanism without a supply limit (its JSON stays as it was).  The end of an
-    interval still held when the run ends is the run's end.  EveryCalc has no lower limit
-    (supply_current_lower_limit) yet: its two times are null."""
+    """{"held": [[start, end], ...], "lower_limit_from": t, "lower_limit_until": t}, or None
+    for a mechanism without a supply limit (its JSON stays as it was).  The end of an
+    interval still held when the run ends is the run's end.  With a lower limit the run's
+    switches say it all (_from_switches); without one the two times are null."""
     mech = result.mechanism
     ctls = [c for c in mech.roles.controllers if c.supply_current_limit]
     tr = result.transient
     if len(ctls) != 1 or len(mech.roles.controllers) != 1:
         return None
+    timed = [a for a, automaton in enumerate(mech.automata) if automaton.name == "supply_limit"
+             and automaton.parameters[0].startswith(ctls[0].component + ".")]
+    if timed:
+        return _from_switches(tr, timed[0], mech.automata[timed[0]])
     exact = len(mech.dae.x_names) == 2   # else: to the samples (the sample after each change)
     out = {"held": [], "lower_limit_from": None, "lower_limit_until": None}
     t = tr.traces.get("time")
@@ -83,8 +87,42 @@ def supply_limit_held(result) -> dict | None:
     return out
 
 
+def _from_switches(tr, a: int, automaton) -> dict:
+    """The held intervals (the modes "holding" and "lower", hybrid.intervals) and the first
+    interval of the lower limit in force, from the run's switches (mechanism/supply_limit.py)."""
+    from .hybrid import intervals
+    t = tr.traces.get("time")
+    end = float(t[-1]) if t is not None and len(t) else None
+    held = [[float(s), float(e) if e is not None else end] for s, e in intervals(tr.switches, a, automaton)]
+    mine = [s for s in tr.switches if s.automaton == a]
+    into = next((k for k, s in enumerate(mine) if s.target == "lower"), None)
+    until = None if into is None else next((s.t for s in mine[into + 1:] if s.source == "lower"), None)
+    return {"held": held, "lower_limit_from": None if into is None else float(mine[into].t),
+            "lower_limit_until": None if until is None else float(until)}
+
+
 def note(held: dict | None) -> list[str]:
     if not held or not held["held"]:
         return [] if held is None else ["the supply current limit never held"]
     spans = ", ".join(f"{a:.4g} s to {b:.4g} s" for a, b in held["held"])
-    return [f"the supply current limit held from {spans}"]
+    lower = held.get("lower_limit_from")
+    if lower is None:
+        return [f"the supply current limit held from {spans}"]
+    until = held.get("lower_limit_until")
+    return [f"the supply current limit held from {spans}; the lower limit took over at {lower:.4g} s"
+            + (f" and gave way to the upper again at {until:.4g} s" if until is not None else
+               " and was still in force at the end")]
+
+
+def lower_limit_rows(result) -> list[tuple[str, str]]:
+    """The table's row for a run with a lower supply limit (mechanism/supply_limit.py): when
+    it was in force.  None for any other run, so their tables stay as they were."""
+    if not any(a.name == "supply_limit" for a in result.mechanism.automata):
+        return []
+    held = supply_limit_held(result)
+    if held is None:
+        return []
+    start, end = held["lower_limit_from"], held["lower_limit_until"]
+    if start is None:
+        return [("lower supply limit in force", "never")]
+    return [("lower supply limit in force", f"{start:.4g} s to " + (f"{end:.4g} s" if end is not None else "the end"))]

@@ -243,3 +243,34 @@ class SmartSupplyLimitedController(SmartLimitedController):
 
     def supply_limit(self):
         return self.supply_current_limit
+
+
+SUPPLY_LOWER_LIMIT = Param("A", "supply current limit per controller once the upper one has held for "
+                           "supply_current_lower_time (CTRE's SupplyCurrentLowerLimit)", None, Bounds(0.01, 1e5))
+SUPPLY_LOWER_TIME = Param("s", "how long the supply limit holds before the lower one takes over "
+                          "(CTRE's SupplyCurrentLowerTime)", None, Bounds(0, 1e3))
+_LOWER: dict[type, type] = {}
+
+
+def lower_limited(controller_class: type) -> type:
+    """``controller_class`` (a CTRE supply-limited controller) with CTRE's lower supply limit:
+    a mode parameter, ``lower_limit_in_force``, 0 the upper limit in force, 1 the lower
+    (never above the upper: a lower limit above it has no effect).  When the mode switches
+    is the supply_limit automaton's (mechanism/supply_limit.py): after the upper limit has
+    held for supply_current_lower_time, until the supply current the commanded duty would
+    draw falls below the lower limit."""
+    if controller_class not in _LOWER:
+        class LowerLimited(controller_class):
+            supply_current_lower_limit = SUPPLY_LOWER_LIMIT
+            supply_current_lower_time = SUPPLY_LOWER_TIME
+            lower_limit_in_force = Param("1", "mode: 0 the upper supply limit in force, 1 the lower", 0.0,
+                                         Bounds(0, 1))
+
+            def supply_limit(self):
+                upper = super().supply_limit()
+                return upper + self.lower_limit_in_force * (ca.fmin(self.supply_current_lower_limit, upper) - upper)
+
+        LowerLimited.__name__ = LowerLimited.__qualname__ = controller_class.__name__
+        LowerLimited.__doc__ = controller_class.__doc__
+        _LOWER[controller_class] = LowerLimited
+    return _LOWER[controller_class]

@@ -25,6 +25,7 @@ import difflib
 
 from .. import components as c
 from ..components.base import within
+from ..components.electrical import lower_limited
 from ..components.subsystem import Subsystem
 from ..errors import EveryCalcError, name, shown
 from ..motors import motor_figures
@@ -69,6 +70,8 @@ def build(data: dict, si: bool = False, components=None):
     tables = _tables(data, types)
     joins = _joins(data, tables)
     written: dict[str, str] = {}
+    # CTRE's lower supply limit: the controller gets its mode, upper or lower limit in force.
+    tables = {n: (_lower_limited(n, cls, body), body) for n, (cls, body) in tables.items()}
     # [brownout]: every controller gets a mode, enabled or disabled (components/modes.py).
     rule = brownout.read(data.get("brownout"), lambda key, v, kind, bounds: templates._value(
         key, v, kind, bounds, written, si))
@@ -93,6 +96,19 @@ def build(data: dict, si: bool = False, components=None):
         name=label, speed_loss_constant=slc, brownout=rule, display_units=_display_units(system, targets, written),
         name_tables=lambda dae: ({}, {}),
         keys_given=tuple(f"{n}.{k}" for n, (_, body) in tables.items() for k in body if k not in ("type", "motor")))
+
+
+def _lower_limited(cname: str, cls: type, body: dict) -> type:
+    """A CTRE supply-limited controller's class with the lower supply limit, if its table
+    gives one (both keys or neither: templates.lower_limit's rule)."""
+    keys = [k for k in ("supply_current_lower_limit", "supply_current_lower_time") if k in body]
+    if not keys or not issubclass(cls, c.SupplyLimitedController):
+        return cls
+    if len(keys) == 1:
+        other = ({"supply_current_lower_limit", "supply_current_lower_time"} - set(keys)).pop()
+        raise EveryCalcError(f"{cname}.{keys[0]} needs {cname}.{other}: a lower supply limit takes over after "
+                             "its time (0 s: no lower limit); give both or neither.")
+    return lower_limited(cls)
 
 
 def _display_units(system: System, targets: list[Target], written: dict) -> dict:

@@ -11,6 +11,7 @@ import math
 
 from .. import components as c
 from ..components.base import Bounds, within
+from ..components.electrical import SUPPLY_LOWER_LIMIT, SUPPLY_LOWER_TIME, lower_limited
 from ..errors import EveryCalcError, name, shown
 from ..motors import FIGURES, motor_figures
 from ..names import ARM, name_tables
@@ -39,6 +40,8 @@ SCHEMA = {
     "controller": {"stator_current_limit": ("current", c.CurrentLimitedController.current_limit.bounds),
                    "duty": ("dimensionless", c.MotorController.duty.bounds),
                    "supply_current_limit": ("current", c.SupplyLimitedController.supply_current_limit.bounds),
+                   "supply_current_lower_limit": ("current", SUPPLY_LOWER_LIMIT.bounds),
+                   "supply_current_lower_time": ("time", SUPPLY_LOWER_TIME.bounds),
                    "smart_stall_limit": ("current", c.SmartLimitedController.smart_stall_limit.bounds),
                    "smart_free_limit": ("current", c.SmartLimitedController.smart_free_limit.bounds),
                    "smart_limit_rpm": ("angular_speed", c.SmartLimitedController.smart_limit_rpm.bounds)},
@@ -240,6 +243,13 @@ def _controller(ctl: dict, duty, mot, figures: dict, neutral: str | None = None)
                              f"low-speed value.")
     common = dict(duty=duty, count=mot.count)
     scale = dict(resistance_scale=mot.nominal_voltage / (mot.count * mot.stall_current))
+    if smart is not None and ("supply_current_lower_limit" in ctl or "supply_current_lower_time" in ctl):
+        raise EveryCalcError("controller.supply_current_lower_limit is CTRE's and smart_stall_limit REV's; "
+                             "a lower supply limit goes with stator_current_limit or a supply limit alone: keep one.")
+    if supply is None and ("supply_current_lower_limit" in ctl or "supply_current_lower_time" in ctl):
+        key = "supply_current_lower_limit" if "supply_current_lower_limit" in ctl else "supply_current_lower_time"
+        raise EveryCalcError(f"controller.{key} needs controller.supply_current_limit, the upper supply limit "
+                             "it takes over from.")
     if smart is not None:
         rpm = ctl.get("smart_limit_rpm")
         if rpm is not None and rpm > figures["free_speed"]:
@@ -254,13 +264,29 @@ def _controller(ctl: dict, duty, mot, figures: dict, neutral: str | None = None)
                    motor_free_speed=mot.free_speed, motor_stall_current=mot.stall_current,
                    motor_free_current=mot.free_current, motor_nominal_voltage=mot.nominal_voltage)
     if supply is not None:
+        lower = lower_limit(ctl, "controller")
+        wrap = (lambda k: mode(lower_limited(k))) if lower else mode
         if stator is not None:
-            return mode(c.StatorSupplyLimitedController)("controller", **common, **scale, current_limit=stator,
-                                                         supply_current_limit=supply)
-        return mode(c.SupplyLimitedController)("controller", **common, **scale, supply_current_limit=supply)
+            return wrap(c.StatorSupplyLimitedController)("controller", **common, **scale, current_limit=stator,
+                                                         supply_current_limit=supply, **lower)
+        return wrap(c.SupplyLimitedController)("controller", **common, **scale, supply_current_limit=supply, **lower)
     if stator is not None:
         return mode(c.CurrentLimitedController)("controller", **common, **scale, current_limit=stator)
     return mode(c.MotorController)("controller", **common)
+
+
+def lower_limit(ctl: dict, where: str) -> dict:
+    """CTRE's lower supply limit of a controller's keys (SI): both keys, or none; a time of
+    0 is no lower limit (the keys then make no difference), as CTRE's."""
+    lower, time = ctl.get("supply_current_lower_limit"), ctl.get("supply_current_lower_time")
+    if (lower is None) != (time is None):
+        given, needed = (("supply_current_lower_limit", "supply_current_lower_time") if time is None
+                         else ("supply_current_lower_time", "supply_current_lower_limit"))
+        raise EveryCalcError(f"{where}.{given} needs {where}.{needed}: a lower supply limit takes over after "
+                             "its time (0 s: no lower limit); give both or neither.")
+    if lower is None or time == 0:
+        return {}
+    return {"supply_current_lower_limit": lower, "supply_current_lower_time": time}
 
 
 def _traction(spec: dict, s: System, mot, gb, radius, weight=None):

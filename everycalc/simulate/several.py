@@ -130,6 +130,10 @@ class SeveralSimulator:
         if mech.brownout is not None:
             raise EveryCalcError("[brownout] acts in a run of one target so far; a file with several targets "
                                  "notes where its bus falls under 6.75 V without it: remove [brownout].")
+        if any(a.name == "supply_limit" for a in mech.automata):
+            raise EveryCalcError("a lower supply limit (supply_current_lower_limit) acts in a run of one target so "
+                                 "far; in a file with several targets remove supply_current_lower_limit and "
+                                 "supply_current_lower_time.")
         self.mech, self.dae = mech, mech.dae
         starts = continuation_starts(mech)
         # By the file's [targets.NAME]; a target built without a name, by its variable.

@@ -33,6 +33,7 @@ import numpy as np
 
 from ...hybrid import CHAIN, Automaton, Switch, Transition
 from ..algebra import along_the_loop
+from ..brownouts import TIME_RTOL
 from ..evaluate import NoOperatingPoint
 from .integrators import OutOfWork, Run, Stopped
 from .stretch import stretch
@@ -141,6 +142,15 @@ class Runner:
     def values(self, x, z, p) -> np.ndarray:
         return np.array(self.guards(x, z, p)[0]).ravel()
 
+    def positive(self, t, x, z, p) -> np.ndarray:
+        """Which guards are positive just after t: by their sign, but a guard at its zero
+        (within its rate times the time an event is located to) by the way it heads.  At
+        a located crossing a guard written as the crossed one's negative is at its zero
+        on rounding's side; it is not positive, its rate says so."""
+        g, rate = (np.array(v).ravel() for v in self.guards(x, z, p))
+        at_zero = np.abs(g) <= 10 * TIME_RTOL * max(t, 1e-300) * np.abs(rate)
+        return np.where(at_zero, rate > 0, g > 0)
+
     def z_in(self, x, z, p):
         """z at x in modes p, from the guess z (else by continuation)."""
         return self.ev.at(x, p, guess=z)["z"]
@@ -159,8 +169,8 @@ class Runner:
                     if t < modes.since[a] + tr.dwell:
                         continue
                     if tr.guard is not None and (a, tr.guard) != forced:
-                        g = self.values(x, z, p) if g is None else g
-                        if not g[self.rows[a, tr.guard]] > 0:
+                        g = self.positive(t, x, z, p) if g is None else g
+                        if not g[self.rows[a, tr.guard]]:
                             continue
                     move = a, tr
                     break
@@ -179,8 +189,9 @@ class Runner:
             out.left.append((x.copy(), z.copy(), p.copy()))
             self.guesses[modes.key()] = z
             modes.current[a], modes.since[a] = tr.target, t
-            p = modes.p(self.base)
-            z = self.z_in(x, self.guesses.get(modes.key(), z), p)
+            p, p_was = modes.p(self.base), p
+            if not np.array_equal(p, p_was):   # same parameters (a mode that only times): z as it was
+                z = self.z_in(x, self.guesses.get(modes.key(), z), p)
             self.guesses[modes.key()] = z
             if (modes.key(), modes.clocks(t)) in seen:
                 raise Stuck(t)

@@ -1,0 +1,81 @@
+"""CTRE's lower supply current limit as hybrid.py automata, one per controller that has one.
+
+Phoenix 6's rule (issue 17): the limit in force starts at supply_current_limit; once the
+supply limit has held for supply_current_lower_time without a break, the limit in force
+becomes supply_current_lower_limit; it stays there until the supply current the
+commanded duty would draw unlimited falls below the lower limit, and then the upper
+limit is in force again and the timer starts from zero the next time the limit holds.
+A lower limit above the upper one has no effect, and a time of 0 is no lower limit
+(no automaton: the run is the one without the keys).
+
+The modes: "free" (upper limit in force, not holding), "holding" (upper limit in force and
+holding: the dwell runs), "lower" (the lower limit in force), through the controller's
+mode parameter ``lower_limit_in_force`` (components/electrical.py lower_limited).  Where
+the limit holds is read from the state as the controller would: the supply current its
+commanded terminal voltage (duty x bus, within the stator limit) would draw at the bus
+as it is, above the limit in force.  For a controller alone on its battery that is the
+supply current it would draw with no supply limit at all, the bus solved anew (the bus
+only rises as the limit holds, and the commanded current with it), so the rule's two
+readings agree.  The dwell is the file's supply_current_lower_time: a study that varies
+that parameter does not move it.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+
+def automata(system, roles) -> tuple:
+    from ..hybrid import Automaton, Transition
+    out = []
+    for ctl in roles.controllers:
+        comp = system.components[ctl.component]
+        values = comp.param_values
+        time, lower = values.get("supply_current_lower_time"), values.get("supply_current_lower_limit")
+        upper = values.get("supply_current_limit")
+        if not time or lower is None or upper is None or lower > upper:
+            continue
+        motor = next(m for m in roles.motors if m.component == ctl.motor)
+        drawn = commanded_supply_current(ctl, motor)
+        n = ctl.component
+
+        def limit(dae, key, n=n, ctl=ctl, motor=motor):
+            return _count(dae, ctl, motor) * dae.expr(f"{n}.{key}")
+
+        def lower_in_force(dae, n=n, ctl=ctl, motor=motor):
+            return _count(dae, ctl, motor) * ca.fmin(dae.expr(f"{n}.supply_current_lower_limit"),
+                                                     dae.expr(f"{n}.supply_current_limit"))
+        out.append(Automaton(
+            name="supply_limit", parameters=(f"{n}.lower_limit_in_force",),
+            modes={"free": (0.0,), "holding": (0.0,), "lower": (1.0,)}, initial="free",
+            transitions=(Transition("free", "holding", "holds"), Transition("holding", "free", "lets_go"),
+                         Transition("holding", "lower", None, time), Transition("lower", "free", "under_lower")),
+            indicators={"holds": lambda dae, d=drawn, lim=limit: d(dae) - lim(dae, "supply_current_limit"),
+                        "lets_go": lambda dae, d=drawn, lim=limit: lim(dae, "supply_current_limit") - d(dae),
+                        "under_lower": lambda dae, d=drawn, lo=lower_in_force: lo(dae) - d(dae)},
+            report=("holding", "lower")))
+    return tuple(out)
+
+
+def _count(dae, ctl, motor):
+    """The controllers in parallel: the controller's own count, else its motors' (bound)."""
+    try:
+        return dae.expr(f"{ctl.component}.count")
+    except KeyError:
+        return dae.expr(motor.count)
+
+
+def commanded_supply_current(ctl, motor):
+    """dae -> the supply current of all ``ctl``'s controllers at the terminal voltage their
+    duty commands (duty x bus, down to the stator limit's where that holds), the bus as it
+    is: the motors' law is linear in the voltage, i(V) = i + (V - v_out)/R with R their
+    resistance in parallel, V_nom/(count*I_stall)."""
+    n = ctl.component
+
+    def drawn(dae):
+        i, v, bus, duty = (dae.expr(f"{n}.{k}") for k in ("i_out", "v_out", "v_bus", "duty"))
+        r = dae.expr(motor.nominal_voltage) / (dae.expr(motor.count) * dae.expr(motor.stall_current))
+        volts = duty * bus
+        if ctl.current_limit is not None:
+            volts = ca.fmin(volts, v + (_count(dae, ctl, motor) * dae.expr(ctl.current_limit) - i) * r)
+        return volts * (i + (volts - v) / r) / bus
+    return drawn
