@@ -30,6 +30,7 @@ import numpy as np
 from ..mechanism import Mechanism
 from .brownouts import Brownout, acted_note, note as brownout_note, under
 from .compiled import loop as native
+from .compiled.hybrid_run import hybrid_transient
 from .dense import dense_traces
 from .evaluate import BUS, FIGURE_ROWS, MOTOR, SUPPLY, Evaluator, NoOperatingPoint, quiet
 from .extremes.peaks import extremes_in_speed, refine_extremes
@@ -157,6 +158,11 @@ class Simulator:
             creeping = self._creeps(run, start)
             if creeping:
                 return self._result(run, ts, xs, zs, None, creeping)
+        if mech.automata and self._compiled and not run.notes:  # modes switched at events: the compiled
+            done = hybrid_transient(self, run, x, start, t_char)  # loop's (compiled/hybrid_run.py), else IDAS's
+            if done is not None:
+                self.compiled_last = True
+                return done
         if mech.brownout is not None:  # modes switched at events: IDAS's windows (idas/events.py)
             return self._hybrid(run, x, start, horizon, t_char)
         if self._compiled and self.currents_of_speed and not run.notes and horizon < native.STIFF * t_char:

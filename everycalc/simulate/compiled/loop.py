@@ -28,6 +28,7 @@ from ..algebra import along_the_loop, newton_steps
 from ..evaluate import Evaluator
 from ..rounding import rounding_noise
 from ..extremes.search import CONVERGED, FIGURES, HIDDEN, RETRIES, SAME_ROOT, SEARCH
+from . import automata_table
 from .build import shared_library
 
 RTOL = 1e-10            # per step: lands 5e-11 from the exact time on the bundled models
@@ -53,7 +54,7 @@ def _dense(f: ca.Function) -> ca.Function:
     return ca.Function(f.name(), args, [ca.densify(o) for o in f.call(args)])
 
 
-def _load(source: str, beside: dict[str, str], build: bool):
+def _load(source: str, beside: dict[str, str], build: bool, hybrid: bool = False):
     """The library of the model's ``source`` and the generic files ``beside`` it, loaded
     (every entry point there), or None: IDAS runs.  (A damaged file never gets here:
     shared_library checks its content's hash.)"""
@@ -63,6 +64,8 @@ def _load(source: str, beside: dict[str, str], build: bool):
     try:
         lib = ctypes.CDLL(str(library))
         lib.ec_solve, lib.ec_solve_run, lib.ec_solve_sens, lib.ec_extremes, lib.ec_model, lib.ec_sweep_run  # noqa: B018
+        if hybrid:
+            lib.ec_solve_hybrid  # noqa: B018
         return lib
     except (OSError, AttributeError):
         return None
@@ -73,14 +76,16 @@ def enabled() -> bool:
     return os.environ.get("EVERYCALC_NATIVE", "1") != "0"
 
 
-def _generic_sources() -> dict[str, str]:
+def _generic_sources(hybrid: bool = False) -> dict[str, str]:
     """The files the model's unit includes: sweep.c, loop.c and loop.h beside this module, and
-    the Dormand-Prince header the FMUs use too (fmu/src, shipped as everycalc.fmu_sources)."""
+    the Dormand-Prince header the FMUs use too (fmu/src, shipped as everycalc.fmu_sources);
+    for a mechanism with automata, hybrid_loop.c and the FMU's automata.h as well."""
     from ...fmu.codegen import source_files  # here: the FMU package is not loaded for a run otherwise
     here = importlib.resources.files(__package__)
     fmu = source_files() / "src"
-    return {name: here.joinpath(name).read_text() for name in ("sweep.c", "loop.c", "loop.h")} | {
-        "dopri5.h": (fmu / "dopri5.h").read_text()}
+    loops = ("sweep.c", "loop.c", "loop.h") + (("hybrid_loop.c",) if hybrid else ())
+    return {name: here.joinpath(name).read_text() for name in loops} | {
+        name: (fmu / name).read_text() for name in ("dopri5.h",) + (("automata.h",) if hybrid else ())}
 
 
 def _buffers(nx: int, nz: int, ny: int):
@@ -102,7 +107,9 @@ class NativeRuns:
         self.nx, self.nz, self.ny = len(dae.x), len(dae.z), len(ev.OUTPUTS)
         self._lib = None
         # The loop follows one target; a mechanism with several goes to IDAS (simulate/several.py).
-        lib = _load(self._source(), _generic_sources(), build) if len(mech.roles.targets) == 1 else None
+        hybrid = bool(mech.automata)
+        lib = (_load(self._source(), _generic_sources(hybrid), build, hybrid) if len(mech.roles.targets) == 1
+               else None)
         if lib is not None:
             lib.ec_model.restype = ctypes.c_void_p
             lib.ec_model.argtypes = [ctypes.c_int]
@@ -198,6 +205,8 @@ class NativeRuns:
         functions = [_dense(f) for f in (self._newton(), ode, self._newton(n_all), self._sens_ode(ode), self._outputs(),
                                           self._slopes, self._rest(), self._accel_slope())]
         gen = ca.CodeGenerator("stage.c", {"with_header": False})
+        if self.mech.automata:  # hybrid_loop.c's indicators, beside the model's other functions
+            functions.append(automata_table.indicators(self.mech.dae, self.mech.automata, "hybrid_indicators"))
         for f in functions:
             gen.add(f)
         rows = [Evaluator.OUTPUTS.index(name) for name in FIGURES]
@@ -221,7 +230,21 @@ class NativeRuns:
                 "EC_SPECIALISED(ec_solve_run, &MODELS[0])\nEC_SPECIALISED(ec_solve_sens, &MODELS[1])\n"
                 "EC_SWEEP_SPECIALISED(ec_sweep_run, &MODELS[0], &START)\n\n"
                 "/* The model's run (0) or its run with the sensitivities (1), for ec_extremes and ec_solve. */\n"
-                "const EcModel* ec_model(int sensitivities) { return &MODELS[sensitivities != 0]; }\n")
+                "const EcModel* ec_model(int sensitivities) { return &MODELS[sensitivities != 0]; }\n"
+                + self._hybrid_source())
+
+    def _hybrid_source(self) -> str:
+        """For a mechanism with automata: their table and indicator function, and the hybrid
+        run (hybrid_loop.c) specialised to the model; nothing for one without."""
+        if not self.mech.automata:
+            return ""
+        dae = self.mech.dae
+        return ("\n/* The modes switched at events (hybrid.py): automata.h's table; the indicators above. */\n"
+                '#include "hybrid_loop.c"\n'
+                + automata_table.table_c(dae, self.mech.automata, "AUTOMATA")
+                + f"static const EcHybrid HYBRID = {{&AUTOMATA, {len(dae.p)}, hybrid_indicators, "
+                  "hybrid_indicators_work};\n"
+                "EC_HYBRID_SPECIALISED(ec_solve_hybrid, &MODELS[0], &HYBRID)\n")
 
     def __call__(self, p, x0, z0, scale, i_target: int, target: float, t_char: float):
         """(code, t, X, Z, Y) of the run from (x0, z0) at rest: code 0 where the target

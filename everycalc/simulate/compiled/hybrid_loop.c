@@ -1,0 +1,226 @@
+/* The compiled single solve with modes switched at events (everycalc/hybrid.py): loop.c's
+ * Dormand-Prince loop, integrating in the current modes, and fmu/src/automata.h's rule
+ * between them, the same C as the FMU's.  Included by a model's unit after loop.c (it uses
+ * its Ctx, rates and keep), with the model's automata table and indicator function.
+ *
+ * After each accepted step the indicators at its end are evaluated; where an active guard
+ * turned positive, the first crossing is located by re-stepping from the step's start
+ * (automata.h hy_locate, to 1e-12 of the step) and the step is cut there.  Steps are cut at
+ * the dwells' ends too (time events).  At an event the modes switch (automata.h hy_fire),
+ * their parameters are written into p, z is solved again by the loop's Newton steps (from
+ * the z the new mode had when it was last left, else from the old mode's), and the new
+ * modes' transitions are checked at once, up to HY_CHAIN switches at one instant.  Each
+ * switch is recorded (time, automaton, source, target) and the point is sampled on both
+ * sides of it.  The target is located as loop.c locates it, in whatever mode it is reached. */
+#include "automata.h"
+
+/* The hybrid run's codes beyond loop.h's. */
+enum { EC_STUCK = 8, EC_CHATTERS = 9, EC_NO_SWITCH = 10 };
+#define EC_SWITCH_ROUNDS 64     /* Newton calls at most for z after a switch (no jump limit: the mode moved it) */
+#define EC_NO_PROGRESS 1e-12    /* a state that moved less than this of its size between two events has not */
+
+/* A model's automata, with its indicator function (x, z, p) -> the table's rows. */
+typedef struct {
+    const HyTable *table;
+    int n_p;
+    EcFunction indicators;
+    EcWork indicators_work;
+} EcHybrid;
+
+typedef struct {
+    Ctx *c;
+    const EcHybrid *hy;
+    const casadi_real **arg;
+    casadi_real **res;
+    casadi_int *iw;
+    casadi_real *w;
+    const casadi_real *x;   /* the step's start */
+    casadi_real *z_acc, *k, *xn, *err;
+} HyCtx;
+
+EC_INLINE int indicators(HyCtx *h, const casadi_real *x, const casadi_real *z, double *ind) {
+    if (h->hy->table->n_indicators == 0) return 0;
+    h->arg[0] = x; h->arg[1] = z; h->arg[2] = h->c->p;
+    h->res[0] = ind;
+    if (h->hy->indicators(h->arg, h->res, h->iw, h->w, 0)) return 1;
+    for (int r = 0; r < h->hy->table->n_indicators; ++r)
+        if (!isfinite(ind[r])) return 1;
+    return 0;
+}
+
+/* automata.h's probe: the step of length len from the step's start, its indicators. */
+static int probe(void *ctx, double len, double *ind) {
+    HyCtx *h = ctx;
+    const EcModel *m = h->c->m;
+    copy(h->c->z, h->z_acc, m->nz);
+    if (dp_step(m->nx, stage_rates, h->c, h->x, len, h->k, h->xn, h->err)) return 1;
+    return indicators(h, h->xn, h->c->z, ind);
+}
+
+/* z at x in the current modes from the guess z (in place), dx/dt into xdot and the outputs
+ * into y: Newton's steps until they settle, however far the switch moved z. */
+EC_INLINE int resolve(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot, casadi_real *y) {
+    const EcModel *m = c->m;
+    casadi_real step, znew[m->nz + 1];
+    for (int k = 0; k < EC_SWITCH_ROUNDS; ++k) {
+        c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
+        c->res[0] = znew; c->res[1] = &step;
+        if (m->newton(c->arg, c->res, c->iw, c->w, 0)) return 1;
+        copy(z, znew, m->nz);
+        if (!isfinite(step)) return 1;
+        if (step < m->settings.converged) return rates(c, x, z, xdot, y);
+    }
+    return 1;
+}
+
+/* From (x0, z0) at t = 0, in the automata's initial modes (p's mode parameters replaced by
+ * theirs), until the state i_target reaches target: ec_solve's samples (with the point sampled
+ * again after each switch, at the same time) and the switches in sw_t (time) and sw (automaton,
+ * transition's source, target: three a switch), *n_sw of them.  Returns ec_solve's codes, and
+ * EC_STUCK where the modes and the state after an event are those after the one before (the
+ * run would repeat forever), EC_CHATTERS past HY_CHAIN switches at one instant, EC_NO_SWITCH
+ * where z cannot be solved after a switch. */
+EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p0, const double *x0,
+                           const double *z0, const double *floor, int i_target, double target, double rtol,
+                           double h0, double t_max, int max_steps, double *ts, double *xs, double *zs, double *ys,
+                           long cap_t, long cap_x, long cap_z, long cap_y, int *n, double *sw_t, int *sw,
+                           long cap_sw, int *n_sw) {
+    const int N = m->nx, NZ = m->nz, NI = hy->table->n_indicators, NA = hy->table->n;
+    const HyTable *T = hy->table;
+    const long cap[4] = {cap_t, cap_x, cap_z, cap_y};
+    *n = 0; *n_sw = 0;
+    if (!(i_target >= 0 && i_target < N)) return EC_BAD_CALL;
+    double p[hy->n_p];
+    copy(p, p0, hy->n_p);
+    EC_WORK(c, m, p);
+    casadi_int isz[4] = {3, 1, 0, 0};
+    hy->indicators_work(&isz[0], &isz[1], &isz[2], &isz[3]);
+    const casadi_real *iarg[EC_MAX(isz[0], 3)];
+    casadi_real *ires[EC_MAX(isz[1], 1)], iw_w[isz[3] + 1];
+    casadi_int iw_i[isz[2] + 1];
+    casadi_real x[N], z[NZ + 1], k[DP_STAGES * N], xn[N], err[N], z_acc[NZ + 1], y[m->ny], top[N];
+    double ind0[NI + 1], ind1[NI + 1], before_x[N];
+    int active[NI + 1], modes_before[NA + 1], total_modes = 0;
+    for (int a = 0; a < NA; ++a) total_modes += T->automata[a].n_modes;
+    casadi_real memory[(total_modes + 1) * (NZ + 1)];  /* z as each mode was last left */
+    int remembered[total_modes + 1], first_mode[NA + 1];
+    for (int a = 0, o = 0; a < NA; o += T->automata[a].n_modes, ++a) first_mode[a] = o;
+    for (int i = 0; i < total_modes; ++i) remembered[i] = 0;
+    HyCtx hc = {&c, hy, iarg, ires, iw_i, iw_w, x, z_acc, k, xn, err};
+    HyMode s[NA + 1];
+    double t = 0, h = h0;
+    int events = 0;
+    c.z = z; c.y = y;
+    hy_start(T, s, 0.0);
+    hy_apply(T, s, p);
+    copy(x, x0, N);
+    for (int i = 0; i < N; ++i) top[i] = EC_MAX(fabs(x0[i]), floor[i]);
+    copy(z, z0, NZ);
+    if (resolve(&c, x, z, k, y)) return EC_NO_START;
+    if (keep(m, n, t, x, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
+    for (int steps = 0;; ++steps) {
+        /* -- an event at t: switch while a transition fires -- */
+        int switched = 0;
+        for (;;) {
+            int which, a;
+            if (indicators(&hc, x, z, ind0)) return EC_NO_SWITCH;
+            int from[NA + 1];
+            for (int b = 0; b < NA; ++b) from[b] = s[b].mode;
+            if ((a = hy_fire(T, s, t, ind0, &which)) < 0) break;
+            if (switched == HY_CHAIN) return EC_CHATTERS;
+            if (*n_sw >= cap_sw) return EC_BUFFER_FULL;
+            sw_t[*n_sw] = t;
+            sw[3 * *n_sw] = a; sw[3 * *n_sw + 1] = from[a]; sw[3 * *n_sw + 2] = s[a].mode;
+            ++*n_sw; ++switched;
+            int left = first_mode[a] + from[a], entered = first_mode[a] + s[a].mode;
+            copy(memory + (size_t)left * (NZ + 1), z, NZ);
+            remembered[left] = 1;
+            hy_apply(T, s, p);
+            copy(z_acc, z, NZ);
+            if (!(remembered[entered] && (copy(z, memory + (size_t)entered * (NZ + 1), NZ), !resolve(&c, x, z, k, y)))) {
+                copy(z, z_acc, NZ);
+                if (resolve(&c, x, z, k, y)) return EC_NO_SWITCH;
+            }
+            if (keep(m, n, t, x, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
+        }
+        if (switched) {
+            /* The same modes and state as after the event before: every later one repeats it. */
+            int same = events > 0;
+            for (int a = 0; a < NA && same; ++a) same = modes_before[a] == s[a].mode;
+            for (int i = 0; i < N && same; ++i)
+                same = fabs(x[i] - before_x[i]) <= EC_NO_PROGRESS * EC_MAX(top[i], floor[i]);
+            if (same) return EC_STUCK;
+            for (int a = 0; a < NA; ++a) modes_before[a] = s[a].mode;
+            copy(before_x, x, N);
+            ++events;
+        }
+        /* -- a step in the current modes, cut at the next dwell's end -- */
+        hy_active(T, s, t, active);
+        const double t_event = hy_next_time(T, s, t);
+        for (;; ++steps) {
+            if (steps >= max_steps) return EC_MAX_STEPS;
+            if (t_event - t <= 1e-14 * EC_MAX(t, h0)) { t = t_event; break; }  /* on it already */
+            const int landing = t + h >= t_event;
+            const double len = landing ? t_event - t : h;
+            if (!(len > 1e-14 * EC_MAX(t, h0))) return EC_STEP_VANISHED;
+            copy(z_acc, z, NZ);
+            if (dp_step(N, stage_rates, &c, x, len, k, xn, err)) {
+                copy(z, z_acc, NZ);
+                h = len * DP_FAILED_SHRINK;
+                continue;
+            }
+            double e = 0;
+            for (int i = 0; i < N; ++i)
+                e = EC_MAX(e, fabs(err[i]) / (rtol * (m->settings.abstol_fraction * EC_MAX(top[i], fabs(xn[i]))
+                                                      + EC_MAX(fabs(x[i]), fabs(xn[i])))));
+            if (!(e <= 1)) {
+                copy(z, z_acc, NZ);
+                h = len * dp_factor(e);
+                continue;
+            }
+            double taken = len;
+            int state_event = 0;
+            if (indicators(&hc, xn, z, ind1)) return EC_NO_SWITCH;
+            if (hy_crossed(T, active, ind1)) {
+                if (hy_locate(T, active, ind0, ind1, len, probe, &hc, &taken)) return EC_STEP_VANISHED;
+                copy(z, z_acc, NZ);
+                if (dp_step(N, stage_rates, &c, x, taken, k, xn, err)) return EC_STEP_VANISHED;
+                state_event = 1;
+            }
+            if (xn[i_target] >= target) {
+                /* The target within the step (or before its event): loop.c's secant on the length. */
+                double lo = 0, s_lo = x[i_target] - target, hi = taken, s_hi = xn[i_target] - target, hx = taken;
+                for (int it = 0; it < 40 && !(fabs(s_hi) <= 1e-15 * fabs(target)); ++it) {
+                    hx = hi - s_hi * (hi - lo) / (s_hi - s_lo);
+                    if (!(hx > 0 && hx <= taken)) hx = 0.5 * (lo + hi);
+                    copy(z, z_acc, NZ);
+                    if (dp_step(N, stage_rates, &c, x, hx, k, xn, err)) return EC_STEP_VANISHED;
+                    lo = hi; s_lo = s_hi; hi = hx; s_hi = xn[i_target] - target;
+                }
+                if (!(fabs(s_hi) <= 1e-13 * fabs(target))) return EC_STEP_VANISHED;
+                if (keep(m, n, t + hx, xn, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
+                return EC_REACHED;
+            }
+            t = state_event ? t + taken : landing ? t_event : t + len;
+            copy(x, xn, N);
+            copy(k, k + (DP_STAGES - 1) * N, N);
+            for (int i = 0; i < N; ++i) top[i] = EC_MAX(top[i], fabs(x[i]));
+            if (keep(m, n, t, x, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
+            if (t > t_max) return EC_PAST_T_MAX;
+            h = EC_MAX(len * dp_factor(e), landing || state_event ? h : 0);
+            if (state_event || landing) break;
+            copy(ind0, ind1, NI);
+        }
+    }
+}
+
+/* The hybrid solve for the model MODEL with its automata HYBRID (constant expressions in the
+ * including unit): the entry point NAME, with solve_hybrid's arguments but those two. */
+#define EC_HYBRID_SPECIALISED(NAME, MODEL, HYBRID)                                                           \
+    int NAME(const double *p, const double *x0, const double *z0, const double *floor, int i_target,         \
+             double target, double rtol, double h0, double t_max, int max_steps, double *ts, double *xs,      \
+             double *zs, double *ys, long cap_t, long cap_x, long cap_z, long cap_y, int *n, double *sw_t,    \
+             int *sw, long cap_sw, int *n_sw) {                                                               \
+        return solve_hybrid(MODEL, HYBRID, p, x0, z0, floor, i_target, target, rtol, h0, t_max, max_steps, ts, \
+                            xs, zs, ys, cap_t, cap_x, cap_z, cap_y, n, sw_t, sw, cap_sw, n_sw);              \
+    }

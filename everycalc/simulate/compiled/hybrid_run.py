@@ -1,0 +1,116 @@
+"""A run with modes switched at events (hybrid.py's automata) through the compiled loop.
+
+compiled/hybrid_loop.c integrates in the current modes and switches them at exact events
+by fmu/src/automata.h, the FMU's C; it returns the samples (each in its own mode, the
+point sampled on both sides of a switch) and the switches.  Here they become the same
+Transient as IDAS's run gives (simulate/idas/events.py): the intervals of each automaton's
+reported modes read by hybrid.intervals, a brownout's lowest bus the lowest sample inside
+it, the peaks and the lowest bus those of the samples and the events.  A run the loop
+cannot finish (no solution of z after a switch, a step that vanishes, the step budget) is
+None: IDAS takes it.
+"""
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+
+from ...hybrid import Switch, intervals
+from ..brownouts import Brownout, acted_note
+from ..evaluate import BUS, MOTOR, SUPPLY
+from . import loop as native
+
+REACHED, STUCK = 0, 8               # hybrid_loop.c's codes: the target reached; the modes repeat with no progress
+_INT = ctypes.POINTER(ctypes.c_int)
+
+
+class HybridRuns:
+    """The compiled hybrid run of one mechanism, on NativeRuns' library."""
+
+    def __init__(self, runs: native.NativeRuns):
+        self.runs, self.mech = runs, runs.mech
+        lib = runs._lib
+        lib.ec_solve_hybrid.restype = ctypes.c_int
+        lib.ec_solve_hybrid.argtypes = ([native._REAL] * 4 + [ctypes.c_int] + [ctypes.c_double] * 4 + [ctypes.c_int]
+                                        + [native._REAL] * 4 + [ctypes.c_long] * 4 + [_INT, native._REAL, _INT,
+                                                                                     ctypes.c_long, _INT])
+        self._solve = lib.ec_solve_hybrid
+        cap = 2 * native.MAX_STEPS + 2      # a sample a step, and one a switch
+        nx, nz, ny = runs.nx, runs.nz, runs.ny
+        self._arrays = (np.empty(cap), np.empty((cap, nx)), np.empty((cap, max(nz, 1))), np.empty((cap, ny)))
+        self._sw_t, self._sw = np.empty(native.MAX_STEPS), np.empty((native.MAX_STEPS, 3), dtype=np.intc)
+
+    def __call__(self, p, x0, z0, floor, i_target: int, target: float, t_char: float):
+        """(code, t, X, Z, Y, switches) of the run from (x0, z0) at rest."""
+        n, n_sw = ctypes.c_int(), ctypes.c_int()
+        args = [np.ascontiguousarray(a, dtype=float) for a in (p, x0, z0 if self.runs.nz else np.zeros(1), floor)]
+        code = self._solve(*(a.ctypes.data_as(native._REAL) for a in args), i_target, target, native.RTOL,
+                           native.FIRST_STEP * t_char, native.T_MAX * t_char, native.MAX_STEPS,
+                           *(a.ctypes.data_as(native._REAL) for a in self._arrays),
+                           *(ctypes.c_long(a.size) for a in self._arrays), ctypes.byref(n),
+                           self._sw_t.ctypes.data_as(native._REAL), self._sw.ctypes.data_as(_INT),
+                           ctypes.c_long(len(self._sw_t)), ctypes.byref(n_sw))
+        k = n.value
+        t, X, Z, Y = (a[:k].copy() for a in self._arrays)
+        names = [list(a.modes) for a in self.mech.automata]
+        switches = [Switch(float(self._sw_t[i]), int(a), names[a][src], names[a][dst])
+                    for i, (a, src, dst) in enumerate(self._sw[:n_sw.value])]
+        return code, t, X.T, Z[:, :self.runs.nz].T, Y.T, switches
+
+
+def brownouts_of(mech, switches, t, Y) -> list[Brownout]:
+    """The intervals the outputs were off (every automaton named "brownout"), each with the
+    lowest bus of the samples inside it (its ends included: the jumps' sides)."""
+    out = []
+    for index, automaton in enumerate(mech.automata):
+        if automaton.name != "brownout":
+            continue
+        for start, end in intervals(switches, index, automaton):
+            inside = (t >= start) & (t <= (end if end is not None else np.inf))
+            out.append(Brownout(start, end, float(np.min(Y[BUS][inside]))))
+    return sorted(out, key=lambda b: b.start)
+
+
+def stuck_reason(mech, brownouts: list[Brownout], switches) -> str:
+    """Why a run whose modes repeat with no progress is not reached (events.py's sentence for
+    a brownout's)."""
+    if brownouts and mech.brownout is not None:
+        b = brownouts[-1]
+        return (f"the controllers brown out at every re-enable from t = {b.start:.6g} s and the mechanism makes no "
+                f"progress: re-enabled, the bus falls at once to {b.min_bus_voltage:.4g} V, under "
+                f"{mech.brownout.voltage:g} V (brownout.voltage); this model has no motor inductance, so a "
+                "re-enabled output draws its full current at once")
+    last = switches[-1]
+    name = mech.automata[last.automaton].name
+    return (f"the modes of {name} switch at every event from t = {last.t:.6g} s and the mechanism makes no "
+            "progress: the run would repeat them forever")
+
+
+def hybrid_transient(sim, run, x, start, t_char):
+    """The run of ``sim`` (transient.Simulator) from rest by the compiled hybrid loop, as a
+    Transient, or None where the loop cannot give it (IDAS then runs it)."""
+    from ..transient import Transient
+    if sim._native_runs is None:
+        sim._native_runs = native.NativeRuns(sim.mech, sim.ev, sim.integrators.figure_slopes)
+    runs = sim._native_runs
+    if not runs.available:
+        return None
+    if getattr(runs, "_hybrid", None) is None:
+        runs._hybrid = HybridRuns(runs)
+    mech, ev = sim.mech, sim.ev
+    floor = native.FLOOR * np.asarray(run.scale[:runs.nx], dtype=float)
+    code, t, X, Z, Y, switches = runs._hybrid(run.p, x, start.z, floor, sim.integrators.target_index,
+                                              mech.target.value, t_char)
+    if code not in (REACHED, STUCK) or not len(t) or not (np.isfinite(X).all() and np.isfinite(Y).all()):
+        return None
+    brownouts = brownouts_of(mech, switches, t, Y)
+    reached = code == REACHED
+    notes = list(run.notes)
+    if brownouts and mech.brownout is not None:
+        notes.append(acted_note(mech.brownout, brownouts))
+    traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
+              "motor_current": Y[MOTOR], "supply_current": Y[SUPPLY], "bus_voltage": Y[BUS]}
+    return Transient(float(t[-1]) if reached else None, reached,
+                     None if reached else stuck_reason(mech, brownouts, switches), float(X[ev.i_speed, -1]),
+                     float(np.max(np.abs(Y[MOTOR]))), float(np.max(np.abs(Y[SUPPLY]))), float(np.min(Y[BUS])),
+                     traces, notes, None, brownouts)

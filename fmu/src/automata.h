@@ -1,0 +1,172 @@
+/* Modes switched at events (everycalc/hybrid.py), in C: the one source of the rule for both
+ * of EveryCalc's C engines, the compiled loop (everycalc/simulate/compiled/hybrid_loop.c, which
+ * reads this file from the shipped sources) and the FMU (model.c in Model Exchange, solver.c
+ * in Co-Simulation).  What it holds is the automata's table, generated per model as data
+ * (each automaton's mode parameters, its modes' values, its transitions), and the stepping:
+ *
+ *   - a transition of the current mode may fire once `dwell` has passed in it (a time event,
+ *     hy_next_time) and its guard indicator is > 0 (a state event) or it has no guard;
+ *   - the first transition listed that may fire, fires (hy_fire); the engine then solves z
+ *     in the new modes and asks again, at most HY_CHAIN times at one instant;
+ *   - within a step, the first active guard to turn positive is located by re-stepping
+ *     (hy_locate): the engine's probe steps from the step's start for a trial length and
+ *     gives the indicators there; the bracket shrinks to HY_LOCATE of the step, and the
+ *     event is taken at its end where the guard is positive, so the rule "> 0" is exact.
+ *
+ * The indicator function (x, z, p) -> every indicator, one column, is the model's
+ * generated code (hybrid.indicator_function); the table numbers its rows. */
+#ifndef EVERYCALC_AUTOMATA_H
+#define EVERYCALC_AUTOMATA_H
+
+#include <math.h>
+
+#define HY_CHAIN 8          /* hybrid.CHAIN: switches at one instant before the run chatters */
+#define HY_LOCATE 1e-12     /* an event is located to this fraction of its step */
+#define HY_LOCATE_ROUNDS 200
+
+typedef struct {
+    int source, target;     /* modes of the automaton, by index */
+    int guard;              /* the indicator function's row, or -1: the dwell alone */
+    double dwell;           /* s in `source` before it may fire */
+} HyTransition;
+
+typedef struct {
+    int n_params;
+    const int *params;              /* the mode parameters' indices in p */
+    int n_modes;
+    const double *values;           /* n_modes rows of n_params: each mode's values */
+    int initial;
+    int n_transitions;
+    const HyTransition *transitions;
+} HyAutomaton;
+
+typedef struct {
+    int n;                          /* automata */
+    const HyAutomaton *automata;
+    int n_indicators;               /* rows of the indicator function */
+} HyTable;
+
+/* One automaton's discrete state: its mode and when it entered it. */
+typedef struct {
+    int mode;
+    double entered;
+} HyMode;
+
+/* When a transition's dwell ends: the one expression both the firing test and the time
+ * events use, so an engine that lands on the time it was given finds the dwell over. */
+static inline double hy_dwell_end(const HyMode *s, const HyTransition *tr) { return s->entered + tr->dwell; }
+
+static inline void hy_start(const HyTable *T, HyMode *s, double t) {
+    for (int a = 0; a < T->n; ++a) {
+        s[a].mode = T->automata[a].initial;
+        s[a].entered = t;
+    }
+}
+
+/* The mode parameters of the current modes, written into p: the one place a mode changes p. */
+static inline void hy_apply(const HyTable *T, const HyMode *s, double *p) {
+    for (int a = 0; a < T->n; ++a) {
+        const HyAutomaton *A = &T->automata[a];
+        for (int j = 0; j < A->n_params; ++j) p[A->params[j]] = A->values[s[a].mode * A->n_params + j];
+    }
+}
+
+/* active[r] = 1 where row r guards a transition of a current mode whose dwell is over at t:
+ * its sign decides; the others are not watched. */
+static inline void hy_active(const HyTable *T, const HyMode *s, double t, int *active) {
+    for (int r = 0; r < T->n_indicators; ++r) active[r] = 0;
+    for (int a = 0; a < T->n; ++a) {
+        const HyAutomaton *A = &T->automata[a];
+        for (int k = 0; k < A->n_transitions; ++k) {
+            const HyTransition *tr = &A->transitions[k];
+            if (tr->source == s[a].mode && tr->guard >= 0 && t >= hy_dwell_end(&s[a], tr)) active[tr->guard] = 1;
+        }
+    }
+}
+
+/* The first time after t at which a dwell of a current mode's transition ends (INFINITY: none). */
+static inline double hy_next_time(const HyTable *T, const HyMode *s, double t) {
+    double next = INFINITY;
+    for (int a = 0; a < T->n; ++a) {
+        const HyAutomaton *A = &T->automata[a];
+        for (int k = 0; k < A->n_transitions; ++k) {
+            const HyTransition *tr = &A->transitions[k];
+            double end = hy_dwell_end(&s[a], tr);
+            if (tr->source == s[a].mode && end > t && end < next) next = end;
+        }
+    }
+    return next;
+}
+
+/* The first automaton (in order) with a transition that may fire at t, the indicators `ind`
+ * at the current point: that automaton switched (entered at t), its index returned and the
+ * transition's in *which; -1 where none fires. */
+static inline int hy_fire(const HyTable *T, HyMode *s, double t, const double *ind, int *which) {
+    for (int a = 0; a < T->n; ++a) {
+        const HyAutomaton *A = &T->automata[a];
+        for (int k = 0; k < A->n_transitions; ++k) {
+            const HyTransition *tr = &A->transitions[k];
+            if (tr->source != s[a].mode || !(t >= hy_dwell_end(&s[a], tr))) continue;
+            if (tr->guard >= 0 && !(ind[tr->guard] > 0)) continue;
+            s[a].mode = tr->target;
+            s[a].entered = t;
+            *which = k;
+            return a;
+        }
+    }
+    return -1;
+}
+
+/* Whether an active guard is positive in ind (the step that ends there crossed one). */
+static inline int hy_crossed(const HyTable *T, const int *active, const double *ind) {
+    for (int r = 0; r < T->n_indicators; ++r)
+        if (active[r] && ind[r] > 0) return 1;
+    return 0;
+}
+
+/* The engine's trial step: the indicators after a step of length h from the step's start
+ * into ind; nonzero where the step cannot be taken. */
+typedef int (*HyProbe)(void *ctx, double h, double *ind);
+
+/* The first crossing of an active guard in a step of length h whose start has every active
+ * guard <= 0 (ind0) and whose end has one > 0 (ind1): the least length found at which one is
+ * positive, within HY_LOCATE * h of the crossing (Illinois' regula falsi on the guard that
+ * crossed, switching to another where it crosses first).  ind1 receives the indicators
+ * there.  Returns 0, or the probe's failure. */
+static inline int hy_locate(const HyTable *T, const int *active, const double *ind0, double *ind1, double h,
+                            HyProbe probe, void *ctx, double *h_event) {
+    const int n = T->n_indicators;
+    double lo = 0, hi = h, lo_ind[n > 0 ? n : 1], at[n > 0 ? n : 1];
+    for (int r = 0; r < n; ++r) lo_ind[r] = ind0[r];
+    int g = -1, side = 0;
+    for (int r = 0; r < n && g < 0; ++r)
+        if (active[r] && ind1[r] > 0) g = r;
+    if (g < 0) return 1;
+    double f_lo = lo_ind[g], f_hi = ind1[g];
+    for (int it = 0; it < HY_LOCATE_ROUNDS && hi - lo > HY_LOCATE * h; ++it) {
+        double hx = f_hi != f_lo ? hi - f_hi * (hi - lo) / (f_hi - f_lo) : 0.5 * (lo + hi);
+        double margin = 0.5 * HY_LOCATE * h;  /* strictly inside, so the bracket always shrinks */
+        if (!(hx > lo + margin && hx < hi - margin)) hx = 0.5 * (lo + hi);
+        int failed = probe(ctx, hx, at);
+        if (failed) return failed;
+        int first = -1;
+        for (int r = 0; r < n && first < 0; ++r)
+            if (active[r] && at[r] > 0) first = r;
+        if (first >= 0) {
+            if (first != g || at[g] <= 0) { g = first; f_lo = lo_ind[g]; side = 0; }
+            hi = hx; f_hi = at[g];
+            for (int r = 0; r < n; ++r) ind1[r] = at[r];
+            if (side == -1) f_lo *= 0.5;  /* Illinois: the end kept twice in a row weighs half */
+            side = -1;
+        } else {
+            lo = hx; f_lo = at[g];
+            for (int r = 0; r < n; ++r) lo_ind[r] = at[r];
+            if (side == 1) f_hi *= 0.5;
+            side = 1;
+        }
+    }
+    *h_event = hi;
+    return 0;
+}
+
+#endif
