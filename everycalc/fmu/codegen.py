@@ -14,6 +14,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from ..simulate.compiled import automata_table
 from ..simulate.evaluate import NO_LIMIT_FACTOR
 from .interface import Interface
 
@@ -39,6 +40,8 @@ def casadi_functions(iface: Interface) -> list[ca.Function]:
         ca.Function("ec_derivatives", args, [dae.odes]),
         ca.Function("ec_outputs", args, [ca.vertcat(*iface.outputs),
                                          ca.vertcat(*iface.calculated) if iface.calculated else empty]),
+        # the automata's indicators (hybrid.indicator_function), as the compiled loop's
+        automata_table.indicators(dae, iface.mech.automata, "ec_indicators"),
     ]
 
 
@@ -94,6 +97,8 @@ def config_header(iface: Interface, model_identifier: str, token: str) -> str:
         model_identifier=model_identifier, token=token,
         nx=len(dae.x), nz=len(dae.z), np=len(dae.p), ny=len(iface.outputs), nc=len(iface.calculated),
         nu=len(iface.inputs), i_input=_c_indices(iface.input_indices()),
+        nm=len(iface.modes), ni=len(iface.indicators), n_automata=len(iface.mech.automata),
+        i_mode=_c_indices(iface.mode_indices()), automata=automata_table.table_c(dae, iface.mech.automata, "HY_TABLE"),
         p_index=_c_indices(iface.parameter_indices()),
         n_resistances=len(resistances), i_resistances=_c_indices(resistances),
         n_limits=len(limits), i_limits=_c_indices(limits), no_limit_factor=_c_double(no_limit_factor(iface)),
@@ -111,7 +116,7 @@ def config_header(iface: Interface, model_identifier: str, token: str) -> str:
 
 
 # The shipped generic sources each FMU carries, and the C files compiled of them.
-COMMON = ["model.h", "model.c", "state.c", "solver.h", "solver.c", "dopri5.h"]
+COMMON = ["model.h", "model.c", "state.c", "solver.h", "solver.c", "dopri5.h", "automata.h"]
 WRAPPER = {3: ["fmi3_functions.c", "fmi3_unsupported.c"], 2: ["fmi2_functions.c"]}
 
 

@@ -141,9 +141,6 @@ def _stop_time_of_several(mech: Mechanism) -> float:
 
 def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
     """Write ``path`` (an .fmu): both interfaces, sources and this platform's binary."""
-    if mech.brownout is not None:
-        raise EveryCalcError("an FMU cannot hold [brownout]'s events yet (no event indicators): remove the "
-                             "[brownout] section to export the mechanism without it.")
     import tempfile
     import zipfile
 

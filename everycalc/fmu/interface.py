@@ -116,6 +116,8 @@ class Interface:
     x_nominal: list[float]
     p_bounds: list[tuple]   # per dae.p: (lo, hi, lo open, whole, index it must stay below or -1)
     inputs: list[Input] = field(default_factory=list)
+    modes: list[str] = field(default_factory=list)      # the automata's mode parameters (hybrid.py), by name
+    indicators: list[ca.SX] = field(default_factory=list)  # every automaton's indicators, in the table's rows
 
     @property
     def dae(self):
@@ -130,9 +132,13 @@ class Interface:
 
     def parameter_indices(self) -> list[int]:
         """The index in p of each parameter variable, in value-reference order (the inputs'
-        left out: they are set through the inputs)."""
-        taken = set(self.input_indices())
+        left out: they are set through the inputs; and the modes': the automata set them)."""
+        taken = set(self.input_indices()) | set(self.mode_indices())
         return [i for i in range(len(self.dae.p)) if i not in taken]
+
+    def mode_indices(self) -> list[int]:
+        """The index in p of each mode parameter, in value-reference order."""
+        return [self.index(name) for name in self.modes]
 
     def index(self, name: str) -> int:
         names = self.dae.p_names
@@ -170,7 +176,10 @@ def describe(mech: Mechanism) -> Interface:
     for u in given:
         if u.parameter not in dae.p_names:
             raise ValueError(f"{mech.name}: the flat DAE has no {u.parameter}, the FMU's input {u.name}")
-    taken = {u.parameter for u in given}
+    # The automata's mode parameters (a controller's ``enabled``) change at events: discrete
+    # variables the FMU sets, after the calculated parameters, not parameters an importer sets.
+    modes = list(dict.fromkeys(q for a in mech.automata for q in a.parameters))
+    taken = {u.parameter for u in given} | set(modes)
     units, docs = dae.units, _docs(mech)
     values = dict(zip(dae.p_names, dae.p_values))
     nominal = _nominals(mech)
@@ -229,7 +238,25 @@ def describe(mech: Mechanism) -> Interface:
         calculated.append(expr)
         add(name=name, causality="calculatedParameter", variability="fixed", initial="calculated",
             unit=param.unit, description=f"{param.doc}, bound to {expr}", expr=expr)
-    return Interface(mech, vs, outputs, calculated, x_nominal, [_bounds(dae, n) for n in dae.p_names], given)
+    for name in modes:
+        add(name=name, causality="local", variability="discrete", initial="calculated", unit=units.get(name, "1"),
+            description=f"{dae.p_checks[name].doc if name in dae.p_checks else 'mode'}: set by the FMU at events",
+            expr=dae.expr(name))
+    indicators = []
+    if mech.automata:
+        from ..hybrid import indicator_function
+        fn, rows = indicator_function(dae, mech.automata)
+        exprs = fn(dae.xs, dae.zs, dae.ps)
+        counts = {a.name: sum(b.name == a.name for b in mech.automata) for a in mech.automata}
+        for r, (a, ind) in enumerate(rows):
+            automaton = mech.automata[a]
+            name = automaton.name if counts[automaton.name] == 1 else f"{automaton.name}[{a + 1}]"
+            indicators.append(exprs[r])
+            add(name=f"{name}.{ind}", causality="local", variability="continuous", initial="calculated",
+                description=f"event indicator of {automaton.name}: a transition guarded by it fires when it "
+                            "turns positive", expr=exprs[r])
+    return Interface(mech, vs, outputs, calculated, x_nominal, [_bounds(dae, n) for n in dae.p_names], given,
+                     modes, indicators)
 
 
 def _bounds(dae, name: str) -> tuple:

@@ -104,6 +104,9 @@ def _structure(root, iface: Interface, fmi3: bool, index: dict[int, int]) -> Non
                 ET.SubElement(parent, tag, valueReference=str(v.vr), **attrs)
             else:
                 ET.SubElement(parent, "Unknown", index=str(index[v.vr]), **attrs)
+    if fmi3:  # the automata's indicators (FMI 2 gives their number only: numberOfEventIndicators)
+        for v in iface.variables[len(iface.variables) - len(iface.indicators):]:
+            ET.SubElement(ms, "EventIndicator", valueReference=str(v.vr))
 
 
 def model_description(iface: Interface, model_identifier: str, token: str, fmi_version: int,
@@ -119,7 +122,7 @@ def model_description(iface: Interface, model_identifier: str, token: str, fmi_v
         "generationDateAndTime": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "variableNamingConvention": "structured",
         ("instantiationToken" if fmi3 else "guid"): token,
-        **({} if fmi3 else {"numberOfEventIndicators": "0"}),
+        **({} if fmi3 else {"numberOfEventIndicators": str(len(iface.indicators))}),
     })
     _interfaces(root, model_identifier, fmi3)
     _unit_definitions(root, iface)

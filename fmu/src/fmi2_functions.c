@@ -1,5 +1,6 @@
 /* FMI 2.0 on the generic model core: Model Exchange and Co-Simulation in one
  * binary.  Every fmi2* function is exported (fmpy looks each one up). */
+#include <math.h>
 #include <string.h>
 
 #include "model.h"
@@ -184,8 +185,12 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) {
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
     INSTANCE("fmi2NewDiscreteStates");
     REQUIRE(M(MODE_EVENT));
-    memset(eventInfo, 0, sizeof *eventInfo);  /* no discrete states, no events */
-    return fmi2OK;
+    memset(eventInfo, 0, sizeof *eventInfo);
+    int switched, status = model_events(S, &switched);  /* the automata's switches, chained inside */
+    double next = model_next_event(S);
+    eventInfo->nextEventTimeDefined = next != INFINITY;
+    eventInfo->nextEventTime = eventInfo->nextEventTimeDefined ? next : 0;
+    return (fmi2Status)status;
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
@@ -225,8 +230,9 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
-    (void)eventIndicators;
-    return ni == 0 ? fmi2OK : (fmi2Status)model_unsupported(c, "event indicators");
+    INSTANCE("fmi2GetEventIndicators");
+    REQUIRE(RUNNING | M(MODE_TERMINATED));
+    return (fmi2Status)model_indicators(S, eventIndicators, ni);
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {

@@ -2,6 +2,7 @@
  * binary.  Every fmi3* function is exported (fmpy looks each one up); those
  * that do not apply to a mechanism (clocks, other types, scheduled execution)
  * return fmi3Error with a message. */
+#include <math.h>
 #include <string.h>
 
 #include "model.h"
@@ -219,13 +220,15 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Float64 *nextEventTime) {
     INSTANCE("fmi3UpdateDiscreteStates");
     REQUIRE(M(MODE_EVENT) | M(MODE_STEP));
-    *discreteStatesNeedUpdate = fmi3False;
+    *discreteStatesNeedUpdate = fmi3False;  /* the automata's switches are chained inside */
     *terminateSimulation = fmi3False;
     *nominalsOfContinuousStatesChanged = fmi3False;
     *valuesOfContinuousStatesChanged = fmi3False;
-    *nextEventTimeDefined = fmi3False;
-    *nextEventTime = 0;
-    return fmi3OK;
+    int switched, status = S->co_simulation ? ST_OK : model_events(S, &switched);
+    double next = model_next_event(S);
+    *nextEventTimeDefined = !S->co_simulation && next != INFINITY;
+    *nextEventTime = *nextEventTimeDefined ? next : 0;
+    return (fmi3Status)status;
 }
 
 /* -- Model Exchange -------------------------------------------------------------- */
@@ -269,8 +272,9 @@ fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators) {
-    (void)eventIndicators;
-    return nEventIndicators == 0 ? fmi3OK : (fmi3Status)model_unsupported(instance, "event indicators");
+    INSTANCE("fmi3GetEventIndicators");
+    REQUIRE(RUNNING | M(MODE_TERMINATED));
+    return (fmi3Status)model_indicators(S, eventIndicators, nEventIndicators);
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates) {
@@ -285,7 +289,7 @@ fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
     INSTANCE("fmi3GetNumberOfEventIndicators");
-    *nEventIndicators = 0;
+    *nEventIndicators = NI;
     return fmi3OK;
 }
 

@@ -41,6 +41,7 @@ typedef struct {
     double dx[NX];           /* der(x) at (x, z, p), when valid */
     double y[NY];            /* outputs, when valid */
     double c[ALLOC(NC)];     /* calculated parameters, when valid */
+    HyMode hy[ALLOC(N_AUTOMATA)]; /* each automaton's mode and when it entered it (automata.h) */
     double h;                /* the Co-Simulation solver's next step (0: not yet chosen) */
     double rtol;             /* the solver's relative tolerance */
     int valid;               /* z, dx, y, c belong to the current x, p */
@@ -84,6 +85,23 @@ void model_accept(Instance *S);
 /* der(x) at a trial state x, z solved from the anchor; z receives the solution. */
 int model_rhs(Instance *S, const double *x, double *z, double *dx);
 void model_set_states(Instance *S, const double *x);
+
+/* The automata (automata.h, the compiled loop's rule too).  The indicators at the current
+ * point, the watched ones (a guard of a current mode whose dwell is over) as they are and the
+ * others -1, so an importer's root finder sees no crossing of a guard that cannot fire. */
+int model_indicators(Instance *S, double *ind, size_t ni);
+/* The transitions that may fire at the current point, fired, z solved again after each:
+ * *switched how many (0: none); an error past HY_CHAIN at one instant. */
+int model_events(Instance *S, int *switched);
+/* Every indicator at a trial point (x, z solved there), watched or not (Co-Simulation's steps). */
+int model_indicators_at(Instance *S, const double *x, const double *z, double *ind);
+/* automata.h's hy_active, hy_crossed and hy_locate on this model's table (model.c holds it). */
+void model_active(Instance *S, double t, int *active);
+int model_crossed(const int *active, const double *ind);
+int model_locate(const int *active, const double *ind0, double *ind1, double h, HyProbe probe, void *ctx,
+                 double *h_event);
+/* When the next dwell ends (INFINITY: none), a time event. */
+double model_next_event(Instance *S);
 
 /* What both FMI layers do alike.  Modes a call is allowed in, as a mask of
  * MODE_BIT(mode); a call in another mode is logged and refused. */

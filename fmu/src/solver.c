@@ -8,9 +8,14 @@
  * communication step to the next, so a 1 ms master costs one or two steps per
  * call and a 100 ms master the steps the accuracy needs.  The method itself
  * (tableau, step, step-size control) is dopri5.h, shared with the compiled loop.
+ * So is the automata's rule (automata.h): steps end on each dwell's end, and where an
+ * active guard turns positive within a step, its first crossing is located by re-stepping
+ * and the step cut there; the modes switch at the event (model_events) inside the
+ * communication step.
  */
 #include "solver.h"
 #include "dopri5.h"
+#include "automata.h"
 
 #include <math.h>
 #include <string.h>
@@ -55,37 +60,87 @@ static int stage_rates(void *ctx, int stage, const double *x, double *dx) {
     return model_rhs(st->S, x, stage == DP_STAGES - 1 ? st->z_new : st->z, dx) != ST_OK;
 }
 
+/* automata.h's probe: the step of length h from the step's start, the indicators at its end. */
+typedef struct { Stages *stages; double *k, *x_new, *err; } Probe;
+
+static int probe(void *ctx, double h, double *ind) {
+    Probe *pr = ctx;
+    Instance *S = pr->stages->S;
+    if (dp_step(NX, stage_rates, pr->stages, S->d.x, h, pr->k, pr->x_new, pr->err)) return 1;
+    return model_indicators_at(S, pr->x_new, pr->stages->z_new, ind) != ST_OK;
+}
+
+/* The point (its time t) is an event: the automata switch there (model_events), and the next
+ * step starts from the new modes' rates k1.  ind receives the indicators there. */
+static int switch_modes(Instance *S, double t, double *k1, double *ind) {
+    S->d.time = t;
+    S->d.valid = 0;
+    int switched, status = model_events(S, &switched);
+    if (status != ST_OK) return status;
+    if ((status = model_update(S)) != ST_OK) return status;
+    model_accept(S);
+    memcpy(k1, S->d.dx, sizeof S->d.dx);
+    return model_indicators_at(S, S->d.x, S->d.z, ind);
+}
+
 int solver_advance(Instance *S, double t_end) {
     int status = model_update(S);
     if (status != ST_OK) return status;
     model_accept(S);  /* the inputs may have changed since the last step: the stages start from here */
-    double k[DP_STAGES][NX], x_new[NX], err[NX], z[ALLOC(NZ)], z_new[ALLOC(NZ)];
+    double k[DP_STAGES][NX], x_new[NX], err[NX], z[ALLOC(NZ)], z_new[ALLOC(NZ)], ind0[ALLOC(NI)], ind1[ALLOC(NI)];
+    int active[ALLOC(NI)];
     double t = S->d.time;
     memcpy(k[0], S->d.dx, sizeof k[0]);
+    if (model_indicators_at(S, S->d.x, S->d.z, ind0) != ST_OK) return ST_ERROR;
     if (!(S->d.h > 0)) S->d.h = initial_step(S, k[0], t_end - t);
     int rejected = 0;
     for (int n = 0; t < t_end; n++) {
+        /* Steps end on the next dwell's end (a time event) and on the first guard crossing. */
+        const double t_event = model_next_event(S), stop = fmin(t_end, t_event);
+        if (t_event <= t) {  /* a dwell ends here: switch, and step on */
+            if (switch_modes(S, t, k[0], ind0) != ST_OK) return ST_ERROR;
+            continue;
+        }
+        model_active(S, t, active);
         if (n == MAX_STEPS) {
             model_log(S, ST_ERROR, "The solver took %d steps from t = %.9g s without reaching %.9g s.", MAX_STEPS,
                       S->d.time, t_end);
             return ST_ERROR;
         }
         double h = S->d.h;
-        int last = t + 1.01 * h >= t_end;  /* no sliver of a step left before t_end */
-        if (last) h = t_end - t;
+        int last = t + 1.01 * h >= stop;  /* no sliver of a step left before t_end or the event */
+        if (last) h = stop - t;
         Stages stages = {S, z, z_new};
         int failed = dp_step(NX, stage_rates, &stages, S->d.x, h, k[0], x_new, err) != 0;
         double e = failed ? HUGE_VAL : weighted_norm(S, err, S->d.x, x_new);
+        int crossed = 0;
+        if (e <= 1.0 && NI > 0) {
+            if (model_indicators_at(S, x_new, z_new, ind1) != ST_OK) return ST_ERROR;
+            crossed = model_crossed(active, ind1);
+        }
         if (e <= 1.0) {
-            double grow = dp_factor(e);
+            double grow = dp_factor(e), taken = h;
             if (rejected) grow = fmin(grow, 1.0);
-            /* A step cut short to land on t_end says nothing about the next one. */
-            S->d.h = last ? fmax(S->d.h, h * grow) : h * grow;
-            t = last ? t_end : t + h;
+            if (crossed) {  /* the first crossing, located as the compiled loop locates it */
+                Probe pr = {&stages, k[0], x_new, err};
+                if (model_locate(active, ind0, ind1, h, probe, &pr, &taken)
+                    || dp_step(NX, stage_rates, &stages, S->d.x, taken, k[0], x_new, err)) {
+                    model_log(S, ST_ERROR, "After t = %.9g s the solver could not locate an event.", t);
+                    return ST_ERROR;
+                }
+            }
+            /* A step cut short to land on t_end or an event says nothing about the next one. */
+            S->d.h = last || crossed ? fmax(S->d.h, h * grow) : h * grow;
+            t = crossed ? t + taken : last ? stop : t + h;
             memcpy(S->d.x, x_new, sizeof x_new);
             memcpy(S->d.anchor, z_new, sizeof S->d.anchor);
             memcpy(k[0], k[DP_STAGES - 1], sizeof k[0]);
+            memcpy(ind0, ind1, sizeof ind0);
             rejected = 0;
+            if (crossed || (last && stop == t_event)) {
+                S->d.valid = 0;
+                if (switch_modes(S, t, k[0], ind0) != ST_OK) return ST_ERROR;
+            }
         } else {
             /* A stage with no solution of the loop (past a fold) or too large an error. */
             S->d.h = h * (failed ? DP_FAILED_SHRINK : dp_factor(e));
