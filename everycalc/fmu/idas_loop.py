@@ -6,7 +6,9 @@ tests): the same flat DAE, integrated by IDAS, the operating point found as the
 transient study finds it (continuation from zero battery resistance), and a
 brownout (the battery no longer able to feed the current limit) crossed as the
 study crosses it: located by halving the interval to 1e-9 of the time, then
-the loop's solution at the same state found by continuation.  Its inputs and
+the loop's solution at the same state found by continuation.  A mechanism with
+automata (hybrid.py: [brownout]) switches its modes at the exact events, as its FMU
+does (idas_modes.py).  Its inputs and
 outputs are the FMU's (``interface.inputs``, ``interface.output_sources``): a
 mechanism with several controllers or targets runs here as its FMU does.
 """
@@ -20,6 +22,7 @@ import numpy as np
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from ..simulate import LoopRoots, NoOperatingPoint
+from .idas_modes import Modes
 from .interface import INPUT, OUTPUTS, inputs, output_sources
 
 FOLD_RTOL = 1e-9
@@ -142,8 +145,14 @@ class IdasLoop:
     def run_at(self, controller: Controller, times, start_values: dict | None = None) -> dict[str, np.ndarray]:
         """The same at any increasing sample times from 0."""
         p, x = self.split(start_values)
+        # the automata's modes (idas_modes.py), as the FMU switches them; none: the run as ever
+        self.modes = Modes(self.mech, self) if self.mech.automata else None
+        if self.modes:
+            p = self.modes.apply(p)
         z = self._solved(x, self.ev.z_continued(x, p), p, 0.0)
         self.scale = self._scale(p, z)
+        if self.modes:
+            z, p = self.modes.settle(x, z, p, 0.0)
         rows = []
         for k, t in enumerate(times):
             y = np.array(self.outputs_fn(x, z, p)).ravel()
@@ -156,7 +165,10 @@ class IdasLoop:
                 p = p.copy()
                 p[self.i_inputs] = u
                 z = self.ev.z_at(x, p, guess=z)
-            x, z = self._advance(x, z, p, times[k + 1] - t, t)
+            if self.modes:
+                x, z, p = self.modes.advance(x, z, p, t, times[k + 1] - t)
+            else:
+                x, z = self._advance(x, z, p, times[k + 1] - t, t)
         return dict(zip(self.traces, np.array(rows).T))
 
 
