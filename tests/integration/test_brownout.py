@@ -175,15 +175,11 @@ def test_a_graph_file_takes_the_brownout_table_as_a_template_does():
         Mechanism.from_dict(with_(GRAPH, brownout={"voltage": "7 V", "recovery": "6 V"}))
 
 
-def test_what_does_not_take_brownout_yet_says_so_in_one_line(tmp_path):
-    """The FMU has no event indicators for it, and a several-target run no events: each
-    refuses [brownout] in one line rather than ignoring it."""
+def test_what_does_not_take_brownout_yet_says_so_in_one_line():
+    """A several-target run has no events: it refuses [brownout] in one line rather than
+    ignoring it.  (The FMU takes it: tests/integration/test_fmu_brownout.py.)"""
     from everycalc.errors import EveryCalcError
-    from everycalc.fmu.export import export_fmu
     from everycalc.simulate.several import SeveralSimulator
     mech = Mechanism.from_dict(with_(DRIVETRAIN, brownout={}))
     with pytest.raises(EveryCalcError, match=r"\[brownout\]"):
-        export_fmu(mech, tmp_path / "x.fmu")
-    with pytest.raises(EveryCalcError, match=r"\[brownout\]"):
         SeveralSimulator(mech)
-    assert not (tmp_path / "x.fmu").exists()

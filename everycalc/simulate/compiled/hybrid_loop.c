@@ -12,6 +12,9 @@
  * modes' transitions are checked at once, up to HY_CHAIN switches at one instant.  Each
  * switch is recorded (time, automaton, source, target) and the point is sampled on both
  * sides of it.  The target is located as loop.c locates it, in whatever mode it is reached. */
+#ifndef EC_INLINE   /* loop.c's (which defines it), unless the including unit has it already */
+#include "loop.c"
+#endif
 #include "automata.h"
 
 /* The hybrid run's codes beyond loop.h's. */
