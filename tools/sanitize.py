@@ -10,7 +10,11 @@ and says "clean" only if no sanitizer fired and each check below held:
 - ``everycalc.sensitivities`` of each (the sensitivity loop);
 - a sweep of each over 24 gear ratios through the compiled sweep (compiled/sweep.c), some
   points of which it vouches for;
-- each FMU simulated by fmpy through both interfaces to its default stop time.
+- each FMU simulated by fmpy through both interfaces to its default stop time;
+- a drivetrain that browns out mid-run, with [brownout] (coasting and braking, and one that
+  browns out at every re-enable from rest): its runs through the compiled hybrid loop
+  (compiled/hybrid_loop.c, fmu/src/automata.h), and its FMU through both interfaces, whose
+  events come from the same C.
 
 The libraries are built into a cache of their own (the flags are part of the cache key
 anyway), and the Python process runs with the sanitizers' runtime preloaded, as a
@@ -36,6 +40,15 @@ FLAGS = "-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-
 VARIANTS = [("elevator_kraken", {"gearbox.ratio": 20.0, "battery.resistance": 0.03}),
             ("elevator_kraken", {"controller.current_limit": 40.0}),
             ("arm_neo", {"gearbox.ratio": 100.0}), ("case_b_elevator", {"gearbox.ratio": 60.0})]
+# A drivetrain that browns out 97 ms in (tests/integration/test_brownout.py's), for the events.
+BROWNOUT = {
+    "name": "drivetrain that browns out", "kind": "linear",
+    "motor": {"free_speed": "5330 rpm", "stall_torque": "2.41 N*m", "stall_current": "131 A",
+              "free_current": "2.7 A", "count": 4},
+    "gearbox": {"ratio": 10.71, "efficiency": 0.95}, "drive": {"diameter": "6 in"}, "load": {"mass": "60 kg"},
+    "battery": {"resistance": "0.04 ohm"}, "controller": {"stator_current_limit": "40 A"},
+    "target": {"distance": "0.5 m"}, "brownout": {"neutral": "coast"},
+}
 
 
 
@@ -98,7 +111,7 @@ def child() -> int:
         print(f"  {'ok ' if ok else 'BAD'} {label}: {engine}, time {result.time_to_target}, "
               f"{len(sens.d_time_to_target or {})} sensitivities", flush=True)
     from everycalc.simulate.batch.runs import BatchRuns
-    for path in sorted((ROOT / "models").glob("*.toml")):
+    for path in _one_target_models():  # a sweep follows one target (robot.toml has several)
         mech = everycalc.load(path)
         P = np.repeat(mech.dae.parameters()[:, None], 24, axis=1)
         i = mech.dae.p_names.index("gearbox.ratio")
@@ -119,7 +132,40 @@ def child() -> int:
                     failures += not ok
                     print(f"  {'ok ' if ok else 'BAD'} {path.stem}: FMI {version} {kind}, {len(out)} samples",
                           flush=True)
+    failures += _brownouts()
     return 1 if failures else 0
+
+
+def _brownouts() -> int:
+    """The brownout drivetrain's runs through the compiled hybrid loop and its FMU: failures."""
+    import fmpy
+    import numpy as np
+
+    import everycalc
+    from everycalc.mechanism import Mechanism
+    failures = 0
+    stuck = BROWNOUT | {"controller": {}, "battery": {"resistance": "0.03 ohm"}}
+    for label, spec in (("coast", BROWNOUT), ("brake", BROWNOUT | {"brownout": {"neutral": "brake"}}),
+                        ("stuck at rest", stuck)):
+        sim = everycalc.Simulator(Mechanism.from_dict(spec), compiled=True)
+        result = sim.run()
+        ok = sim.compiled_last and (result.reached if label != "stuck at rest" else "no progress" in result.reason)
+        failures += not ok
+        print(f"  {'ok ' if ok else 'BAD'} brownout {label}: {'compiled loop' if sim.compiled_last else 'IDAS'}, "
+              f"time {result.time_to_target}, {len(result.brownouts)} brownouts", flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        mech = Mechanism.from_dict(BROWNOUT)
+        for version in (2, 3):
+            fmu = everycalc.export_fmu(mech, Path(tmp) / f"brownout_{version}.fmu", fmi_version=version)
+            for kind in ("ModelExchange", "CoSimulation"):
+                out = fmpy.simulate_fmu(str(fmu), fmi_type=kind, output_interval=1e-3,
+                                        output=["position", "bus_voltage", "controller.enabled"])
+                switches = int(np.count_nonzero(np.diff(out["controller.enabled"])))
+                ok = len(out) > 1 and switches > 0 and all(np.all(np.isfinite(out[n])) for n in out.dtype.names)
+                failures += not ok
+                print(f"  {'ok ' if ok else 'BAD'} brownout: FMI {version} {kind}, {len(out)} samples, "
+                      f"{switches} switches seen", flush=True)
+    return failures
 
 
 def main() -> int:

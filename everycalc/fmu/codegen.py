@@ -116,7 +116,7 @@ def config_header(iface: Interface, model_identifier: str, token: str) -> str:
 
 
 # The shipped generic sources each FMU carries, and the C files compiled of them.
-COMMON = ["model.h", "model.c", "state.c", "solver.h", "solver.c", "dopri5.h", "automata.h"]
+COMMON = ["model.h", "model.c", "events.c", "state.c", "solver.h", "solver.c", "dopri5.h", "automata.h"]
 WRAPPER = {3: ["fmi3_functions.c", "fmi3_unsupported.c"], 2: ["fmi2_functions.c"]}
 
 

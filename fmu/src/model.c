@@ -18,7 +18,6 @@
 #define NEWTON_STEPTOL 1e-12
 #define NEWTON_MAX_ITER 100
 #define DEFAULT_RTOL 1e-8
-#define INDICATOR_MARGIN 1e-9  /* Model Exchange's event indicators: see model_indicators */
 
 #define MAX2(a, b) ((a) > (b) ? (a) : (b))
 #define SZ_ARG MAX2(MAX2(MAX2(ec_residual_SZ_ARG, ec_derivatives_SZ_ARG), ec_outputs_SZ_ARG), ec_indicators_SZ_ARG)
@@ -173,70 +172,8 @@ int model_indicators_at(Instance *S, const double *x, const double *z, double *i
     return ST_OK;
 }
 
-/* The indicators at the current point, all of them (z solved). */
-static int all_indicators(Instance *S, double *ind) {
-    int status = model_update(S);
-    if (status != ST_OK || NI == 0) return status;
-    return eval(ec_indicators, S->d.x, S->d.z, S->d.p, ind, NULL) ? no_operating_point(S) : ST_OK;
-}
-
-int model_indicators(Instance *S, double *ind, size_t ni) {
-    if (ni != NI) {
-        model_log(S, ST_ERROR, "This FMU has %d event indicators, not %zu.", NI, ni);
-        return ST_ERROR;
-    }
-    double all[ALLOC(NI)];
-    int active[ALLOC(NI)], status = all_indicators(S, all);
-    if (status != ST_OK) return status;
-    hy_active(&HY_TABLE, S->d.hy, S->d.time, active);
-    /* An importer's root finder returns a point within its rounding of the root, where the
-     * FMU's own z (Newton's, to 1e-12) may put the guard a hair under 0, and the event would
-     * not fire; the crossing it is given is the guard's at INDICATOR_MARGIN of (1 + its
-     * size) past 0: positive beyond doubt there, and 1e-9 V / (the bus's rate) late, ~1e-12 s. */
-    for (int r = 0; r < NI; r++) ind[r] = active[r] ? all[r] - INDICATOR_MARGIN * (1 + fabs(all[r])) : -1.0;
-    return ST_OK;
-}
-
-int model_events(Instance *S, int *switched) {
-    *switched = 0;
-    /* An importer lands on a time event within its rounding of the time it was given (fmpy
-     * takes times within math.isclose's 1e-9 for one): on it. */
-    double next = hy_next_time(&HY_TABLE, S->d.hy, S->d.time);
-    if (next - S->d.time <= 1e-9 * fmax(1.0, fabs(S->d.time))) S->d.time = next;
-    for (;;) {
-        double ind[ALLOC(NI)];
-        int which, status = all_indicators(S, ind);
-        if (status != ST_OK) return status;
-        int from[ALLOC(N_AUTOMATA)];
-        for (int a = 0; a < N_AUTOMATA; a++) from[a] = S->d.hy[a].mode;
-        int a = hy_fire(&HY_TABLE, S->d.hy, S->d.time, ind, &which);
-        if (a < 0) return ST_OK;
-        if (*switched == HY_CHAIN) {
-            model_log(S, ST_ERROR, "At t = %.9g s the modes switched %d times at one instant: they chatter.",
-                      S->d.time, HY_CHAIN);
-            return ST_ERROR;
-        }
-        ++*switched;
-        model_log(S, ST_OK, "t = %.12g s: automaton %d leaves mode %d for %d.", S->d.time, a, from[a],
-                  S->d.hy[a].mode);
-        hy_apply(&HY_TABLE, S->d.hy, S->d.p);
-        S->d.valid = 0;
-        status = model_update(S);  /* z in the new modes: Newton from the old modes' z, else continuation */
-        if (status != ST_OK) return status;
-        model_accept(S);
-    }
-}
-
-double model_next_event(Instance *S) { return hy_next_time(&HY_TABLE, S->d.hy, S->d.time); }
-
-void model_active(Instance *S, double t, int *active) { hy_active(&HY_TABLE, S->d.hy, t, active); }
-
-int model_crossed(const int *active, const double *ind) { return hy_crossed(&HY_TABLE, active, ind); }
-
-int model_locate(const int *active, const double *ind0, double *ind1, double h, HyProbe probe, void *ctx,
-                 double *h_event) {
-    return hy_locate(&HY_TABLE, active, ind0, ind1, h, probe, ctx, h_event);
-}
+/* The automata's table, for events.c (config.h's tables are this unit's). */
+const HyTable *const MODEL_AUTOMATA = &HY_TABLE;
 
 void model_accept(Instance *S) {
     if (S->d.valid) memcpy(S->d.anchor, S->d.z, sizeof S->d.anchor);
@@ -349,7 +286,7 @@ int model_get(Instance *S, unsigned int vr, double *value) {
     else if (vr < VR_I0) *value = S->d.p[I_MODE[vr - VR_M0]];
     else {
         double ind[ALLOC(NI)];
-        if ((status = all_indicators(S, ind)) != ST_OK) return status;
+        if (model_indicators_at(S, S->d.x, S->d.z, ind) != ST_OK) return no_operating_point(S);
         *value = ind[vr - VR_I0];
     }
     return ST_OK;

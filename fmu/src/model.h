@@ -102,6 +102,7 @@ int model_locate(const int *active, const double *ind0, double *ind1, double h, 
                  double *h_event);
 /* When the next dwell ends (INFINITY: none), a time event. */
 double model_next_event(Instance *S);
+extern const HyTable *const MODEL_AUTOMATA;   /* the table in config.h (model.c) */
 
 /* What both FMI layers do alike.  Modes a call is allowed in, as a mask of
  * MODE_BIT(mode); a call in another mode is logged and refused. */
