@@ -162,7 +162,7 @@ class Simulator:
             done = hybrid_transient(self, run, x, start, t_char)  # loop's (compiled/hybrid_run.py), else IDAS's
             if done is not None:
                 self.compiled_last = True
-                return done
+                return Transient(**done)
         if mech.brownout is not None:  # modes switched at events: IDAS's windows (idas/events.py)
             return self._hybrid(run, x, start, horizon, t_char)
         if self._compiled and self.currents_of_speed and not run.notes and horizon < native.STIFF * t_char:

@@ -86,10 +86,9 @@ def stuck_reason(mech, brownouts: list[Brownout], switches) -> str:
             "progress: the run would repeat them forever")
 
 
-def hybrid_transient(sim, run, x, start, t_char):
-    """The run of ``sim`` (transient.Simulator) from rest by the compiled hybrid loop, as a
-    Transient, or None where the loop cannot give it (IDAS then runs it)."""
-    from ..transient import Transient
+def hybrid_transient(sim, run, x, start, t_char) -> dict | None:
+    """The run of ``sim`` (transient.Simulator) from rest by the compiled hybrid loop, as the
+    fields of its Transient, or None where the loop cannot give it (IDAS then runs it)."""
     if sim._native_runs is None:
         sim._native_runs = native.NativeRuns(sim.mech, sim.ev, sim.integrators.figure_slopes)
     runs = sim._native_runs
@@ -110,7 +109,8 @@ def hybrid_transient(sim, run, x, start, t_char):
         notes.append(acted_note(mech.brownout, brownouts))
     traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
               "motor_current": Y[MOTOR], "supply_current": Y[SUPPLY], "bus_voltage": Y[BUS]}
-    return Transient(float(t[-1]) if reached else None, reached,
-                     None if reached else stuck_reason(mech, brownouts, switches), float(X[ev.i_speed, -1]),
-                     float(np.max(np.abs(Y[MOTOR]))), float(np.max(np.abs(Y[SUPPLY]))), float(np.min(Y[BUS])),
-                     traces, notes, None, brownouts)
+    return {"time_to_target": float(t[-1]) if reached else None, "reached": reached,
+            "reason": None if reached else stuck_reason(mech, brownouts, switches),
+            "final_speed": float(X[ev.i_speed, -1]), "peak_current": float(np.max(np.abs(Y[MOTOR]))),
+            "peak_supply_current": float(np.max(np.abs(Y[SUPPLY]))), "min_bus_voltage": float(np.min(Y[BUS])),
+            "traces": traces, "notes": notes, "brownouts": brownouts}
