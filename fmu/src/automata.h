@@ -153,7 +153,7 @@ static inline int hy_locate(const HyTable *T, const int *active, const double *i
         for (int r = 0; r < n && first < 0; ++r)
             if (active[r] && at[r] > 0) first = r;
         if (first >= 0) {
-            if (first != g || at[g] <= 0) { g = first; f_lo = lo_ind[g]; side = 0; }
+            if (first != g) { g = first; f_lo = lo_ind[g]; side = 0; }  /* another crossed first */
             hi = hx; f_hi = at[g];
             for (int r = 0; r < n; ++r) ind1[r] = at[r];
             if (side == -1) f_lo *= 0.5;  /* Illinois: the end kept twice in a row weighs half */
