@@ -20,10 +20,10 @@
 #define DEFAULT_RTOL 1e-8
 
 #define MAX2(a, b) ((a) > (b) ? (a) : (b))
-#define SZ_ARG MAX2(MAX2(ec_residual_SZ_ARG, ec_derivatives_SZ_ARG), ec_outputs_SZ_ARG)
-#define SZ_RES MAX2(MAX2(ec_residual_SZ_RES, ec_derivatives_SZ_RES), ec_outputs_SZ_RES)
-#define SZ_IW MAX2(MAX2(ec_residual_SZ_IW, ec_derivatives_SZ_IW), ec_outputs_SZ_IW)
-#define SZ_W MAX2(MAX2(ec_residual_SZ_W, ec_derivatives_SZ_W), ec_outputs_SZ_W)
+#define SZ_ARG MAX2(MAX2(MAX2(ec_residual_SZ_ARG, ec_derivatives_SZ_ARG), ec_outputs_SZ_ARG), ec_indicators_SZ_ARG)
+#define SZ_RES MAX2(MAX2(MAX2(ec_residual_SZ_RES, ec_derivatives_SZ_RES), ec_outputs_SZ_RES), ec_indicators_SZ_RES)
+#define SZ_IW MAX2(MAX2(MAX2(ec_residual_SZ_IW, ec_derivatives_SZ_IW), ec_outputs_SZ_IW), ec_indicators_SZ_IW)
+#define SZ_W MAX2(MAX2(MAX2(ec_residual_SZ_W, ec_derivatives_SZ_W), ec_outputs_SZ_W), ec_indicators_SZ_W)
 
 typedef int (*CasadiFn)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
 
@@ -152,14 +152,28 @@ static int check_pairs(Instance *S);
 
 int model_initialize(Instance *S) {
     if (check_pairs(S) != ST_OK) return ST_ERROR;
+    hy_start(&HY_TABLE, S->d.hy, S->d.time);  /* the initial modes, their parameters in p */
+    hy_apply(&HY_TABLE, S->d.hy, S->d.p);
     S->d.valid = 0;
     S->d.initialized = 0;  /* a fresh continuation, whatever was solved before */
     int status = model_update(S);
     if (status != ST_OK) return status;
     S->d.initialized = 1;
     model_accept(S);
+    int switched;
+    return model_events(S, &switched);  /* a guard positive at the start fires at once */
+}
+
+int model_indicators_at(Instance *S, const double *x, const double *z, double *ind) {
+    if (NI == 0) return ST_OK;
+    if (eval(ec_indicators, x, z, S->d.p, ind, NULL)) return ST_ERROR;
+    for (int r = 0; r < NI; r++)
+        if (!isfinite(ind[r])) return ST_ERROR;
     return ST_OK;
 }
+
+/* The automata's table, for events.c (config.h's tables are this unit's). */
+const HyTable *const MODEL_AUTOMATA = &HY_TABLE;
 
 void model_accept(Instance *S) {
     if (S->d.valid) memcpy(S->d.anchor, S->d.z, sizeof S->d.anchor);
@@ -268,7 +282,13 @@ int model_get(Instance *S, unsigned int vr, double *value) {
     if (vr < VR_X0) *value = S->d.y[vr - VR_Y0];
     else if (vr < VR_Z0) *value = S->d.dx[vr - VR_DX0];
     else if (vr < VR_P0) *value = S->d.z[vr - VR_Z0];
-    else *value = S->d.c[vr - VR_C0];
+    else if (vr < VR_M0) *value = S->d.c[vr - VR_C0];
+    else if (vr < VR_I0) *value = S->d.p[I_MODE[vr - VR_M0]];
+    else {
+        double ind[ALLOC(NI)];
+        if (model_indicators_at(S, S->d.x, S->d.z, ind) != ST_OK) return no_operating_point(S);
+        *value = ind[vr - VR_I0];
+    }
     return ST_OK;
 }
 
