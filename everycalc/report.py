@@ -12,6 +12,7 @@ from .output import pyplot, save_figure
 from .report_supply import note as supply_note
 from .report_supply import supply_limit_held
 from .simulate.steady_state import SteadyState
+from .simulate.two_bodies import wheel_speed_function
 from .simulate.transient import Transient
 from .units import from_si
 
@@ -67,7 +68,8 @@ def si_units(mech: Mechanism) -> dict[str, str]:
              "peak_supply_current": "A", "min_bus_voltage": "V",
              "target": speed if mech.target.kind == "speed" else pos}
     slc = {"adjusted_speed": speed} if lin else {}  # JVN's SLC: a drivetrain's figure only (null otherwise)
-    return units | slc | ({"arm": "rad"} if _has_arm(mech) else {})
+    wheel = {"final_wheel_speed": speed, "peak_slip_speed": speed} if wheel_speed_function(mech) is not None else {}
+    return units | slc | wheel | ({"arm": "rad"} if _has_arm(mech) else {})
 
 
 def _has_arm(mech: Mechanism) -> bool:
@@ -158,6 +160,10 @@ def table(result: Result) -> str:
           if angles and angles[1] is not None else []),
         ("time to target", _fmt(tr.time_to_target, "s", "s") if tr.reached else f"not reached: {tr.reason}"),
         ("final speed", _fmt(tr.final_speed, spd, si_spd)),
+        # The drive side a body of its own behind the clamp: its rim runs ahead while it slips.
+        *([("final wheel (rim) speed", _fmt(tr.final_wheel_speed, spd, si_spd)),
+           ("wheel ahead of the ground by, at most", _fmt(tr.peak_slip_speed, spd, si_spd))]
+          if tr.final_wheel_speed is not None else []),
         ("peak current per motor", _fmt(tr.peak_current, "A", "A")),
         ("peak supply current (battery)", _fmt(tr.peak_supply_current, "A", "A")),
         ("minimum bus voltage", _fmt(tr.min_bus_voltage, "V", "V")),
@@ -248,6 +254,11 @@ def figure(result: Result):
     fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
     start = start_angle(m, result.parameters)  # the run's, which an override may have moved
     draw_traces(axes, t, tc, du, start)
+    if "wheel_speed" in tr.traces:   # the wheel a body of its own: its rim speed beside the ground's, sampled
+        axes[1].plot(tr.traces["time"], [from_si(v, du["speed"]) for v in tr.traces["wheel_speed"]], ls=":",
+                     label="wheel (rim) speed")
+        axes[1].plot([], [])  # keep the colours of the lines drawn after it
+        axes[1].legend(loc="best")
     target_ax = axes[1] if m.target.kind == "speed" else axes[0]
     unit = du["speed"] if m.target.kind == "speed" else du["position"]
     if start is not None and m.target.kind == "position":  # on the arm's angle: start + travel

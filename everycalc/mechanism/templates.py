@@ -60,7 +60,9 @@ SCHEMA = {
             "start_angle": ("angle", c.ArmGravity.start_angle.bounds)},
     "traction": {"friction_coefficient": ("dimensionless", c.FrictionClamp.friction_coefficient.bounds),
                  "normal_force": ("force", c.FrictionClamp.normal_force.bounds),
-                 "radius": ("length", c.FrictionClamp.radius.bounds)},
+                 "radius": ("length", c.FrictionClamp.radius.bounds),
+                 # with motor.rotor_inertia only: how long a slip's end takes (FrictionClampBetweenBodies)
+                 "grip_time": ("time", c.FrictionClampBetweenBodies.grip_time.bounds)},
     "target": {"distance": ("length", TARGET), "angle": ("angle", TARGET), "speed": ("speed", TARGET)},
     "analysis": {"speed_loss_constant": ("dimensionless", Bounds(0, 1, lo_open=True))},
     "brownout": brownout.KEYS,
@@ -280,13 +282,24 @@ def _traction(spec: dict, s: System, mot, gb, radius, weight=None):
         raise EveryCalcError("[traction] needs normal_force.")
     normal = t.get("normal_force", weight)
     if mot.has_rotor:
-        # The clamp would make the rotors a second body (FrictionClampBetweenBodies), and the
-        # steady state and the transient's figures take a mechanism's one body at a time.
-        raise EveryCalcError("motor.rotor_inertia with [traction] makes the rotors and the load two bodies, "
-                             "which the studies do not take yet; leave out motor.rotor_inertia or [traction].")
-    slope = mot.count * gb.ratio**2 * gb.efficiency * mot.stall_torque / mot.free_speed
-    clamp = s.add(c.FrictionClamp("traction", friction_coefficient=mu, normal_force=normal, radius=radius,
-                                  slope_scale=slope))
+        # The rotors and the load are two bodies joined by the clamp: the wheel spins ahead of
+        # the ground while it slips.  k*T = the two sides' reduced inertia at the clamp makes the
+        # law linear in its torque (any k > 0 gives the same solution: FrictionClampBetweenBodies).
+        # (the law departs from Coulomb's exact switch by O(T^2) after a grip: docs/architecture.md)
+        grip = t.get("grip_time", c.FrictionClampBetweenBodies.grip_time.default)
+        pv, gv = mot.param_values, gb.param_values
+        rotors = pv["count"] * pv["rotor_inertia"] * gv["ratio"] ** 2 * gv["efficiency"]
+        load = _output_inertia(spec)
+        clamp = s.add(c.FrictionClampBetweenBodies("traction", friction_coefficient=mu, normal_force=normal,
+                                                   radius=radius, grip_time=grip,
+                                                   slope_scale=rotors * load / (rotors + load) / grip))
+    else:
+        if "grip_time" in t:
+            raise EveryCalcError("traction.grip_time applies where the motors have a rotor inertia (the clamp then "
+                                 "joins two bodies); give motor.rotor_inertia or leave grip_time out.")
+        slope = mot.count * gb.ratio**2 * gb.efficiency * mot.stall_torque / mot.free_speed
+        clamp = s.add(c.FrictionClamp("traction", friction_coefficient=mu, normal_force=normal, radius=radius,
+                                      slope_scale=slope))
     s.connect(flange, clamp.flange_a)
     return clamp.flange_b, True
 

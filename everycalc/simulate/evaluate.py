@@ -20,6 +20,7 @@ import numpy as np
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from .algebra import along_the_loop
+from .two_bodies import clamps_between_bodies, grip_function, held_slip
 
 # Residuals are torques, forces and currents of any size (a 14000:1 gearbox stalls at
 # 1e5 N*m), so convergence is on the step, with the residual test as a backstop.
@@ -104,6 +105,9 @@ class Evaluator:
         self.i_pos = dae.x_names.index(mech.position)
         self.i_speed = dae.x_names.index(mech.speed)
         self.continuations = continuation_starts(mech)
+        # Bodies joined by friction clamps (two_bodies.py): at a speed, the others grip.
+        self.between = clamps_between_bodies(mech)
+        self.gripping = grip_function(dae, self.i_pos, self.i_speed, self.between)
 
     @cached_property
     def free_fn(self) -> ca.Function:
@@ -114,9 +118,12 @@ class Evaluator:
     def output_exprs(self) -> ca.SX:
         dae, m = self.dae, self.mech
         # Slip relative to the free speed at the clamp, so one threshold serves every mechanism.
+        # Between two bodies, the slip the clamp's law holds at zero (two_bodies.held_slip): a
+        # slip speed is zero at rest whether or not the wheel breaks loose there.
         body = m.body
-        slip = ((dae.expr(f"{body.clamp}.flange_a.w") - dae.expr(f"{body.clamp}.flange_b.w"))
-                / body.clamp_speed if m.traction else ca.SX(0))
+        slip = (((held_slip(dae, body.clamp) if body.clamp in self.between else
+                  dae.expr(f"{body.clamp}.flange_a.w") - dae.expr(f"{body.clamp}.flange_b.w"))
+                 / body.clamp_speed) if m.traction else ca.SX(0))
         return ca.vertcat(dae.ode[self.i_speed], -dae.expr(m.effort), dae.expr(m.motor_current),
                           dae.expr(m.supply_current), dae.expr(m.bus_voltage), slip)
 
@@ -130,6 +137,11 @@ class Evaluator:
     def outputs_fn(self) -> ca.Function:
         """(x, z, p) -> the OUTPUTS, stacked."""
         return ca.Function("outputs", [self.dae.xs, self.dae.zs, self.dae.ps], [self.output_exprs])
+
+    @cached_property
+    def ode_fn(self) -> ca.Function:
+        """(x, z, p) -> der(x)."""
+        return ca.Function("ode", [self.dae.xs, self.dae.zs, self.dae.ps], [self.dae.odes])
 
     def z_solver(self, strict: bool = True) -> ca.Function:
         """(z_guess, x, p) -> z; a lenient one returns its last iterate instead of raising."""
@@ -151,10 +163,21 @@ class Evaluator:
             out[strict] = ca.Function("z_of_x", [zg, xm, pm], [rf(zg, ca.vertcat(xm, pm))])
         return out
 
-    def state(self, position: float = 0.0, speed: float = 0.0) -> np.ndarray:
+    def state(self, position: float = 0.0, speed: float = 0.0, p: np.ndarray | None = None) -> np.ndarray:
+        """The target body at ``position`` and ``speed``, the rest at their start values; with
+        bodies joined by clamps, those the clamps tie to it gripping (at parameters ``p``, the
+        file's by default; at rest every body is at rest whatever p)."""
+        if self.gripping is not None and speed != 0.0:
+            return np.array(self.gripping(position, speed, self.dae.p_values if p is None else p)).ravel()
         x = np.array(self.dae.x0, dtype=float)
         x[self.i_pos], x[self.i_speed] = position, speed
         return x
+
+    def state_expr(self, speed, p):
+        """``state(0, speed, p)`` for a symbolic speed and p (start.py's probe)."""
+        if self.gripping is not None:
+            return self.gripping(0.0, speed, p)
+        return ca.DM(self.state()) + speed * ca.DM([float(i == self.i_speed) for i in range(len(self.dae.x))])
 
     def z_at_rest(self, p: np.ndarray) -> np.ndarray:
         """The operating point at rest, continued from zero battery resistance or,

@@ -72,7 +72,7 @@ class Prober:
         p, start = ca.MX.sym("p", len(dae.p)), ca.MX.sym("continue_from", len(dae.p))
         free = ev.free_fn(p)
         rest = ca.DM(ev.state())
-        half = rest + 0.5 * free * ca.DM([float(i == ev.i_speed) for i in range(len(dae.x))])
+        half = ev.state_expr(0.5 * free, p)   # the others gripping, where clamps join bodies
         z_start = ca.DM.zeros(len(dae.z))
         for point in ev.continuation_points(start):  # as Evaluator.z_continued
             z_start = ev.z_solver()(z_start, rest, p * point)

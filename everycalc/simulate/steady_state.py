@@ -18,6 +18,7 @@ from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from .algebra import along_the_loop
 from .evaluate import Evaluator, NoOperatingPoint, quiet
+from .two_bodies import held_at_rest, slipping_current
 
 # Past these the state at rest is on a cap: the wheels slip by more than this of the
 # output's free speed, or the limit holds the terminal voltage this far under duty x bus
@@ -87,10 +88,15 @@ def steady_state(mech: Mechanism, *, p: np.ndarray | None = None, check: bool = 
         z_rest = ev.z_at_rest(p)
     except NoOperatingPoint as e:
         return SteadyState(free, nominal, adjusted, None, None, None, None, None, start_angle, [f"{e} at rest"])
-    stall = ev.at(ev.state(), p, z_rest)
-    by = _stall_cap(mech, ev, p, z_rest, stall)
+    accel_at_rest = ev.at(ev.state(), p, z_rest)["accel"]
+    # The stall figures are those of the body held at rest: no rotor inertia takes a share of
+    # the drive's effort there (two_bodies.held_at_rest; at rest itself where no motor has one).
+    stall, p_held, z_held = held_at_rest(ev, p, z_rest, lambda out: mech.traction and out["slip"] > SLIPPING)
+    by = _stall_cap(mech, ev, p_held, z_held, stall)
     notes = []
-    traction_current = stall["motor_current"] if by == "traction" else None
+    traction_current = None
+    if by == "traction":   # with the drive side a body, held, it spins at the speed where its effort is the cap
+        traction_current = slipping_current(ev, p, z_rest) if ev.gripping is not None else stall["motor_current"]
     if mech.traction and by == "current_limit":
         notes.append("traction never limits: the current limit keeps the drive under the traction limit")
     elif mech.traction and by == "motors":
@@ -98,13 +104,13 @@ def steady_state(mech: Mechanism, *, p: np.ndarray | None = None, check: bool = 
 
     loaded, loaded_current = None, None
     try:
-        loaded = running_speed(ev, p, free, stall["accel"], z_rest)
+        loaded = running_speed(ev, p, free, accel_at_rest, z_rest)
         if loaded is None:
             notes.append("the load keeps accelerating the mechanism: no running speed")
         elif loaded == 0.0:
             notes.append("the load is at or above the stall load: the mechanism does not move")
         else:
-            loaded_current = ev.at(ev.state(speed=loaded), p, guess=z_rest)["motor_current"]
+            loaded_current = ev.at(ev.state(speed=loaded, p=p), p, guess=z_rest)["motor_current"]
     except NoOperatingPoint as e:
         notes.append(f"no running speed: {e} before the load balances the drive")
     if ca.depends_on(mech.dae.odes, mech.dae.expr(mech.position)):
@@ -173,7 +179,7 @@ def loaded_point(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float
         # z from z at rest every time, never from the point before: past the free speed the
         # drive regenerates, and chained from there Newton lands on a steady state of the
         # wrong branch (a loaded speed 1.5x the free speed: tests/property, "wrong steady branch").
-        out = ev.at(ev.state(speed=v), p, guess=z_rest)
+        out = ev.at(ev.state(speed=v, p=p), p, guess=z_rest)
         return out["accel"], out["z"]
     lo, hi = 0.0, 1.5 * free
     for _ in range(60):
@@ -186,7 +192,7 @@ def loaded_point(ev: Evaluator, p: np.ndarray, free: float, accel_at_rest: float
     v, slope_fn = hi, _accel_slope(ev)  # a and z are the bracket's end's
     for _ in range(100):
         lo, hi = (v, hi) if a > 0 else (lo, v)
-        slope = float(np.array(slope_fn(ev.state(speed=v), z, p)).ravel()[0])
+        slope = float(np.array(slope_fn(ev.state(speed=v, p=p), z, p)).ravel()[0])
         newton = v - a / slope if slope < 0 else np.nan
         v_new = newton if lo <= newton <= hi else 0.5 * (lo + hi)
         if abs(v_new - v) <= 4e-15 * v:
@@ -206,6 +212,11 @@ def _accel_slope(ev: Evaluator) -> ca.Function:
     """(x, z, p) -> da/dv at the start position, z following v through 0 = alg."""
     if ev not in _SLOPES:
         dae = ev.dae
-        _SLOPES[ev] = ca.Function("accel_slope", [dae.xs, dae.zs, dae.ps],
-                                  [along_the_loop(dae, dae.odes[ev.i_speed], dae.xs)[:, ev.i_speed]])
+        slopes = along_the_loop(dae, dae.odes[ev.i_speed], dae.xs)
+        if ev.gripping is None:
+            slope = slopes[:, ev.i_speed]
+        else:   # the other bodies' speeds follow v through the gripping clamps: dx/dv, constant
+            v = ca.SX.sym("v")
+            slope = ca.mtimes(slopes, ca.jacobian(ev.gripping(0.0, v, dae.ps), v))
+        _SLOPES[ev] = ca.Function("accel_slope", [dae.xs, dae.zs, dae.ps], [slope])
     return _SLOPES[ev]

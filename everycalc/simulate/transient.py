@@ -38,6 +38,7 @@ from .idas.integrators import GRID, SIGMA0, Integrators, Run, Stopped, show
 from .idas.windows import windows
 from .start import Prober, first_horizon
 from .steady_state import running_speed
+from .two_bodies import wheel_speed_function
 
 Z_RESOLUTION = 1e3      # z scaled so that its absolute tolerance is this times its resolution
                         # (Prober._function): IDAS's consistency test at each start stops at 0.0033
@@ -78,6 +79,11 @@ class Transient:
     # Where the bus was under the roboRIO's brownout level (brownouts.py); with [brownout],
     # where the outputs were off (idas/events.py).
     brownouts: list[Brownout] = field(default_factory=list)
+    # With the drive side a body behind the traction clamp (two_bodies.py): the wheel's speed
+    # (the rim's, in the body's units) at the end, and the most it ran ahead of the body's
+    # speed (the slip speed) on the samples; None otherwise.
+    final_wheel_speed: float | None = None
+    peak_slip_speed: float | None = None
 
     def plotted_traces(self) -> dict[str, np.ndarray]:
         """The traces as a plot draws them: the samples, filled in where a straight line
@@ -87,7 +93,19 @@ class Transient:
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in ("time_to_target", "reached", "reason", "final_speed",
                                                 "peak_current", "peak_supply_current", "min_bus_voltage")
-                } | {"brownouts": [b.as_dict() for b in self.brownouts]}
+                } | ({} if self.final_wheel_speed is None else {"final_wheel_speed": self.final_wheel_speed,
+                                                                 "peak_slip_speed": self.peak_slip_speed}
+                     ) | {"brownouts": [b.as_dict() for b in self.brownouts]}
+
+    def with_wheel(self, wheel: ca.Function | None, X: np.ndarray, p) -> "Transient":
+        """This result with the wheel's speed trace and figures from the states X, where the
+        mechanism has a wheel of its own (two_bodies.wheel_speed_function)."""
+        if wheel is not None and X.shape[1]:
+            speeds = np.array(wheel.map(X.shape[1])(X, p)).ravel()
+            self.traces["wheel_speed"] = speeds
+            self.final_wheel_speed = float(speeds[-1])
+            self.peak_slip_speed = float(np.max(speeds - self.traces["speed"]))
+        return self
 
 
 class Simulator:
@@ -107,14 +125,17 @@ class Simulator:
         self.in_distance = mech.target.kind == "position" and not ca.depends_on(
             ca.vertcat(dae.odes, dae.algs), dae.x[self.ev.i_pos])
         self.probe = Prober(self.ev)
-        # Then every figure is a function of the speed alone (see peaks.extremes_in_speed).
-        self.figures_in_speed = self.in_distance and not ca.depends_on(self.ev.output_exprs, dae.x[self.ev.i_pos])
+        self.wheel = wheel_speed_function(mech)   # None but where the wheel is a body of its own
         # A run in time whose speed rises throughout visits each speed once: where the currents
         # and the bus depend on no state but the speed (an arm's gravity acts on its
         # acceleration alone), their peaks too are searched in speed, not refined in time.
         others = [x for i, x in enumerate(dae.x) if i != self.ev.i_speed]
         self.currents_of_speed = not others or not ca.depends_on(
             ca.vertcat(dae.algs, self.ev.output_exprs[FIGURE_ROWS]), ca.vertcat(*others))
+        # Then every figure is a function of the speed alone (see peaks.extremes_in_speed): not
+        # where another body's speed moves them (rotors behind a slipping clamp: two_bodies.py).
+        self.figures_in_speed = self.in_distance and self.currents_of_speed and not ca.depends_on(
+            self.ev.output_exprs, dae.x[self.ev.i_pos])
 
     @quiet
     def run(self, p: np.ndarray | None = None, check: bool = True) -> Transient:
@@ -159,7 +180,10 @@ class Simulator:
                 return self._result(run, ts, xs, zs, None, creeping)
         if mech.brownout is not None:  # modes switched at events: IDAS's windows (idas/events.py)
             return self._hybrid(run, x, start, horizon, t_char)
-        if self._compiled and self.currents_of_speed and not run.notes and horizon < native.STIFF * t_char:
+        # (Bodies joined by a clamp: their figures are no function of the target's speed alone, so
+        # the peaks are refined in time after the loop: _native.)
+        if (self._compiled and (self.currents_of_speed or ev.gripping is not None) and not run.notes
+                and horizon < native.STIFF * t_char):
             done = self._native(run, x, start, t_char)
             if done is not None:
                 self.compiled_last = True
@@ -259,6 +283,12 @@ class Simulator:
         if (code != 0 or not (np.all(np.diff(t) > 0) and np.all(np.diff(v) > -1e-9 * v.max()))
                 or not np.isfinite(Y).all() or Y[BUS].min() <= 0):
             return None
+        if not self.currents_of_speed:
+            # Two bodies (two_bodies.py): the peaks are refined in time around the samples, by IDAS
+            # between them (refine_extremes), not searched in speed; a limit holds, IDAS takes it all.
+            if self.probe.i_limit is not None:
+                return None
+            return self._result(run, [t], [X], [Z], float(t[-1]), None, known=(Z, Y))
         extremes = self._native_runs.extremes(run.p, run.start_rates[FIGURE_ROWS], float(t[-1]))
         if extremes is None:
             return None
@@ -286,7 +316,7 @@ class Simulator:
             notes.append(acted_note(self.mech.brownout, out.brownouts))
         return Transient(out.t_hit, reached, out.reason, float(X[ev.i_speed, -1]),
                          float(np.max(np.abs(Y[MOTOR]))), float(np.max(np.abs(Y[SUPPLY]))), float(np.min(Y[BUS])),
-                         traces, notes, None, out.brownouts)
+                         traces, notes, None, out.brownouts).with_wheel(self.wheel, X, run.p)
 
     def _in_distance(self, run: Run, x, start, horizon, ts, xs, zs) -> Transient:
         """From rest to the target with sigma = sqrt(s / target) as independent variable.
@@ -353,7 +383,8 @@ class Simulator:
         if run.out_of_work and not reached:
             # Cut short by the budget: the peaks and the lowest bus of the motion are still ahead
             # (a run stopped at rest would report the currents at rest as its peaks).
-            return Transient(None, False, reason, float(X[ev.i_speed, -1]), None, None, None, traces, notes)
+            return Transient(None, False, reason, float(X[ev.i_speed, -1]), None, None, None, traces,
+                             notes).with_wheel(self.wheel, X, run.p)
         if extremes is None or unphysical:
             extremes = [np.max(np.abs(Y[MOTOR])), np.max(np.abs(Y[SUPPLY])), -np.min(Y[BUS])]
         brownouts = under(run, t, X, Z[:, :len(t)], Y, lowest=-float(extremes[2]))
@@ -361,7 +392,7 @@ class Simulator:
             notes.append(brownout_note(brownouts))
         return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]),
                          float(extremes[0]), float(extremes[1]), -float(extremes[2]), traces, notes, dense,
-                         brownouts)
+                         brownouts).with_wheel(self.wheel, X, run.p)
 
 
 def _unphysical(t, X, Y) -> tuple[int, str | None]:

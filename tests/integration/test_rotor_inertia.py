@@ -251,13 +251,6 @@ def test_a_clamp_keeps_rotors_and_load_two_bodies_and_the_wheel_spins_ahead():
 
 
 @pytest.mark.engine_free
-def test_a_rotor_behind_a_template_clamp_is_refused_plainly(write_toml):
-    text = with_rotor((MODELS / "case_a_drivetrain.toml").read_text(), 1e-4)
-    with pytest.raises(EveryCalcError, match=r"rotor_inertia with \[traction\] makes the rotors and the load two"):
-        everycalc.load(write_toml(text)).dae
-
-
-@pytest.mark.engine_free
 def test_a_rate_of_a_variable_the_loop_determines_is_refused():
     # FrictionClampBetweenBodies with no rotor: its drive side's speed is algebraic.
     s = System("no rotor")
