@@ -145,3 +145,16 @@ def test_json_and_table_show_the_wheel(write_toml):
     json.dumps(out)
     plain = report.to_json(everycalc.solve(everycalc.load(MODELS / "case_a_drivetrain.toml")))
     assert "final_wheel_speed" not in plain["transient"] and "final_wheel_speed" not in plain["units"]
+
+
+def test_the_graph_file_inspect_prints_solves_to_the_same(write_toml, capsys):
+    from everycalc.cli import main
+    path = write_toml((MODELS / "case_a_drivetrain.toml").read_text().replace(
+        "[motor]\n", '[motor]\nrotor_inertia = "1e-4 kg*m^2"\n'), "template.toml")
+    assert main(["inspect", str(path), "--graph"]) == 0
+    graph = everycalc.load(write_toml(capsys.readouterr().out, "graph.toml"))
+    assert type(graph.system.components["traction"]).__name__ == "FrictionClampBetweenBodies"
+    a, b = everycalc.solve(everycalc.load(path)), everycalc.solve(graph)
+    assert b.transient.time_to_target == pytest.approx(a.transient.time_to_target, rel=1e-12)
+    assert b.transient.final_wheel_speed == pytest.approx(a.transient.final_wheel_speed, rel=1e-12)
+    assert b.steady_state.stall_load == pytest.approx(a.steady_state.stall_load, rel=1e-12)
