@@ -9,6 +9,7 @@ from .subsystem import Subsystem
 from .friction import Friction, RotaryFriction
 from .rotational import (ArmGravity, ConstantTorque, FrictionClamp, FrictionClampBetweenBodies, Gearbox, Inertia,
                          LossyGearbox)
+from .slip import SlipLatchClamp, SlipLatchClampBetweenBodies
 from .translational import ConstantForce, Mass, Spring, Wheel
 
 __all__ = [
@@ -17,7 +18,7 @@ __all__ = [
     "LimitedController", "SupplyLimitedController", "StatorSupplyLimitedController",
     "SmartLimitedController", "SmartSupplyLimitedController",
     "ArmGravity", "ConstantTorque", "FrictionClamp", "FrictionClampBetweenBodies", "Gearbox", "Inertia",
-    "LossyGearbox", "Friction", "RotaryFriction",
+    "LossyGearbox", "Friction", "RotaryFriction", "SlipLatchClamp", "SlipLatchClampBetweenBodies",
     "ConstantForce", "Mass", "Spring", "Wheel",
     "ExternalForce", "ExternalTorque",
 ]

@@ -10,7 +10,7 @@ from ..dae import Dae
 from ..errors import EveryCalcError
 from ..system import System
 from ..toml_file import read_toml
-from . import brownout, graph_file, parts, templates
+from . import brownout, graph_file, parts, slip, templates
 from .roles import Body, Roles, Target, find_roles
 
 
@@ -38,8 +38,8 @@ class Mechanism:
     source: tuple | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
-        if not self.automata and self.brownout is not None:
-            self.automata = brownout.automata(self.brownout, self.roles)
+        if not self.automata:   # a brownout's, then each slip latch's (mechanism/slip.py)
+            self.automata = brownout.automata(self.brownout, self.roles) + slip.automata(self.system)
 
     @classmethod
     def of_system(cls, system: System, targets: list[Target], **fields) -> "Mechanism":

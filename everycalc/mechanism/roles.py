@@ -166,7 +166,7 @@ def _body(system: System, nodes, target: Target) -> Body:
     speed_at = mot.free_speed
     clamp = clamp_speed = None
     for comp, forward in steps:
-        if isinstance(comp, c.FrictionClamp) and clamp is None:
+        if isinstance(comp, (c.FrictionClamp, c.SlipLatchClamp, c.SlipLatchClampBetweenBodies)) and clamp is None:
             clamp, clamp_speed = comp.name, speed_at
         ratio = comp.speed_ratio()
         speed_at = speed_at * ratio if forward else speed_at / ratio

@@ -18,6 +18,7 @@ from ..system import System
 from ..units import SI, finite, no_unit, to_si
 from ..components import modes
 from . import brownout
+from .traction import output_inertia as _output_inertia, required as _required, traction as _traction
 from .roles import Target
 
 TARGET = Bounds(1e-10, 1e5)
@@ -59,6 +60,10 @@ SCHEMA = {
     "arm": {"mass": ("mass", c.ArmGravity.mass.bounds), "cg_distance": ("length", c.ArmGravity.cg_distance.bounds),
             "start_angle": ("angle", c.ArmGravity.start_angle.bounds)},
     "traction": {"friction_coefficient": ("dimensionless", c.FrictionClamp.friction_coefficient.bounds),
+                 # the slip latch (components/slip.py): static and kinetic, in place of friction_coefficient
+                 "static_friction_coefficient": ("dimensionless", c.SlipLatchClamp.static_friction_coefficient.bounds),
+                 "kinetic_friction_coefficient": ("dimensionless",
+                                                  c.SlipLatchClamp.kinetic_friction_coefficient.bounds),
                  "normal_force": ("force", c.FrictionClamp.normal_force.bounds),
                  "radius": ("length", c.FrictionClamp.radius.bounds),
                  # with motor.rotor_inertia only: how long a slip's end takes (FrictionClampBetweenBodies)
@@ -154,13 +159,6 @@ def _stages(key: str, value) -> float:
     return math.prod(driven / driving for driving, driven in zip(teeth[::2], teeth[1::2]))
 
 
-def _required(spec, section, key):
-    """A value the builder needs: present (its range was checked as it was read)."""
-    if key not in spec[section]:
-        raise EveryCalcError(f"[{section}] needs {key}.")
-    return spec[section][key]
-
-
 def _drive_train(spec: dict, s: System):
     """Battery, controller, motors and gearbox: common to every mechanism."""
     m = spec["motor"]
@@ -200,16 +198,6 @@ def _drive_train(spec: dict, s: System):
     s.connect(ctl_c.out_n, mot.n)
     s.connect(mot.flange, gb.flange_a)
     return mot, gb
-
-
-def _output_inertia(spec: dict) -> float:
-    """The load's inertia at the gearbox's output, as written (a numerical scale only: any
-    value > 0 gives the same solution, and this one makes the holding law linear)."""
-    ld, arm, d = spec["load"], spec["arm"] or spec["load"], spec["drive"]
-    if spec[""]["kind"] == "linear":
-        radius = d.get("radius", d.get("diameter", 2.0) / 2)
-        return ld.get("mass", 1.0) * radius**2
-    return ld.get("inertia", arm.get("mass", 1.0) * arm.get("cg_distance", 1.0) ** 2)
 
 
 def _friction(spec: dict, s: System, body, kind: str):
@@ -263,45 +251,6 @@ def _controller(ctl: dict, duty, mot, figures: dict, neutral: str | None = None)
     if stator is not None:
         return mode(c.CurrentLimitedController)("controller", **common, **scale, current_limit=stator)
     return mode(c.MotorController)("controller", **common)
-
-
-def _traction(spec: dict, s: System, mot, gb, radius, weight=None):
-    """Insert the friction clamp after the gearbox when [traction] is given.
-
-    The normal force defaults to ``weight``, an expression of the body's
-    parameters, so a sweep over the mass moves the traction limit with it."""
-    t = spec["traction"]
-    flange = gb.flange_b
-    if not t:
-        return flange, False
-    if isinstance(gb, c.LossyGearbox):
-        raise EveryCalcError("gearbox.back_efficiency with [traction]: the gearbox's holding band needs its "
-                             "output's acceleration, which a slipping clamp leaves free; leave out one of them.")
-    mu = _required(spec, "traction", "friction_coefficient")
-    if "normal_force" not in t and weight is None:
-        raise EveryCalcError("[traction] needs normal_force.")
-    normal = t.get("normal_force", weight)
-    if mot.has_rotor:
-        # The rotors and the load are two bodies joined by the clamp: the wheel spins ahead of
-        # the ground while it slips.  k*T = the two sides' reduced inertia at the clamp makes the
-        # law linear in its torque (any k > 0 gives the same solution: FrictionClampBetweenBodies).
-        # (the law departs from Coulomb's exact switch by O(T^2) after a grip: docs/architecture.md)
-        grip = t.get("grip_time", c.FrictionClampBetweenBodies.grip_time.default)
-        pv, gv = mot.param_values, gb.param_values
-        rotors = pv["count"] * pv["rotor_inertia"] * gv["ratio"] ** 2 * gv["efficiency"]
-        load = _output_inertia(spec)
-        clamp = s.add(c.FrictionClampBetweenBodies("traction", friction_coefficient=mu, normal_force=normal,
-                                                   radius=radius, grip_time=grip,
-                                                   slope_scale=rotors * load / (rotors + load) / grip))
-    else:
-        if "grip_time" in t:
-            raise EveryCalcError("traction.grip_time applies where the motors have a rotor inertia (the clamp then "
-                                 "joins two bodies); give motor.rotor_inertia or leave grip_time out.")
-        slope = mot.count * gb.ratio**2 * gb.efficiency * mot.stall_torque / mot.free_speed
-        clamp = s.add(c.FrictionClamp("traction", friction_coefficient=mu, normal_force=normal, radius=radius,
-                                      slope_scale=slope))
-    s.connect(flange, clamp.flange_a)
-    return clamp.flange_b, True
 
 
 def _target(spec: dict, allowed: tuple[str, ...], kind: str) -> Target:

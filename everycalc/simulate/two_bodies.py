@@ -23,8 +23,9 @@ from .. import components as c
 
 
 def clamps_between_bodies(mech) -> list[str]:
-    """The FrictionClampBetweenBodies of the mechanism, by name."""
-    return [n for n, comp in mech.system.components.items() if isinstance(comp, c.FrictionClampBetweenBodies)]
+    """The FrictionClampBetweenBodies (and latched ones: components/slip.py) of the mechanism, by name."""
+    return [n for n, comp in mech.system.components.items()
+            if isinstance(comp, (c.FrictionClampBetweenBodies, c.SlipLatchClampBetweenBodies))]
 
 
 def slip_speed(dae, clamp: str) -> ca.SX:
