@@ -167,6 +167,7 @@ def table(result: Result) -> str:
         ("peak current per motor", _fmt(tr.peak_current, "A", "A")),
         ("peak supply current (battery)", _fmt(tr.peak_supply_current, "A", "A")),
         ("minimum bus voltage", _fmt(tr.min_bus_voltage, "V", "V")),
+        *([("wheel slipped", slip_row(tr.slip))] if tr.slip is not None else []),
         *([("brownouts (outputs off)" if m.brownout is not None else "bus under 6.75 V (roboRIO 2)",
             brownout_row(tr.brownouts))] if tr.brownouts else []),
     ]
@@ -176,6 +177,17 @@ def table(result: Result) -> str:
         lines.append(k if v is None else f"  {k:<{width}}{v}")
     lines += [f"  note: {n}" for n in notes(result)]
     return "\n".join(lines)
+
+
+def slip_row(slip) -> str:
+    """The slip intervals in a table cell (the first and the last of many); "never" where it gripped."""
+    def one(iv):
+        return f"{iv[0]:.4g} s to {f'{iv[1]:.4g} s' if iv[1] is not None else 'the end'}"
+    if not slip:
+        return "never"
+    if len(slip) <= 2:
+        return ", ".join(one(iv) for iv in slip)
+    return f"{len(slip)} times: the first {one(slip[0])}, the last {one(slip[-1])}"
 
 
 def brownout_row(brownouts) -> str:

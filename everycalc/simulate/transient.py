@@ -84,6 +84,9 @@ class Transient:
     # speed (the slip speed) on the samples; None otherwise.
     final_wheel_speed: float | None = None
     peak_slip_speed: float | None = None
+    # With a slip latch (static and kinetic friction: mechanism/slip.py): the intervals
+    # [start, end] the wheel slipped (end None: still slipping at the end); None without one.
+    slip: list | None = None
 
     def plotted_traces(self) -> dict[str, np.ndarray]:
         """The traces as a plot draws them: the samples, filled in where a straight line
@@ -95,7 +98,9 @@ class Transient:
                                                 "peak_current", "peak_supply_current", "min_bus_voltage")
                 } | ({} if self.final_wheel_speed is None else {"final_wheel_speed": self.final_wheel_speed,
                                                                  "peak_slip_speed": self.peak_slip_speed}
-                     ) | {"brownouts": [b.as_dict() for b in self.brownouts]}
+                     ) | {"brownouts": [b.as_dict() for b in self.brownouts]
+                          } | ({} if self.slip is None else {"slip": [[float(a), None if b is None else float(b)]
+                                                                      for a, b in self.slip]})
 
     def with_wheel(self, wheel: ca.Function | None, X: np.ndarray, p) -> "Transient":
         """This result with the wheel's speed trace and figures from the states X, where the
