@@ -47,3 +47,13 @@ def automata(system) -> tuple:
                 "caught_down": lambda dae, n=n: _speeds(dae, n)},
             report=("slip", "slip_back")))
     return tuple(out)
+
+
+def slip_intervals(mech, switches) -> list | None:
+    """The intervals [start, end] any slip latch of ``mech`` slipped (hybrid.intervals of its
+    switches, in time order; end None: still slipping at the end); None without a latch."""
+    from ..hybrid import intervals
+    latches = [(a, automaton) for a, automaton in enumerate(mech.automata) if automaton.name == "slip"]
+    if not latches:
+        return None
+    return sorted((iv for a, automaton in latches for iv in intervals(switches, a, automaton)), key=lambda iv: iv[0])
