@@ -130,6 +130,10 @@ class SeveralSimulator:
         if mech.brownout is not None:
             raise EveryCalcError("[brownout] acts in a run of one target so far; a file with several targets "
                                  "notes where its bus falls under 6.75 V without it: remove [brownout].")
+        latch = next((a.parameters[0].rsplit(".", 1)[0] for a in mech.automata if a.name == "slip"), None)
+        if latch is not None:   # its automaton is run by the one-target engine only (idas/events.py)
+            raise EveryCalcError(f"{latch}: a slip latch (static and kinetic friction) acts in a run of one target "
+                                 f"so far; give one friction coefficient (a FrictionClamp) with several targets.")
         self.mech, self.dae = mech, mech.dae
         starts = continuation_starts(mech)
         # By the file's [targets.NAME]; a target built without a name, by its variable.

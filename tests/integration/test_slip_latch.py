@@ -141,3 +141,14 @@ def test_bad_coefficients_are_one_line_and_exit_2(write_toml, capsys, section, m
     assert main(["solve", str(path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+def test_a_graph_file_with_the_latch_solves_as_the_template(write_toml, capsys):
+    from everycalc.cli import main
+    path = latched(write_toml, ROTOR)
+    assert main(["inspect", str(path), "--graph"]) == 0
+    graph = everycalc.load(write_toml(capsys.readouterr().out, "graph.toml"))
+    assert type(graph.system.components["traction"]).__name__ == "SlipLatchClampBetweenBodies"
+    a, b = everycalc.solve(everycalc.load(path)).transient, everycalc.solve(graph).transient
+    assert b.time_to_target == pytest.approx(a.time_to_target, rel=1e-12)
+    assert b.slip[0][1] == pytest.approx(a.slip[0][1], rel=1e-12)

@@ -63,7 +63,7 @@ def batch_applies(sim) -> bool:
     """Whether the single solve of ``sim`` (a Simulator) takes the compiled loop for an
     ordinary run: then a sweep's points may go through it many at a time."""
     return (loop.enabled() and sim.currents_of_speed and sim.integrators.opts["reltol"] >= loop.RTOL
-            and sim.mech.brownout is None)  # [brownout]'s events are IDAS's (idas/events.py)
+            and not sim.mech.automata)  # modes switched at events ([brownout], a slip latch) are IDAS's (idas/events.py)
 
 
 class BatchRuns:
