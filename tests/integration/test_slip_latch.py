@@ -152,3 +152,15 @@ def test_a_graph_file_with_the_latch_solves_as_the_template(write_toml, capsys):
     a, b = everycalc.solve(everycalc.load(path)).transient, everycalc.solve(graph).transient
     assert b.time_to_target == pytest.approx(a.time_to_target, rel=1e-12)
     assert b.slip[0][1] == pytest.approx(a.slip[0][1], rel=1e-12)
+
+
+@pytest.mark.engine_free
+def test_several_targets_refuse_a_latch_in_one_line(write_toml, capsys):
+    from everycalc.cli import main
+    text = (MODELS / "robot.toml").read_text().replace(
+        'type = "FrictionClamp"', 'type = "SlipLatchClamp"').replace(
+        "friction_coefficient = 1.1", "static_friction_coefficient = 1.1\nkinetic_friction_coefficient = 0.9")
+    path = write_toml(text, "robot_latch.toml")
+    assert main(["solve", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "a slip latch (static and kinetic friction) acts in a run of one target" in err
