@@ -134,6 +134,10 @@ class SeveralSimulator:
             raise EveryCalcError("a lower supply limit (supply_current_lower_limit) acts in a run of one target so "
                                  "far; in a file with several targets remove supply_current_lower_limit and "
                                  "supply_current_lower_time.")
+        latch = next((a.parameters[0].rsplit(".", 1)[0] for a in mech.automata if a.name == "slip"), None)
+        if latch is not None:   # its automaton is run by the one-target engine only (idas/events.py)
+            raise EveryCalcError(f"{latch}: a slip latch (static and kinetic friction) acts in a run of one target "
+                                 f"so far; give one friction coefficient (a FrictionClamp) with several targets.")
         self.mech, self.dae = mech, mech.dae
         starts = continuation_starts(mech)
         # By the file's [targets.NAME]; a target built without a name, by its variable.

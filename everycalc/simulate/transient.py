@@ -28,6 +28,7 @@ import casadi as ca
 import numpy as np
 
 from ..mechanism import Mechanism
+from ..mechanism.slip import slip_intervals
 from .brownouts import Brownout, acted, acted_note, note as brownout_note, under
 from .compiled import loop as native
 from .compiled.hybrid_run import hybrid_transient
@@ -37,8 +38,11 @@ from .extremes.peaks import extremes_in_speed, refine_extremes
 from .idas.events import hybrid
 from .idas.integrators import GRID, SIGMA0, Integrators, Run, Stopped, show
 from .idas.windows import windows
+from .run_checks import (BLURRED, SENSITIVE, UNRESOLVED, _blurred, _conditioning,  # noqa: F401 (batch reads them here)
+                         _first_order_time, _unphysical)
 from .start import Prober, first_horizon
 from .steady_state import running_speed
+from .two_bodies import wheel_speed_function
 
 Z_RESOLUTION = 1e3      # z scaled so that its absolute tolerance is this times its resolution
                         # (Prober._function): IDAS's consistency test at each start stops at 0.0033
@@ -48,8 +52,6 @@ CREEP = 1e-7           # a running speed under this fraction of the free speed: 
 HAIR = 1e4              # a net acceleration at rest within this many times its rounding: see HAIR_NOTE
 HAIR_NOTE = ("at rest the drive exceeds the load by only {margin:.3g} times the rounding error of the forces: "
              "the start of the motion, and every figure after it, hang on the last digits of the model's figures")
-BLURRED, UNRESOLVED = 1e-8, 1e-3  # an unknown resolved only to this of its size: a note; not followed
-SENSITIVE = 100         # d(ln time)/d(ln target) above which a result says the time is sensitive
 
 
 @dataclass
@@ -81,6 +83,14 @@ class Transient:
     brownouts: list[Brownout] = field(default_factory=list)
     # A run with modes (mech.automata): its switches in time order (hybrid.Switch).
     switches: list = field(default_factory=list, repr=False)
+    # With the drive side a body behind the traction clamp (two_bodies.py): the wheel's speed
+    # (the rim's, in the body's units) at the end, and the most it ran ahead of the body's
+    # speed (the slip speed) on the samples; None otherwise.
+    final_wheel_speed: float | None = None
+    peak_slip_speed: float | None = None
+    # With a slip latch (static and kinetic friction: mechanism/slip.py): the intervals
+    # [start, end] the wheel slipped (end None: still slipping at the end); None without one.
+    slip: list | None = None
 
     def plotted_traces(self) -> dict[str, np.ndarray]:
         """The traces as a plot draws them: the samples, filled in where a straight line
@@ -90,7 +100,21 @@ class Transient:
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in ("time_to_target", "reached", "reason", "final_speed",
                                                 "peak_current", "peak_supply_current", "min_bus_voltage")
-                } | {"brownouts": [b.as_dict() for b in self.brownouts]}
+                } | ({} if self.final_wheel_speed is None else {"final_wheel_speed": self.final_wheel_speed,
+                                                                 "peak_slip_speed": self.peak_slip_speed}
+                     ) | {"brownouts": [b.as_dict() for b in self.brownouts]
+                          } | ({} if self.slip is None else {"slip": [[float(a), None if b is None else float(b)]
+                                                                      for a, b in self.slip]})
+
+    def with_wheel(self, wheel: ca.Function | None, X: np.ndarray, p) -> "Transient":
+        """This result with the wheel's speed trace and figures from the states X, where the
+        mechanism has a wheel of its own (two_bodies.wheel_speed_function)."""
+        if wheel is not None and X.shape[1]:
+            speeds = np.array(wheel.map(X.shape[1])(X, p)).ravel()
+            self.traces["wheel_speed"] = speeds
+            self.final_wheel_speed = float(speeds[-1])
+            self.peak_slip_speed = float(np.max(speeds - self.traces["speed"]))
+        return self
 
 
 class Simulator:
@@ -110,14 +134,17 @@ class Simulator:
         self.in_distance = mech.target.kind == "position" and not ca.depends_on(
             ca.vertcat(dae.odes, dae.algs), dae.x[self.ev.i_pos])
         self.probe = Prober(self.ev)
-        # Then every figure is a function of the speed alone (see peaks.extremes_in_speed).
-        self.figures_in_speed = self.in_distance and not ca.depends_on(self.ev.output_exprs, dae.x[self.ev.i_pos])
+        self.wheel = wheel_speed_function(mech)   # None but where the wheel is a body of its own
         # A run in time whose speed rises throughout visits each speed once: where the currents
         # and the bus depend on no state but the speed (an arm's gravity acts on its
         # acceleration alone), their peaks too are searched in speed, not refined in time.
         others = [x for i, x in enumerate(dae.x) if i != self.ev.i_speed]
         self.currents_of_speed = not others or not ca.depends_on(
             ca.vertcat(dae.algs, self.ev.output_exprs[FIGURE_ROWS]), ca.vertcat(*others))
+        # Then every figure is a function of the speed alone (see peaks.extremes_in_speed): not
+        # where another body's speed moves them (rotors behind a slipping clamp: two_bodies.py).
+        self.figures_in_speed = self.in_distance and self.currents_of_speed and not ca.depends_on(
+            self.ev.output_exprs, dae.x[self.ev.i_pos])
 
     @quiet
     def run(self, p: np.ndarray | None = None, check: bool = True) -> Transient:
@@ -164,10 +191,15 @@ class Simulator:
             done = hybrid_transient(self, run, x, start, t_char)  # loop's (compiled/hybrid_run.py), else IDAS's
             if done is not None:
                 self.compiled_last = True
-                return Transient(**done)
+                states = done.pop("states")
+                return Transient(**done, slip=slip_intervals(mech, done["switches"])).with_wheel(self.wheel, states,
+                                                                                                 run.p)
         if mech.automata:  # modes switched at events: IDAS's windows (idas/events.py)
             return self._hybrid(run, x, start, horizon, t_char)
-        if self._compiled and self.currents_of_speed and not run.notes and horizon < native.STIFF * t_char:
+        # (Bodies joined by a clamp: their figures are no function of the target's speed alone, so
+        # the peaks are refined in time after the loop: _native.)
+        if (self._compiled and (self.currents_of_speed or ev.gripping is not None) and not run.notes
+                and horizon < native.STIFF * t_char):
             done = self._native(run, x, start, t_char)
             if done is not None:
                 self.compiled_last = True
@@ -267,6 +299,12 @@ class Simulator:
         if (code != 0 or not (np.all(np.diff(t) > 0) and np.all(np.diff(v) > -1e-9 * v.max()))
                 or not np.isfinite(Y).all() or Y[BUS].min() <= 0):
             return None
+        if not self.currents_of_speed:
+            # Two bodies (two_bodies.py): the peaks are refined in time around the samples, by IDAS
+            # between them (refine_extremes), not searched in speed; a limit holds, IDAS takes it all.
+            if self.probe.i_limit is not None:
+                return None
+            return self._result(run, [t], [X], [Z], float(t[-1]), None, known=(Z, Y))
         extremes = self._native_runs.extremes(run.p, run.start_rates[FIGURE_ROWS], float(t[-1]))
         if extremes is None:
             return None
@@ -295,7 +333,8 @@ class Simulator:
             notes.append(acted_note(self.mech.brownout, brownouts))
         return Transient(out.t_hit, reached, out.reason, float(X[ev.i_speed, -1]),
                          float(np.max(np.abs(Y[MOTOR]))), float(np.max(np.abs(Y[SUPPLY]))), float(np.min(Y[BUS])),
-                         traces, notes, None, brownouts, out.switches)
+                         traces, notes, None, brownouts, out.switches,
+                         slip=slip_intervals(self.mech, out.switches)).with_wheel(self.wheel, X, run.p)
 
     def _in_distance(self, run: Run, x, start, horizon, ts, xs, zs) -> Transient:
         """From rest to the target with sigma = sqrt(s / target) as independent variable.
@@ -362,7 +401,8 @@ class Simulator:
         if run.out_of_work and not reached:
             # Cut short by the budget: the peaks and the lowest bus of the motion are still ahead
             # (a run stopped at rest would report the currents at rest as its peaks).
-            return Transient(None, False, reason, float(X[ev.i_speed, -1]), None, None, None, traces, notes)
+            return Transient(None, False, reason, float(X[ev.i_speed, -1]), None, None, None, traces,
+                             notes).with_wheel(self.wheel, X, run.p)
         if extremes is None or unphysical:
             extremes = [np.max(np.abs(Y[MOTOR])), np.max(np.abs(Y[SUPPLY])), -np.min(Y[BUS])]
         brownouts = under(run, t, X, Z[:, :len(t)], Y, lowest=-float(extremes[2]))
@@ -370,65 +410,7 @@ class Simulator:
             notes.append(brownout_note(brownouts))
         return Transient(t_hit, reached, reason, float(X[ev.i_speed, -1]),
                          float(extremes[0]), float(extremes[1]), -float(extremes[2]), traces, notes, dense,
-                         brownouts)
-
-
-def _unphysical(t, X, Y) -> tuple[int, str | None]:
-    """The first sample no solution of the model can have, and why: figures that are
-    not finite, a bus at or below zero volts (the spurious root of the controller's
-    power balance, v_bus * i_bus = v_out * i_out, when regenerating)."""
-    if np.isfinite(X).all() and np.isfinite(Y).all() and Y[BUS].min() > 0:  # every solve: the quick test first
-        return len(t), None
-    bad = np.flatnonzero(~np.all(np.isfinite(np.vstack([X, Y])), axis=0) | (Y[BUS] <= 0))
-    if bad[0] == 0:
-        return 0, "the model has no finite state at rest with these figures"
-    return int(bad[0]), (f"the integrator left the model's physical states at t = {t[bad[0]]:.6g} s (bus voltage "
-                   f"{Y[4, bad[0]]:.4g} V): the solver cannot follow this model there")
-
-
-def _blurred(dae, start) -> tuple[float, str] | None:
-    """The algebraic unknown rounding resolves worst, relative to its size at rest, and its
-    name, if past BLURRED (the resolution is a first-order bound: rounding.py)."""
-    if not start.z.size:
-        return None
-    size = np.abs(start.z)
-    # This runs every solve: no errstate.  A zero size (nothing to blur) counts 0, and so
-    # does a size that is not finite (a broken state, which the run's checks report).
-    rel = np.divide(start.resolution, size, out=np.zeros(len(size)), where=(size > 0) & np.isfinite(size))
-    if not np.nanmax(rel) > BLURRED:
-        return None
-    j = int(np.nanargmax(rel))
-    return float(rel[j]), dae.z_names[j]
-
-
-def _first_order_time(target: float, v_run: float, tau: float) -> float:
-    """The time a first-order approach to v_run (time constant tau) from rest takes to
-    cover ``target``: x(t) = v_run (t - tau (1 - exp(-t/tau))), by bisection; for t << tau
-    the bracket is summed as its series (u^2/2 - u^3/6 ...), which the difference loses."""
-    def x(t):
-        u = t / tau
-        bracket = sum((-u) ** k / math.factorial(k) for k in range(2, 14)) if u < 1e-2 else u + math.expm1(-u)
-        return v_run * tau * bracket
-    lo, hi = 0.0, target / v_run + tau + math.sqrt(2 * target * tau / v_run)
-    while hi - lo > 1e-12 * hi:
-        mid = (lo + hi) / 2
-        lo, hi = (mid, hi) if x(mid) < target else (lo, mid)
-    return (lo + hi) / 2
-
-
-def _conditioning(mech: Mechanism, t_hit: float, rate: float) -> list[str]:
-    """A target the motion only creeps up to (just below a peak, or the speed it
-    settles at) makes the time ill-conditioned: d(ln t)/d(ln target) =
-    target / (rate * t).  Past SENSITIVE, say so: the figure moves with any change
-    in the model (and carries kappa times the integrator's relative error)."""
-    target = mech.target
-    kappa = target.value / (rate * t_hit) if rate > 0 and t_hit > 0 else np.inf
-    if kappa <= SENSITIVE:
-        return []
-    rate_shown = show(mech, rate, "speed") + ("" if target.kind == "position" else " per s")
-    return [f"the {target.key} only creeps up to the target ({rate_shown} there): the time is "
-            f"ill-conditioned, d(ln time)/d(ln target) = {kappa:.3g}, so it carries that many times "
-            "any relative error in the model's figures"]
+                         brownouts).with_wheel(self.wheel, X, run.p)
 
 
 def time_to_target(mech: Mechanism, p: np.ndarray | None = None, **tolerances) -> Transient:

@@ -113,4 +113,5 @@ def hybrid_transient(sim, run, x, start, t_char) -> dict | None:
             "reason": None if reached else stuck_reason(mech, brownouts, switches),
             "final_speed": float(X[ev.i_speed, -1]), "peak_current": float(np.max(np.abs(Y[MOTOR]))),
             "peak_supply_current": float(np.max(np.abs(Y[SUPPLY]))), "min_bus_voltage": float(np.min(Y[BUS])),
-            "traces": traces, "notes": notes, "brownouts": brownouts, "switches": switches}
+            "traces": traces, "notes": notes, "brownouts": brownouts, "switches": switches,
+            "states": X}
