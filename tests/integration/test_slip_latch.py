@@ -1,6 +1,6 @@
 """Wheel slip with static and kinetic friction (issue 17 item 4): the slip latch
-(components/slip.py, mechanism/slip.py) run by IDAS's automata, against closed forms and a
-scipy model written out here.
+(components/slip.py, mechanism/slip.py), an automaton run by the compiled loop and by IDAS
+(both_paths), against closed forms and a scipy model written out here.
 
 Case A's drive (two of the seed's CIMs, 13.97:1, 4 in wheels, 154 lb) with mu_s = 1.1 and
 mu_k = 0.9, no battery resistance and no limit, so the drive's force at the ground speed v is
@@ -69,7 +69,7 @@ def two_bodies():
     return t_grip, one.t_events[0][0], one.y_events[0][0][1], slip.sol
 
 
-def test_a_massless_drive_slips_from_the_start_and_grips_at_mu_k(write_toml):
+def test_a_massless_drive_slips_from_the_start_and_grips_at_mu_k(write_toml, both_paths):
     t1, t_ref, v_ref = two_phases()
     assert A > MU_S * MASS * G0 and 0.1 < t1 < 0.12
     res = everycalc.solve(everycalc.load(latched(write_toml)))
@@ -84,7 +84,7 @@ def test_a_massless_drive_slips_from_the_start_and_grips_at_mu_k(write_toml):
     assert res.steady_state.stall_load_by == "traction"
 
 
-def test_rotors_slip_at_mu_k_until_the_speeds_meet(write_toml):
+def test_rotors_slip_at_mu_k_until_the_speeds_meet(write_toml, both_paths):
     t_grip, t_ref, v_ref, slip = two_bodies()
     res = everycalc.solve(everycalc.load(latched(write_toml, ROTOR)))
     tr = res.transient
