@@ -14,7 +14,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..simulate.evaluate import NO_LIMIT_FACTOR
+from ..simulate.evaluate import NO_LIMIT_FACTOR, starting_guess
 from .interface import Interface
 
 GENERATED = "model_functions"
@@ -71,6 +71,13 @@ def loop_indices(iface: Interface) -> tuple[list[int], list[int]]:
     return [i for i in resistances if i >= 0], [i for i in limits if i >= 0]
 
 
+def bus_guesses(iface: Interface) -> tuple[list[int], list[int]]:
+    """The z index of each bus voltage among z and the p index of its battery's EMF, where
+    model.c's continuation starts it (evaluate.starting_guess, the Python side's)."""
+    rows, cols = starting_guess(iface.mech).nonzero()
+    return [int(r) for r in rows], [int(c) for c in cols]
+
+
 def no_limit_factor(iface: Interface) -> float:
     """The factor the Python side's continuation without the current limits multiplies them
     by (evaluate.NO_LIMIT_FACTOR), so model.c's continuation is the same; 1 (unused:
@@ -89,6 +96,7 @@ def config_header(iface: Interface, model_identifier: str, token: str) -> str:
     template = (source_files() / "templates" / "config.h.in").read_text()
     p_units = [dae.units.get(n, "1") for n in dae.p_names]
     resistances, limits = loop_indices(iface)
+    bus_z, bus_emf = bus_guesses(iface)
     return string.Template(template).substitute(
         model_name=iface.mech.name.replace("*/", "* /"),
         model_identifier=model_identifier, token=token,
@@ -97,6 +105,7 @@ def config_header(iface: Interface, model_identifier: str, token: str) -> str:
         p_index=_c_indices(iface.parameter_indices()),
         n_resistances=len(resistances), i_resistances=_c_indices(resistances),
         n_limits=len(limits), i_limits=_c_indices(limits), no_limit_factor=_c_double(no_limit_factor(iface)),
+        n_bus_guess=len(bus_z), i_bus_z=_c_indices(bus_z), i_bus_emf=_c_indices(bus_emf),
         x_start=_c_list(map(float, dae.x0)), x_nominal=_c_list(map(float, iface.x_nominal)),
         p_start=_c_list(map(float, dae.p_values)),
         p_lo=_c_list([_c_double(b[0]) for b in iface.p_bounds], str),

@@ -83,6 +83,26 @@ def continuation_starts(mech: Mechanism) -> list[np.ndarray]:
     return starts
 
 
+def starting_guess(mech: Mechanism) -> np.ndarray:
+    """z where every continuation starts, as a matrix S with z = S @ p: zero, except each bus
+    voltage that flattening kept as an unknown (two separate circuits leave each controller's
+    v_bus so), which starts at its battery's EMF.  That is the bus at zero resistance, where
+    the continuation starts; at 0 V instead, the controller's supply current v_out*i_out/v_bus
+    divides by zero and Newton fails at its first step.  Every engine starts from here: the
+    Python continuation, the start's probe (start.py) and the FMU's C (fmu/codegen.py writes
+    these pairs into config.h)."""
+    dae = mech.dae
+    z_names, p_names = dae.z_names, dae.p_names
+    guess = np.zeros((len(z_names), len(p_names)))
+    for supply in mech.roles.supplies:
+        buses = [supply.bus] + [c.bus for c in mech.roles.controllers if c.supply == supply.component]
+        for name in buses:
+            bus = dae.expr(name)
+            if bus.is_symbolic() and bus.name() in z_names:
+                guess[z_names.index(bus.name()), p_names.index(supply.emf)] = 1.0
+    return guess
+
+
 # slip: of a traction clamp, relative to the free speed at the gearbox output
 OUTPUTS = ("accel", "effort", "motor_current", "supply_current", "bus_voltage", "slip")
 # The three figures a run reports the extremes of, in this order everywhere (the peak
@@ -104,6 +124,7 @@ class Evaluator:
         self.i_pos = dae.x_names.index(mech.position)
         self.i_speed = dae.x_names.index(mech.speed)
         self.continuations = continuation_starts(mech)
+        self.guess = starting_guess(mech)
 
     @cached_property
     def free_fn(self) -> ca.Function:
@@ -172,11 +193,11 @@ class Evaluator:
 
         Each goes from its start to p through the start with zero battery
         resistance: there the bus is the battery's EMF and the loop is all but
-        linear, so Newton converges from z = 0 even at speed, where it may not
+        linear, so Newton converges from z = 0 (each bus at its EMF: starting_guess) even at speed, where it may not
         with the resistance in (a brownout found mid-run)."""
         for start in self.continuations[skip:]:
             try:
-                z, before = np.zeros(len(self.dae.z)), None
+                z, before = self.guess @ p, None
                 for point in self.continuation_points(start):
                     if before is None or np.any(point != before):  # a point solved already is not solved again
                         z = self.z_solver()(z, x, p * point)
@@ -197,7 +218,7 @@ class Evaluator:
         """
         if z is None:
             try:
-                z = np.array(self.z_solver()(np.zeros(len(self.dae.z)) if guess is None else guess, x, p)).ravel()
+                z = np.array(self.z_solver()(self.guess @ p if guess is None else guess, x, p)).ravel()
                 if not np.all(np.isfinite(z)):  # run off to infinity without failing (start.py)
                     raise RuntimeError("Newton's steps did not stay finite")
             except RuntimeError:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..mechanism import Mechanism
-from .evaluate import Evaluator, continuation_starts
+from .evaluate import Evaluator, continuation_starts, starting_guess
 
 
 class LoopRoots(Evaluator):
@@ -19,6 +19,7 @@ class LoopRoots(Evaluator):
     def __init__(self, mech: Mechanism):  # noqa: super().__init__ would ask for the one target
         self.mech, self.dae = mech, mech.dae
         self.continuations = continuation_starts(mech)
+        self.guess = starting_guess(mech)
 
     def z_at(self, x: np.ndarray, p: np.ndarray, guess: np.ndarray | None = None) -> np.ndarray:
         """z at (x, p): Newton from ``guess``, and where that fails (its branch ended, or no

@@ -38,7 +38,7 @@ from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from ..mechanism.roles import Body, Roles
 from .brownouts import note as brownout_note, under
-from .evaluate import BUS, MOTOR, SUPPLY, Evaluator, NoOperatingPoint, continuation_starts, quiet
+from .evaluate import BUS, MOTOR, SUPPLY, Evaluator, NoOperatingPoint, continuation_starts, quiet, starting_guess
 from .extremes.peaks import refine_extremes
 from .idas.crossings import last_stretch, touched
 from .idas.integrators import GRID, Integrators, Run, Stopped, show
@@ -59,10 +59,11 @@ class BusEvaluator(Evaluator):
     """A view's Evaluator: its body's outputs, with the supply current the total that
     every controller on its supply draws (``drawn``: their supply-current variables)."""
 
-    def __init__(self, view: Mechanism, drawn: list[str], starts: list[np.ndarray]):
+    def __init__(self, view: Mechanism, drawn: list[str], starts: list[np.ndarray], guess: np.ndarray):
         super().__init__(view)
         self.drawn = drawn
         self.continuations = starts  # the whole mechanism's: every limit, every resistance
+        self.guess = guess           # and every bus
 
     @cached_property
     def output_exprs(self) -> ca.SX:
@@ -136,7 +137,8 @@ class SeveralSimulator:
         self.names = [b.target.name or b.target.variable for b in mech.roles.targets]
         self.views = [target_view(mech, b) for b in mech.roles.targets]
         self.evs = [BusEvaluator(v, [c.supply_current for c in mech.roles.controllers
-                                     if c.supply == v.supply.component], starts) for v in self.views]
+                                     if c.supply == v.supply.component], starts, starting_guess(mech))
+                    for v in self.views]
         self.integrators = [Integrators(v, ev, rtol) for v, ev in zip(self.views, self.evs)]
         # z's resolution is the DAE's: the first view's probe finds it for every view's start.
         self.probes = [Prober(ev, rounding=not k) for k, ev in enumerate(self.evs)]

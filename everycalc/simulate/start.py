@@ -73,7 +73,7 @@ class Prober:
         free = ev.free_fn(p)
         rest = ca.DM(ev.state())
         half = rest + 0.5 * free * ca.DM([float(i == ev.i_speed) for i in range(len(dae.x))])
-        z_start = ca.DM.zeros(len(dae.z))
+        z_start = ca.mtimes(ca.DM(ev.guess), p)  # evaluate.starting_guess
         for point in ev.continuation_points(start):  # as Evaluator.z_continued
             z_start = ev.z_solver()(z_start, rest, p * point)
         z = ev.z_solver()(z_start, rest, p)

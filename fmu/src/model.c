@@ -90,7 +90,8 @@ static int newton(const double *x, const double *p, double *z) {
 }
 
 /* The operating point as the Python side finds it (Evaluator.z_continued):
- * from z = 0 with no battery resistance (every supply's), where each bus is its
+ * from z = 0 (each bus among z at its EMF: I_BUS_Z) with no battery resistance
+ * (every supply's), where each bus is its
  * battery's EMF and the loop all but linear, then with the resistances in; if
  * that fails (a battery cannot feed the limited motors), the same with every
  * current limit left out first.  With resistance and a limit the loop has two
@@ -101,6 +102,7 @@ static int z_continued(const double *x, const double *p, double *z) {
     int starts = N_LIMITS > 0 ? 2 : 1;
     for (int s = 0; s < starts; s++) {
         memset(z, 0, sizeof(double) * ALLOC(NZ));
+        for (int b = 0; b < N_BUS_GUESS; b++) z[I_BUS_Z[b]] = p[I_BUS_EMF[b]];
         memcpy(q, p, sizeof q);
         for (int r = 0; r < N_RESISTANCES; r++) q[I_RESISTANCES[r]] = 0;
         if (s == 1)

@@ -158,9 +158,9 @@ def test_two_controllers_under_other_duties_through_cosimulation(two):
 
 def test_two_batteries_each_resistance_and_limit_in_the_continuation():
     # Each elevator on its own battery: model.c's continuation zeroes both resistances and
-    # lifts both limits, their indices written from the roles into config.h.  (Not run here:
-    # the flat DAE of two separate circuits keeps each bus voltage as an unknown that the
-    # loop divides by, so Newton from z = 0 fails on the Python side as in the C: flattening's.)
+    # lifts both limits, their indices written from the roles into config.h.  (The FMU of it
+    # is run in test_own_batteries.py: each bus voltage is an unknown of the loop there, started
+    # at its EMF, config.h's I_BUS_Z.)
     import re
 
     from everycalc.fmu.codegen import config_header
