@@ -11,8 +11,9 @@
 
 The file is checked whole before it is used, and every problem is one sentence naming
 the component and port: an unknown type or port (with did-you-mean), a connection of
-a pin to a flange, a port left unconnected or listed twice, a component with no path to
-the rest, a target that is not a body's state, a system the equations do not determine.
+a pin to a flange, a port left unconnected or listed twice, a piece of the graph that is no
+mechanism of its own (graph_checks.py: a body no drive pushes, a component with no path to the
+rest), a target that is not a body's state, a system the equations do not determine.
 What the templates bind (templates.py), a graph binds the same way where the file leaves
 it out, finding the parts through the connections: a controller's count is its motor
 group's, a current limit's numerical scale its motor's figures, a friction clamp's slip
@@ -32,6 +33,7 @@ from ..system import System
 from ..units import DIMENSIONS, MAX_LENGTH, READINGS, describe, no_unit, parse, to_si
 from ..components import modes
 from . import brownout, templates
+from .graph_checks import check_whole
 from .parts import library_types, user_types
 from .roles import Target
 
@@ -81,7 +83,7 @@ def build(data: dict, si: bool = False, components=None):
         system.add(comp)
     exposed = {k: v for comp in built.values() if isinstance(comp, Subsystem) for k, v in comp.exposed().items()}
     _connect(system, built, joins)
-    _check_whole(system, exposed)
+    check_whole(system, exposed)
     targets = _targets(data, system, si, written)
     analysis = data.get("analysis", {})
     if not isinstance(analysis, dict) or set(analysis) - {"speed_loss_constant"}:
@@ -316,58 +318,6 @@ def _connect(system: System, built: dict, joins: list) -> None:
                                      f"to {owner}.{port} ({PORT_KIND[p.kind]}); a connection joins ports of "
                                      f"one kind.")
         system.connect(*ports)
-
-
-def _check_whole(system: System, exposed: dict) -> None:
-    """Every port connected, and one piece: each component has a path to every other."""
-    nodes = {(p.owner, p.name): i for i, ports in enumerate(system.connections) for p in ports}
-    parts = [comp for comp in system.components.values() if not isinstance(comp, Subsystem)]
-    for comp in parts:
-        for pname, port in comp.ports.items():
-            if (port.owner, port.name) not in nodes:
-                shown_as = exposed.get((port.owner, port.name), f"{comp.name}.{pname}")
-                raise EveryCalcError(f"{shown_as} is not connected; add it to a connection (every port is "
-                                     f"joined to another: a flange with nothing on it has no force to balance).")
-    # Components are joined through connections, and within a component through its own ports.
-    parent = {comp.name: comp.name for comp in parts}
-
-    def root(n):
-        while parent[n] != n:
-            parent[n] = parent[parent[n]]
-            n = parent[n]
-        return n
-    for ports in system.connections:
-        for p in ports[1:]:
-            parent[root(p.owner)] = root(ports[0].owner)
-    groups: dict[str, list[str]] = {}
-    for comp in parts:
-        groups.setdefault(root(comp.name), []).append(comp.name)
-    if len(groups) > 1:
-        main = max(groups.values(), key=lambda g: (any(isinstance(system.components[n], c.Battery) for n in g),
-                                                   len(g)))
-        apart = next(g for g in groups.values() if g is not main)
-        port = next(iter(system.components[apart[0]].ports))
-        raise EveryCalcError(f"{', '.join(apart)} {'has' if len(apart) == 1 else 'have'} no path to the rest "
-                             f"({', '.join(main[:4])}{', ...' if len(main) > 4 else ''}): nothing from the drive "
-                             f"reaches {'it' if len(apart) == 1 else 'them'}; connect {apart[0]}.{port} to the "
-                             f"mechanism, or remove {'it' if len(apart) == 1 else 'them'}.")
-    _check_parallel_sources(system, nodes)
-
-
-def _check_parallel_sources(system: System, nodes: dict) -> None:
-    """Two ideal batteries across the same nodes fix one voltage twice and leave their
-    currents undetermined: a structurally singular system, said by name before flattening."""
-    ideal = [b for b in system.components.values() if isinstance(b, c.Battery)
-             and b.param_values.get("resistance", 1.0) == 0.0]
-    across: dict[tuple, str] = {}
-    for b in ideal:
-        key = (nodes[b.name, "p"], nodes[b.name, "n"])
-        if key in across or key[::-1] in across:
-            other = across.get(key, across.get(key[::-1]))
-            raise EveryCalcError(f"{b.name}.p and {other}.p: two ideal batteries (no resistance) in parallel fix "
-                                 f"one voltage twice and leave the current each gives undetermined; give each a "
-                                 f"resistance, or keep one battery.")
-        across[key] = b.name
 
 
 def _targets(data: dict, system: System, si: bool, written: dict) -> list[Target]:

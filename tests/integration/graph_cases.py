@@ -56,14 +56,26 @@ BAD = {
     "a component shorted": (replace_connection(0, ["battery.p", "controller.bus_p", "battery.n"]),
                             ["connection 1", "battery.p and battery.n", "short"]),
     "port left unconnected": (_no_resist(), ["resist.flange", "not connected"]),
-    "no path to the rest": (with_components({"cart": {"type": "Mass", "mass": "10 kg"},
+    # a piece with no body: a wheel between a torque and a force, joined to nothing else
+    "no path to the rest": (with_components({"roller": {"type": "Wheel", "radius": "1 in"},
+                                             "brake": {"type": "ConstantTorque", "torque": "1 N*m"},
                                              "push": {"type": "ConstantForce", "force": "5 N"}},
-                                            [["cart.flange", "push.flange"]]),
-                            ["cart", "push", "no path to the rest", "cart.flange"]),
+                                            [["roller.flange_a", "brake.flange"], ["roller.flange_b", "push.flange"]]),
+                            ["roller, brake, push have no path to the rest", "roller.flange_a", "no mechanism of"]),
+    # structurally singular (issue 16 item 7): nothing the drive does reaches the body
     "a mass with no force from the drive": (
         with_components({"cart": {"type": "Mass", "mass": "10 kg"}, "push": {"type": "ConstantForce"}},
                         [["cart.flange", "push.flange"]], target={"variable": "cart.s", "value": "1 m"}),
-        ["cart", "cart.flange", "nothing from the drive"]),
+        ["cart.flange: cart has no force on it from the drive", "joins only push.flange", "connect cart.flange"]),
+    "two masses on one node with no drive": (
+        with_components({"cart": {"type": "Mass", "mass": "10 kg"}, "cart2": {"type": "Mass", "mass": "5 kg"}},
+                        [["cart.flange", "cart2.flange"]]),
+        ["cart.flange: cart has no force on it from the drive", "joins only cart2.flange", "remove them"]),
+    "the load cut off from its drive": (
+        case_b(connections=CASE_B["connections"][:6] + [["drive.flange_b", "resist.flange"],
+                                                         ["load.flange", "load2.flange"]],
+               components=CASE_B["components"] | {"load2": {"type": "Mass", "mass": "10 kg"}}),
+        ["load.flange: load has no force on it from the drive", "joins only load2.flange"]),
     "target not a state": (case_b(target={"variable": "load.x", "value": "12 in"}),
                            ["target.variable", "load.x", "not a body's state", "load.s"]),
     "target a parameter": (case_b(target={"variable": "drive.radius", "value": "12 in"}),

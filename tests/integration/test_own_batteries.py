@@ -6,6 +6,7 @@ closed form (Case B through a battery resistance is still linear in the speed) a
 one-target engines on one elevator alone on its battery."""
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
@@ -15,9 +16,11 @@ from everycalc import components as c
 from everycalc.mechanism import Mechanism
 from everycalc.mechanism.roles import Target
 from everycalc.simulate.several import SeveralSimulator
-from tests.conftest import compiler_found
-from tests.integration.graphs_in_code import INCH, LB, LBF, TWO, bus, drive_train, elevator, two_elevators
 from everycalc.system import System
+from tests.conftest import compiler_found
+from tests.integration.graph_cases import CASE_B, to_toml
+from tests.integration.test_cli import run as cli
+from tests.integration.graphs_in_code import INCH, LB, LBF, TWO, bus, drive_train, elevator, two_elevators
 
 # Seed Case B's BAG elevator: 100:1 at 0.8, a 1 in drum, 154 lb against 154 lbf, to 12 in.
 E, R = 12.0, 0.02
@@ -68,6 +71,31 @@ def one_of_two(name: str, resistance: float) -> Mechanism:
     bus(s, s.add(c.Battery(f"{name}_battery", voltage=12.0, resistance=resistance)), s.add(c.Ground(f"{name}_ground")),
         [ctl])
     return Mechanism.of_system(s, [Target("position", e["target"], "value", variable=f"{name}_load.s")])
+
+
+def case_b_pair_file() -> dict:
+    """The pair as a graph file: models/case_b_graph.toml twice, each copy's names suffixed 1
+    and 2, each on its own battery of R: two pieces no connection joins."""
+    data = {"name": "two Case B elevators, each on its own battery", "connections": [], "components": {},
+            "targets": {}}
+    for k in ("1", "2"):
+        data["connections"] += [[".".join((p.split(".")[0] + k, p.split(".")[1])) for p in join]
+                                for join in CASE_B["connections"]]
+        data["components"] |= {n + k: dict(t) for n, t in CASE_B["components"].items()}
+        data["components"]["battery" + k]["resistance"] = f"{R} ohm"
+        data["targets"]["lift" + k] = {"variable": f"load{k}.s", "value": "12 in"}
+    return data
+
+
+def test_a_graph_file_of_two_circuits_solves_to_the_closed_form(tmp_path):
+    path = tmp_path / "pair.toml"
+    path.write_text(to_toml(case_b_pair_file()))
+    done = cli("solve", path, "--json")
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert set(out["targets"]) == {"lift1", "lift2"}
+    for figures in out["targets"].values():
+        assert figures["transient"]["time_to_target"] == pytest.approx(closed_form_time(), abs=1e-9)
 
 
 def test_the_bus_voltages_are_unknowns_of_the_loop_here():
