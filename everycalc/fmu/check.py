@@ -3,7 +3,8 @@
 fmpy's ``validate_fmu`` checks the model description; ``simulate_fmu`` runs
 Model Exchange (fmpy's CVode at a tight tolerance) and Co-Simulation (the
 FMU's own solver at a 10 ms step) at its start inputs (the file's duties: full
-duty unless the file says otherwise) over the default experiment.
+duty unless the file says otherwise) over the default experiment; the report says
+which (``held``), read from the FMU itself.
 Given the mechanism file, the same run with IDAS (``IdasLoop``) is the
 reference: the largest difference of each output, relative to its range over
 the run, must stay within TOLERANCES.  An FMU made from another mechanism (its
@@ -21,7 +22,7 @@ import numpy as np
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from .idas_loop import TRACES, IdasLoop
-from .interface import inputs, kind_of
+from .interface import INPUT, inputs, kind_of
 
 OUTPUTS = TRACES[1:-1]      # a one-target FMU's; an FMU's own are in its model description
 ME_RTOL = 1e-10     # CVode's relative tolerance for the Model Exchange run
@@ -37,6 +38,7 @@ class CheckReport:
     other_values: list[str] = field(default_factory=list)   # the FMU's start values that are not the file's
     differences: dict[str, dict[str, float]] = field(default_factory=dict)  # interface -> output -> of range
     outputs: list[str] = field(default_factory=lambda: list(OUTPUTS))     # the FMU's, in order
+    inputs: dict[str, tuple[float, str]] = field(default_factory=dict)  # name -> (start, unit): as the runs hold them
 
     @property
     def ok(self) -> bool:
@@ -71,7 +73,8 @@ def check_fmu(path: str | Path, mech: Mechanism | None = None) -> CheckReport:
     if mech is not None:
         _same_mechanism(path, mech)
     report = CheckReport(problems=validate_fmu(str(path)), stop_time=float(md.defaultExperiment.stopTime),
-                         outputs=[v.name for v in md.modelVariables if v.causality == "output"])
+                         outputs=[v.name for v in md.modelVariables if v.causality == "output"],
+                         inputs=_inputs(md))
     if mech is not None:
         report.other_values = _other_values(md, mech)
     runs = {}
@@ -91,6 +94,17 @@ def check_fmu(path: str | Path, mech: Mechanism | None = None) -> CheckReport:
             ref = loop.run_at(lambda t, y: held, run["time"])
             report.differences[kind] = differences(run, ref, report.outputs)
     return report
+
+
+def _inputs(md) -> dict[str, tuple[float, str]]:
+    """Each input's start value and unit, once per value reference (FMI 2 lists an alias, such as
+    the controller's own name for its duty, as another input of the same reference)."""
+    out, seen = {}, set()
+    for v in md.modelVariables:
+        if v.causality == "input" and v.alias is None and v.valueReference not in seen:
+            seen.add(v.valueReference)
+            out[v.name] = (float(v.start), v.unit or "")
+    return out
 
 
 def _same_mechanism(path: Path, mech: Mechanism) -> None:
@@ -118,6 +132,16 @@ def _other_values(md, mech: Mechanism) -> list[str]:
             if name in starts and not math.isclose(starts[name], value, rel_tol=1e-12, abs_tol=1e-300)]
 
 
+def held(report: CheckReport) -> str:
+    """What the runs held the inputs at (simulate_fmu gives none: each stays at its start):
+    "full duty" where every duty is 1, else each duty's value; then every other input's."""
+    duties = {k: v for k, (v, _) in report.inputs.items() if k == INPUT or k.endswith(f".{INPUT}")}
+    said = (["full duty"] if duties and all(v == 1.0 for v in duties.values())
+            else [f"{k} {v:g}" for k, v in duties.items()])
+    said += [f"{k} {v:g} {unit}".rstrip() for k, (v, unit) in report.inputs.items() if k not in duties]
+    return ", ".join(said) or "no inputs"
+
+
 def format_report(report: CheckReport, path, mech_file=None) -> str:
     lines = [f"{path}: validation (fmpy validate_fmu): "
              + ("no problems" if not report.problems else f"{len(report.problems)} problem(s)")]
@@ -128,7 +152,7 @@ def format_report(report: CheckReport, path, mech_file=None) -> str:
     kinds = list(report.final)
     width = max([16, *(len(n) + 2 for n in report.outputs)])
     if kinds:
-        lines.append(f"full duty from the start to {report.stop_time:g} s (Model Exchange: CVode, rtol {ME_RTOL:g}; "
+        lines.append(f"{held(report)} from the start to {report.stop_time:g} s (Model Exchange: CVode, rtol {ME_RTOL:g}; "
                      f"Co-Simulation: the FMU's solver, {CS_STEP * 1000:g} ms steps)")
     if report.differences:
         lines.append(f"largest difference from IDAS on {mech_file}, relative to the output's range:")
