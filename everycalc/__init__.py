@@ -17,7 +17,7 @@ parameter or a file's key, SI, range-checked as in a file): ``solve(mech, **over
 ``steady_state(mech, **overrides)``, ``time_to_target(mech, **overrides)``, ``sweep(mech, axes, **overrides)``,
 ``optimize(mech, vary, bounds, **overrides)``, ``min_time(mech, **overrides)``,
 ``sensitivities(mech, **overrides)``, ``linearize(mech, points, **overrides)``,
-``feedforward(mech, **overrides)``.  Bad input raises EveryCalcError; a study that
+``feedforward(mech, target=None, **overrides)`` (several targets: name one).  Bad input raises EveryCalcError; a study that
 cannot answer returns its result with ``reached`` False and a ``reason``
 (docs/architecture.md, "The public API").
 """

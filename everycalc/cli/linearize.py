@@ -71,15 +71,22 @@ def text(mech, models, ff) -> list[str]:
         eig = ", ".join(f"{e.real:.6g}" if e.imag == 0 else f"{e.real:.6g}{e.imag:+.6g}j" for e in m.eigenvalues)
         tc = ", ".join("-" if t is None else f"{t:.6g} s" for t in m.time_constants)
         out += [f"  eigenvalues: {eig} (1/s); time constants: {tc}"] + _notes(m.notes)
-    if ff is None:
-        return out + ["", "feedforward: the constants are of one controller driving one target; this mechanism has "
-                          f"{len(mech.roles.controllers)} controllers and {len(mech.roles.targets)} targets"]
+    if isinstance(ff, dict):   # several targets: each one's, or why it has none
+        for name, each in ff.items():
+            out += _feedforward(each, f" of {name}")
+        return out
+    return out + _feedforward(ff, "")
+
+
+def _feedforward(ff, of: str) -> list[str]:
+    if isinstance(ff, str):
+        return ["", f"feedforward{of}: none: {ff}"]
     classes = {"simple": "SimpleMotorFeedforward", "elevator": "ElevatorFeedforward", "arm": "ArmFeedforward"}
     u = ff.units
-    out += ["", f"feedforward ({classes[ff.kind]}; V = kS*sgn(v) + kG{'*cos(angle)' if ff.kind == 'arm' else ''}"
-                " + kV*v + kA*a):",
-            f"  kS = {ff.kS:.6g} {u['kS']}   kG = {ff.kG:.6g} {u['kG']}   kV = {ff.kV:.6g} {u['kV']}   "
-            f"kA = {ff.kA:.6g} {u['kA']}"]
+    out = ["", f"feedforward{of} ({classes[ff.kind]}; V = kS*sgn(v) + kG{'*cos(angle)' if ff.kind == 'arm' else ''}"
+               " + kV*v + kA*a):",
+           f"  kS = {ff.kS:.6g} {u['kS']}   kG = {ff.kG:.6g} {u['kG']}   kV = {ff.kV:.6g} {u['kV']}   "
+           f"kA = {ff.kA:.6g} {u['kA']}"]
     return out + _notes(ff.notes)
 
 
@@ -114,7 +121,8 @@ def _json(models, ff) -> dict:
                                                          else {}), "xdot": m.xdot.tolist(),
                         "eigenvalues": [eig(e) for e in m.eigenvalues], "time_constants": m.time_constants,
                         "input_has_no_effect": m.input_has_no_effect, "notes": m.notes} for m in models],
-            "feedforward": ff.as_dict() if ff is not None else None}
+            "feedforward": ({n: each if isinstance(each, str) else each.as_dict() for n, each in ff.items()}
+                            if isinstance(ff, dict) else ff.as_dict())}
 
 
 def run(args) -> int:
@@ -122,13 +130,24 @@ def run(args) -> int:
     from ..studies.linearize import default_points, feedforward, linearize
 
     mech = load(args.file, components=args.components)
-    one = len(mech.roles.controllers) == 1 and len(mech.roles.targets) == 1
     if args.at and len(mech.roles.targets) != 1:
         raise EveryCalcError(f"--at gives one target's position and speed; {args.file} has "
                              f"{len(mech.roles.targets)} targets: leave --at out (the point at rest).")
     points = [parse_point(a, mech.kind) for a in args.at] if args.at else None
     with native_stderr_quiet():
         models = linearize(mech, points or default_points(mech))
-        ff = feedforward(mech) if one else None
+        ff = feedforward(mech) if len(mech.roles.targets) == 1 else _each_feedforward(mech, feedforward)
     print(json.dumps(_json(models, ff), indent=2) if args.json else "\n".join(text(mech, models, ff)))
     return 0
+
+
+def _each_feedforward(mech, feedforward) -> dict:
+    """Each target's constants, or the sentence saying why it has none (the others still given)."""
+    out = {}
+    for body in mech.roles.targets:
+        name = body.target.name or body.target.variable
+        try:
+            out[name] = feedforward(mech, target=name)
+        except EveryCalcError as e:
+            out[name] = str(e)
+    return out

@@ -11,8 +11,9 @@ motor current (per motor), supply current and bus voltage (of each target's body
 its motors and their controller).  ``B_volts`` is B per volt of the commanded
 terminal voltage duty x bus, the bus held at its value at the point: each column
 divided by its controller's bus voltage (the battery's sag under the change is in B).
-The feedforward constants are of one controller driving one target: a mechanism
-with several is told so.
+The feedforward constants are of one target's body in its own controller's terminal
+voltage, every other controller's duty held (``feedforward(mech, target=NAME)``,
+``feedforwards``); where two controllers drive one body they are not defined, and said so.
 
 A limit that holds (a current limit at rest, traction slipping) makes some entries
 exactly zero in the seed's kinked model; the smooth corner leaves them at ~1e-14
@@ -246,6 +247,23 @@ class Feedforward:
                 "units": self.units, "notes": self.notes}
 
 
+def _one_controller_moves(mech: Mechanism, lin: Linearizer, body, j: int, raw) -> None:
+    """Refuse where another controller's duty moves the body at a constant terminal voltage of
+    its own controller j: da/du_o - (da/du_j) (dV_j/du_o) / (dV_j/du_j) = 0 for every other o,
+    within 1e-9 of da/du_j (what a bus shared through a resistance leaves: rounding)."""
+    A, B, C, D, h, xdot = raw
+    k, t = mech.dae.x_names.index(body.speed), lin.n_out + j
+    for o, other in enumerate(mech.roles.controllers):
+        if o == j:
+            continue
+        moved = B[k, o] - B[k, j] * D[t, o] / D[t, j]
+        if abs(moved) > 1e-9 * abs(B[k, j]):
+            raise EveryCalcError(
+                f"{body.component} is driven by {mech.roles.controllers[j].component} and, at a constant terminal "
+                f"voltage of that controller, moved by {other.component}'s duty too: the feedforward constants "
+                f"of one controller are not defined for it (the linear models give each controller's column).")
+
+
 def _coulomb_levels(mech: Mechanism) -> list[str]:
     """The parameters that are Coulomb friction levels on the mechanism's bodies."""
     return [f"{comp.name}.coulomb_friction" for comp in mech.system.components.values()
@@ -256,32 +274,72 @@ CONVENTION = ("the gearbox efficiency multiplies the whole output torque (seed e
               "too, so kV = {kv} carries no 1/eta; kA and kG do")
 
 
-def feedforward(mech: Mechanism, *, p: np.ndarray | None = None, **overrides: float) -> Feedforward:
+def feedforwards(mech: Mechanism, *, p: np.ndarray | None = None, **overrides: float) -> dict[str, Feedforward]:
+    """Each target's feedforward constants (``feedforward``), by the target's name."""
+    return {b.target.name or b.target.variable: feedforward(mech, p=p, target=b.target.name or b.target.variable,
+                                                            **overrides) for b in mech.roles.targets}
+
+
+def _body(mech: Mechanism, target: str | None):
+    """The target's body a feedforward is of: the only one, or the one named."""
+    bodies = mech.roles.targets
+    names = [b.target.name or b.target.variable for b in bodies]
+    if target is None:
+        if len(bodies) != 1:
+            raise EveryCalcError(f"the feedforward constants are each target's: name one of {', '.join(names)} "
+                                 f"(feedforward(mech, target=NAME), or feedforwards(mech) for all).")
+        return bodies[0]
+    if target not in names:
+        raise EveryCalcError(f"feedforward target {target!r} is not a target of {mech.name}; its targets: "
+                             f"{', '.join(names)}.")
+    return bodies[names.index(target)]
+
+
+def feedforward(mech: Mechanism, *, p: np.ndarray | None = None, target: str | None = None,
+                **overrides: float) -> Feedforward:
     """The voltage the motors need, from the model: with a = (V - kG - kV*v)/kA at the terminal
     voltage V, kA = 1/(da/dV) and kV = -kA*(da/dv at constant V), each from the linearization
     in the duty cycle (the battery's sag cancels: both derivatives carry it); kG is the voltage
     that holds the load at rest (for an arm, the cos coefficient: held horizontal minus held
     vertical).  The limits are lifted: the constants describe the motors and the mechanism.
     At the file's values with ``overrides`` by name (checked as in a file; ``p``: a vector
-    a study already made with ``dae.parameters``)."""
+    a study already made with ``dae.parameters``).
+
+    With several controllers, the constants are of one target's body (``target``, by its name)
+    in the terminal voltage of the controller driving it, every other controller's duty held
+    at its value and every other body at rest at its start: on a shared battery the others'
+    currents sag the bus, but a and V are the body's and its own motors', so the sag cancels
+    as it does for one.  Where another controller's duty moves the body at a constant terminal
+    voltage of its own (two controllers driving one body), one controller's constants are not
+    defined, and that is said."""
+    body = _body(mech, target)
     roles = mech.roles
-    if len(roles.controllers) != 1 or len(roles.targets) != 1:
-        raise EveryCalcError(f"the feedforward constants are of one controller driving one target; this "
-                             f"mechanism has {len(roles.controllers)} controllers and {len(roles.targets)} targets "
-                             f"(the linear models give each controller's column).")
+    motor, ctl = roles.drive_of(body)
+    if ctl is None:
+        raise EveryCalcError(f"{motor.component}: no controller drives these motors, so {body.component} has no "
+                             f"feedforward constants; connect a controller's out_p to {motor.component}.p.")
+    j = roles.controllers.index(ctl)
     lin = Linearizer(mech)
     dae = mech.dae
     p = lin.lifted(parameters(dae, p, overrides))
-    k = dae.x_names.index(mech.speed)
-    t = lin.n_out   # h's row of the terminal voltage
+    k, i_pos = dae.x_names.index(body.speed), dae.x_names.index(body.position)
+    t = lin.n_out + j   # h's row of the controller's terminal voltage
+
+    def rest(position: float) -> np.ndarray:
+        x = np.array(dae.x0, dtype=float)   # every other body at rest at its start
+        for b in roles.targets:
+            x[dae.x_names.index(b.position)], x[dae.x_names.index(b.speed)] = 0.0, 0.0
+        x[i_pos] = position
+        return x
 
     def at_rest(position: float, q: np.ndarray = p) -> tuple[float, float, float]:
-        A, B, C, D, h, xdot = lin.raw(lin.state(position, 0.0), q)
-        a_v, a_d, v_v, v_d = A[k, k], B[k, 0], C[t, k], D[t, 0]
+        A, B, C, D, h, xdot = lin.raw(rest(position), q)
+        a_v, a_d, v_v, v_d = A[k, k], B[k, j], C[t, k], D[t, j]
         k_a = v_d / a_d
         return k_a, -(a_v * v_d - a_d * v_v) / a_d, h[t] - k_a * xdot[k]
 
-    v_scale = abs(lin.raw(lin.state(), p)[4][t])
+    _one_controller_moves(mech, lin, body, j, lin.raw(rest(0.0), p))
+    v_scale = abs(lin.raw(rest(0.0), p)[4][t])
 
     def volts(v: float) -> float:
         """Below 1e-9 of the terminal voltage, a hold voltage is the smooth limits' rounding."""
@@ -299,12 +357,12 @@ def feedforward(mech: Mechanism, *, p: np.ndarray | None = None, **overrides: fl
     k_a, k_v, hold = at_rest(0.0)
     k_s = volts(coulomb_volts(0.0))
     hold = volts(hold - k_s)
-    rotary = mech.kind == "rotary"
+    rotary = body.kind == "rotary"
     units = {"kS": "V", "kV": "V*s/rad" if rotary else "V*s/m", "kA": "V*s^2/rad" if rotary else "V*s^2/m",
              "kG": "V"}
     notes = [CONVENTION.format(kv="V_nom*G/w_free" if rotary else "V_nom*G/(r*w_free)")]
-    if mech.body.start_angle is not None:
-        start = p[dae.p_names.index(mech.body.start_angle)]
+    if body.start_angle is not None:
+        start = p[dae.p_names.index(body.start_angle)]
         k_s = volts(coulomb_volts(-start))
         horizontal, vertical = (volts(at_rest(a)[2] - k_s) for a in (-start, np.pi / 2 - start))
         if vertical:

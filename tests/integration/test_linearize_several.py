@@ -1,7 +1,7 @@
 """``linearize`` of two controllers on one battery: B and D have a column per controller,
 each matching central differences of the flat DAE in that controller's duty, with the
 algebraic loop solved by scipy at each side (not by the code under test).  The
-feedforward constants say plainly that they need one controller."""
+feedforward constants ask which target's they are."""
 import casadi as ca
 import numpy as np
 import pytest
@@ -65,12 +65,13 @@ def test_two_controllers_give_two_columns_matching_central_differences(speeds):
     assert np.allclose(m.B_volts, m.B / np.array(m.bus_voltages), rtol=1e-15, atol=0)
 
 
-def test_the_default_point_of_several_targets_is_at_rest_and_feedforward_needs_one_controller():
+def test_the_default_point_of_several_targets_is_at_rest_and_feedforward_needs_a_target_named():
+    # (feedforward with several targets: each target's, tests/integration/test_feedforward_several.py)
     mech = two_elevators()
     models = linearize(mech)
     assert [m.label for m in models] == ["at rest at the start"]
     assert models[0].B.shape[1] == 2
-    with pytest.raises(EveryCalcError, match="one controller driving one target"):
+    with pytest.raises(EveryCalcError, match="name one of left, right"):
         feedforward(mech)
     with pytest.raises(EveryCalcError, match="needs a mechanism with one target"):
         Linearizer(mech).at(speed=1.0)
