@@ -153,3 +153,22 @@ def test_the_fmu_of_two_circuits_initializes_and_reproduces_idas(build, tmp_path
     for kind, diffs in report.differences.items():
         assert len(diffs) == 10, diffs   # both elevators' five outputs
         assert max(diffs.values()) <= TOLERANCES[kind], (kind, diffs)
+
+
+@pytest.mark.skipif(not compiler_found(), reason="no C compiler")
+def test_the_compiled_sweep_starts_each_bus_at_its_emf_too():
+    """One elevator alone on its own battery keeps its bus among z as well: sweep.c's z at rest
+    starts there (EcSweepSettings.guess) and vouches for every point, each IDAS's time."""
+    import numpy as np
+
+    from everycalc.simulate.batch.runs import BatchRuns
+    mech = one_of_two("left", 0.05)
+    assert "left_controller.v_bus" in mech.dae.z_names
+    p = mech.dae.parameters()
+    P = np.tile(p[:, None], (1, 3))
+    P[mech.dae.p_names.index("left_battery.resistance")] = [0.01, 0.02, 0.05]
+    batch = BatchRuns(Simulator(mech))(P)
+    assert batch.fast.all()
+    idas = Simulator(mech, compiled=False, rtol=1e-10)
+    for k in range(3):
+        assert batch.time_to_target[k] == pytest.approx(idas.run(P[:, k]).time_to_target, abs=1e-9)

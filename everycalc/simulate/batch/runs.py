@@ -34,7 +34,8 @@ _REAL = ctypes.POINTER(ctypes.c_double)
 
 class _Settings(ctypes.Structure):
     """loop.h's EcSweepSettings, field for field."""
-    _fields_ = [("n_p", ctypes.c_int), ("x_rest", _REAL), ("continuations", _REAL), ("start_rounds", ctypes.c_int)]
+    _fields_ = [("n_p", ctypes.c_int), ("x_rest", _REAL), ("continuations", _REAL), ("guess", _REAL),
+                ("start_rounds", ctypes.c_int)]
     _fields_ += [(k, ctypes.c_int) for k in ("i_pos", "i_speed", "i_target", "i_emf", "i_nominal", "i_limit",
                                              "target_is_position", "in_distance")]
     _fields_ += [(k, ctypes.c_double) for k in ("target", "rtol", "floor", "first_step", "t_max")]
@@ -86,11 +87,12 @@ class BatchRuns:
         self._sweep = lib.ec_sweep_run
         self._x_rest = np.ascontiguousarray(ev.state(), dtype=float)
         self._continuation = np.ascontiguousarray(ev.continuations[0], dtype=float)
+        self._guess = np.ascontiguousarray(ev.guess, dtype=float)   # nz x n_p, by rows, as sweep.c reads it
         names, target = mech.dae.p_names, mech.target
         limit = sim.probe.i_limit
         self.settings = _Settings(
             len(names), self._x_rest.ctypes.data_as(_REAL), self._continuation.ctypes.data_as(_REAL),
-            ROOT_OPTS["max_iter"], ev.i_pos, ev.i_speed, sim.integrators.target_index, sim.probe.i_emf,
+            self._guess.ctypes.data_as(_REAL), ROOT_OPTS["max_iter"], ev.i_pos, ev.i_speed, sim.integrators.target_index, sim.probe.i_emf,
             names.index(mech.motor.nominal_voltage), -1 if limit is None else limit, target.kind == "position",
             sim.in_distance, target.value, loop.RTOL, loop.FLOOR, loop.FIRST_STEP, loop.T_MAX, loop.MAX_STEPS,
             loop.STIFF, transient.CREEP, transient.SENSITIVE, transient.HAIR, transient.BLURRED)

@@ -66,6 +66,7 @@ typedef struct {
     int n_p;                    /* parameters a column */
     const double *x_rest;       /* the state at rest (nx) */
     const double *continuations; /* evaluate.continuation_starts' first row (n_p): multiples of p */
+    const double *guess;        /* evaluate.starting_guess (nz x n_p, by rows): z starts at guess @ p */
     int start_rounds;           /* stage calls at most for z at rest, at half speed, at a loaded-speed guess */
     int i_pos, i_speed, i_target, i_emf, i_nominal, i_limit;  /* i_limit -1: no current limit */
     int target_is_position, in_distance;

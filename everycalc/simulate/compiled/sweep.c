@@ -108,7 +108,10 @@ EC_INLINE int z_at_rest(Ctx *c, const EcSweepSettings *s, const double *p, casad
     const int np = s->n_p;
     casadi_real scaled[np];
     const double *row = s->continuations;  /* continuation 0 */
-    for (int i = 0; i < m->nz; ++i) z[i] = 0;
+    for (int i = 0; i < m->nz; ++i) {   /* zero, each bus among z at its EMF (evaluate.starting_guess) */
+        z[i] = 0;
+        for (int j = 0; j < np; ++j) z[i] += s->guess[i * np + j] * p[j];
+    }
     /* evaluate.continuation_points(start 0): start * start, then start; then p */
     for (int point = 0; point < 3; ++point) {
         for (int j = 0; j < np; ++j) scaled[j] = point == 0 ? p[j] * (row[j] * row[j]) : point == 1 ? p[j] * row[j] : p[j];
