@@ -32,6 +32,13 @@ def check_whole(system: System, exposed: dict) -> None:
     if len(pieces) > 1 and len(whole) < len(pieces):
         main = max(whole or pieces, key=len)
         _refuse_piece(system, next(g for g in pieces if g not in whole and g is not main), main)
+    if len(pieces) > 1:   # each circuit its own reference: without one its voltages float
+        for piece in pieces:
+            if not any(isinstance(system.components[n], c.Ground) for n in piece):
+                battery = next(n for n in piece if isinstance(system.components[n], c.Battery))
+                raise EveryCalcError(f"{battery}.n: the circuit of {battery} ({', '.join(piece[:4])}"
+                                     f"{', ...' if len(piece) > 4 else ''}) has no Ground, and no connection "
+                                     f"joins it to another's; add a Ground's g to the connection of {battery}.n.")
     _check_parallel_sources(system, nodes)
 
 

@@ -43,6 +43,20 @@ def _no_resist():
     return data
 
 
+def _second_circuit(ground: bool) -> dict:
+    """Case B and a second Case B on its own battery, joined to the first by no connection;
+    the second's negative pins grounded or not."""
+    data = case_b()
+    for join in CASE_B["connections"]:
+        ports = [f"{p.split('.')[0]}2.{p.split('.')[1]}" for p in join]
+        if not ground:
+            ports = [p for p in ports if p != "ground2.g"]
+        data["connections"].append(ports)
+    data["components"] |= {f"{n}2": dict(t) for n, t in CASE_B["components"].items() if ground or n != "ground"}
+    data["targets"] = {"one": data.pop("target"), "two": {"variable": "load2.s", "value": "12 in"}}
+    return data
+
+
 # case -> (data, words the one line must hold: the component and port, and the fix)
 BAD = {
     "unknown type": (_typo_type(), ["motor", "DCMoter", "Did you mean 'DCMotor'"]),
@@ -76,6 +90,8 @@ BAD = {
                                                          ["load.flange", "load2.flange"]],
                components=CASE_B["components"] | {"load2": {"type": "Mass", "mass": "10 kg"}}),
         ["load.flange: load has no force on it from the drive", "joins only load2.flange"]),
+    "a second circuit with no ground": (_second_circuit(ground=False), ["battery2.n", "has no Ground",
+                                                                        "add a Ground's g"]),
     "target not a state": (case_b(target={"variable": "load.x", "value": "12 in"}),
                            ["target.variable", "load.x", "not a body's state", "load.s"]),
     "target a parameter": (case_b(target={"variable": "drive.radius", "value": "12 in"}),
