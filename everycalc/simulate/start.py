@@ -73,7 +73,7 @@ class Prober:
         free = ev.free_fn(p)
         rest = ca.DM(ev.state())
         half = ev.state_expr(0.5 * free, p)   # the others gripping, where clamps join bodies
-        z_start = ca.DM.zeros(len(dae.z))
+        z_start = ca.mtimes(ca.DM(ev.guess), p)  # evaluate.starting_guess
         for point in ev.continuation_points(start):  # as Evaluator.z_continued
             z_start = ev.z_solver()(z_start, rest, p * point)
         z = ev.z_solver()(z_start, rest, p)
