@@ -45,15 +45,33 @@ def _sign(e, positive: set[str]) -> int:
 def solve_affine(res: ca.SX, v: ca.SX, positive: set[str], sums: bool = False) -> ca.SX | None:
     """v = expr from res(v) = 0 when res is affine in v with a safe coefficient (with
     ``sums``, also one of one sign however it is summed: see _sign)."""
+    return solve_affine_read(res, v, positive, sums)[0]
+
+
+def solve_affine_read(res: ca.SX, v: ca.SX, positive: set[str], sums: bool = False) -> tuple[ca.SX | None, bool]:
+    """solve_affine's (expr, read): ``read`` True where expr was read off res = v - e (or
+    e - v, v + e, e + v), so that its symbols are res's other than v."""
     if res.op() in (ca.OP_SUB, ca.OP_ADD):
         # v - e, e - v, v + e, e + v with e free of v (a connection's alias, a definition
         # such as i - N*i_each: most of a graph's equations): what the general path below
-        # gives, without its four CasADi calls.
+        # gives, without its four CasADi calls.  Symbols compared by their nodes (what
+        # is_equal does at depth 0, at a tenth of its cost); e is free of v at once where it
+        # is a constant or another symbol.
         x, y = res.dep(0), res.dep(1)
+        v_node = v.element_hash()
         for mine, other in ((x, y), (y, x)):
-            if mine.is_symbolic() and ca.is_equal(mine, v) and not ca.depends_on(other, v):
-                return other if res.op() == ca.OP_SUB else -other
+            if mine.is_symbolic() and mine.element_hash() == v_node and not _depends_on(other, v, v_node):
+                return (other if res.op() == ca.OP_SUB else -other), True
     coef = ca.jacobian(res, v)
     if ca.depends_on(coef, v) or not (_sign(coef[0], positive) if sums else _surely_nonzero(coef[0], positive)):
-        return None
-    return -ca.substitute(res, v, ca.SX(0)) / coef
+        return None, False
+    return -ca.substitute(res, v, ca.SX(0)) / coef, False
+
+
+def _depends_on(e: ca.SX, v: ca.SX, v_node: int) -> bool:
+    """ca.depends_on(e, v) for a symbol v, without the call where e is a symbol or a constant."""
+    if e.is_symbolic():
+        return e.element_hash() == v_node
+    if e.is_constant():
+        return False
+    return ca.depends_on(e, v)

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .affine import solve_affine
+from .affine import solve_affine, solve_affine_read
 from .components.base import Component, Port
 from .dae import Dae, Derivation
 from .errors import EveryCalcError
@@ -54,8 +54,8 @@ class System:
             first = ports[0]
             for other in ports[1:]:
                 eqs += [(first.potentials[k] - other.potentials[k], label) for k in first.potentials]
-            for k in first.flows:
-                eqs.append((ca.sum1(ca.vertcat(*[p.flows[k] for p in ports])), label))
+            for k in first.flows:   # a + b + ..., as sum1(vertcat(...)) builds it, in one call fewer
+                eqs.append((sum((p.flows[k] for p in ports[1:]), first.flows[k]), label))
         return eqs
 
     def flatten(self, keep=()) -> Dae:
@@ -71,26 +71,35 @@ class _Work:
     into every equation and every observed expression at each elimination made flattening
     quadratic (0.8 s for 50 components)."""
 
-    def __init__(self, eqs, unknowns: dict[str, ca.SX], ders: ca.SX, positive: set[str]):
+    def __init__(self, eqs, unknowns: dict[str, ca.SX], der_names: set[str], positive: set[str]):
         self.live = dict(enumerate(eqs))        # equation id -> (residual, origin), those left
         self.ids = list(range(len(eqs)))        # their ids in order: which equation as written each is
-        self.has_der = {i: bool(ca.depends_on(res, ders)) for i, (res, _) in self.live.items()}
         self.where: dict[str, set[int]] = {}    # symbol name -> ids of the equations using it
-        self._symbols: dict[int, list] = {}     # equation id -> its symbols, while it is unchanged
-        for i, (res, _) in self.live.items():
-            self._index(i, res)
+        # equation id -> its symbols and their names, while it is unchanged (a CasADi call costs
+        # tens of microseconds, a symbol's name() two: each is asked once an equation)
+        self._symbols: dict[int, tuple[list, list[str]]] = {}
+        self.has_der = {}
+        for i in self.live:
+            _, names = self.symbols_of(i)
+            self._index(i, names)
+            self.has_der[i] = not der_names.isdisjoint(names)   # as depends_on(res, ders), one symvar fewer
         self.unknowns, self.positive = unknowns, positive
         self._observed: dict[str, ca.SX] = {}
         self.eliminated: list[tuple[ca.SX, ca.SX]] = []   # (symbol, what replaced it), in order
         self.ode_of: dict[str, ca.SX] = {}
+        # equation id -> the (symbol, numeric_only, sums) it could not be solved for, while it is
+        # unchanged: solve_affine would say None again (each sweep after the first asks)
+        self._failed: dict[int, set] = {}
 
-    def _index(self, i: int, expr, names=None) -> None:
-        for name in names if names is not None else [s.name() for s in ca.symvar(expr)]:
+    def _index(self, i: int, names) -> None:
+        for name in names:
             self.where.setdefault(name, set()).add(i)
 
-    def symbols_of(self, i: int) -> list:
+    def symbols_of(self, i: int) -> tuple[list, list[str]]:
+        """The symbols of equation i, in CasADi's order, and their names."""
         if i not in self._symbols:
-            self._symbols[i] = ca.symvar(self.live[i][0])
+            syms = ca.symvar(self.live[i][0])
+            self._symbols[i] = (syms, [s.name() for s in syms])
         return self._symbols[i]
 
     @property
@@ -107,7 +116,7 @@ class _Work:
         """Put equation ``new_id`` (res, origin) in the place of the idx-th left."""
         del self.live[self.ids[idx]]
         self.ids[idx], self.live[new_id], self.has_der[new_id] = new_id, (res, origin), False
-        self._index(new_id, res)
+        self._index(new_id, self.symbols_of(new_id)[1])
 
     def observe(self, name: str, expr: ca.SX) -> None:
         self._observed[name] = expr   # in symbols that may be eliminated later: resolved when read
@@ -118,15 +127,33 @@ class _Work:
         self._observed = _resolved(self._observed, self.eliminated)
         return self._observed
 
-    def substitute(self, syms, exprs) -> None:
-        for sym, expr in zip(syms, exprs):
-            name, names = sym.name(), [s.name() for s in ca.symvar(expr)]
+    def _renamed(self, i: int, name: str, expr: ca.SX, expr_names: list[str]) -> None:
+        """Equation i's symbols after ``name`` was replaced in it by expr: where expr is
+        another symbol that the equation does not have, the substitution only renames a
+        leaf, CasADi's simplifications see the same shapes, and the symbols are the same
+        in the same order with the one renamed; otherwise they are asked of CasADi again."""
+        known = self._symbols.pop(i, None)
+        if known is None or len(expr_names) != 1 or not expr.is_symbolic():
+            return
+        syms, names = known
+        if expr_names[0] in names or name not in names:
+            return
+        k = names.index(name)
+        self._symbols[i] = (syms[:k] + [expr] + syms[k + 1:], names[:k] + expr_names + names[k + 1:])
+
+    def substitute(self, syms, exprs, names=None) -> None:
+        """Replace each of syms by its expression in the equations using it.  ``names``: the
+        names of the symbols of each expression where the caller knows them (else symvar)."""
+        for k, (sym, expr) in enumerate(zip(syms, exprs)):
+            name = sym.name()
+            expr_names = names[k] if names is not None else [s.name() for s in ca.symvar(expr)]
             for i in self.where.pop(name, ()):
                 if i in self.live:
                     res, origin = self.live[i]
                     self.live[i] = (ca.substitute(res, sym, expr), origin)
-                    self._symbols.pop(i, None)
-                    self._index(i, expr, names)
+                    self._renamed(i, name, expr, expr_names)
+                    self._failed.pop(i, None)
+                    self._index(i, expr_names)
             self.eliminated.append((sym, expr))
         if self.ode_of:   # one expression a state
             vals = ca.substitute(ca.vertcat(*self.ode_of.values()), ca.vertcat(*syms), ca.vertcat(*exprs))
@@ -138,18 +165,29 @@ class _Work:
         while idx < len(self.ids):
             i = self.ids[idx]
             res = self.live[i][0]
-            syms = [] if self.has_der[i] else self.symbols_of(i)  # a derivative equation defines a derivative
+            if self.has_der[i]:   # a derivative equation defines a derivative
+                idx += 1
+                continue
+            syms, names = self.symbols_of(i)
             if alias_only and len(syms) != 2:
-                syms = []
+                idx += 1
+                continue
             # Port variables (``motor.p.i``) go first, so the names that survive
             # are the components' own (``controller.i_bus``).
-            for s in sorted((s for s in syms if s.name() in self.unknowns), key=lambda s: -s.name().count(".")):
-                expr = solve_affine(res, s, set() if numeric_only else self.positive, sums)
-                if expr is not None:
+            for k in sorted((k for k, n in enumerate(names) if n in self.unknowns), key=lambda k: -names[k].count(".")):
+                s, name = syms[k], names[k]
+                failed = self._failed.setdefault(i, set())
+                if (name, numeric_only, sums) in failed:
+                    continue
+                expr, plain = solve_affine_read(res, s, set() if numeric_only else self.positive, sums)
+                if expr is None:
+                    failed.add((name, numeric_only, sums))
+                else:
                     del self.live[self.ids.pop(idx)]
-                    del self.unknowns[s.name()]
-                    self.observe(s.name(), expr)
-                    self.substitute([s], [expr])
+                    del self.unknowns[name]
+                    self.observe(name, expr)
+                    # v = e read off res = v - e: e has res's other symbols, known without a symvar
+                    self.substitute([s], [expr], [names[:k] + names[k + 1:]] if plain else None)
                     done += 1
                     break
             else:
@@ -182,25 +220,28 @@ def flatten(system: System, keep=()) -> Dae:
     """The flat DAE of ``system``.  ``keep``: components whose states stay states where
     rigidly joined bodies are reduced to one (a mechanism's target bodies)."""
     comps = system.components.values()
+    declared = {c.name: c.params() for c in comps}   # asked once: params() walks the class's bases
     all_vars = [v for c in comps for v in c.vars.values()]
+    var_names = [v.name for v in all_vars]
     states = [v for v in all_vars if v.der is not None]
-    unknowns = {v.name: v.sym for v in all_vars if v.der is None}
+    der_names = {v.name: v.der.name() for v in states}
+    unknowns = {n: v.sym for n, v in zip(var_names, all_vars) if v.der is None}
     ders = ca.vertcat(*[v.der for v in states])
     params = [(c._param_syms[k], c.param_values[k]) for c in comps for k in c.param_values]
-    positive = {f"{c.name}.{k}" for c in comps for k, p in c.params().items()
+    positive = {f"{c.name}.{k}" for c in comps for k, p in declared[c.name].items()
                 if p.check in ("positive", "fraction", "count")}
 
     eqs = system.equations()
     written = list(eqs)   # for inspection: the equations as written
-    work = _Work(eqs, unknowns, ders, positive)
+    work = _Work(eqs, unknowns, set(der_names.values()), positive)
     work.eliminate()
 
     # Derivative equations: one per state, each affine in its own derivative.
     ode_eq: dict[str, int] = {}
     rest_ids = []
     for (res, origin), eq_id in zip(work.eqs, work.ids):
-        in_it = {sym.name() for sym in work.symbols_of(eq_id)}   # one look at the symbols, not one a state
-        present = [v for v in states if v.der.name() in in_it]
+        in_it = set(work.symbols_of(eq_id)[1])   # one look at the symbols, not one a state
+        present = [v for v in states if der_names[v.name] in in_it]
         if not present:
             rest_ids.append(eq_id)
             continue
@@ -241,12 +282,12 @@ def flatten(system: System, keep=()) -> Dae:
         ode=ode,
         z=z_syms, alg=[e for e, _ in eqs], alg_origin=[o for _, o in eqs],
         p=[s for s, _ in params], p_values=[val for _, val in params],
-        p_checks={f"{c.name}.{k}": c.params()[k] for c in comps for k in c.param_values},
+        p_checks={f"{c.name}.{k}": declared[c.name][k] for c in comps for k in c.param_values},
         observed=observed,
-        units={v.name: v.unit for v in all_vars}
-        | {f"{c.name}.{k}": p.unit for c in comps for k, p in c.params().items()},
-        derivation=Derivation(written, [v.name for v in all_vars], ode_eq, work.ids, merged,
-                              {f"{c.name}.{k}": c._param_syms[k] for c in comps for k in c.params()
+        units={n: v.unit for n, v in zip(var_names, all_vars)}
+        | {f"{c.name}.{k}": p.unit for c in comps for k, p in declared[c.name].items()},
+        derivation=Derivation(written, var_names, ode_eq, work.ids, merged,
+                              {f"{c.name}.{k}": c._param_syms[k] for c in comps for k in declared[c.name]
                                if k not in c.param_values}, reduced),
     )
 
