@@ -200,10 +200,9 @@ class Dae:
 
     def expr(self, name: str) -> ca.SX:
         """Any variable or parameter as an expression of (x, z, p)."""
-        for syms in (self.x, self.z, self.p):
-            for s in syms:
-                if s.name() == name:
-                    return s
+        for syms, names in zip((self.x, self.z, self.p), self._names):   # the names read once (_names)
+            if name in names:
+                return syms[names.index(name)]
         if name in self.observed:
             return self.observed[name]
         raise KeyError(f"{name!r} is not a variable of {self.name}")

@@ -18,9 +18,17 @@ def rounding_noise(fn: ca.Function) -> ca.Function:
     rounding error."""
     ins = [ca.SX.sym(f"in{j}", fn.sparsity_in(j)) for j in range(fn.n_in())]
     outs = [ca.SX.zeros(fn.sparsity_out(j)) for j in range(fn.n_out())]
-    work, deltas = {}, []
-    for k in range(fn.n_instructions()):  # replay fn's algorithm, one operation at a time
-        op, i, o = fn.instruction_id(k), fn.instruction_input(k), fn.instruction_output(k)
+    ops = [fn.instruction_id(k) for k in range(fn.n_instructions())]
+    # One delta an operation, made in one call (a symbol at a time cost 60 us each); the
+    # products through SX.binary, which builds what ``*`` and ``+`` build without their
+    # ten-times-dearer overload resolution.
+    n_ops = sum(op not in (ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST) for op in ops)
+    d = ca.SX.sym("delta", n_ops)
+    deltas = ca.vertsplit(d) if n_ops else []
+    one, mul, add = ca.SX(1), ca.OP_MUL, ca.OP_ADD
+    work, used = {}, 0
+    for k, op in enumerate(ops):  # replay fn's algorithm, one operation at a time
+        i, o = fn.instruction_input(k), fn.instruction_output(k)
         if op == ca.OP_INPUT:
             work[o[0]] = ins[i[0]].nz[i[1]]
         elif op == ca.OP_OUTPUT:
@@ -30,8 +38,8 @@ def rounding_noise(fn: ca.Function) -> ca.Function:
         else:
             args = [work[a] for a in i]
             value = ca.SX.binary(op, *args) if len(args) == 2 else ca.SX.unary(op, args[0])
-            deltas.append(ca.SX.sym(f"delta{k}"))
-            work[o[0]] = value * (1 + deltas[-1])
-    d = ca.vertcat(*deltas) if deltas else ca.SX(0, 1)
+            work[o[0]] = ca.SX.binary(mul, value, ca.SX.binary(add, one, deltas[used]))
+            used += 1
+    d = d if n_ops else ca.SX(0, 1)
     noise = [ca.sum2(ca.fabs(ca.substitute(ca.jacobian(out, d), d, ca.DM.zeros(d.shape)))) for out in outs]
     return ca.Function(f"{fn.name()}_rounding", ins, noise)

@@ -59,10 +59,17 @@ class BusEvaluator(Evaluator):
     """A view's Evaluator: its body's outputs, with the supply current the total that
     every controller on its supply draws (``drawn``: their supply-current variables)."""
 
-    def __init__(self, view: Mechanism, drawn: list[str], starts: list[np.ndarray]):
+    def __init__(self, view: Mechanism, drawn: list[str], starts: list[np.ndarray],
+                 like: Evaluator | None = None):
         super().__init__(view)
         self.drawn = drawn
         self.continuations = starts  # the whole mechanism's: every limit, every resistance
+        self.like = like  # another view's Evaluator: the same DAE
+
+    @cached_property
+    def _z_solvers(self) -> dict[bool, ca.Function]:
+        """z from the DAE alone, so every view's are the same Functions: built once."""
+        return self.like._z_solvers if self.like is not None else Evaluator._z_solvers.func(self)
 
     @cached_property
     def output_exprs(self) -> ca.SX:
@@ -135,8 +142,11 @@ class SeveralSimulator:
         # By the file's [targets.NAME]; a target built without a name, by its variable.
         self.names = [b.target.name or b.target.variable for b in mech.roles.targets]
         self.views = [target_view(mech, b) for b in mech.roles.targets]
-        self.evs = [BusEvaluator(v, [c.supply_current for c in mech.roles.controllers
-                                     if c.supply == v.supply.component], starts) for v in self.views]
+        self.evs = []
+        for v in self.views:
+            self.evs.append(BusEvaluator(v, [c.supply_current for c in mech.roles.controllers
+                                             if c.supply == v.supply.component], starts,
+                                         self.evs[0] if self.evs else None))
         self.integrators = [Integrators(v, ev, rtol) for v, ev in zip(self.views, self.evs)]
         # z's resolution is the DAE's: the first view's probe finds it for every view's start.
         self.probes = [Prober(ev, rounding=not k) for k, ev in enumerate(self.evs)]
