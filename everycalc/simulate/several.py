@@ -78,6 +78,23 @@ class BusEvaluator(Evaluator):
         return ca.vertcat(y[:SUPPLY], total, y[SUPPLY + 1:])
 
 
+class ViewIntegrators(Integrators):
+    """A view's integrators: the windows integrate the whole DAE whichever target a view
+    follows, so every view's are the first view's (one IDAS built, not one a view)."""
+
+    def __init__(self, mech: Mechanism, ev: Evaluator, rtol: float, like: Integrators | None = None):
+        super().__init__(mech, ev, rtol)
+        self.like = like
+
+    @cached_property
+    def window(self) -> ca.Function:
+        return self.like.window if self.like is not None else Integrators.window.func(self)
+
+    @cached_property
+    def short_window(self) -> ca.Function:
+        return self.like.short_window if self.like is not None else Integrators.short_window.func(self)
+
+
 def target_view(mech: Mechanism, body: Body) -> Mechanism:
     """The mechanism as one target sees it: the same system and flat DAE, the roles of
     the drive of ``body`` (its controller, motors and supply) and display units for it."""
@@ -147,7 +164,9 @@ class SeveralSimulator:
             self.evs.append(BusEvaluator(v, [c.supply_current for c in mech.roles.controllers
                                              if c.supply == v.supply.component], starts,
                                          self.evs[0] if self.evs else None))
-        self.integrators = [Integrators(v, ev, rtol) for v, ev in zip(self.views, self.evs)]
+        self.integrators = []
+        for v, ev in zip(self.views, self.evs):
+            self.integrators.append(ViewIntegrators(v, ev, rtol, self.integrators[0] if self.integrators else None))
         # z's resolution is the DAE's: the first view's probe finds it for every view's start.
         self.probes = [Prober(ev, rounding=not k) for k, ev in enumerate(self.evs)]
 
