@@ -90,6 +90,10 @@ class _Work:
         # equation id -> the (symbol, numeric_only, sums) it could not be solved for, while it is
         # unchanged: solve_affine would say None again (each sweep after the first asks)
         self._failed: dict[int, set] = {}
+        # While eliminating: equation id -> {name of a symbol it was written with: (that symbol,
+        # the symbol now in its place)}, renames not yet made in live (see _rename)
+        self._renames: dict[int, dict[str, tuple[ca.SX, ca.SX]]] = {}
+        self._deferring = False
 
     def _index(self, i: int, names) -> None:
         for name in names:
@@ -127,19 +131,39 @@ class _Work:
         self._observed = _resolved(self._observed, self.eliminated)
         return self._observed
 
-    def _renamed(self, i: int, name: str, expr: ca.SX, expr_names: list[str]) -> None:
-        """Equation i's symbols after ``name`` was replaced in it by expr: where expr is
-        another symbol that the equation does not have, the substitution only renames a
-        leaf, CasADi's simplifications see the same shapes, and the symbols are the same
-        in the same order with the one renamed; otherwise they are asked of CasADi again."""
-        known = self._symbols.pop(i, None)
-        if known is None or len(expr_names) != 1 or not expr.is_symbolic():
-            return
+    def _rename(self, i: int, name: str, new: ca.SX, new_name: str) -> bool:
+        """Replace symbol ``name`` by another symbol ``new`` in equation i where it does not
+        have ``new``: a leaf renamed, so CasADi's simplifications see the same shapes, and the
+        symbols are the same in the same order with the one renamed.  The rename is only
+        noted while eliminating (_made makes them, one substitution for a chain of them): an
+        alias equation x - y renamed is solved without being made at all.  False where it is
+        not such a rename (then it is for ca.substitute)."""
+        known = self._symbols.get(i)
+        if known is None or new_name in known[1] or name not in known[1]:
+            return False
         syms, names = known
-        if expr_names[0] in names or name not in names:
-            return
         k = names.index(name)
-        self._symbols[i] = (syms[:k] + [expr] + syms[k + 1:], names[:k] + expr_names + names[k + 1:])
+        self._symbols[i] = (syms[:k] + [new] + syms[k + 1:], names[:k] + [new_name] + names[k + 1:])
+        if self._deferring:
+            renames = self._renames.setdefault(i, {})
+            first = next((w for w, (_, now) in renames.items() if now.name() == name), None)
+            renames[first or name] = (renames[first][0] if first else syms[k], new)
+        else:
+            res, origin = self.live[i]
+            self.live[i] = (ca.substitute(res, syms[k], new), origin)
+        return True
+
+    def _made(self, i: int) -> ca.SX:
+        """Equation i with its noted renames made."""
+        res, origin = self.live[i]
+        for old, new in self._renames.pop(i, {}).values():
+            res = ca.substitute(res, old, new)
+        self.live[i] = (res, origin)
+        return res
+
+    def _make_all(self) -> None:
+        for i in list(self._renames):
+            self._made(i)
 
     def substitute(self, syms, exprs, names=None) -> None:
         """Replace each of syms by its expression in the equations using it.  ``names``: the
@@ -147,11 +171,13 @@ class _Work:
         for k, (sym, expr) in enumerate(zip(syms, exprs)):
             name = sym.name()
             expr_names = names[k] if names is not None else [s.name() for s in ca.symvar(expr)]
+            leaf = expr.is_symbolic() and len(expr_names) == 1
             for i in self.where.pop(name, ()):
                 if i in self.live:
-                    res, origin = self.live[i]
-                    self.live[i] = (ca.substitute(res, sym, expr), origin)
-                    self._renamed(i, name, expr, expr_names)
+                    if not (leaf and self._rename(i, name, expr, expr_names[0])):
+                        res = self._made(i)
+                        self.live[i] = (ca.substitute(res, sym, expr), self.live[i][1])
+                        self._symbols.pop(i, None)
                     self._failed.pop(i, None)
                     self._index(i, expr_names)
             self.eliminated.append((sym, expr))
@@ -164,7 +190,6 @@ class _Work:
         done, idx = 0, 0
         while idx < len(self.ids):
             i = self.ids[idx]
-            res = self.live[i][0]
             if self.has_der[i]:   # a derivative equation defines a derivative
                 idx += 1
                 continue
@@ -179,11 +204,14 @@ class _Work:
                 failed = self._failed.setdefault(i, set())
                 if (name, numeric_only, sums) in failed:
                     continue
-                expr, plain = solve_affine_read(res, s, set() if numeric_only else self.positive, sums)
+                expr, plain = self._alias(i, s)
+                if expr is None:
+                    expr, plain = solve_affine_read(self._made(i), s, set() if numeric_only else self.positive, sums)
                 if expr is None:
                     failed.add((name, numeric_only, sums))
                 else:
                     del self.live[self.ids.pop(idx)]
+                    self._renames.pop(i, None)
                     del self.unknowns[name]
                     self.observe(name, expr)
                     # v = e read off res = v - e: e has res's other symbols, known without a symvar
@@ -198,9 +226,34 @@ class _Work:
         """Cheapest, most readable eliminations first: aliases, then definitions with a
         constant coefficient (tau = ...), then those needing a division by a positive
         parameter (w = v / radius)."""
-        while sum(self.sweep(alias_only, numeric_only, sums)
-                  for alias_only, numeric_only in ((True, True), (False, True), (False, False))):
-            pass
+        self._deferring = True
+        try:
+            while sum(self.sweep(alias_only, numeric_only, sums)
+                      for alias_only, numeric_only in ((True, True), (False, True), (False, False))):
+                pass
+        finally:
+            self._deferring = False
+            self._make_all()
+
+    def _alias(self, i: int, v: ca.SX) -> tuple[ca.SX | None, bool]:
+        """solve_affine's answer for v where equation i was written x - y or x + y of two
+        symbols and has only been renamed since: read off the renamed symbols, not made."""
+        renames = self._renames.get(i)
+        if not renames:
+            return None, False
+        res = self.live[i][0]
+        op = res.op()
+        if op not in (ca.OP_SUB, ca.OP_ADD):
+            return None, False
+        x, y = res.dep(0), res.dep(1)
+        if not (x.is_symbolic() and y.is_symbolic()):
+            return None, False
+        x, y = (renames.get(e.name(), (e, e))[1] for e in (x, y))
+        node = v.element_hash()
+        for mine, other in ((x, y), (y, x)):
+            if mine.element_hash() == node:
+                return (other if op == ca.OP_SUB else -other), True
+        return None, False
 
 
 def _resolved(observed: dict[str, ca.SX], eliminated: list[tuple[ca.SX, ca.SX]]) -> dict[str, ca.SX]:
