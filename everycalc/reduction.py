@@ -86,10 +86,18 @@ def merge_states(work, states, reduced: dict) -> tuple[list, dict]:
     integrates a constant multiple of the speed another integrates as it is (a reduced
     rotor's angle, ratio times the load's) is that multiple of it, both from rest."""
     kept, merged = [], {}
+    simple: dict[int, tuple] = {}   # an ode's node -> (the ode, kept so the node lives; it simplified)
+
+    def simplified(ode):
+        node = ode.element_hash()
+        if node not in simple:
+            simple[node] = (ode, ca.simplify(ode))
+        return simple[node][1]
+
     for v in states:
-        ode_v = ca.simplify(work.ode_of[v.name])
+        ode_v = simplified(work.ode_of[v.name])
         twin = next((k for k in kept if k.start == v.start
-                     and ca.is_equal(ca.simplify(work.ode_of[k.name]), ode_v, 20)), None)
+                     and _same(simplified(work.ode_of[k.name]), ode_v)), None)
         if twin is not None:
             if _integrates_its_own_speed(v, ode_v) and not _integrates_its_own_speed(twin, ode_v):
                 # A reduced body's angle, and its rotor's before it: the body's own names it.
@@ -110,6 +118,14 @@ def merge_states(work, states, reduced: dict) -> tuple[list, dict]:
             continue
         kept.append(v)
     return kept, merged
+
+
+def _same(a, b) -> bool:
+    """ca.is_equal(a, b, 20), without the call where either is a symbol: then only the same
+    node is equal."""
+    if a.is_symbolic() or b.is_symbolic():
+        return a.element_hash() == b.element_hash()
+    return ca.is_equal(a, b, 20)
 
 
 def _integrates_its_own_speed(v, ode) -> bool:

@@ -183,7 +183,7 @@ class _Work:
             self.eliminated.append((sym, expr))
         if self.ode_of:   # one expression a state
             vals = ca.substitute(ca.vertcat(*self.ode_of.values()), ca.vertcat(*syms), ca.vertcat(*exprs))
-            self.ode_of = {k: vals[i] for i, k in enumerate(self.ode_of)}
+            self.ode_of = dict(zip(self.ode_of, ca.vertsplit(vals)))
 
     def sweep(self, alias_only: bool, numeric_only: bool, sums: bool = False) -> int:
         """One pass over the equations; returns how many unknowns it eliminated."""
@@ -266,7 +266,7 @@ def _resolved(observed: dict[str, ca.SX], eliminated: list[tuple[ca.SX, ca.SX]])
     vals = ca.vertcat(*observed.values())
     while ca.depends_on(vals, old):
         vals = ca.substitute(vals, old, new)
-    return {k: vals[i] for i, k in enumerate(observed)}
+    return dict(zip(observed, ca.vertsplit(vals)))   # one call, not one an element
 
 
 def flatten(system: System, keep=()) -> Dae:
