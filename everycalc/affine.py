@@ -48,9 +48,12 @@ def solve_affine(res: ca.SX, v: ca.SX, positive: set[str], sums: bool = False) -
     return solve_affine_read(res, v, positive, sums)[0]
 
 
-def solve_affine_read(res: ca.SX, v: ca.SX, positive: set[str], sums: bool = False) -> tuple[ca.SX | None, bool]:
+def solve_affine_read(res: ca.SX, v: ca.SX, positive: set[str], sums: bool = False,
+                      coefs: dict | None = None) -> tuple[ca.SX | None, bool]:
     """solve_affine's (expr, read): ``read`` True where expr was read off res = v - e (or
-    e - v, v + e, e + v), so that its symbols are res's other than v."""
+    e - v, v + e, e + v), so that its symbols are res's other than v.  ``coefs``: res's
+    coefficients found so far, by v's name (d res/dv and whether it depends on v), kept by a
+    caller that asks again of the same res with other ``positive`` or ``sums``."""
     if res.op() in (ca.OP_SUB, ca.OP_ADD):
         # v - e, e - v, v + e, e + v with e free of v (a connection's alias, a definition
         # such as i - N*i_each: most of a graph's equations): what the general path below
@@ -62,8 +65,14 @@ def solve_affine_read(res: ca.SX, v: ca.SX, positive: set[str], sums: bool = Fal
         for mine, other in ((x, y), (y, x)):
             if mine.is_symbolic() and mine.element_hash() == v_node and not _depends_on(other, v, v_node):
                 return (other if res.op() == ca.OP_SUB else -other), True
-    coef = ca.jacobian(res, v)
-    if ca.depends_on(coef, v) or not (_sign(coef[0], positive) if sums else _surely_nonzero(coef[0], positive)):
+    known = coefs.get(v.name()) if coefs is not None else None
+    if known is None:
+        coef = ca.jacobian(res, v)
+        known = (coef, coef[0], ca.depends_on(coef, v))
+        if coefs is not None:
+            coefs[v.name()] = known
+    coef, scalar, nonlinear = known
+    if nonlinear or not (_sign(scalar, positive) if sums else _surely_nonzero(scalar, positive)):
         return None, False
     return -ca.substitute(res, v, ca.SX(0)) / coef, False
 

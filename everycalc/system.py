@@ -88,8 +88,9 @@ class _Work:
         self.eliminated: list[tuple[ca.SX, ca.SX]] = []   # (symbol, what replaced it), in order
         self.ode_of: dict[str, ca.SX] = {}
         # equation id -> the (symbol, numeric_only, sums) it could not be solved for, while it is
-        # unchanged: solve_affine would say None again (each sweep after the first asks)
-        self._failed: dict[int, set] = {}
+        # unchanged: solve_affine would say None again (each sweep after the first asks); and
+        # ("coefs", id) -> its coefficients found so far (solve_affine_read's coefs), likewise
+        self._failed: dict = {}
         # While eliminating: equation id -> {name of a symbol it was written with: (that symbol,
         # the symbol now in its place)}, renames not yet made in live (see _rename)
         self._renames: dict[int, dict[str, tuple[ca.SX, ca.SX]]] = {}
@@ -179,6 +180,7 @@ class _Work:
                         self.live[i] = (ca.substitute(res, sym, expr), self.live[i][1])
                         self._symbols.pop(i, None)
                     self._failed.pop(i, None)
+                    self._failed.pop(("coefs", i), None)
                     self._index(i, expr_names)
             self.eliminated.append((sym, expr))
         if self.ode_of:   # one expression a state
@@ -206,7 +208,8 @@ class _Work:
                     continue
                 expr, plain = self._alias(i, s)
                 if expr is None:
-                    expr, plain = solve_affine_read(self._made(i), s, set() if numeric_only else self.positive, sums)
+                    expr, plain = solve_affine_read(self._made(i), s, set() if numeric_only else self.positive, sums,
+                                                    self._failed.setdefault(("coefs", i), {}))
                 if expr is None:
                     failed.add((name, numeric_only, sums))
                 else:
