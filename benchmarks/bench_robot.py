@@ -15,8 +15,9 @@ refined), and the ratio scipy / EveryCalc.  The goal (issue 16): at least 5x.
 
 Run:  python benchmarks/bench_robot.py   (from any folder)
 
-Machines are shared and noisy: the medians and the ratio are what count.  The script
-prints figures only; it asserts nothing.  Several targets run through IDAS (the compiled
+Machines are shared and noisy: the medians and the ratio are what count, and each
+timing's CPU time is printed beside its wall time (what waiting for a core leaves out).
+The script prints figures only; it asserts nothing.  Several targets run through IDAS (the compiled
 loop follows one target), so the compiled loop's speed does not enter.
 """
 import statistics
@@ -70,9 +71,11 @@ def worst_error(got: dict, ref: dict) -> float:
     return max(abs(a - b) / abs(b) for a, b in pairs)
 
 
-def timed(f):
-    began = time.perf_counter()
+def timed(f, cpu: list):
+    """f's wall time and result; its CPU time appended to ``cpu``."""
+    began, began_cpu = time.perf_counter(), time.process_time()
     out = f()
+    cpu.append(time.process_time() - began_cpu)
     return time.perf_counter() - began, out
 
 
@@ -83,23 +86,26 @@ def main():
     p = mech.dae.parameters()
     sim.run(p)  # the integrators built: a reused Simulator's runs
     runs, solves, flats, scipys = [], [], [], []
+    cpu = {"run": [], "solve": [], "flat": [], "scipy": []}
     for _ in range(ROUNDS):
-        t_run, run = timed(lambda: sim.run(p))
-        t_solve, _ = timed(lambda: everycalc.solve(robot()))
-        t_flat, _ = timed(lambda: robot().dae)
+        t_run, run = timed(lambda: sim.run(p), cpu["run"])
+        t_solve, _ = timed(lambda: everycalc.solve(robot()), cpu["solve"])
+        t_flat, _ = timed(lambda: robot().dae, cpu["flat"])
         flats.append(t_flat)
-        t_scipy, plain = timed(scipy_script)
+        t_scipy, plain = timed(scipy_script, cpu["scipy"])
         runs.append(t_run), solves.append(t_solve), scipys.append(t_scipy)
     ours, theirs = everycalc_figures(run), plain
     m_run, m_solve, m_scipy = (statistics.median(x) for x in (runs, solves, scipys))
-    print(f"robot (2 targets, one battery), {ROUNDS} rounds, medians:")
-    print(f"  EveryCalc SeveralSimulator.run  {m_run * 1e3:8.1f} ms   worst relative error "
+    c_run, c_solve, c_flat, c_scipy = (statistics.median(cpu[k]) for k in ("run", "solve", "flat", "scipy"))
+    print(f"robot (2 targets, one battery), {ROUNDS} rounds, medians (wall, CPU):")
+    print(f"  EveryCalc SeveralSimulator.run  {m_run * 1e3:8.1f} ms {c_run * 1e3:8.1f} ms CPU   worst relative error "
           f"{worst_error(ours, ref):.1e}")
-    print(f"  EveryCalc solve (built anew)    {m_solve * 1e3:8.1f} ms   of which building and flattening the "
-          f"system {statistics.median(flats) * 1e3:.1f} ms")
-    print(f"  scipy script (DOP853 1e-10)     {m_scipy * 1e3:8.1f} ms   worst relative error "
+    print(f"  EveryCalc solve (built anew)    {m_solve * 1e3:8.1f} ms {c_solve * 1e3:8.1f} ms CPU   of which building "
+          f"and flattening the system {statistics.median(flats) * 1e3:.1f} ms ({c_flat * 1e3:.1f} ms CPU)")
+    print(f"  scipy script (DOP853 1e-10)     {m_scipy * 1e3:8.1f} ms {c_scipy * 1e3:8.1f} ms CPU   worst relative error "
           f"{worst_error(theirs, ref):.1e}")
     print(f"  ratio scipy / run: {m_scipy / m_run:.1f}x   scipy / solve: {m_scipy / m_solve:.1f}x   (goal >= 5x)")
+    print(f"  in CPU time:       {c_scipy / c_run:.1f}x                {c_scipy / c_solve:.1f}x")
 
 
 if __name__ == "__main__":

@@ -289,7 +289,8 @@ def _record(fn: str, out, x, lo, hi, size):
     if isinstance(out, ca.SX) and out.is_scalar() and not out.is_constant():
         if len(_NAMED) >= _NAMED_MAX:
             del _NAMED[next(iter(_NAMED))]
-        _NAMED[out.element_hash()] = (out, fn, *(ca.SX(a) for a in (x, lo, hi, size)))
+        # ca.SX(a) only for numbers: copying an SX through that constructor costs 0.2 ms
+        _NAMED[out.element_hash()] = (out, fn, *(a if isinstance(a, ca.SX) else ca.SX(a) for a in (x, lo, hi, size)))
     return out
 
 

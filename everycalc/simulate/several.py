@@ -41,9 +41,10 @@ from .brownouts import note as brownout_note, under
 from .evaluate import BUS, MOTOR, SUPPLY, Evaluator, NoOperatingPoint, continuation_starts, quiet
 from .extremes.peaks import refine_extremes
 from .idas.crossings import last_stretch, touched
-from .idas.integrators import GRID, Integrators, Run, Stopped, show
+from .idas.integrators import GRID, Stopped, show
 from .idas.marching import march
 from .idas.windows import MAX_HORIZON, MAX_WINDOWS, _brownout
+from .shared_views import SharedRun, ViewIntegrators
 from .start import Prober, first_horizon
 from .steady_state import SteadyState, steady_state
 from .transient import Transient, Z_RESOLUTION
@@ -76,23 +77,6 @@ class BusEvaluator(Evaluator):
         y = Evaluator.output_exprs.func(self)
         total = sum((self.dae.expr(name) for name in self.drawn), ca.SX(0))
         return ca.vertcat(y[:SUPPLY], total, y[SUPPLY + 1:])
-
-
-class ViewIntegrators(Integrators):
-    """A view's integrators: the windows integrate the whole DAE whichever target a view
-    follows, so every view's are the first view's (one IDAS built, not one a view)."""
-
-    def __init__(self, mech: Mechanism, ev: Evaluator, rtol: float, like: Integrators | None = None):
-        super().__init__(mech, ev, rtol)
-        self.like = like
-
-    @cached_property
-    def window(self) -> ca.Function:
-        return self.like.window if self.like is not None else Integrators.window.func(self)
-
-    @cached_property
-    def short_window(self) -> ca.Function:
-        return self.like.short_window if self.like is not None else Integrators.short_window.func(self)
 
 
 def target_view(mech: Mechanism, body: Body) -> Mechanism:
@@ -185,7 +169,8 @@ class SeveralSimulator:
     def run(self, p: np.ndarray | None = None, check: bool = True) -> SeveralRun:
         """From rest until every target is reached or cannot be, at parameters p."""
         p = self.dae.parameters() if p is None else self.dae.checked(p) if check else np.asarray(p, dtype=float)
-        runs = [Run(i, p) for i in self.integrators]
+        memo: dict = {}  # every view's integrator calls, for the others' (shared_views.py)
+        runs = [SharedRun(i, p, memo=memo) for i in self.integrators]
         x = self.rest()
         try:
             starts = [probe(p) for probe in self.probes]
