@@ -48,18 +48,36 @@ class System:
         self.connections.append(ports)
 
     def equations(self) -> list[tuple[ca.SX, str]]:
+        return self._equations()[0]
+
+    def _equations(self) -> tuple[list[tuple[ca.SX, str]], dict[int, list]]:
+        """The equations, and the symbols of the connections' by their place in the list where
+        they are distinct port variables (then a - b and a + b + ... have them in that order,
+        as ca.symvar gives them, without its call)."""
         eqs = [(r, c.name) for c in self.components.values() for r in c.equations()]
+        symbols: dict[int, list] = {}
         for ports in self.connections:
             label = "connect(" + ", ".join(f"{p.owner}.{p.name}" for p in ports) + ")"
             first = ports[0]
             for other in ports[1:]:
-                eqs += [(first.potentials[k] - other.potentials[k], label) for k in first.potentials]
+                for k in first.potentials:
+                    pair = [first.potentials[k], other.potentials[k]]
+                    if _distinct_symbols(pair):
+                        symbols[len(eqs)] = pair
+                    eqs.append((pair[0] - pair[1], label))
             for k in first.flows:   # a + b + ..., as sum1(vertcat(...)) builds it, in one call fewer
-                eqs.append((sum((p.flows[k] for p in ports[1:]), first.flows[k]), label))
-        return eqs
+                flows = [p.flows[k] for p in ports]
+                if _distinct_symbols(flows):
+                    symbols[len(eqs)] = flows
+                eqs.append((sum(flows[1:], flows[0]), label))
+        return eqs, symbols
 
     def flatten(self, keep=()) -> Dae:
         return flatten(self, keep)
+
+
+def _distinct_symbols(syms: list) -> bool:
+    return all(s.is_symbolic() for s in syms) and len({s.element_hash() for s in syms}) == len(syms)
 
 
 class _Work:
@@ -71,13 +89,15 @@ class _Work:
     into every equation and every observed expression at each elimination made flattening
     quadratic (0.8 s for 50 components)."""
 
-    def __init__(self, eqs, unknowns: dict[str, ca.SX], der_names: set[str], positive: set[str]):
+    def __init__(self, eqs, unknowns: dict[str, ca.SX], der_names: set[str], positive: set[str],
+                 known: dict[int, list] | None = None):
         self.live = dict(enumerate(eqs))        # equation id -> (residual, origin), those left
         self.ids = list(range(len(eqs)))        # their ids in order: which equation as written each is
         self.where: dict[str, set[int]] = {}    # symbol name -> ids of the equations using it
         # equation id -> its symbols and their names, while it is unchanged (a CasADi call costs
         # tens of microseconds, a symbol's name() two: each is asked once an equation)
-        self._symbols: dict[int, tuple[list, list[str]]] = {}
+        self._symbols: dict[int, tuple[list, list[str]]] = {i: (syms, [x.name() for x in syms])
+                                                            for i, syms in (known or {}).items()}
         self.has_der = {}
         for i in self.live:
             _, names = self.symbols_of(i)
@@ -287,9 +307,9 @@ def flatten(system: System, keep=()) -> Dae:
     positive = {f"{c.name}.{k}" for c in comps for k, p in declared[c.name].items()
                 if p.check in ("positive", "fraction", "count")}
 
-    eqs = system.equations()
+    eqs, known = system._equations()
     written = list(eqs)   # for inspection: the equations as written
-    work = _Work(eqs, unknowns, set(der_names.values()), positive)
+    work = _Work(eqs, unknowns, set(der_names.values()), positive, known)
     work.eliminate()
 
     # Derivative equations: one per state, each affine in its own derivative.
