@@ -41,9 +41,10 @@ from .brownouts import note as brownout_note, under
 from .evaluate import BUS, MOTOR, SUPPLY, Evaluator, NoOperatingPoint, continuation_starts, quiet, starting_guess
 from .extremes.peaks import refine_extremes
 from .idas.crossings import last_stretch, touched
-from .idas.integrators import GRID, Integrators, Run, Stopped, show
+from .idas.integrators import GRID, Stopped, show
 from .idas.marching import march
 from .idas.windows import MAX_HORIZON, MAX_WINDOWS, _brownout
+from .shared_views import SharedRun, ViewIntegrators
 from .start import Prober, first_horizon
 from .steady_state import SteadyState, steady_state
 from .transient import Transient, Z_RESOLUTION
@@ -59,11 +60,18 @@ class BusEvaluator(Evaluator):
     """A view's Evaluator: its body's outputs, with the supply current the total that
     every controller on its supply draws (``drawn``: their supply-current variables)."""
 
-    def __init__(self, view: Mechanism, drawn: list[str], starts: list[np.ndarray], guess: np.ndarray):
+    def __init__(self, view: Mechanism, drawn: list[str], starts: list[np.ndarray],
+                 guess: np.ndarray, like: Evaluator | None = None):
         super().__init__(view)
         self.drawn = drawn
         self.continuations = starts  # the whole mechanism's: every limit, every resistance
         self.guess = guess           # and every bus
+        self.like = like  # another view's Evaluator: the same DAE
+
+    @cached_property
+    def _z_solvers(self) -> dict[bool, ca.Function]:
+        """z from the DAE alone, so every view's are the same Functions: built once."""
+        return self.like._z_solvers if self.like is not None else Evaluator._z_solvers.func(self)
 
     @cached_property
     def output_exprs(self) -> ca.SX:
@@ -144,10 +152,15 @@ class SeveralSimulator:
         # By the file's [targets.NAME]; a target built without a name, by its variable.
         self.names = [b.target.name or b.target.variable for b in mech.roles.targets]
         self.views = [target_view(mech, b) for b in mech.roles.targets]
-        self.evs = [BusEvaluator(v, [c.supply_current for c in mech.roles.controllers
-                                     if c.supply == v.supply.component], starts, starting_guess(mech))
-                    for v in self.views]
-        self.integrators = [Integrators(v, ev, rtol) for v, ev in zip(self.views, self.evs)]
+        self.evs = []
+        guess = starting_guess(mech)
+        for v in self.views:
+            self.evs.append(BusEvaluator(v, [c.supply_current for c in mech.roles.controllers
+                                             if c.supply == v.supply.component], starts, guess,
+                                         self.evs[0] if self.evs else None))
+        self.integrators = []
+        for v, ev in zip(self.views, self.evs):
+            self.integrators.append(ViewIntegrators(v, ev, rtol, self.integrators[0] if self.integrators else None))
         # z's resolution is the DAE's: the first view's probe finds it for every view's start.
         self.probes = [Prober(ev, rounding=not k) for k, ev in enumerate(self.evs)]
 
@@ -166,7 +179,8 @@ class SeveralSimulator:
     def run(self, p: np.ndarray | None = None, check: bool = True) -> SeveralRun:
         """From rest until every target is reached or cannot be, at parameters p."""
         p = self.dae.parameters() if p is None else self.dae.checked(p) if check else np.asarray(p, dtype=float)
-        runs = [Run(i, p) for i in self.integrators]
+        memo: dict = {}  # every view's integrator calls, for the others' (shared_views.py)
+        runs = [SharedRun(i, p, memo=memo) for i in self.integrators]
         x = self.rest()
         try:
             starts = [probe(p) for probe in self.probes]
