@@ -7,10 +7,11 @@ a C compiler at hand, currents that depend on the speed alone) the batch path ru
 chunk's points through it in one call into C and hands back those the loop cannot
 vouch for; those, and every point without a compiler, are solved one by one.
 
-The points go in fixed chunks (BLOCK columns where the batch path applies, SOLO
-otherwise: the same chunks whatever the number of processes), computed by this
-process and, for large sweeps or when asked, by worker processes beside it
-(sweep_workers.py); so ``jobs=1`` and ``jobs=4`` give the same figures, exactly.
+The points go in fixed chunks (``chunk_bounds``: up to BLOCK columns where the batch path
+applies, shrinking toward the sweep's end; SOLO otherwise: the same chunks whatever the
+number of processes), computed by this process and, for large sweeps or when asked, by
+worker processes beside it (sweep_workers.py); so ``jobs=1`` and ``jobs=4`` give the same
+figures, exactly.
 """
 from __future__ import annotations
 
@@ -28,7 +29,13 @@ from ..mechanism import Mechanism
 from ..simulate import BatchRuns, Simulator, batch_applies, steady_state
 from .design import Axis, checked, parameters
 
-BLOCK = 256             # batch columns in a chunk (and between two progress reports)
+BLOCK = 256             # batch columns in a chunk at most (and between two progress reports)
+# Each batch chunk is at most 1/TAIL of the columns still to go, LEAST at fewest: the chunks
+# shrink toward the sweep's end, so that the processes, taking the next chunk as they free up,
+# end within a small chunk of one another (a point's cost may vary twofold along a sweep: the
+# Kraken elevator's 1,000 ratios in four chunks of 256 left one process 20% more, its last
+# chunk the dearest).  A chunk costs some 50 us of Python besides its points.
+TAIL, LEAST = 4, 24
 SOLO = 8                # points in a chunk solved one by one
 # The default (every core) starts workers only for a sweep estimated at WORTH seconds of
 # work or more, twice a worker's start-up (~0.5 s: Python, numpy, CasADi, the mechanism):
@@ -47,6 +54,18 @@ def cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:   # not on Linux
         return os.cpu_count() or 1
+
+
+def chunk_bounds(n: int, batch: bool) -> list[tuple[int, int]]:
+    """The chunks of a sweep of n points, (first, past the last) each: the number of points
+    alone decides them, never the processes or the machine (see TAIL; SOLO a chunk off the
+    batch path)."""
+    bounds, lo = [], 0
+    while lo < n:
+        size = min(BLOCK, max(LEAST, -(-(n - lo) // TAIL))) if batch else SOLO
+        bounds.append((lo, min(n, lo + size)))
+        lo += size
+    return bounds
 
 
 def check_jobs(jobs) -> int | None:
@@ -107,8 +126,7 @@ class Sweep:
     def _columns(self, P: np.ndarray, progress) -> Columns:
         P = np.asarray(P, dtype=float)
         n = P.shape[1]
-        size = BLOCK if self.batch is not None else SOLO
-        chunks = [P[:, lo:lo + size] for lo in range(0, n, size)]
+        chunks = [P[:, lo:hi] for lo, hi in chunk_bounds(n, self.batch is not None)]
         count = self._processes(n, len(chunks))
         if count > 1 and self._start(count):
             parts = self.workers.run(chunks, self.chunk, progress and (lambda done: progress(done, n)))

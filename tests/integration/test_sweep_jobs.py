@@ -17,7 +17,7 @@ import pytest
 import everycalc
 from everycalc.cli import main
 from everycalc.errors import EveryCalcError
-from everycalc.studies.sweep import BLOCK, SOLO, Sweep, check_jobs, sweep
+from everycalc.studies.sweep import BLOCK, LEAST, SOLO, TAIL, Sweep, check_jobs, chunk_bounds, sweep
 from everycalc.studies.design import Axis
 from tests.conftest import MODELS
 from tests.integration.test_optimize import case_b_time
@@ -102,6 +102,23 @@ def test_single_solved_points_on_two_processes_and_without_a_compiler(monkeypatc
     _same(alone, two)
     assert two.reached.all()
     assert not list(tmp_path.iterdir())   # nothing was compiled
+
+
+@pytest.mark.parametrize("n", [1, 23, 24, 25, 300, 1000, 5000])
+def test_chunks_cover_the_points_and_shrink_toward_the_end(n):
+    """The batch path's chunks: every point once, in order; none over BLOCK; each at most a
+    TAIL-th of the points still to go (LEAST at fewest), so the processes finish within a
+    small chunk of each other; decided by n alone (no argument could give another count)."""
+    bounds = chunk_bounds(n, True)
+    assert bounds[0][0] == 0 and bounds[-1][1] == n
+    assert all(a[1] == b[0] for a, b in zip(bounds, bounds[1:]))
+    sizes = [hi - lo for lo, hi in bounds]
+    assert max(sizes) <= BLOCK and sizes == sorted(sizes, reverse=True)
+    for (lo, hi) in bounds:
+        assert hi - lo <= max(LEAST, -(-(n - lo) // TAIL))
+    if n >= 1000:   # the dearest end of a sweep is split small: the last chunks are of LEAST or fewer
+        assert sizes[-2] == LEAST and sizes[-1] <= LEAST
+    assert chunk_bounds(n, False) == [(lo, min(n, lo + SOLO)) for lo in range(0, n, SOLO)]
 
 
 def test_small_sweeps_stay_in_this_process_by_default():
