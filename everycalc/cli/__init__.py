@@ -3,7 +3,8 @@
 One module a command (``solve``, ``inspect``, ``motors``, ...), each with
 ``add_parser(subparsers)`` and ``run(args) -> exit code``; this module only
 assembles them and turns an EveryCalcError into one line and exit code 2 (the
-machine's time limit, studies.machine_time, into one line and exit code 1).
+machine's time limit, studies.machine_time, into one line and exit code 1; Ctrl-C, even where
+CasADi swallowed it, simulate/interrupts.py, into one line and exit code 130).
 Commands import the API lazily, so ``everycalc --help`` stays quick.
 """
 from __future__ import annotations
@@ -13,6 +14,7 @@ import os
 import sys
 
 from ..errors import EveryCalcError
+from ..simulate import interrupts
 from ..simulate.machine_time import MachineTimeLimit
 from . import fmu, inspect, linearize, motors, optimize, sensitivity, solve, sweep
 
@@ -80,14 +82,28 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    try:
-        return args.run(args)
-    except EveryCalcError as e:
+    with interrupts.watched():
+        try:
+            code = args.run(args)
+        except BaseException as e:   # noqa: B036 (re-raised below unless handled)
+            # Ctrl-C, or an error it caused (CasADi raises a RuntimeError in its place): the interrupt
+            code = None if isinstance(e, KeyboardInterrupt) or interrupts.interrupted() else _failed(e)
+        if code is None or interrupts.interrupted():
+            print("everycalc: interrupted", file=sys.stderr)
+            return 130    # as a shell reports a command that SIGINT ended
+        return code
+
+
+def _failed(e: BaseException) -> int:
+    """The exit code of a command that raised ``e``, its one line printed; ``e`` raised again
+    if it is not one the command line handles."""
+    if isinstance(e, EveryCalcError):
         print(f"everycalc: error: {e}", file=sys.stderr)
         return 2
-    except MachineTimeLimit as e:  # not the user's input, and no answer: one line, exit 1
+    if isinstance(e, MachineTimeLimit):  # not the user's input, and no answer: one line, exit 1
         print(f"everycalc: error: {e}", file=sys.stderr)
         return 1
-    except BrokenPipeError:  # `everycalc inspect ... | head`: the reader left, nothing is wrong
+    if isinstance(e, BrokenPipeError):  # `everycalc inspect ... | head`: the reader left, nothing is wrong
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    raise e

@@ -44,6 +44,7 @@ from .idas.crossings import last_stretch, touched
 from .idas.integrators import GRID, Integrators, Run, Stopped, show
 from .idas.marching import march
 from .idas.windows import MAX_HORIZON, MAX_WINDOWS, _brownout
+from .interrupts import checked
 from .start import Prober, first_horizon
 from .steady_state import SteadyState, steady_state
 from .transient import Transient, Z_RESOLUTION
@@ -152,6 +153,7 @@ class SeveralSimulator:
             x[ev.i_pos], x[ev.i_speed] = 0.0, 0.0
         return x
 
+    @checked   # Ctrl-C that CasADi swallowed: no figure returned (interrupts.py)
     @quiet
     def run(self, p: np.ndarray | None = None, check: bool = True) -> SeveralRun:
         """From rest until every target is reached or cannot be, at parameters p."""

@@ -18,6 +18,7 @@ from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from .algebra import along_the_loop
 from .evaluate import Evaluator, NoOperatingPoint, quiet
+from .interrupts import checked
 
 # Past these the state at rest is on a cap: the wheels slip by more than this of the
 # output's free speed, or the limit holds the terminal voltage this far under duty x bus
@@ -60,6 +61,7 @@ class SteadyState:
         return d
 
 
+@checked   # Ctrl-C that CasADi swallowed: no figure returned (interrupts.py)
 @quiet
 def steady_state(mech: Mechanism, *, p: np.ndarray | None = None, check: bool = True, _ev: Evaluator | None = None,
                  **overrides: float) -> SteadyState:

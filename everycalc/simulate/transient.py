@@ -36,6 +36,7 @@ from .extremes.peaks import extremes_in_speed, refine_extremes
 from .idas.events import hybrid
 from .idas.integrators import GRID, SIGMA0, Integrators, Run, Stopped, show
 from .idas.windows import windows
+from .interrupts import checked
 from .start import Prober, first_horizon
 from .steady_state import running_speed
 
@@ -116,6 +117,7 @@ class Simulator:
         self.currents_of_speed = not others or not ca.depends_on(
             ca.vertcat(dae.algs, self.ev.output_exprs[FIGURE_ROWS]), ca.vertcat(*others))
 
+    @checked   # Ctrl-C that CasADi swallowed: no figure returned (interrupts.py)
     @quiet
     def run(self, p: np.ndarray | None = None, check: bool = True) -> Transient:
         """From rest to the target at parameters p (``dae.parameters(...)``; the file's by default).

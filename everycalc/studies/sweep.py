@@ -15,18 +15,15 @@ figures, exactly.
 """
 from __future__ import annotations
 
-import contextlib
 import itertools
 import os
-import signal
-import threading
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
-from ..simulate import BatchRuns, Simulator, batch_applies, steady_state
+from ..simulate import BatchRuns, Simulator, batch_applies, interrupts, steady_state
 from .design import Axis, checked, parameters
 
 BLOCK = 256             # batch columns in a chunk at most (and between two progress reports)
@@ -120,7 +117,7 @@ class Sweep:
     def columns(self, P: np.ndarray, progress=None) -> Columns:
         """Figures for the parameter columns of P (n_p x N, ``dae.parameters()`` each);
         ``progress(done, total)`` is called as points complete."""
-        with _interrupts() as self._interrupted:
+        with interrupts.watched():   # Ctrl-C that CasADi swallows raised at the next point
             return self._columns(P, progress)
 
     def _columns(self, P: np.ndarray, progress) -> Columns:
@@ -176,13 +173,6 @@ class Sweep:
             self.workers.close()
             self.workers = None
 
-    _interrupted = None
-
-    def _check_interrupt(self) -> None:
-        """Ctrl-C that CasADi caught: raised here (see _interrupts)."""
-        if self._interrupted is not None and self._interrupted.is_set():
-            raise KeyboardInterrupt
-
     def chunk(self, P: np.ndarray, progress=None) -> Columns:
         """Figures for one chunk of columns, in this process; ``progress(done)`` within it."""
         n = P.shape[1]
@@ -198,7 +188,7 @@ class Sweep:
         reasons, notes = [None] * n, [[] for _ in range(n)]
         slow = np.flatnonzero(~fast)
         for count, j in enumerate(slow):
-            self._check_interrupt()
+            interrupts.check()
             tr = self.sim.run(P[:, j])
             ss = steady_state(self.mech, p=P[:, j], _ev=self.sim.ev)
             if tr.reached:
@@ -211,34 +201,9 @@ class Sweep:
             notes[j] = list(tr.notes)
             if progress:
                 progress(n - len(slow) + count + 1)
-        self._check_interrupt()
+        interrupts.check()
         reached = np.isfinite(out["time_to_target"])
         return Columns(reached=reached, fast=fast, reasons=reasons, notes=notes, **out)
-
-
-@contextlib.contextmanager
-def _interrupts():
-    """A flag that Ctrl-C sets while a sweep runs (None where this cannot be: off the main
-    thread, or with a SIGINT handler of the caller's own).  CasADi catches a KeyboardInterrupt
-    raised inside its rootfinders and integrators and raises a RuntimeError in its place,
-    which the engine takes for a point that did not solve: a sweep then never stopped (a
-    review's case: Ctrl-C, and the caller ran on).  With the flag, the sweep raises
-    KeyboardInterrupt at its next point, and no figure computed across the interrupt is
-    returned."""
-    if threading.current_thread() is not threading.main_thread() or \
-            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        yield None
-        return
-    flag = threading.Event()
-
-    def interrupted(signum, frame):
-        flag.set()
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGINT, interrupted)
-    try:
-        yield flag
-    finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @dataclass
