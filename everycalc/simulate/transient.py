@@ -94,13 +94,15 @@ class Transient:
 class Simulator:
     """IDAS integrators for one mechanism, built on first use and reused across runs."""
 
-    def __init__(self, mech: Mechanism, rtol: float = 1e-8, compiled: bool | None = None):
+    def __init__(self, mech: Mechanism, rtol: float = 1e-8, compiled: bool | str | None = None):
         """``compiled``: run ordinary solves through the compiled loop (compiled/loop.py), built
-        with gcc on first use and cached on disk; None: unless EVERYCALC_NATIVE=0.  Either
-        way IDAS takes every run the compiled loop cannot vouch for.  A non-default
-        ``rtol`` under the compiled loop's own (1e-10) asks for IDAS (tight references)."""
+        with gcc on first use and cached on disk; None: unless EVERYCALC_NATIVE=0; "cached":
+        as None, but only with a library already in the cache (nothing is compiled; without
+        one, IDAS).  Either way IDAS takes every run the compiled loop cannot vouch for.  A
+        non-default ``rtol`` under the compiled loop's own (1e-10) asks for IDAS (tight references)."""
         self.mech, self.ev = mech, Evaluator(mech)
-        self._compiled = (native.enabled() if compiled is None else compiled) and rtol >= native.RTOL
+        self._build = compiled != "cached"
+        self._compiled = (native.enabled() if compiled in (None, "cached") else bool(compiled)) and rtol >= native.RTOL
         self._native_runs = None
         self.compiled_last = False   # whether the last run was the compiled loop's (derivatives.py)
         dae = self.dae = mech.dae
@@ -248,7 +250,7 @@ class Simulator:
         limited branch folds (IDAS follows a brownout); the search for the peaks in
         speed gives up."""
         if self._native_runs is None:
-            self._native_runs = native.NativeRuns(self.mech, self.ev, self.integrators.figure_slopes)
+            self._native_runs = native.NativeRuns(self.mech, self.ev, self.integrators.figure_slopes, self._build)
         if not self._native_runs.available:
             self._compiled = False
             return None

@@ -202,7 +202,10 @@ def optimize(mech: Mechanism, vary: list[str], bounds: dict[str, tuple[float, fl
     lo, hi = np.array([ranges[n].lo for n in vary]), np.array([ranges[n].hi for n in vary])
     index = [dae.p_names.index(p) for p in params]
     factor = np.array([scale for _, scale in placed])
-    sweeper = sweeper or Sweep(mech, compile="cached", jobs=jobs)  # a coarse grid does not wait for gcc
+    # compile=True, as every single solve: "cached" compiles nothing, and with a cold cache every run
+    # here would be IDAS's, its figures a few 1e-9 off the compiled loop's: an answer that depended
+    # on what the cache held.  The library is built once a model structure (a second or two).
+    sweeper = sweeper or Sweep(mech, jobs=jobs)
     td = TimeDerivative(mech)
     tr0 = sweeper.sim.run(base)
     baseline = {n: float(base[i] / f) for n, i, f in zip(vary, index, factor)} | {

@@ -104,12 +104,13 @@ class Sweep:
 
     def __init__(self, mech: Mechanism, compile: bool | str = True, jobs: int | None = None):
         """``compile``: True builds the batch path's library (the compiled loop's, once a model
-        structure; then from the on-disk cache), "cached" uses it only if the cache has it,
-        False never (every point then a single solve).
+        structure; then from the on-disk cache); "cached" uses it only if the cache has it and
+        compiles nothing (without it, every point a single solve by IDAS); False no batch path
+        (every point a single solve, as ``solve`` runs it, the compiled loop built if need be).
         ``jobs``: processes at most, this one included; None every core, for sweeps worth
         it (see WORTH); 1 this process alone.  Workers start at the first sweep that uses
         them and stay until ``close()`` or the Sweep is collected."""
-        self.mech, self.sim = mech, Simulator(mech)
+        self.mech, self.sim = mech, Simulator(mech, compiled="cached" if compile == "cached" else None)
         batch = BatchRuns(self.sim, build=compile is True) if compile and batch_applies(self.sim) else None
         self.batch = batch if batch is not None and batch.available else None
         self.compile, self.jobs, self.workers = compile, check_jobs(jobs), None

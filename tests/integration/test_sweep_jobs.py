@@ -178,3 +178,30 @@ def test_ctrl_c_ends_the_caller_while_a_worker_is_stopped(tmp_path):
         if caller.poll() is None:
             caller.kill()
             caller.wait()
+
+
+def test_cached_compiles_nothing_and_uses_what_the_cache_holds(monkeypatch, tmp_path):
+    """Sweep(compile="cached") with an empty compile cache: no batch path, every point a single
+    solve by IDAS (the same figures as a Simulator without the compiled loop, exactly, and on
+    the closed form), and nothing compiled, not even by the single solves; once the library is
+    in the cache (a Sweep that builds it), a "cached" Sweep takes the batch path from it and
+    compiles nothing more."""
+    from everycalc.simulate import Simulator
+    monkeypatch.setenv("EVERYCALC_CACHE", str(tmp_path))
+    mech = everycalc.load(CASE_B)
+    ratios = np.linspace(60, 150, 3)
+    P = _columns(mech, ratios)
+    cold = Sweep(mech, compile="cached", jobs=1)
+    assert cold.batch is None
+    got = cold.columns(P)
+    assert not list(tmp_path.iterdir())   # nothing was compiled
+    idas = Simulator(mech, compiled=False)
+    assert np.array_equal(got.time_to_target, [idas.run(P[:, j]).time_to_target for j in range(P.shape[1])])
+    exact = np.array([case_b_time(g) for g in ratios])
+    assert np.max(np.abs(got.time_to_target / exact - 1)) < 1e-6
+    assert Sweep(mech, compile=True, jobs=1).batch is not None   # builds the library into the cache
+    built = sorted(tmp_path.iterdir())
+    assert built
+    warm = Sweep(mech, compile="cached", jobs=1)
+    assert warm.batch is not None and warm.columns(P).fast.all()
+    assert sorted(tmp_path.iterdir()) == built
