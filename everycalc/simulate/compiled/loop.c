@@ -41,7 +41,7 @@ typedef struct {
     casadi_int *iw;
     casadi_real *w;
     casadi_real *z, *y;     /* the stages' z (each from the one before's), the outputs at the step's end */
-    casadi_real *znew, *guess; /* rates()'s scratch, nz + 1 each */
+    casadi_real *znew, *guess, *zfirst; /* rates()'s scratch, nz + 1 each */
 } Ctx;
 
 /* Small vectors copied in line (memcpy of a size known only at run time is a library call:
@@ -52,10 +52,11 @@ EC_INLINE void copy(casadi_real *to, const casadi_real *from, int n) {
 
 /* The largest work sizes of m's functions (at least the arguments and results loop.c passes). */
 EC_INLINE void work_sizes(const EcModel *m, casadi_int *sz) {
-    EcWork works[4] = {m->newton_work, m->ode_work, m->outputs_work, m->slopes_work};
-    sz[0] = 3; sz[1] = 4; sz[2] = 1; sz[3] = 1;
-    for (int f = 0; f < 4; ++f) {
+    EcWork works[5] = {m->newton_work, m->ode_work, m->outputs_work, m->slopes_work, m->stage_work};
+    sz[0] = 3; sz[1] = 5; sz[2] = 1; sz[3] = 1;
+    for (int f = 0; f < 5; ++f) {
         casadi_int s[4] = {0, 0, 0, 0};
+        if (!works[f]) continue;
         works[f](&s[0], &s[1], &s[2], &s[3]);
         for (int i = 0; i < 4; ++i) sz[i] = EC_MAX(sz[i], s[i]);
     }
@@ -68,8 +69,9 @@ EC_INLINE void work_sizes(const EcModel *m, casadi_int *sz) {
     const casadi_real *arg_[sz_[0]];                                                           \
     casadi_real *res_[sz_[1]];                                                                 \
     casadi_int iw_[sz_[2]];                                                                    \
-    casadi_real w_[sz_[3]], scratch_[2 * ((model)->nz + 1)];                                   \
-    Ctx c = {model, params, arg_, res_, iw_, w_, 0, 0, scratch_, scratch_ + (model)->nz + 1}
+    casadi_real w_[sz_[3]], scratch_[3 * ((model)->nz + 1)];                                   \
+    Ctx c = {model, params, arg_, res_, iw_, w_, 0, 0, scratch_, scratch_ + (model)->nz + 1,       \
+             scratch_ + 2 * ((model)->nz + 1)}
 
 /* dx/dt at x, z solved from its guess (updated in place), the outputs in y if given:
  * 0 if Newton's steps settled, no further than jump (relative) from the guess, and
@@ -80,32 +82,46 @@ EC_INLINE void work_sizes(const EcModel *m, casadi_int *sz) {
 EC_INLINE int rates(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot, casadi_real *y) {
     const EcModel *m = c->m;
     const EcSettings *s = &m->settings;
-    casadi_real step, *znew = c->znew, *guess = c->guess;
+    casadi_real step, *znew = c->znew, *guess = c->guess, steps[2];
+    int k = 0, pending = 0, known = 0;   /* pending: z and step from m->stage, not yet tested; known: xdot too */
     copy(guess, z, m->nz);
-    for (int k = 0; k < s->rounds; ++k) {
+    if (m->stage && s->rounds >= 2) {   /* the first two rounds and dx/dt after them in one call */
         c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
-        c->res[0] = znew; c->res[1] = &step;
-        if (m->newton(c->arg, c->res, c->iw, c->w, 0)) return 1;
-        copy(z, znew, m->nz);
-        if (step < s->converged) {
-            for (int i = 0; i < m->nz; ++i)
-                if (!(fabs(z[i] - guess[i]) <= s->jump * (1 + fabs(guess[i])))) return 1;
-            c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
-            c->res[0] = xdot;
-            if (m->ode(c->arg, c->res, c->iw, c->w, 0)) return 1;
-            for (int i = 0; i < m->nx; ++i)
-                if (!isfinite(xdot[i])) return 1;
-            if (y) {
-                c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
-                c->res[0] = y;
-                if (m->outputs(c->arg, c->res, c->iw, c->w, 0)) return 1;
-                for (int i = 0; i < m->ny; ++i)
-                    if (!isfinite(y[i])) return 1;
-            }
-            return 0;
-        }
+        c->res[0] = c->zfirst; c->res[1] = &steps[0]; c->res[2] = znew; c->res[3] = &steps[1]; c->res[4] = xdot;
+        if (m->stage(c->arg, c->res, c->iw, c->w, 0)) return 1;
+        known = !(steps[0] < s->converged);   /* else z settled at the first round: its dx/dt below */
+        copy(z, known ? znew : c->zfirst, m->nz);
+        step = steps[known];
+        k = 1 + known;
+        pending = 1;
     }
-    return 1;
+    for (;;) {
+        if (!pending) {
+            if (k++ >= s->rounds) return 1;
+            c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
+            c->res[0] = znew; c->res[1] = &step;
+            if (m->newton(c->arg, c->res, c->iw, c->w, 0)) return 1;
+            copy(z, znew, m->nz);
+            known = 0;
+        }
+        pending = 0;
+        if (!(step < s->converged)) continue;
+        for (int i = 0; i < m->nz; ++i)
+            if (!(fabs(z[i] - guess[i]) <= s->jump * (1 + fabs(guess[i])))) return 1;
+        c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
+        c->res[0] = xdot;
+        if (!known && m->ode(c->arg, c->res, c->iw, c->w, 0)) return 1;
+        for (int i = 0; i < m->nx; ++i)
+            if (!isfinite(xdot[i])) return 1;
+        if (y) {
+            c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
+            c->res[0] = y;
+            if (m->outputs(c->arg, c->res, c->iw, c->w, 0)) return 1;
+            for (int i = 0; i < m->ny; ++i)
+                if (!isfinite(y[i])) return 1;
+        }
+        return 0;
+    }
 }
 
 /* dopri5.h's stage function: z carried from stage to stage, the outputs at the step's end. */

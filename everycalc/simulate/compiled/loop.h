@@ -35,10 +35,12 @@ typedef struct {
     double hidden;            /* what a bracket may still hide, relative to the figure */
 } EcSettings;
 
-/* One model's functions (loop.py _newton, _ode, _outputs, Integrators.figure_slopes), with
- * their work-size queries.  Newton's steps and the right-hand side are two functions, so that
- * a stage's rounds of Newton steps before the last do not evaluate dx/dt (the same numbers as
- * one function giving both: the same operations on the same values). */
+/* One model's functions (loop.py _newton, _ode, _outputs, Integrators.figure_slopes, _stage),
+ * with their work-size queries.  Newton's steps and the right-hand side are two functions, so
+ * that a stage's rounds of Newton steps before the last do not evaluate dx/dt (the same numbers
+ * as one function giving both: the same operations on the same values); `stage` is a stage's
+ * usual course in one call, two rounds and dx/dt after the second, what depends on x and p
+ * alone computed once for the three (the same numbers again); 0 where a model has none. */
 typedef struct {
     int nx;                   /* states stepped: the model's, or with their sensitivities */
     int nz, ny;               /* algebraic unknowns; outputs (Evaluator.OUTPUTS) */
@@ -49,6 +51,8 @@ typedef struct {
     EcFunction slopes;        /* (v, z guess, p) -> (figures, their slopes in v, z, the last step) */
     EcWork newton_work, ode_work, outputs_work, slopes_work;
     EcSettings settings;
+    EcFunction stage;         /* (x, z guess, p) -> (z1, its step, z2 from z1, its step, dx/dt at z2), or 0 */
+    EcWork stage_work;
 } EcModel;
 
 /* What a sweep (sweep.c) needs beyond the run's EcModel, each (x, z, p) -> one output:

@@ -47,10 +47,10 @@ T_MAX = 1e6             # time scales: a run that has not got there by then stal
 _REAL = ctypes.POINTER(ctypes.c_double)
 
 
-def _dense(f: ca.Function) -> ca.Function:
-    """f with every input and output dense."""
+def _dense(f: ca.Function, cse: bool = False) -> ca.Function:
+    """f with every input and output dense (``cse``: its common subexpressions merged again)."""
     args = [ca.SX.sym(f.name_in(i), f.size1_in(i), f.size2_in(i)) for i in range(f.n_in())]
-    return ca.Function(f.name(), args, [ca.densify(o) for o in f.call(args)])
+    return ca.Function(f.name(), args, [ca.densify(o) for o in f.call(args)], {"cse": cse})
 
 
 def _load(source: str, beside: dict[str, str], build: bool):
@@ -144,6 +144,16 @@ class NativeRuns:
         x, z, p = ca.SX.sym("x", self.nx), ca.SX.sym("z", self.nz), ca.SX.sym("p", len(dae.p))
         return ca.Function("ode_rates", [x, z, p], [ca.Function("ode", [dae.xs, dae.zs, dae.ps], [dae.odes])(x, z, p)])
 
+    def _stage(self, newton: ca.Function, ode: ca.Function) -> ca.Function:
+        """(x, z guess, p) -> (z1 after one call of ``newton``, its step, z2 after a second from
+        z1, its step, dx/dt at z2): a stage's usual course in one call (loop.c rates), the same
+        operations on the same values as the three calls, so the same numbers, with what
+        depends on x and p alone computed once (common subexpressions merged)."""
+        x, zg, p = newton.sx_in()
+        z1, step1 = newton.call([x, zg, p])
+        z2, step2 = newton.call([x, z1, p])
+        return ca.Function("stage_course", [x, zg, p], [z1, step1, z2, step2, ode.call([x, z2, p])[0]], {"cse": True})
+
     def _outputs(self) -> ca.Function:
         """(x, z, p) -> the outputs (Evaluator.OUTPUTS), at the accepted points only."""
         dae = self.mech.dae
@@ -194,9 +204,10 @@ class NativeRuns:
         n_all = self.nx * (1 + len(self.mech.dae.p))
         # Dense outputs: generated code writes a sparse output's nonzeros only, and the C reads
         # vectors whole (a sensitivity that is zero by structure came back as stale memory).
-        ode = self._ode()
-        functions = [_dense(f) for f in (self._newton(), ode, self._newton(n_all), self._sens_ode(ode), self._outputs(),
-                                          self._slopes, self._rest(), self._accel_slope())]
+        ode, newton = self._ode(), self._newton()
+        functions = [_dense(f) for f in (newton, ode, self._newton(n_all), self._sens_ode(ode), self._outputs(),
+                                          self._slopes, self._rest(), self._accel_slope())] + [
+                         _dense(self._stage(newton, ode), cse=True)]
         gen = ca.CodeGenerator("stage.c", {"with_header": False})
         for f in functions:
             gen.add(f)
@@ -204,8 +215,9 @@ class NativeRuns:
         settings = (f"{{{ROUNDS}, {CONVERGED!r}, {JUMP!r}, {ABSTOL_FRACTION!r}, {SEARCH}, {RETRIES}, "
                     f"{SAME_ROOT!r}, {HIDDEN!r}}}")
         models = [f"{{{n}, {self.nz}, {self.ny}, {{{', '.join(map(str, rows))}}}, {pre}newton_step, {pre}ode_rates, "
-                  f"outputs, slopes, {pre}newton_step_work, {pre}ode_rates_work, outputs_work, slopes_work, {settings}}}"
-                  for n, pre in ((self.nx, ""), (n_all, "sens_"))]
+                  f"outputs, slopes, {pre}newton_step_work, {pre}ode_rates_work, outputs_work, slopes_work, {settings}, "
+                  f"{stage}}}"
+                  for n, pre, stage in ((self.nx, "", "stage_course, stage_course_work"), (n_all, "sens_", "0, 0"))]
         return (gen.dump() + '\n#include "loop.h"\n\n'
                 f"_Static_assert({len(FIGURES)} == EC_FIGURES, \"the figures searched: extremes/search.py FIGURES\");\n"
                 f"_Static_assert({self._slopes.size1_out(0)} == EC_FIGURES, \"one slope a figure\");\n"

@@ -130,8 +130,8 @@ EC_INLINE int one_point(const EcModel *m, const EcStart *st, const EcSweepSettin
     const casadi_real *arg[sz[0]];
     casadi_real *res[sz[1]];
     casadi_int iw[sz[2]];
-    casadi_real w[sz[3]], scratch[2 * (NZ + 1)];
-    Ctx c = {m, p, arg, res, iw, w, 0, 0, scratch, scratch + NZ + 1};
+    casadi_real w[sz[3]], scratch[3 * (NZ + 1)];
+    Ctx c = {m, p, arg, res, iw, w, 0, 0, scratch, scratch + NZ + 1, scratch + 2 * (NZ + 1)};
     casadi_real z[NZ + 1], rest[st->n_rest], x_half[NX], z_half[NZ + 1], y_half[NY], floor[NX];
     if (z_at_rest(&c, s, p, z)) return 0;
     if (call1(&c, st->rest, s->x_rest, z, p, rest)) return 0;
