@@ -125,7 +125,9 @@ class Sweep:
         P = np.asarray(P, dtype=float)
         n = P.shape[1]
         chunks = [P[:, lo:hi] for lo, hi in chunk_bounds(n, self.batch is not None)]
-        count = self._processes(n, len(chunks))
+        # Workers only for sweeps of more than BLOCK points where they are batch columns (a small
+        # sweep's shrinking chunks would not repay a worker's start-up: the rule as before them).
+        count = self._processes(n, -(-n // BLOCK) if self.batch is not None else len(chunks))
         if count > 1 and self._start(count):
             parts = self.workers.run(chunks, self.chunk, progress and (lambda done: progress(done, n)))
         else:
