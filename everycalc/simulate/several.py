@@ -45,6 +45,7 @@ from .idas.integrators import GRID, Stopped, show
 from .idas.marching import march
 from .idas.windows import MAX_HORIZON, MAX_WINDOWS, _brownout
 from .shared_views import SharedRun, ViewIntegrators
+from .interrupts import checked
 from .start import Prober, first_horizon
 from .steady_state import SteadyState, steady_state
 from .transient import Transient, Z_RESOLUTION
@@ -175,6 +176,7 @@ class SeveralSimulator:
             x[ev.i_pos], x[ev.i_speed] = 0.0, 0.0
         return x
 
+    @checked   # Ctrl-C that CasADi swallowed: no figure returned (interrupts.py)
     @quiet
     def run(self, p: np.ndarray | None = None, check: bool = True) -> SeveralRun:
         """From rest until every target is reached or cannot be, at parameters p."""

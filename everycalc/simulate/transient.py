@@ -40,6 +40,7 @@ from .idas.integrators import GRID, SIGMA0, Integrators, Run, Stopped, show
 from .idas.windows import windows
 from .run_checks import (BLURRED, SENSITIVE, UNRESOLVED, _blurred, _conditioning,  # noqa: F401 (batch reads them here)
                          _first_order_time, _unphysical)
+from .interrupts import checked
 from .start import Prober, first_horizon
 from .steady_state import running_speed
 from .two_bodies import wheel_speed_function
@@ -127,13 +128,15 @@ RTOL = 1e-9
 class Simulator:
     """IDAS integrators for one mechanism, built on first use and reused across runs."""
 
-    def __init__(self, mech: Mechanism, rtol: float = RTOL, compiled: bool | None = None):
+    def __init__(self, mech: Mechanism, rtol: float = RTOL, compiled: bool | str | None = None):
         """``compiled``: run ordinary solves through the compiled loop (compiled/loop.py), built
-        with gcc on first use and cached on disk; None: unless EVERYCALC_NATIVE=0.  Either
-        way IDAS takes every run the compiled loop cannot vouch for.  A non-default
-        ``rtol`` under the compiled loop's own (1e-10) asks for IDAS (tight references)."""
+        with gcc on first use and cached on disk; None: unless EVERYCALC_NATIVE=0; "cached":
+        as None, but only with a library already in the cache (nothing is compiled; without
+        one, IDAS).  Either way IDAS takes every run the compiled loop cannot vouch for.  A
+        non-default ``rtol`` under the compiled loop's own (1e-10) asks for IDAS (tight references)."""
         self.mech, self.ev = mech, Evaluator(mech)
-        self._compiled = (native.enabled() if compiled is None else compiled) and rtol >= native.RTOL
+        self._build = compiled != "cached"
+        self._compiled = (native.enabled() if compiled in (None, "cached") else bool(compiled)) and rtol >= native.RTOL
         self._native_runs = None
         self.compiled_last = False   # whether the last run was the compiled loop's (derivatives.py)
         dae = self.dae = mech.dae
@@ -153,6 +156,7 @@ class Simulator:
         self.figures_in_speed = self.in_distance and self.currents_of_speed and not ca.depends_on(
             self.ev.output_exprs, dae.x[self.ev.i_pos])
 
+    @checked   # Ctrl-C that CasADi swallowed: no figure returned (interrupts.py)
     @quiet
     def run(self, p: np.ndarray | None = None, check: bool = True) -> Transient:
         """From rest to the target at parameters p (``dae.parameters(...)``; the file's by default).
@@ -293,7 +297,7 @@ class Simulator:
         limited branch folds (IDAS follows a brownout); the search for the peaks in
         speed gives up."""
         if self._native_runs is None:
-            self._native_runs = native.NativeRuns(self.mech, self.ev, self.integrators.figure_slopes)
+            self._native_runs = native.NativeRuns(self.mech, self.ev, self.integrators.figure_slopes, self._build)
         if not self._native_runs.available:
             self._compiled = False
             return None

@@ -7,28 +7,32 @@ a C compiler at hand, currents that depend on the speed alone) the batch path ru
 chunk's points through it in one call into C and hands back those the loop cannot
 vouch for; those, and every point without a compiler, are solved one by one.
 
-The points go in fixed chunks (BLOCK columns where the batch path applies, SOLO
-otherwise: the same chunks whatever the number of processes), computed by this
-process and, for large sweeps or when asked, by worker processes beside it
-(sweep_workers.py); so ``jobs=1`` and ``jobs=4`` give the same figures, exactly.
+The points go in fixed chunks (``chunk_bounds``: up to BLOCK columns where the batch path
+applies, shrinking toward the sweep's end; SOLO otherwise: the same chunks whatever the
+number of processes), computed by this process and, for large sweeps or when asked, by
+worker processes beside it (sweep_workers.py); so ``jobs=1`` and ``jobs=4`` give the same
+figures, exactly.
 """
 from __future__ import annotations
 
-import contextlib
 import itertools
 import os
-import signal
-import threading
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import EveryCalcError
 from ..mechanism import Mechanism
-from ..simulate import BatchRuns, Simulator, batch_applies, steady_state
+from ..simulate import BatchRuns, Simulator, batch_applies, interrupts, steady_state
 from .design import Axis, checked, parameters
 
-BLOCK = 256             # batch columns in a chunk (and between two progress reports)
+BLOCK = 256             # batch columns in a chunk at most (and between two progress reports)
+# Each batch chunk is at most 1/TAIL of the columns still to go, LEAST at fewest: the chunks
+# shrink toward the sweep's end, so that the processes, taking the next chunk as they free up,
+# end within a small chunk of one another (a point's cost may vary twofold along a sweep: the
+# Kraken elevator's 1,000 ratios in four chunks of 256 left one process 20% more, its last
+# chunk the dearest).  A chunk costs some 50 us of Python besides its points.
+TAIL, LEAST = 4, 24
 SOLO = 8                # points in a chunk solved one by one
 # The default (every core) starts workers only for a sweep estimated at WORTH seconds of
 # work or more, twice a worker's start-up (~0.5 s: Python, numpy, CasADi, the mechanism):
@@ -47,6 +51,18 @@ def cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:   # not on Linux
         return os.cpu_count() or 1
+
+
+def chunk_bounds(n: int, batch: bool) -> list[tuple[int, int]]:
+    """The chunks of a sweep of n points, (first, past the last) each: the number of points
+    alone decides them, never the processes or the machine (see TAIL; SOLO a chunk off the
+    batch path)."""
+    bounds, lo = [], 0
+    while lo < n:
+        size = min(BLOCK, max(LEAST, -(-(n - lo) // TAIL))) if batch else SOLO
+        bounds.append((lo, min(n, lo + size)))
+        lo += size
+    return bounds
 
 
 def check_jobs(jobs) -> int | None:
@@ -88,12 +104,13 @@ class Sweep:
 
     def __init__(self, mech: Mechanism, compile: bool | str = True, jobs: int | None = None):
         """``compile``: True builds the batch path's library (the compiled loop's, once a model
-        structure; then from the on-disk cache), "cached" uses it only if the cache has it,
-        False never (every point then a single solve).
+        structure; then from the on-disk cache); "cached" uses it only if the cache has it and
+        compiles nothing (without it, every point a single solve by IDAS); False no batch path
+        (every point a single solve, as ``solve`` runs it, the compiled loop built if need be).
         ``jobs``: processes at most, this one included; None every core, for sweeps worth
         it (see WORTH); 1 this process alone.  Workers start at the first sweep that uses
         them and stay until ``close()`` or the Sweep is collected."""
-        self.mech, self.sim = mech, Simulator(mech)
+        self.mech, self.sim = mech, Simulator(mech, compiled="cached" if compile == "cached" else None)
         batch = BatchRuns(self.sim, build=compile is True) if compile and batch_applies(self.sim) else None
         self.batch = batch if batch is not None and batch.available else None
         self.compile, self.jobs, self.workers = compile, check_jobs(jobs), None
@@ -101,15 +118,16 @@ class Sweep:
     def columns(self, P: np.ndarray, progress=None) -> Columns:
         """Figures for the parameter columns of P (n_p x N, ``dae.parameters()`` each);
         ``progress(done, total)`` is called as points complete."""
-        with _interrupts() as self._interrupted:
+        with interrupts.watched():   # Ctrl-C that CasADi swallows raised at the next point
             return self._columns(P, progress)
 
     def _columns(self, P: np.ndarray, progress) -> Columns:
         P = np.asarray(P, dtype=float)
         n = P.shape[1]
-        size = BLOCK if self.batch is not None else SOLO
-        chunks = [P[:, lo:lo + size] for lo in range(0, n, size)]
-        count = self._processes(n, len(chunks))
+        chunks = [P[:, lo:hi] for lo, hi in chunk_bounds(n, self.batch is not None)]
+        # Workers only for sweeps of more than BLOCK points where they are batch columns (a small
+        # sweep's shrinking chunks would not repay a worker's start-up: the rule as before them).
+        count = self._processes(n, -(-n // BLOCK) if self.batch is not None else len(chunks))
         if count > 1 and self._start(count):
             parts = self.workers.run(chunks, self.chunk, progress and (lambda done: progress(done, n)))
         else:
@@ -158,13 +176,6 @@ class Sweep:
             self.workers.close()
             self.workers = None
 
-    _interrupted = None
-
-    def _check_interrupt(self) -> None:
-        """Ctrl-C that CasADi caught: raised here (see _interrupts)."""
-        if self._interrupted is not None and self._interrupted.is_set():
-            raise KeyboardInterrupt
-
     def chunk(self, P: np.ndarray, progress=None) -> Columns:
         """Figures for one chunk of columns, in this process; ``progress(done)`` within it."""
         n = P.shape[1]
@@ -180,7 +191,7 @@ class Sweep:
         reasons, notes = [None] * n, [[] for _ in range(n)]
         slow = np.flatnonzero(~fast)
         for count, j in enumerate(slow):
-            self._check_interrupt()
+            interrupts.check()
             tr = self.sim.run(P[:, j])
             ss = steady_state(self.mech, p=P[:, j], _ev=self.sim.ev)
             if tr.reached:
@@ -193,34 +204,9 @@ class Sweep:
             notes[j] = list(tr.notes)
             if progress:
                 progress(n - len(slow) + count + 1)
-        self._check_interrupt()
+        interrupts.check()
         reached = np.isfinite(out["time_to_target"])
         return Columns(reached=reached, fast=fast, reasons=reasons, notes=notes, **out)
-
-
-@contextlib.contextmanager
-def _interrupts():
-    """A flag that Ctrl-C sets while a sweep runs (None where this cannot be: off the main
-    thread, or with a SIGINT handler of the caller's own).  CasADi catches a KeyboardInterrupt
-    raised inside its rootfinders and integrators and raises a RuntimeError in its place,
-    which the engine takes for a point that did not solve: a sweep then never stopped (a
-    review's case: Ctrl-C, and the caller ran on).  With the flag, the sweep raises
-    KeyboardInterrupt at its next point, and no figure computed across the interrupt is
-    returned."""
-    if threading.current_thread() is not threading.main_thread() or \
-            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        yield None
-        return
-    flag = threading.Event()
-
-    def interrupted(signum, frame):
-        flag.set()
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGINT, interrupted)
-    try:
-        yield flag
-    finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @dataclass

@@ -17,7 +17,7 @@ import pytest
 import everycalc
 from everycalc.cli import main
 from everycalc.errors import EveryCalcError
-from everycalc.studies.sweep import BLOCK, SOLO, Sweep, check_jobs, sweep
+from everycalc.studies.sweep import BLOCK, LEAST, SOLO, TAIL, Sweep, check_jobs, chunk_bounds, sweep
 from everycalc.studies.design import Axis
 from tests.conftest import MODELS
 from tests.integration.test_optimize import case_b_time
@@ -104,6 +104,23 @@ def test_single_solved_points_on_two_processes_and_without_a_compiler(monkeypatc
     assert not list(tmp_path.iterdir())   # nothing was compiled
 
 
+@pytest.mark.parametrize("n", [1, 23, 24, 25, 300, 1000, 5000])
+def test_chunks_cover_the_points_and_shrink_toward_the_end(n):
+    """The batch path's chunks: every point once, in order; none over BLOCK; each at most a
+    TAIL-th of the points still to go (LEAST at fewest), so the processes finish within a
+    small chunk of each other; decided by n alone (no argument could give another count)."""
+    bounds = chunk_bounds(n, True)
+    assert bounds[0][0] == 0 and bounds[-1][1] == n
+    assert all(a[1] == b[0] for a, b in zip(bounds, bounds[1:]))
+    sizes = [hi - lo for lo, hi in bounds]
+    assert max(sizes) <= BLOCK and sizes == sorted(sizes, reverse=True)
+    for (lo, hi) in bounds:
+        assert hi - lo <= max(LEAST, -(-(n - lo) // TAIL))
+    if n >= 1000:   # the dearest end of a sweep is split small: the last chunks are of LEAST or fewer
+        assert sizes[-2] == LEAST and sizes[-1] <= LEAST
+    assert chunk_bounds(n, False) == [(lo, min(n, lo + SOLO)) for lo in range(0, n, SOLO)]
+
+
 def test_small_sweeps_stay_in_this_process_by_default():
     mech = everycalc.load(CASE_B)
     sweeper = Sweep(mech)
@@ -161,3 +178,30 @@ def test_ctrl_c_ends_the_caller_while_a_worker_is_stopped(tmp_path):
         if caller.poll() is None:
             caller.kill()
             caller.wait()
+
+
+def test_cached_compiles_nothing_and_uses_what_the_cache_holds(monkeypatch, tmp_path):
+    """Sweep(compile="cached") with an empty compile cache: no batch path, every point a single
+    solve by IDAS (the same figures as a Simulator without the compiled loop, exactly, and on
+    the closed form), and nothing compiled, not even by the single solves; once the library is
+    in the cache (a Sweep that builds it), a "cached" Sweep takes the batch path from it and
+    compiles nothing more."""
+    from everycalc.simulate import Simulator
+    monkeypatch.setenv("EVERYCALC_CACHE", str(tmp_path))
+    mech = everycalc.load(CASE_B)
+    ratios = np.linspace(60, 150, 3)
+    P = _columns(mech, ratios)
+    cold = Sweep(mech, compile="cached", jobs=1)
+    assert cold.batch is None
+    got = cold.columns(P)
+    assert not list(tmp_path.iterdir())   # nothing was compiled
+    idas = Simulator(mech, compiled=False)
+    assert np.array_equal(got.time_to_target, [idas.run(P[:, j]).time_to_target for j in range(P.shape[1])])
+    exact = np.array([case_b_time(g) for g in ratios])
+    assert np.max(np.abs(got.time_to_target / exact - 1)) < 1e-6
+    assert Sweep(mech, compile=True, jobs=1).batch is not None   # builds the library into the cache
+    built = sorted(tmp_path.iterdir())
+    assert built
+    warm = Sweep(mech, compile="cached", jobs=1)
+    assert warm.batch is not None and warm.columns(P).fast.all()
+    assert sorted(tmp_path.iterdir()) == built
