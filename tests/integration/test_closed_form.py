@@ -3,7 +3,7 @@
 Then m*dv/dt = A - B*v exactly, so v = v_ss*(1 - exp(-t/tau)) and
 x = v_ss*(t - tau*(1 - exp(-t/tau))), with A and B written out here from the seed's
 eqs 3 and 15 (not from everycalc).  Time to target must agree to 1e-7 relative (the issue); with
-IDAS (at its default rtol, 1e-9) it agrees to 1e-8, positions to 2e-9 and speeds to 5e-8 (asserted).
+IDAS at rtol 1e-8 it agrees to 1e-8, positions to 2e-9 and speeds to 5e-8 (asserted).
 """
 import math
 

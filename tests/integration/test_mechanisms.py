@@ -190,7 +190,7 @@ def test_a_target_just_below_a_swings_peak_is_reached_between_samples(swing, bel
     w = sol.sol(t_ref)[1]
     assert res.reached, res.reason
     # Near the peak the angle creeps: an angle error e moves the time by e/w.  IDAS at
-    # rtol 1e-8 kept e near 1.3e-8 of the angle (its default is 1e-9 now).
+    # rtol 1e-8 keeps e near 1.3e-8 of the angle.
     assert abs(res.time_to_target - t_ref) <= 2e-8 * peak / w
     kappa = target / (w * t_ref)
     assert ("creeps up to the target" in " ".join(res.notes)) == (kappa > 100)
