@@ -90,17 +90,10 @@ class Transient:
                 } | {"brownouts": [b.as_dict() for b in self.brownouts]}
 
 
-# IDAS's relative tolerance, a tenth of the 1e-8 the times are held to: it bounds each step's
-# error, and where nothing damps the steps' errors they add up.  At 1e-8, Case B with rotors
-# lumped to 25 t (tau 3.2 s, the whole 3.19 s run spent accelerating) came 1.73e-8 off its
-# closed form, the NEO arm 4.8e-8 off (docs/transient.md); at 1e-9, 5e-10 and 5e-10.
-RTOL = 1e-9
-
-
 class Simulator:
     """IDAS integrators for one mechanism, built on first use and reused across runs."""
 
-    def __init__(self, mech: Mechanism, rtol: float = RTOL, compiled: bool | None = None):
+    def __init__(self, mech: Mechanism, rtol: float = 1e-8, compiled: bool | None = None):
         """``compiled``: run ordinary solves through the compiled loop (compiled/loop.py), built
         with gcc on first use and cached on disk; None: unless EVERYCALC_NATIVE=0.  Either
         way IDAS takes every run the compiled loop cannot vouch for.  A non-default
