@@ -53,6 +53,11 @@ def test_case_b_with_rotors_is_case_b_with_the_lumped_mass(write_toml, inertia, 
     assert res.transient.time_to_target == pytest.approx(t_plain, rel=1e-12)
     # Within 1e-8 of the closed form, except where the engine's own error on that plain mass is
     # larger: IDAS (rtol 1e-8) is off by 1.7e-8 on 25 t (1e-3 kg*m^2, two motors), with or without rotors.
+    # Why (measured): IDAS's own global error, not the closed form (the compiled loop is 3e-12 off)
+    # nor a clamp (there is none): tau 3.2 s against 3.19 s to the target, so nothing damps the
+    # steps' errors and they add; erratic in rtol (1.2e-8: 4e-10 off; 1e-8: 1.7e-8; 5e-9: 8.9e-9;
+    # 1e-9: 5e-10).  A default of 1e-9 met 1e-8 here but stalled a run rounding limits
+    # (test_extreme_physics' 1000:1 traction case, not reached at 1e-9), so it is not the fix.
     engine_error = abs(t_plain - t_star) + 1e-12 * t_star
     assert abs(res.transient.time_to_target - t_star) <= max(1e-8 * t_star, engine_error)
     # Speeds to IDAS's 5e-8 of the running speed, as test_closed_form.py holds them.
