@@ -51,12 +51,23 @@ EC_INLINE int indicators(HyCtx *h, const casadi_real *x, const casadi_real *z, d
     return 0;
 }
 
+/* The step of length len from the step's start (x, z_acc) into xn, z and the outputs: the
+ * re-steps of an event's and the target's location.  Not inlined: the loop's own step is, and
+ * one more copy of the stages for each caller made the unit's build under the sanitizers
+ * (tools/sanitize.py) run past the compiler's time limit. */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static int restep(HyCtx *h, double len) {
+    const EcModel *m = h->c->m;
+    copy(h->c->z, h->z_acc, m->nz);
+    return dp_step(m->nx, stage_rates, h->c, h->x, len, h->k, h->xn, h->err);
+}
+
 /* automata.h's probe: the step of length len from the step's start, its indicators. */
 static int probe(void *ctx, double len, double *ind) {
     HyCtx *h = ctx;
-    const EcModel *m = h->c->m;
-    copy(h->c->z, h->z_acc, m->nz);
-    if (dp_step(m->nx, stage_rates, h->c, h->x, len, h->k, h->xn, h->err)) return 1;
+    if (restep(h, len)) return 1;
     return indicators(h, h->xn, h->c->z, ind);
 }
 
@@ -186,8 +197,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             if (indicators(&hc, xn, z, ind1)) return EC_NO_SWITCH;
             if (hy_crossed(T, active, ind1)) {
                 if (hy_locate(T, active, ind0, ind1, len, probe, &hc, &taken)) return EC_STEP_VANISHED;
-                copy(z, z_acc, NZ);
-                if (dp_step(N, stage_rates, &c, x, taken, k, xn, err)) return EC_STEP_VANISHED;
+                if (restep(&hc, taken)) return EC_STEP_VANISHED;
                 state_event = 1;
             }
             if (xn[i_target] >= target) {
@@ -196,8 +206,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                 for (int it = 0; it < 40 && !(fabs(s_hi) <= 1e-15 * fabs(target)); ++it) {
                     hx = hi - s_hi * (hi - lo) / (s_hi - s_lo);
                     if (!(hx > 0 && hx <= taken)) hx = 0.5 * (lo + hi);
-                    copy(z, z_acc, NZ);
-                    if (dp_step(N, stage_rates, &c, x, hx, k, xn, err)) return EC_STEP_VANISHED;
+                    if (restep(&hc, hx)) return EC_STEP_VANISHED;
                     lo = hi; s_lo = s_hi; hi = hx; s_hi = xn[i_target] - target;
                 }
                 if (!(fabs(s_hi) <= 1e-13 * fabs(target))) return EC_STEP_VANISHED;
