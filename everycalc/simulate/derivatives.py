@@ -172,6 +172,10 @@ class TimeDerivative:
         if any("brownout" in n for n in tr.notes):
             return tr, None, ("the run browns out: the motion jumps there, and its derivative "
                               "across the jump is not computed")
+        if tr.switches:  # modes switched at events (hybrid.py): the sensitivities here have no events
+            names = sorted({self.mech.automata[s.automaton].name for s in tr.switches})
+            return tr, None, (f"the run switches modes at events ({', '.join(names)}): the time's derivative "
+                              "across a switch is not computed")
         start = self.sim.probe(p)
         ev, target, nx = self.ev, self.mech.target, len(self.dae.x)
         scale, horizon, t_char, _ = self.sim.scales(start)

@@ -37,7 +37,9 @@ def with_(base, **sections) -> dict:
 
 
 @pytest.mark.parametrize("neutral", ["coast", "brake"])
-def test_brownouts_with_the_section_match_the_hybrid_scipy_model(neutral):
+def test_brownouts_with_the_section_match_the_hybrid_scipy_model(neutral, both_paths):
+    """Through the compiled loop (its events, compiled/hybrid_loop.c) and IDAS's interpreter
+    (idas/events.py) alike."""
     mech = Mechanism.from_dict(with_(DRIVETRAIN, brownout={"neutral": neutral}))
     result = Simulator(mech).run()
     t_ref, ref = SCIPY.run(0.5, neutral=neutral)
