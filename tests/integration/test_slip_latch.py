@@ -164,3 +164,11 @@ def test_several_targets_refuse_a_latch_in_one_line(write_toml, capsys):
     assert main(["solve", str(path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "a slip latch (static and kinetic friction) acts in a run of one target" in err
+
+
+def test_sensitivities_across_the_latch_say_they_are_not_computed(write_toml):
+    """The sensitivity equations have no events: across the grip, where the clamp's law
+    changes, the time's derivative is not the one they would give, so the study says so."""
+    s = everycalc.sensitivities(everycalc.load(latched(write_toml)))
+    assert s.reached and s.d_time_to_target is None
+    assert any("switches modes at events (slip)" in n for n in s.notes)
