@@ -202,14 +202,8 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             }
             if (xn[i_target] >= target) {
                 /* The target within the step (or before its event): loop.c's secant on the length. */
-                double lo = 0, s_lo = x[i_target] - target, hi = taken, s_hi = xn[i_target] - target, hx = taken;
-                for (int it = 0; it < 40 && !(fabs(s_hi) <= 1e-15 * fabs(target)); ++it) {
-                    hx = hi - s_hi * (hi - lo) / (s_hi - s_lo);
-                    if (!(hx > 0 && hx <= taken)) hx = 0.5 * (lo + hi);
-                    if (restep(&hc, hx)) return EC_STEP_VANISHED;
-                    lo = hi; s_lo = s_hi; hi = hx; s_hi = xn[i_target] - target;
-                }
-                if (!(fabs(s_hi) <= 1e-13 * fabs(target))) return EC_STEP_VANISHED;
+                double hx;
+                if (onto_target(&c, x, z_acc, taken, k, xn, err, i_target, target, &hx)) return EC_STEP_VANISHED;
                 if (keep(m, n, t + hx, xn, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
                 return EC_REACHED;
             }

@@ -144,6 +144,28 @@ EC_INLINE int keep(const EcModel *m, int *count, double t, const casadi_real *x,
     return 0;
 }
 
+/* The step from x (z from z_acc) whose end is on the target: secant iterations on its length
+ * in (0, h], the step's end left in xn (and c->z), the length in *hx.  Nonzero where the target
+ * is not met to 1e-13 of itself.  Once a run, for solve and hybrid_loop.c's solve_hybrid: one
+ * definition, not inlined. */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static int onto_target(Ctx *c, const casadi_real *x, const casadi_real *z_acc, double h, casadi_real *k,
+                       casadi_real *xn, casadi_real *err, int i_target, double target, double *hx) {
+    const int N = c->m->nx, NZ = c->m->nz;
+    double lo = 0, s_lo = x[i_target] - target, hi = h, s_hi = xn[i_target] - target;
+    *hx = h;
+    for (int it = 0; it < 40 && !(fabs(s_hi) <= 1e-15 * fabs(target)); ++it) {
+        *hx = hi - s_hi * (hi - lo) / (s_hi - s_lo);
+        if (!(*hx > 0 && *hx <= h)) *hx = 0.5 * (lo + hi);
+        copy(c->z, z_acc, NZ);
+        if (dp_step(N, stage_rates, c, x, *hx, k, xn, err)) return 1;
+        lo = hi; s_lo = s_hi; hi = *hx; s_hi = xn[i_target] - target;
+    }
+    return !(fabs(s_hi) <= 1e-13 * fabs(target));
+}
+
 /* From (x0, z0) at t = 0 until the state i_target reaches target (from below):
  * samples at the start, after every accepted step, and at the target (ts, and
  * xs, zs, ys one sample after another; cap_t, cap_x, cap_z, cap_y the numbers each
@@ -194,16 +216,8 @@ EC_INLINE int solve(const EcModel *m, const double *p, const double *x0, const d
             continue;
         }
         if (xn[i_target] >= target) {
-            /* The step from x whose end is on the target: secant iterations on its length. */
-            double lo = 0, s_lo = x[i_target] - target, hi = h, s_hi = xn[i_target] - target, hx = h;
-            for (int it = 0; it < 40 && !(fabs(s_hi) <= 1e-15 * fabs(target)); ++it) {
-                hx = hi - s_hi * (hi - lo) / (s_hi - s_lo);
-                if (!(hx > 0 && hx <= h)) hx = 0.5 * (lo + hi);
-                copy(z, z_acc, NZ);
-                if (dp_step(N, stage_rates, &c, x, hx, k, xn, err)) return EC_STEP_VANISHED;
-                lo = hi; s_lo = s_hi; hi = hx; s_hi = xn[i_target] - target;
-            }
-            if (!(fabs(s_hi) <= 1e-13 * fabs(target))) return EC_STEP_VANISHED;
+            double hx;
+            if (onto_target(&c, x, z_acc, h, k, xn, err, i_target, target, &hx)) return EC_STEP_VANISHED;
             if (keep(m, n, t + hx, xn, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
             return EC_REACHED;
         }
