@@ -107,11 +107,11 @@ class Transient:
                           } | ({} if self.slip is None else {"slip": [[float(a), None if b is None else float(b)]
                                                                       for a, b in self.slip]})
 
-    def with_wheel(self, wheel: ca.Function | None, X: np.ndarray, p) -> "Transient":
+    def with_wheel(self, wheel, X: np.ndarray, p) -> "Transient":
         """This result with the wheel's speed trace and figures from the states X, where the
         mechanism has a wheel of its own (two_bodies.wheel_speed_function)."""
         if wheel is not None and X.shape[1]:
-            speeds = np.array(wheel.map(X.shape[1])(X, p)).ravel()
+            speeds = wheel(X, p)   # two_bodies.WheelSpeed
             self.traces["wheel_speed"] = speeds
             self.final_wheel_speed = float(speeds[-1])
             self.peak_slip_speed = float(np.max(speeds - self.traces["speed"]))

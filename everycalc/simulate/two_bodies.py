@@ -66,15 +66,35 @@ def grip_function(dae, i_pos: int, i_speed: int, clamps: list[str]) -> ca.Functi
     return ca.Function("gripping", [position, speed, dae.ps], [ca.substitute(x, u, solved)])
 
 
-def wheel_speed_function(mech) -> ca.Function | None:
-    """(x, p) -> the wheel's speed: the drive side's speed at the target body's clamp, in the
-    body's units (m/s for a drivetrain: the rim speed); None where that clamp joins no
-    two bodies."""
+class WheelSpeed:
+    """(X, p) -> the wheel's speed at each column of the states X: the drive side's speed at
+    the target body's clamp, in the body's units (m/s for a drivetrain: the rim speed).
+
+    The rim's speed is a flange's speed scaled, affine in the states: its coefficients at p
+    are evaluated once, not the function at each of a run's samples (a CasADi map over a
+    run's 1000 samples cost 12 ms, more than the compiled run of the rotors behind a slip
+    latch itself).  Where it is not affine, the map."""
+
+    def __init__(self, dae, rim):
+        self.fn = ca.Function("wheel_speed", [dae.xs, dae.ps], [rim])
+        slope = ca.jacobian(rim, dae.xs)
+        self.affine = None if ca.depends_on(slope, dae.xs) else ca.Function(
+            "wheel_speed_affine", [dae.ps], [slope, ca.substitute(rim, dae.xs, ca.SX.zeros(dae.xs.shape))])
+
+    def __call__(self, X: np.ndarray, p) -> np.ndarray:
+        if self.affine is not None:
+            slope, offset = self.affine(p)
+            return np.asarray(slope, dtype=float).ravel() @ np.asarray(X, dtype=float) + float(offset)
+        return np.array(self.fn.map(X.shape[1])(X, p)).ravel()
+
+
+def wheel_speed_function(mech) -> WheelSpeed | None:
+    """The wheel's speed of the states (WheelSpeed); None where the target body's clamp joins
+    no two bodies."""
     body, dae = mech.body, mech.dae
     if body.clamp is None or body.clamp not in clamps_between_bodies(mech):
         return None
-    rim = dae.expr(f"{body.clamp}.flange_a.w") * body.free_speed / body.clamp_speed
-    return ca.Function("wheel_speed", [dae.xs, dae.ps], [rim])
+    return WheelSpeed(dae, dae.expr(f"{body.clamp}.flange_a.w") * body.free_speed / body.clamp_speed)
 
 
 # The rotors' inertia as fractions of the file's, for the figures of a body held at rest
