@@ -181,3 +181,16 @@ def test_co_simulation_switches_within_the_output_interval(runs, mech, idas, ver
         for shown, ts in zip(after, events):
             assert ts - AT_A_SWITCH <= shown <= ts + INTERVAL + AT_A_SWITCH, (name, shown, ts)
 
+
+
+def test_the_compiled_loop_takes_the_run_and_agrees_with_idas(mech, idas):
+    """The compiled hybrid loop (not IDAS's fallback): z after the brownout at rest by damped
+    Newton (plain Newton cycles on the clamp's law there), and the re-enables that brown out
+    at once while the supply limit's timer runs no repetition that ends the run."""
+    sim = Simulator(mech)
+    run = sim.run()
+    assert sim.compiled_last and run.reached
+    assert run.time_to_target == pytest.approx(idas.time_to_target, abs=1e-6)
+    assert [(s.automaton, s.source, s.target) for s in run.switches] == \
+        [(s.automaton, s.source, s.target) for s in idas.switches]
+    assert [s.t for s in run.switches] == pytest.approx([s.t for s in idas.switches], abs=1e-6)

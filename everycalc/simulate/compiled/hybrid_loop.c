@@ -76,6 +76,43 @@ EC_INLINE int resolve(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real 
     return 1;
 }
 
+/* resolve's Newton with its steps shortened where a full one does not shrink the next: a
+ * saturating law far from its root (a slip latch's clamp taken off its cap by a brownout, the
+ * motors' force gone) makes plain Newton cycle between two points.  The fraction of the step
+ * halves after each that does not shrink and doubles after each that does; z is taken only
+ * where a full step has fallen under `converged`, as resolve takes it. */
+EC_INLINE int resolve_damped(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot, casadi_real *y) {
+    const EcModel *m = c->m;
+    casadi_real step, znew[m->nz + 1];
+    double fraction = 0.25, last = INFINITY;
+    for (int k = 0; k < 4 * EC_SWITCH_ROUNDS; ++k) {
+        c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
+        c->res[0] = znew; c->res[1] = &step;
+        if (m->newton(c->arg, c->res, c->iw, c->w, 0)) return 1;
+        if (!isfinite(step)) return 1;
+        if (step < m->settings.converged) {
+            copy(z, znew, m->nz);
+            return rates(c, x, z, xdot, y);
+        }
+        fraction = step < last ? EC_MIN(1.0, 2 * fraction) : EC_MAX(fraction / 2, 1.0 / 1024);
+        last = step;
+        for (int i = 0; i < m->nz; ++i) z[i] += fraction * (znew[i] - z[i]);
+    }
+    return 1;
+}
+
+/* How long until the transitions of automaton A's current mode whose dwell has not ended at
+ * t are all free to fire (0: none waits): an event that repeats the one before only in this
+ * is no repetition. */
+EC_INLINE double pending_dwell(const HyAutomaton *A, const HyMode *s, double t) {
+    double wait = 0;
+    for (int k = 0; k < A->n_transitions; ++k) {
+        const HyTransition *tr = &A->transitions[k];
+        if (tr->source == s->mode) wait = EC_MAX(wait, hy_dwell_end(s, tr) - t);
+    }
+    return wait;
+}
+
 /* From (x0, z0) at t = 0, in the automata's initial modes (p's mode parameters replaced by
  * theirs), until the state i_target reaches target: ec_solve's samples (with the point sampled
  * again after each switch, at the same time) and the switches in sw_t (time) and sw (automaton,
@@ -104,6 +141,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     casadi_real x[N], z[NZ + 1], k[DP_STAGES * N], xn[N], err[N], z_acc[NZ + 1], y[m->ny], top[N];
     double ind0[NI + 1], ind1[NI + 1], before_x[N];
     int active[NI + 1], modes_before[NA + 1], total_modes = 0;
+    double pending_before[NA + 1];
     for (int a = 0; a < NA; ++a) total_modes += T->automata[a].n_modes;
     casadi_real memory[(total_modes + 1) * (NZ + 1)];  /* z as each mode was last left */
     int remembered[total_modes + 1], first_mode[NA + 1];
@@ -142,7 +180,8 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             copy(z_acc, z, NZ);
             if (!(remembered[entered] && (copy(z, memory + (size_t)entered * (NZ + 1), NZ), !resolve(&c, x, z, k, y)))) {
                 copy(z, z_acc, NZ);
-                if (resolve(&c, x, z, k, y)) return EC_NO_SWITCH;
+                if (resolve(&c, x, z, k, y) && (copy(z, z_acc, NZ), resolve_damped(&c, x, z, k, y)))
+                    return EC_NO_SWITCH;
             }
             if (keep(m, n, t, x, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
         }
@@ -150,10 +189,15 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             /* The same modes and state as after the event before: every later one repeats it. */
             int same = events > 0;
             for (int a = 0; a < NA && same; ++a) same = modes_before[a] == s[a].mode;
+            /* and each dwell that has yet to end as far off (a supply limit's timer running
+             * while the outputs brown out at every re-enable from rest: its lower limit ends it) */
+            double pending[NA + 1];
+            for (int a = 0; a < NA; ++a) pending[a] = pending_dwell(&T->automata[a], &s[a], t);
+            for (int a = 0; a < NA && same; ++a) same = pending[a] == pending_before[a];
             for (int i = 0; i < N && same; ++i)
                 same = fabs(x[i] - before_x[i]) <= EC_NO_PROGRESS * EC_MAX(top[i], floor[i]);
             if (same) return EC_STUCK;
-            for (int a = 0; a < NA; ++a) modes_before[a] = s[a].mode;
+            for (int a = 0; a < NA; ++a) modes_before[a] = s[a].mode, pending_before[a] = pending[a];
             copy(before_x, x, N);
             ++events;
         }
