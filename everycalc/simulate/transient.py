@@ -47,6 +47,12 @@ CREEP = 1e-7           # a running speed under this fraction of the free speed: 
 HAIR = 1e4              # a net acceleration at rest within this many times its rounding: see HAIR_NOTE
 HAIR_NOTE = ("at rest the drive exceeds the load by only {margin:.3g} times the rounding error of the forces: "
              "the start of the motion, and every figure after it, hang on the last digits of the model's figures")
+# Under one rounding error (margin < 1) even the sign of the net force at rest is rounding's: a drive
+# and a load equal in exact arithmetic (a 1 N*m traction cap against a 1 N*m load) came out 1.5e-14
+# rad/s^2 apart and were integrated for 9e6 s of creep, up to 300,000 IDAS steps; a result, not a motion.
+UNDETERMINED = ("whether the mechanism starts is not determined: at rest the drive exceeds the load by only "
+                "{margin:.3g} times the rounding error of the forces, so they are equal to the last digits of the "
+                "model's figures and the sign of the net force is rounding's; not integrated")
 BLURRED, UNRESOLVED = 1e-8, 1e-3  # an unknown resolved only to this of its size: a note; not followed
 SENSITIVE = 100         # d(ln time)/d(ln target) above which a result says the time is sensitive
 
@@ -142,6 +148,9 @@ class Simulator:
             return self._result(run, ts, xs, zs, None, (
                 f"the mechanism cannot start: at rest the drive gives "
                 f"{show(mech, start.outputs['effort'], 'force')}, not more than the load"))
+        if start.outputs["accel"] < start.accel_rounding:
+            return self._result(run, ts, xs, zs, None,
+                                UNDETERMINED.format(margin=start.outputs["accel"] / start.accel_rounding))
         blurred = _blurred(self.dae, start)
         if blurred is not None:
             worst, name = blurred
