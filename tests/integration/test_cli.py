@@ -9,6 +9,7 @@ import sys
 
 import pytest
 
+from tests.cli_process import run_cli
 from tests.conftest import FOOT, INCH, LBF, MODELS, ROOT
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -32,8 +33,9 @@ distance = "12 in"
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "everycalc.cli", *map(str, args)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    """``python -m everycalc.cli ARGS`` in ROOT as a real process, forked from a zygote that
+    imported the command once (tests/cli_process.py): the same stdout, stderr and exit code."""
+    return run_cli(args, cwd=ROOT, timeout=60)
 
 
 def assert_one_line_error(proc, *needles):
