@@ -4,8 +4,6 @@ Each process costs about 0.4 s, so assertions are grouped: one run per input.
 """
 import json
 import re
-import subprocess
-import sys
 
 import pytest
 

@@ -3,13 +3,13 @@ file's mode from the user's umask."""
 import os
 import shutil
 import stat
-import subprocess
-import sys
 import tomllib
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import pytest
+
+from tests.cli_process import run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 MODELS = ROOT / "models"
@@ -17,9 +17,9 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def everycalc(*argv, cwd=ROOT, env=None, umask=None):
-    return subprocess.run([sys.executable, "-m", "everycalc.cli", *map(str, argv)], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=300,
-                          preexec_fn=None if umask is None else (lambda: os.umask(umask)))
+    """A real process, forked from a zygote that imported the command (tests/cli_process.py); with
+    another PYTHONPATH (the package copied elsewhere) an ordinary one."""
+    return run_cli(argv, cwd=cwd, env=env, timeout=300, umask=umask)
 
 
 def test_version_is_the_checkouts_pyproject_version():

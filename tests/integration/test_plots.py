@@ -1,8 +1,6 @@
 """Plots as a person reads them, checked on the figures' matplotlib objects: traces dense
 enough to be smooth, log axes for log grids, contour labels inside the frame, any
 format matplotlib writes, an arm's angle on its axis."""
-import subprocess
-import sys
 import tomllib
 
 import numpy as np
@@ -10,6 +8,7 @@ import pytest
 
 import everycalc
 from everycalc.simulate.dense import CHORD_TOL
+from tests.cli_process import run_cli
 from tests.conftest import ISSUE_ARM, MODELS, ROOT, one_target_models
 from tests.integration.test_closed_form import MOTOR, coefficients, linear
 
@@ -104,8 +103,7 @@ def test_every_model_plots_at_least_400_points_reaching_its_peaks(tmp_path):
 # --- formats ------------------------------------------------------------------------------------
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "everycalc.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT)
+    return run_cli(args, cwd=ROOT, timeout=None)   # a real process, forked from a zygote (tests/cli_process.py)
 
 
 SIGNATURES = {".png": b"\x89PNG", ".svg": b"<?xml", ".pdf": b"%PDF", ".eps": b"%!PS", ".jpg": b"\xff\xd8\xff"}
