@@ -55,12 +55,13 @@ def _stop(zygote: subprocess.Popen) -> None:
         zygote.wait(timeout=10)
 
 
-def run_cli(args, cwd=ROOT, timeout: float | None = 60, umask: int | None = None,
+def run_cli(args, cwd=None, timeout: float | None = 60, umask: int | None = None,
             env: dict | None = None) -> subprocess.CompletedProcess:
     """subprocess.run([sys.executable, "-m", "everycalc.cli", *args], cwd=cwd, env=env,
     capture_output=True, text=True, timeout=timeout) with the process forked from the zygote;
     ``umask``: the process's (as a preexec_fn setting it)."""
     argv = [str(a) for a in args]
+    cwd = os.getcwd() if cwd is None else cwd   # subprocess's default: the caller's
     env = dict(os.environ if env is None else env)
     if _startup(env) != _startup(_START_ENV):
         return subprocess.run([sys.executable, "-m", "everycalc.cli", *argv], cwd=cwd, env=env, capture_output=True,

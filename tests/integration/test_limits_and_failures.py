@@ -3,8 +3,6 @@ against closed forms, and never an exception."""
 import itertools
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -12,6 +10,8 @@ import pytest
 import everycalc
 from everycalc.components.base import SOFTNESS
 from everycalc.simulate.evaluate import Evaluator
+from everycalc.simulate.transient import Simulator
+from tests.cli_process import run_cli
 from tests.conftest import MODELS
 
 # Every test here through both paths, the compiled loop and IDAS (tests/conftest.py),
@@ -133,7 +133,17 @@ def test_spring_against_a_limited_drive_rests_at_the_limited_stall_force(limit, 
     assert res.transient.traces["position"][-1] == pytest.approx((stall - 10) / rate, rel=1e-5)
 
 
-def test_reversing_motion_with_traction_springs_and_limits_obeys_force_and_energy_bounds():
+# Each case once, through the compiled loop's attempt and, where it declines, IDAS: a declined run
+# goes on in IDAS exactly as under EVERYCALC_NATIVE=0 (transient.Simulator.run), so its result is
+# IDAS's; only where the loop takes a case does IDAS run it again on its own.  (Through both_paths
+# every declined case was integrated twice, 14 s of the suite.)
+REVERSING = list(itertools.product([0.3, 1.1], [500, 5000], [None, 40], ["distance", "speed"]))
+
+
+@pytest.mark.engine_free  # it runs both engines itself
+@pytest.mark.parametrize("mu, rate, limit, target", REVERSING,
+                         ids=[f"mu{mu}-k{rate}-limit{limit}-{target}" for mu, rate, limit, target in REVERSING])
+def test_reversing_motion_with_traction_springs_and_limits_obeys_force_and_energy_bounds(mu, rate, limit, target):
     # Case A's drive against a spring: 19 of 24 of these crashed IDAS before the corners
     # were rounded and the Newton scales matched.  The drive force never exceeds
     # F = min(stall force under the limit, mu*m*g); at stall under a limit the terminal
@@ -141,17 +151,21 @@ def test_reversing_motion_with_traction_springs_and_limits_obeys_force_and_energ
     # (seed eq 15 at w = 0).  From rest against a spring k: rest at F/k, and by energy
     # s <= 2F/k and v <= F/sqrt(k*m) on the way.
     ratio, r, m = (40 / 12) * (40 / 14) * (22 / 15), 0.0508, 154 * 0.45359237
-    for mu, rate, limit, target in itertools.product([0.3, 1.1], [500, 5000], [None, 40],
-                                                     [{"distance": 3.0}, {"speed": 1.0}]):
-        spec = {"name": "a", "kind": "linear", "motor": {"free_speed": "5330 rpm", "stall_torque": 2.41,
-                "stall_current": 131, "free_current": 2.7, "count": 2},
-                "gearbox": {"stages": [[12, 40], [14, 40], [15, 22]], "efficiency": 0.9},
-                "drive": {"diameter": "4 in"}, "load": {"mass": "154 lb", "spring_rate": rate},
-                "traction": {"friction_coefficient": mu}, "target": target}
-        if limit:
-            spec["controller"] = {"stator_current_limit": limit}
-        res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
-        force = min(2 * ratio * 0.9 * 2.41 * min(1.0, (limit or 131) / 131) / r, mu * m * 9.80665)
+    target = {"distance": 3.0} if target == "distance" else {"speed": 1.0}
+    spec = {"name": "a", "kind": "linear", "motor": {"free_speed": "5330 rpm", "stall_torque": 2.41,
+            "stall_current": 131, "free_current": 2.7, "count": 2},
+            "gearbox": {"stages": [[12, 40], [14, 40], [15, 22]], "efficiency": 0.9},
+            "drive": {"diameter": "4 in"}, "load": {"mass": "154 lb", "spring_rate": rate},
+            "traction": {"friction_coefficient": mu}, "target": target}
+    if limit:
+        spec["controller"] = {"stator_current_limit": limit}
+    mech = everycalc.Mechanism.from_dict(spec, si=True)
+    sim = Simulator(mech, compiled=True)
+    runs = [sim.run()]
+    if sim.compiled_last:
+        runs.append(Simulator(mech, compiled=False).run())
+    force = min(2 * ratio * 0.9 * 2.41 * min(1.0, (limit or 131) / 131) / r, mu * m * 9.80665)
+    for res in runs:
         s, v = res.traces["position"], res.traces["speed"]
         assert np.all(np.isfinite(v)), spec
         assert s.max() <= 2 * force / rate * (1 + 1e-6) and v.max() <= force / math.sqrt(rate * m) * (1 + 1e-6)
@@ -187,13 +201,11 @@ def test_the_command_line_reports_a_brownout_quietly(write_toml):
     text = """name = "brownout"\nkind = "linear"\n[motor]\nname = "Kraken X60"\ncount = 4\n[gearbox]\nratio = 6.75
 [battery]\nresistance = "0.03 ohm"\n[controller]\nstator_current_limit = "80 A"\n[drive]\ndiameter = "4 in"
 [load]\nmass = "125 lb"\n[target]\ndistance = "5 m"\n"""
-    proc = subprocess.run([sys.executable, "-m", "everycalc.cli", "solve", write_toml(text)],
-                          capture_output=True, text=True, timeout=60)
+    proc = run_cli(["solve", write_toml(text)], timeout=60)   # a real process (tests/cli_process.py)
     # The solver's failed Newton iterations on the folding branch are not the user's to read.
     assert proc.returncode == 0 and proc.stderr == ""
     assert "(brownout)" in proc.stdout
-    as_json = subprocess.run([sys.executable, "-m", "everycalc.cli", "solve", "--json", write_toml(text)],
-                             capture_output=True, text=True, timeout=60)
+    as_json = run_cli(["solve", "--json", write_toml(text)], timeout=60)
     assert any("(brownout)" in n for n in json.loads(as_json.stdout)["notes"])
 
 
