@@ -20,6 +20,10 @@ from everycalc.report import table, to_json
 from everycalc.studies.sensitivity import sensitivities
 from tests.conftest import INCH, ISSUE_ARM, LBF, MODELS, POUND, ROOT, RPM
 
+# One worker runs the module (pyproject: --dist loadgroup): its module-scoped fixtures
+# (arm solve and Case B sensitivities) are computed once, not once a worker.
+pytestmark = pytest.mark.xdist_group("figures")
+
 G = 9.80665
 NEO = dict(free_speed=5676 * RPM, stall_torque=2.6, stall_current=105.0, free_current=1.8)
 FALCON = dict(free_speed=6380 * RPM, stall_torque=4.69, stall_current=257.0, free_current=1.5)

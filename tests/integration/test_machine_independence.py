@@ -26,6 +26,10 @@ from everycalc.simulate.machine_time import MachineTimeLimit
 from everycalc.simulate.transient import Simulator
 from tests.conftest import ISSUE_ARM, MODELS, ROOT, one_target_models
 
+# One worker runs the module (pyproject: --dist loadgroup): its module-scoped fixtures
+# (the quiet reference runs, 14 processes) are computed once, not once a worker.
+pytestmark = pytest.mark.xdist_group("machine_independence")
+
 # The issue's arm: 2 NEOs, 60:1, 4 kg at 0.4 m, from -90 deg through 90 deg of travel,
 # a 40 A limit, 12.5 V through 0.015 ohm.  Its compiled answer is declined (its speed dips
 # as gravity grows), so IDAS runs after the build: the case the old budget broke.

@@ -12,7 +12,9 @@ from tests.integration.test_electrical import hand_model
 
 # Every test here through both paths, the compiled loop and IDAS (tests/conftest.py),
 # but those marked engine_free: they run no transient, or compare the two engines themselves.
-pytestmark = pytest.mark.usefixtures("both_paths")
+# One worker runs the module (pyproject: --dist loadgroup): its module-scoped scipy references (swing,
+# spin) are computed once, not once a worker.
+pytestmark = [pytest.mark.usefixtures("both_paths"), pytest.mark.xdist_group("mechanisms")]
 
 G0 = 9.80665
 NEO = dict(free_speed=5676 * RPM, stall_torque=2.6, stall_current=105.0, free_current=1.8)

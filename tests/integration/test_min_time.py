@@ -14,6 +14,8 @@ algebraic loop solved by Newton at every right-hand side) with scipy's DOP853 at
 rtol 1e-12; the replay must pass through the trajectory's points and end at rest on
 the target, and every point must be physical.
 """
+import functools
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -25,6 +27,19 @@ from everycalc.studies.collocation import DEGREE
 from everycalc.simulate.evaluate import Evaluator
 from everycalc.studies.min_time import min_time
 from tests.conftest import MODELS, RPM
+
+# One worker runs the module (pyproject: --dist loadgroup), so each bundled model's study is solved
+# once for the tests that read it (bundled_min_time).
+pytestmark = pytest.mark.xdist_group("min_time")
+
+
+@functools.cache
+def bundled_min_time(name: str):
+    """A bundled model and its min_time study, once a process: the Kraken lift's is read by three
+    tests, Case A's and Case B's by two (the study is deterministic; the tests only read it)."""
+    mech = everycalc.load(MODELS / name)
+    return mech, min_time(mech)
+
 
 NEO = dict(free_speed=5676 * RPM, stall_torque=2.6, stall_current=105.0, free_current=1.8)
 SLIDE = {"name": "slide", "kind": "linear", "motor": dict(NEO, count=1), "gearbox": {"ratio": 10.0},
@@ -90,8 +105,7 @@ def kraken_accel(v, duty):
 
 
 def test_lift_with_limit_is_no_slower_than_the_best_one_switch_profile():
-    mech = everycalc.load(MODELS / "elevator_kraken.toml")
-    r = min_time(mech)
+    mech, r = bundled_min_time("elevator_kraken.toml")
     bang_bang = switching_search(kraken_accel, 40 * 0.0254, r.time_to_target_full_duty)
     # Where the limit holds the duty has no effect, and elsewhere the motion is linear in the duty:
     # full duty, then full reverse, is the optimum of the hand model, so the bound holds both ways.
@@ -166,8 +180,7 @@ FAITHFUL = ["case_b_elevator.toml", "elevator_kraken.toml", "arm_neo.toml", "cas
 
 @pytest.mark.parametrize("name", FAITHFUL)
 def test_trajectory_is_the_model_s_motion_under_its_duty_profile(name):
-    mech = everycalc.load(MODELS / name)
-    r = min_time(mech)
+    mech, r = bundled_min_time(name)
     assert r.min_time is not None and not r.notes, r.notes
     tr = r.trajectory
     s, v = replay(mech, tr)
@@ -195,6 +208,6 @@ def test_speed_never_exceeds_the_running_speed_at_full_duty(name):
     falls with the speed to zero at the running speed (the steady state's root): no duty in
     [-1, 1] from rest gets past it.  (Before the mesh was refined, the Kraken lift's
     trajectory went 6 % over it at its third point, 47 ms in.)"""
-    mech = everycalc.load(MODELS / name)
+    mech, r = bundled_min_time(name)
     running = everycalc.steady_state(mech).loaded_speed
-    assert np.max(min_time(mech).trajectory["speed"]) <= running * (1 + 1e-6)
+    assert np.max(r.trajectory["speed"]) <= running * (1 + 1e-6)

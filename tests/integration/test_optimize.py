@@ -18,6 +18,10 @@ from everycalc.studies.optimize import optimize
 from everycalc.studies.sweep import Sweep, sweep
 from tests.conftest import LBF, MODELS, POUND, RPM
 
+# One worker runs the module (pyproject: --dist loadgroup): its module-scoped fixtures
+# (Case B optimisation) are computed once, not once a worker.
+pytestmark = pytest.mark.xdist_group("optimize")
+
 W_FREE, T_STALL, ETA, R = 13180 * RPM, 0.43, 0.8, 0.0254
 M, F, TARGET = 154 * POUND, 154 * LBF, 12 * 0.0254
 

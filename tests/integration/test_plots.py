@@ -12,6 +12,10 @@ from tests.cli_process import run_cli
 from tests.conftest import ISSUE_ARM, MODELS, ROOT, one_target_models
 from tests.integration.test_closed_form import MOTOR, coefficients, linear
 
+# One worker runs the module (pyproject: --dist loadgroup): its module-scoped fixtures
+# (Case B sweeps) are computed once, not once a worker.
+pytestmark = pytest.mark.xdist_group("plots")
+
 ARM = ISSUE_ARM  # tests/conftest.py
 
 
