@@ -94,3 +94,17 @@ def both_paths(request):
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("EVERYCALC_NATIVE", "1" if path == "compiled" else "0")
         yield path
+
+
+# The modules that take longest (measured: pytest --durations on 2 cores), started first so that
+# no long one starts last while the other worker idles; every module keeps its own order.
+LONGEST_FIRST = ["test_machine_independence.py", "test_supply_and_smart_limits.py", "test_limits_and_failures.py",
+                 "test_graph_files.py", "test_min_time.py", "test_fmu_cosim.py", "test_plots.py",
+                 "test_fmu_names_and_checks.py", "test_invariants.py", "test_names_and_units.py",
+                 "test_several_targets.py", "test_output_files.py", "test_friction_files.py", "test_rotor_inertia.py"]
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_collection_modifyitems(items):
+    rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: each module's order kept
