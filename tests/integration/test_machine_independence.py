@@ -3,9 +3,10 @@ never time, so neither a slow compiler with an empty cache nor a saturated CPU c
 a single figure; the machine's time limit is an error, never a result; and a run the
 budget cut short reports no peaks it did not reach.
 
-The command line runs as real processes, all models of a scenario at once (their
-compiles, and the slow compiler's sleeps, overlap): a scenario costs about the
-slowest model's run.  Before the fix, the 4 s wall-clock budget started when the run
+The command line runs as real processes: under the slow compiler and the saturated CPU
+all models at once (their compiles, and the slow compiler's sleeps, overlap, and the
+busy processes compete with each), so a scenario costs about the slowest model's run;
+the quiet references, one process a pass, every model in turn.  Before the fix, the 4 s wall-clock budget started when the run
 was created and the gcc build ran inside it: the arm below then read "not reached
 within 0 s ... the work budget (4 s of computing) ran out", with a peak supply current
 of 30.4 A and a lowest bus of 12.04 V that no motion produced.
@@ -68,6 +69,34 @@ def _solve_all(files, env) -> dict[str, dict]:
     return out
 
 
+# One process solving every file in turn, each through the command's own main(), its JSON printed
+# between markers: the quiet references need no parallel processes (no sleeps to overlap) and so
+# pay the import of CasADi and NumPy once, not once a file.
+_ONE_PROCESS = """
+import contextlib, io, json, sys
+from everycalc.cli import main
+for path in sys.argv[1:]:
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = main(["solve", path, "--json"])
+    print(json.dumps([path, code, out.getvalue()]))
+"""
+
+
+def _solve_in_one_process(files, env) -> dict[str, dict]:
+    """``solve --json`` of every file, one after the other in one process: name -> the JSON."""
+    proc = subprocess.run([sys.executable, "-c", _ONE_PROCESS, *map(str, files)], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=480)
+    assert proc.returncode == 0, proc.stderr
+    out = {}
+    for line in proc.stdout.splitlines():
+        path, code, stdout = json.loads(line)
+        assert code == 0, (path, proc.stderr)
+        out[Path(path).name] = json.loads(stdout)
+    assert list(out) == [f.name for f in files], proc.stdout
+    return out
+
+
 def _slow_compiler(folder: Path) -> str:
     script = folder / "slow-cc"
     script.write_text(f"#!/bin/sh\nsleep {COMPILER_DELAY}\nexec gcc \"$@\"\n")
@@ -77,10 +106,10 @@ def _slow_compiler(folder: Path) -> str:
 
 @pytest.fixture(scope="module")
 def quiet(files, tmp_path_factory) -> dict[str, dict]:
-    """The figures of a quiet machine, with the compiled loop in the cache (built by a first
-    run, whose figures, the build inside it, are the same)."""
+    """The figures of a quiet machine, with the compiled loops in the cache (built by a first
+    process, whose figures, the builds inside it, are the same), each pass one process."""
     cache = tmp_path_factory.mktemp("cache_quiet")
-    building, built = _solve_all(files, _env(cache)), _solve_all(files, _env(cache))
+    building, built = _solve_in_one_process(files, _env(cache)), _solve_in_one_process(files, _env(cache))
     assert building == built
     return built
 
