@@ -9,8 +9,6 @@ so i = I_s tau/T_s: a motor held at current I gives tau = T_s I / I_s.
 import json
 import math
 import re
-import subprocess
-import sys
 import tomllib
 
 import pytest
@@ -18,6 +16,7 @@ import pytest
 import everycalc
 from everycalc.report import table, to_json
 from everycalc.studies.sensitivity import sensitivities
+from tests.cli_process import run_cli
 from tests.conftest import INCH, ISSUE_ARM, LBF, MODELS, POUND, ROOT, RPM
 
 # One worker runs the module (pyproject: --dist loadgroup): its module-scoped fixtures
@@ -93,8 +92,7 @@ def test_arm_free_speed_is_at_the_battery_and_above_the_loaded_speed(arm):
 
 def test_arm_json_free_speed_and_nominal(arm):
     path, _ = arm
-    proc = subprocess.run([sys.executable, "-m", "everycalc.cli", "solve", str(path), "--json"],
-                          capture_output=True, text=True, cwd=ROOT)
+    proc = run_cli(["solve", path, "--json"], cwd=ROOT, timeout=None)   # a real process (tests/cli_process.py)
     assert proc.returncode == 0, proc.stderr
     ss = json.loads(proc.stdout)["steady_state"]
     assert ss["free_speed_nominal"] == pytest.approx(NEO["free_speed"] / 60, rel=1e-12)

@@ -1,7 +1,5 @@
 """``inspect --structure``, ``--plot``, ``--latex``, ``--diagram`` and the notebook views."""
 import json
-import subprocess
-import sys
 
 import casadi as ca
 import numpy as np
@@ -14,6 +12,7 @@ from everycalc.cli import main
 from everycalc.inspection import diagram
 from everycalc.inspection.latex import dae_latex, mechanism_latex
 from everycalc.inspection.structure import spy_plot, structure
+from tests.cli_process import run_cli
 from tests.conftest import MODELS, ROOT, bundled_models
 
 BUNDLED = bundled_models()
@@ -129,9 +128,8 @@ def test_spy_plot_and_diagram_render_for_every_model(path, tmp_path):
 
 def test_cli_writes_diagram_and_plot(tmp_path):
     out, spy = tmp_path / "d.png", tmp_path / "s.png"
-    proc = subprocess.run([sys.executable, "-m", "everycalc.cli", "inspect", str(MODELS / "arm_neo.toml"),
-                           "--structure", "--plot", str(spy), "--diagram", str(out)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    proc = run_cli(["inspect", MODELS / "arm_neo.toml", "--structure", "--plot", spy, "--diagram", out],
+                   cwd=ROOT, timeout=60)   # a real process (tests/cli_process.py)
     assert proc.returncode == 0, proc.stderr
     assert out.read_bytes()[:8] == PNG and spy.read_bytes()[:8] == PNG
     assert "differential index: 1" in proc.stdout
