@@ -74,8 +74,11 @@ def fmus(mech):
 
 @pytest.fixture(scope="module")
 def idas(mech):
-    """The transient study's IDAS run to the target."""
-    sim = Simulator(mech, compiled=False)
+    """The transient study's IDAS run to the target, at rtol 1e-10: its events are located to
+    about rtol of the time (at the default 1e-8 the lower limit's release is 1.3e-8 s early, the
+    compiled loop and IDAS at 1e-10 agree to 2.4e-10 s), and the samples compared with the FMU's
+    sit within AT_A_SWITCH of them."""
+    sim = Simulator(mech, rtol=1e-10, compiled=False)
     run = sim.run()
     assert run.reached and not sim.compiled_last
     return run
