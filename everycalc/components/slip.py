@@ -80,5 +80,7 @@ class SlipLatchClampBetweenBodies(_Latch):
     grip_time = FrictionClampBetweenBodies.grip_time
 
     def slip(self):
+        """T*der(slip): the grip law holds the two sides' accelerations together, not their
+        speeds' difference (see the module's note on the grip law between bodies)."""
         a, b = self.flange_a, self.flange_b
-        return a.w - b.w + self.grip_time * (self.rate(a.w) - self.rate(b.w))
+        return self.grip_time * (self.rate(a.w) - self.rate(b.w))

@@ -15,9 +15,14 @@ from ..hybrid import Automaton, Transition
 
 
 def _trial(dae, comp, between: bool):
-    """The clamp's grip-law argument in the flat DAE: tau + k*slip (+ k*T*der(slip) between bodies)."""
-    from ..simulate.two_bodies import held_slip, slip_speed
-    slip = held_slip(dae, comp.name) if between else slip_speed(dae, comp.name)
+    """The clamp's grip-law argument in the flat DAE (components/slip.py): tau + k*slip with the
+    drive side massless, tau + k*T*der(slip) between bodies (der(slip) along the DAE)."""
+    import casadi as ca
+
+    from ..simulate.two_bodies import slip_speed
+    slip = slip_speed(dae, comp.name)
+    if between:
+        slip = dae.expr(f"{comp.name}.grip_time") * ca.mtimes(ca.jacobian(slip, dae.xs), dae.odes)
     return dae.expr(f"{comp.name}.tau") + comp.slope_scale * slip
 
 
