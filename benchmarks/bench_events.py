@@ -43,13 +43,16 @@ ROUNDS, GOAL = 7, 5.0
 REFERENCE = None    # a scipy model at its own tolerance
 
 
-def median_time(fn) -> float:
-    times = []
+def median_time(fn) -> tuple[float, float]:
+    """(wall, CPU) medians of ROUNDS calls: CPU time (time.process_time) is the figure that a
+    shared machine's other work disturbs least."""
+    wall, cpu = [], []
     for _ in range(ROUNDS):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 @contextmanager
@@ -120,16 +123,16 @@ def main() -> None:
         engine = "compiled loop" if sim.compiled_last else "IDAS (the compiled loop did not take it)"
         ours = median_time(sim.run)
         t_ref = scipy_run(REFERENCE)
-        print(f"{name}: EveryCalc ({engine}) {ours * 1e3:.2f} ms, time to target {result.time_to_target:.12f} s "
+        print(f"{name}: EveryCalc ({engine}) {ours[0] * 1e3:.2f} ms wall, {ours[1] * 1e3:.2f} ms CPU, time to target {result.time_to_target:.12f} s "
               f"(scipy's {t_ref:.12f} s, off by {abs(result.time_to_target - t_ref):.1e} s), "
               f"{len(result.switches)} switches")
         for rtol in (REFERENCE, 1e-8):
             t_loose = scipy_run(rtol)
             theirs = median_time(lambda: scipy_run(rtol))
-            ratio = theirs / ours
-            print(f"  scipy DOP853 at {'its own rtol' if rtol is None else f'rtol {rtol:g}'}: {theirs * 1e3:.2f} ms "
-                  f"(time to target off by {abs(t_loose - t_ref):.1e} s); ratio {ratio:.1f}x, goal {GOAL:g}x: "
-                  f"{'met' if ratio >= GOAL else 'NOT met'}")
+            ratio, cpu_ratio = theirs[0] / ours[0], theirs[1] / ours[1]
+            print(f"  scipy DOP853 at {'its own rtol' if rtol is None else f'rtol {rtol:g}'}: {theirs[0] * 1e3:.2f} ms "
+                  f"wall, {theirs[1] * 1e3:.2f} ms CPU (time to target off by {abs(t_loose - t_ref):.1e} s); ratio "
+                  f"{ratio:.1f}x wall, {cpu_ratio:.1f}x CPU, goal {GOAL:g}x: {'met' if min(ratio, cpu_ratio) >= GOAL else 'NOT met'}")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ import casadi as ca
 import numpy as np
 
 from .. import components as c
+from .fast_call import Buffered
 
 
 def clamps_between_bodies(mech) -> list[str]:
@@ -78,13 +79,14 @@ class WheelSpeed:
     def __init__(self, dae, rim):
         self.fn = ca.Function("wheel_speed", [dae.xs, dae.ps], [rim])
         slope = ca.jacobian(rim, dae.xs)
-        self.affine = None if ca.depends_on(slope, dae.xs) else ca.Function(
-            "wheel_speed_affine", [dae.ps], [slope, ca.substitute(rim, dae.xs, ca.SX.zeros(dae.xs.shape))])
+        # through its buffer (fast_call.py): CasADi's own call cost 45 us of a 600 us compiled run
+        self.affine = None if ca.depends_on(slope, dae.xs) else Buffered(ca.Function(
+            "wheel_speed_affine", [dae.ps], [ca.densify(slope), ca.substitute(rim, dae.xs, ca.SX.zeros(dae.xs.shape))]))
 
     def __call__(self, X: np.ndarray, p) -> np.ndarray:
         if self.affine is not None:
             slope, offset = self.affine(p)
-            return np.asarray(slope, dtype=float).ravel() @ np.asarray(X, dtype=float) + float(offset)
+            return slope.ravel() @ np.asarray(X, dtype=float) + float(offset[0, 0])
         return np.array(self.fn.map(X.shape[1])(X, p)).ravel()
 
 

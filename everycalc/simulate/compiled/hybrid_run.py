@@ -39,22 +39,25 @@ class HybridRuns:
         nx, nz, ny = runs.nx, runs.nz, runs.ny
         self._arrays = (np.empty(cap), np.empty((cap, nx)), np.empty((cap, max(nz, 1))), np.empty((cap, ny)))
         self._sw_t, self._sw = np.empty(native.MAX_STEPS), np.empty((native.MAX_STEPS, 3), dtype=np.intc)
+        self._n, self._n_sw = ctypes.c_int(), ctypes.c_int()
+        # The buffers' arguments, bound once: converting them cost a tenth of a run (the rotors
+        # behind a slip latch: 40 of 330 us a call)
+        self._outputs = ([a.ctypes.data_as(native._REAL) for a in self._arrays]
+                         + [ctypes.c_long(a.size) for a in self._arrays]
+                         + [ctypes.byref(self._n), self._sw_t.ctypes.data_as(native._REAL),
+                            self._sw.ctypes.data_as(_INT), ctypes.c_long(len(self._sw_t)), ctypes.byref(self._n_sw)])
+        self._modes = [list(a.modes) for a in self.mech.automata]
 
     def __call__(self, p, x0, z0, floor, i_target: int, target: float, t_char: float):
         """(code, t, X, Z, Y, switches) of the run from (x0, z0) at rest."""
-        n, n_sw = ctypes.c_int(), ctypes.c_int()
         args = [np.ascontiguousarray(a, dtype=float) for a in (p, x0, z0 if self.runs.nz else np.zeros(1), floor)]
         code = self._solve(*(a.ctypes.data_as(native._REAL) for a in args), i_target, target, native.RTOL,
-                           native.FIRST_STEP * t_char, native.T_MAX * t_char, native.MAX_STEPS,
-                           *(a.ctypes.data_as(native._REAL) for a in self._arrays),
-                           *(ctypes.c_long(a.size) for a in self._arrays), ctypes.byref(n),
-                           self._sw_t.ctypes.data_as(native._REAL), self._sw.ctypes.data_as(_INT),
-                           ctypes.c_long(len(self._sw_t)), ctypes.byref(n_sw))
-        k = n.value
+                           native.FIRST_STEP * t_char, native.T_MAX * t_char, native.MAX_STEPS, *self._outputs)
+        k = self._n.value
         t, X, Z, Y = (a[:k].copy() for a in self._arrays)
-        names = [list(a.modes) for a in self.mech.automata]
+        names = self._modes
         switches = [Switch(float(self._sw_t[i]), int(a), names[a][src], names[a][dst])
-                    for i, (a, src, dst) in enumerate(self._sw[:n_sw.value])]
+                    for i, (a, src, dst) in enumerate(self._sw[:self._n_sw.value].tolist())]
         return code, t, X.T, Z[:, :self.runs.nz].T, Y.T, switches
 
 
