@@ -2,18 +2,26 @@
 drivetrain model), as modes switched at events (components/modes.py, hybrid.py).
 
 Two mode parameters: ``slipping`` (0 the wheel grips, 1 it slips) and ``slip_direction``
-(+1 the drive side runs ahead, -1 behind).  Gripping, the law is FrictionClamp's (or
-FrictionClampBetweenBodies's) with the static level mu_s*N*r: the two sides turn together while
-the torque needed stays within it.  Slipping, the clamp passes the kinetic level,
+(+1 the drive side runs ahead, -1 behind).  Gripping, the law is FrictionClamp's (between two
+bodies, its form in the accelerations below) with the static level mu_s*N*r: the two sides turn
+together while the torque needed stays within it.  Slipping, the clamp passes the kinetic level,
 tau = slip_direction * mu_k*N*r, whatever the speeds.  Each residual is
 slipping*(slip law) + (1 - slipping)*(grip law), exact at 0 and 1.  The automaton
 (mechanism/slip.py) switches them: grip -> slip where the law's trial torque (the torque
 needed to grip: at zero slip, the drive's at the ground speed) passes mu_s*N*r; slip -> grip
 where the two sides' speeds meet.  With the drive side massless its speed follows the kinetic
 torque at once, so they meet where the drive's torque at the ground speed falls to mu_k*N*r;
-with the rotors a body they meet when the ground catches the wheel up, and the grip law then
-holds a slip of exactly zero (its departure from Coulomb's switch, FrictionClampBetweenBodies's
-last T of a slip, does not arise: the slip ends at the event).
+with the rotors a body they meet when the ground catches the wheel up.
+
+The grip law between two bodies is tau = clamp(tau + k*T*der(slip), -mu_s*N*r, mu_s*N*r),
+slip = w_a - w_b: within the static level der(slip) = 0, the two sides' accelerations held
+together (index one: tau is what the two bodies' equations need for it), and the slip keeps its
+value at the switch into grip, which the caught_up event puts at zero to within its location.
+Not FrictionClampBetweenBodies's slip + T*der(slip) = 0: its eigenvalue -1/T (-1000/s at the
+default 1 ms) held the compiled loop's explicit steps to a few ms while it gripped, and its
+departure from Coulomb's switch (the last T of a slip) does not arise here, the slip ending at
+the event.  T (grip_time) only scales k (k*T the reduced inertia at the clamp: the law linear
+in tau); a latch's figures do not depend on it.
 """
 from ..errors import EveryCalcError
 from .base import Bounds, Param, TwoFlange, smooth_clamp
@@ -75,8 +83,9 @@ class SlipLatchClamp(_Latch):
 
 class SlipLatchClampBetweenBodies(_Latch):
     """Traction with static and kinetic friction between two bodies (the rotors, and the load):
-    slipping at mu_k*N*r until the speeds meet, gripping (FrictionClampBetweenBodies's law at
-    mu_s) while the torque needed stays within mu_s*N*r."""
+    slipping at mu_k*N*r until the speeds meet, gripping while the torque needed stays within
+    mu_s*N*r, with the two sides' accelerations held together (der(slip) = 0: the module's
+    note)."""
     grip_time = FrictionClampBetweenBodies.grip_time
 
     def slip(self):

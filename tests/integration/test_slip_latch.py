@@ -101,6 +101,10 @@ def test_rotors_slip_at_mu_k_until_the_speeds_meet(write_toml, both_paths):
         assert w == pytest.approx(ref[0] * WHEEL, abs=1e-6 * v_ref) and g == pytest.approx(ref[2], abs=1e-6 * v_ref)
     later = t > t_grip
     assert abs(rim[later] - ground[later]).max() <= 1e-9 * v_ref     # gripping: exactly, from a slip of zero
+    if both_paths == "compiled":
+        # Gripping, the law holds the accelerations together, with no 1/T to hold the explicit
+        # steps to a few ms (slip + T*der(slip) = 0 took 1022 samples here; this law 229).
+        assert len(t) < 400
 
 
 def test_the_slip_is_in_the_json_and_the_table(write_toml):
