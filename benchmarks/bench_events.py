@@ -16,8 +16,8 @@ event functions, restarted at each event):
 Each scipy model runs at the tolerance that makes it a reference (its own: rtol 1e-12 or
 1e-13) and at rtol 1e-8, where its time to target is still within 1e-6 of it.  EveryCalc's
 solve is ``Simulator.run()`` (the compiled hybrid loop, built once and reused: compiling is no
-work), its time to target as the result reports it.  It prints the medians and the ratios,
-and which engine took each run (Simulator.compiled_last).
+work), its time to target as the result reports it.  It prints the medians (wall and CPU
+time) and the ratios, and which engine took each run (Simulator.compiled_last).
 
 Run:  python benchmarks/bench_events.py   (from any folder)
 
