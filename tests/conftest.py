@@ -104,6 +104,20 @@ LONGEST_FIRST = ["test_machine_independence.py", "test_supply_and_smart_limits.p
                  "test_several_targets.py", "test_output_files.py", "test_friction_files.py", "test_rotor_inertia.py"]
 
 
+SHARED_FMUS = {"test_fmu_cosim", "test_fmu_export", "test_fmu_names_and_checks", "test_fmu_state"}
+
+
+def pytest_itemcollected(item):
+    """Each module on one worker (pyproject: --dist loadgroup), so that its module-scoped
+    fixtures (the seed cases' solves, the scipy references, the exported FMUs) are computed
+    once, not once on each worker that runs one of its tests; the modules that export the
+    bundled FMUs together (SHARED_FMUS), since fmu_helpers.exported keeps one export of each
+    FMU per process.  A module's own xdist_group mark stands."""
+    if item.get_closest_marker("xdist_group") is None:
+        name = item.path.stem
+        item.add_marker(pytest.mark.xdist_group("fmu" if name in SHARED_FMUS else name))
+
+
 @pytest.hookimpl(trylast=True)
 def pytest_collection_modifyitems(items):
     rank = {name: k for k, name in enumerate(LONGEST_FIRST)}

@@ -3,6 +3,7 @@ written out by hand here and integrated with scipy: per speed, the terminal volt
 the nearest to duty x bus among the candidates each limit allows (the stator limit's
 voltage, the supply limit's root of a*V^2 - k*V - S*V_bus = 0, the smart limit's at its
 speed), and the bus is solved from its loop through the battery's resistance."""
+import functools
 import math
 
 import numpy as np
@@ -62,9 +63,10 @@ def torque(vm, w_motor):
     return NEO["stall_torque"] * (vm / VN - w_motor / NEO["free_speed"])
 
 
-@pytest.mark.parametrize("stator,supply", [(40.0, 30.0), (None, 25.0)])
-def test_supply_limit_time_and_peak_supply_current_match_hand_model(stator, supply):
-    res = everycalc.solve(everycalc.Mechanism.from_dict(elevator(stator, supply), si=True))
+@functools.lru_cache(maxsize=None)
+def supply_reference(stator, supply):
+    """The hand model's (time to target, intervals the supply limit held, peak supply current):
+    independent of the engine, so computed once for both of both_paths' halves."""
     limits = dict(stator=stator, supply=supply)
 
     def rhs(t, y):
@@ -88,14 +90,22 @@ def test_supply_limit_time_and_peak_supply_current_match_hand_model(stator, supp
     if len(edges) % 2:
         edges.append(t_ref)
     expected = [[a, b] for a, b in zip(edges[::2], edges[1::2])]
+    speeds = sol.sol(np.linspace(0, t_ref, 4001))[1]
+    peak = max(drive(12.0 * v / 0.05, 12.5, 0.02, 2, limits)[3] for v in speeds)
+    return t_ref, expected, peak
+
+
+@pytest.mark.parametrize("stator,supply", [(40.0, 30.0), (None, 25.0)])
+def test_supply_limit_time_and_peak_supply_current_match_hand_model(stator, supply):
+    res = everycalc.solve(everycalc.Mechanism.from_dict(elevator(stator, supply), si=True))
+    limits = dict(stator=stator, supply=supply)
+    t_ref, expected, peak = supply_reference(stator, supply)
     held = everycalc.report.to_json(res)["transient"]["supply_limit"]
     assert held["lower_limit_from"] is None and held["lower_limit_until"] is None
     assert len(held["held"]) == len(expected) >= 1
     np.testing.assert_allclose(held["held"], expected, rtol=0, atol=1e-6 * t_ref)
     assert res.transient.time_to_target == pytest.approx(t_ref, rel=1e-6)
     # The supply limit holds on the way: the peak supply current is both controllers' limit.
-    speeds = sol.sol(np.linspace(0, t_ref, 4001))[1]
-    peak = max(drive(12.0 * v / 0.05, 12.5, 0.02, 2, limits)[3] for v in speeds)
     assert peak == pytest.approx(2 * supply, rel=1e-9)          # the hand model's own check
     assert res.transient.peak_supply_current == pytest.approx(peak, rel=1e-6)
     if stator:   # and the stator limit at the start, where the supply limit does not hold
@@ -118,6 +128,21 @@ def smart_limit(w, stall, free, w_r):
     return free if w >= wf else stall + (free - stall) * (w - w_r) / (wf - w_r)
 
 
+@functools.lru_cache(maxsize=None)
+def flywheel_reference(stall, free, w_r, supply=None):
+    """The hand model's time of the NEO flywheel to 5000 rpm under the tapered limit (and a
+    supply limit): independent of the engine, so computed once for both of both_paths' halves."""
+    limits = dict(supply=supply) if supply else {}
+
+    def rhs(t, y):
+        w = y[0]
+        _, vm, _, _ = drive(w, 12.0, 0.02, 1, dict(stator=smart_limit(w, stall, free, w_r), **limits))
+        return [torque(vm, w) / 0.002]
+    hit = lambda t, y: y[0] - 5000.0 * RPM  # noqa: E731
+    hit.terminal = True
+    return solve_ivp(rhs, (0, 20), [0.0], method="DOP853", rtol=1e-12, atol=1e-12, events=hit).t_events[0][0]
+
+
 @pytest.mark.parametrize("stall,free,rpm", [(40.0, 10.0, 2000.0), (30.0, 20.0, 4000.0), (40.0, None, None)])
 def test_smart_limit_flywheel_time_matches_hand_model(stall, free, rpm):
     ctl = {"smart_stall_limit": stall} | ({"smart_free_limit": free} if free else {}) | (
@@ -125,15 +150,7 @@ def test_smart_limit_flywheel_time_matches_hand_model(stall, free, rpm):
     res = everycalc.solve(everycalc.Mechanism.from_dict(flywheel(ctl), si=True))
     # Defaults: the free limit is the stall limit, the taper starts at REVLib's 20000 rpm.
     free, w_r = free or stall, (rpm or 20000.0) * RPM
-
-    def rhs(t, y):
-        w = y[0]
-        _, vm, _, _ = drive(w, 12.0, 0.02, 1, dict(stator=smart_limit(w, stall, free, w_r)))
-        return [torque(vm, w) / 0.002]
-    hit = lambda t, y: y[0] - 5000.0 * RPM  # noqa: E731
-    hit.terminal = True
-    sol = solve_ivp(rhs, (0, 20), [0.0], method="DOP853", rtol=1e-12, atol=1e-12, events=hit)
-    assert res.transient.time_to_target == pytest.approx(sol.t_events[0][0], rel=1e-6)
+    assert res.transient.time_to_target == pytest.approx(flywheel_reference(stall, free, w_r), rel=1e-6)
     assert res.transient.peak_current == pytest.approx(stall, rel=1e-6)
 
 
@@ -141,15 +158,8 @@ def test_smart_limit_with_supply_limit_matches_hand_model():
     ctl = {"smart_stall_limit": 60.0, "smart_free_limit": 20.0, "smart_limit_rpm": 1000 * RPM,
            "supply_current_limit": 25.0}
     res = everycalc.solve(everycalc.Mechanism.from_dict(flywheel(ctl), si=True))
-
-    def rhs(t, y):
-        w = y[0]
-        _, vm, _, _ = drive(w, 12.0, 0.02, 1, dict(stator=smart_limit(w, 60.0, 20.0, 1000 * RPM), supply=25.0))
-        return [torque(vm, w) / 0.002]
-    hit = lambda t, y: y[0] - 5000.0 * RPM  # noqa: E731
-    hit.terminal = True
-    sol = solve_ivp(rhs, (0, 20), [0.0], method="DOP853", rtol=1e-12, atol=1e-12, events=hit)
-    assert res.transient.time_to_target == pytest.approx(sol.t_events[0][0], rel=1e-6)
+    t_ref = flywheel_reference(60.0, 20.0, 1000 * RPM, supply=25.0)
+    assert res.transient.time_to_target == pytest.approx(t_ref, rel=1e-6)
     assert res.transient.peak_supply_current == pytest.approx(25.0, rel=1e-6)
 
 

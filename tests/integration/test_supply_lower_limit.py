@@ -4,9 +4,6 @@ terminal voltage is the nearest to duty x bus among the candidates the limits al
 bus solved from its loop; the limit in force is the upper one until it has held for
 supply_current_lower_time, then the lower one until the supply current the commanded
 duty would draw falls below it (solve_ivp with event functions, restarted at each)."""
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -14,6 +11,7 @@ from scipy.integrate import solve_ivp
 import everycalc
 import everycalc.errors
 import everycalc.report
+from tests.cli_process import run_cli
 
 from .test_supply_and_smart_limits import drive, elevator, terminal, torque
 
@@ -146,7 +144,7 @@ supply_current_limit = "30 A"
 def test_bad_lower_limit_values_are_one_line_and_exit_2(tmp_path, keys, words):
     path = tmp_path / "bad.toml"
     path.write_text(FILE + keys + "\n")
-    done = subprocess.run([sys.executable, "-m", "everycalc.cli", "solve", str(path)], capture_output=True, text=True)
+    done = run_cli(["solve", path])   # a real process (tests/cli_process.py)
     assert done.returncode == 2 and words in done.stderr and len(done.stderr.strip().splitlines()) == 1
     assert "Traceback" not in done.stderr
 
@@ -193,12 +191,11 @@ def test_the_solve_table_and_json_show_the_lower_limit(tmp_path, solved):
                     .replace('mass = "60 kg"', 'mass = "60 kg"\nforce = "50 N"')
                     + f'stator_current_limit = "{STATOR} A"\nsupply_current_lower_limit = "{LOWER} A"\n'
                     f'supply_current_lower_time = "{TIME} s"\n[battery]\nvoltage = "12.5 V"\nresistance = "0.02 ohm"\n')
-    table = subprocess.run([sys.executable, "-m", "everycalc.cli", "solve", str(path)], capture_output=True, text=True)
+    table = run_cli(["solve", path])   # a real process (tests/cli_process.py)
     assert table.returncode == 0, table.stderr
     assert f"lower supply limit in force          {from_ref:.4g} s to {until_ref:.4g} s" in table.stdout
     import json
-    done = subprocess.run([sys.executable, "-m", "everycalc.cli", "solve", str(path), "--json"], capture_output=True,
-                          text=True)
+    done = run_cli(["solve", path, "--json"])
     got = json.loads(done.stdout)["transient"]["supply_limit"]
     assert got["lower_limit_from"] == pytest.approx(from_ref, abs=1e-6)
     assert got["lower_limit_until"] == pytest.approx(until_ref, abs=1e-6)
