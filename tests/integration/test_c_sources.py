@@ -68,21 +68,23 @@ def test_each_compiled_loop_source_compiles_on_its_own(name):
     assert done.returncode == 0, done.stderr
 
 
-def _compile_generated_unit(tmp_path, edit=lambda src: src):
-    """gcc -fsyntax-only on the Kraken elevator's generated unit (after ``edit``).  CasADi's
-    own code is not pedantic C (unused parameters): the unit without -Werror's extras."""
+def _compile_generated_unit(tmp_path, edit=lambda src: src, studies=False):
+    """gcc -fsyntax-only on the Kraken elevator's generated unit, the run's or the studies'
+    (after ``edit``).  CasADi's own code is not pedantic C (unused parameters): the unit
+    without -Werror's extras."""
     mech = everycalc.load(MODELS / "elevator_kraken.toml")
     sim = everycalc.Simulator(mech)
     runs = loop.NativeRuns(mech, sim.ev, sim.integrators.figure_slopes, build=False)
     unit = tmp_path / "model.c"
-    unit.write_text(edit(runs._source()))
+    unit.write_text(edit(runs._source(studies)))
     cmd = [GCC, "-fsyntax-only", "-std=c11", "-Werror=implicit-function-declaration", f"-I{LOOP_SRC}", f"-I{FMU_SRC}",
            str(unit)]
     return subprocess.run(cmd, capture_output=True, text=True)
 
 
-def test_the_loops_generated_unit_compiles_on_its_own(tmp_path):
-    done = _compile_generated_unit(tmp_path)
+@pytest.mark.parametrize("studies", [False, True], ids=["run", "studies"])
+def test_the_loops_generated_unit_compiles_on_its_own(tmp_path, studies):
+    done = _compile_generated_unit(tmp_path, studies=studies)
     assert done.returncode == 0, done.stderr
 
 
@@ -106,9 +108,11 @@ def test_the_constants_the_c_shares_with_python_are_defined_once(per_model):
     assert factor == 1e3   # the issue's "the limit x1000"
     assert f"#define NO_LIMIT_FACTOR {factor!r}" in (per_model / "config.h").read_text()
     sim = everycalc.Simulator(mech)
-    unit = loop.NativeRuns(mech, sim.ev, sim.integrators.figure_slopes, build=False)._source()
+    runs = loop.NativeRuns(mech, sim.ev, sim.integrators.figure_slopes, build=False)
+    unit, run_unit = runs._source(studies=True), runs._source()
     settings = (f"{{{loop.ROUNDS}, {search.CONVERGED!r}, {loop.JUMP!r}, {loop.ABSTOL_FRACTION!r}, {search.SEARCH}, "
                 f"{search.RETRIES}, {search.SAME_ROOT!r}, {search.HIDDEN!r}}}")
     assert unit.count(settings) == 2   # the run's EcModel and the sensitivities'
+    assert run_unit.count(settings) == 1   # the run's library: the run's alone
     rows = ", ".join(str(Evaluator.OUTPUTS.index(name)) for name in search.FIGURES)
-    assert unit.count(f"{{{rows}}}") == 2
+    assert unit.count(f"{{{rows}}}") == 2 and run_unit.count(f"{{{rows}}}") == 1

@@ -54,16 +54,18 @@ def _dense(f: ca.Function, cse: bool = False) -> ca.Function:
     return ca.Function(f.name(), args, [ca.densify(o) for o in f.call(args)], {"cse": cse})
 
 
-def _load(source: str, beside: dict[str, str], build: bool, hybrid: bool = False):
+def _load(source: str, beside: dict[str, str], build: bool, hybrid: bool = False, studies: bool = False):
     """The library of the model's ``source`` and the generic files ``beside`` it, loaded
-    (every entry point there), or None: IDAS runs.  (A damaged file never gets here:
-    shared_library checks its content's hash.)"""
+    (every entry point there: ``studies``, the sweep's and the sensitivities' too), or None:
+    IDAS runs.  (A damaged file never gets here: shared_library checks its content's hash.)"""
     library = shared_library(source, "everycalc_native", build, beside)
     if library is None:
         return None
     try:
         lib = ctypes.CDLL(str(library))
-        lib.ec_solve, lib.ec_solve_run, lib.ec_solve_sens, lib.ec_extremes, lib.ec_model, lib.ec_sweep_run  # noqa: B018
+        lib.ec_solve, lib.ec_solve_run, lib.ec_extremes, lib.ec_model  # noqa: B018
+        if studies:
+            lib.ec_solve_sens, lib.ec_sweep_run  # noqa: B018
         if hybrid:
             lib.ec_solve_hybrid  # noqa: B018
         return lib
@@ -76,14 +78,15 @@ def enabled() -> bool:
     return os.environ.get("EVERYCALC_NATIVE", "1") != "0"
 
 
-def _generic_sources(hybrid: bool = False) -> dict[str, str]:
-    """The files the model's unit includes: sweep.c, loop.c and loop.h beside this module, and
-    the Dormand-Prince header the FMUs use too (fmu/src, shipped as everycalc.fmu_sources);
-    for a mechanism with automata, hybrid_loop.c and the FMU's automata.h as well."""
+def _generic_sources(hybrid: bool = False, studies: bool = False) -> dict[str, str]:
+    """The files the model's unit includes: loop.c and loop.h beside this module (and sweep.c
+    for the studies' unit), and the Dormand-Prince header the FMUs use too (fmu/src, shipped as
+    everycalc.fmu_sources); for a mechanism with automata, hybrid_loop.c and the FMU's
+    automata.h as well."""
     from ...fmu.codegen import source_files  # here: the FMU package is not loaded for a run otherwise
     here = importlib.resources.files(__package__)
     fmu = source_files() / "src"
-    loops = ("sweep.c", "loop.c", "loop.h") + (("hybrid_loop.c",) if hybrid else ())
+    loops = (("sweep.c",) if studies else ()) + ("loop.c", "loop.h") + (("hybrid_loop.c",) if hybrid else ())
     return {name: here.joinpath(name).read_text() for name in loops} | {
         name: (fmu / name).read_text() for name in ("dopri5.h",) + (("automata.h",) if hybrid else ())}
 
@@ -97,41 +100,67 @@ def _buffers(nx: int, nz: int, ny: int):
 
 
 class NativeRuns:
-    """The compiled run of one mechanism; ``available`` False where it could not be built."""
+    """The compiled run of one mechanism; ``available`` False where it could not be built.
 
-    def __init__(self, mech: Mechanism, ev: Evaluator, figure_slopes: ca.Function, build: bool = True):
+    Two libraries, each built once per model structure: the run's (the loop, its peak search,
+    the hybrid loop where there are automata), and the studies' (all of that, and a sweep of
+    runs (sweep.c) and the run with its sensitivities), built where a study first needs it
+    (``studies``, or ``study_library``).  A single solve then compiles about half the code
+    (the sweep's start figures and the sensitivities' functions are as large as the run's)."""
+
+    def __init__(self, mech: Mechanism, ev: Evaluator, figure_slopes: ca.Function, build: bool = True,
+                 studies: bool = False):
         """``figure_slopes``: Integrators.figure_slopes, the point solve of the search for
-        peaks in speed (extremes/search.py), compiled here beside the run's functions."""
+        peaks in speed (extremes/search.py), compiled here beside the run's functions;
+        ``studies``: load the studies' library at once (a sweep)."""
         self.mech, self.ev, dae = mech, ev, mech.dae
         self._slopes = ca.Function("slopes", figure_slopes.sx_in(), figure_slopes.call(figure_slopes.sx_in()))
         self.nx, self.nz, self.ny = len(dae.x), len(dae.z), len(ev.OUTPUTS)
-        self._lib = None
+        self._lib, self._studies, self._build = None, None, build
         # The loop follows one target; a mechanism with several goes to IDAS (simulate/several.py).
-        hybrid = bool(mech.automata)
-        lib = (_load(self._source(), _generic_sources(hybrid), build, hybrid) if len(mech.roles.targets) == 1
-               else None)
+        lib = self._library(studies) if len(mech.roles.targets) == 1 else None
         if lib is not None:
-            lib.ec_model.restype = ctypes.c_void_p
-            lib.ec_model.argtypes = [ctypes.c_int]
-            self._run_model, self._sens_model = lib.ec_model(0), lib.ec_model(1)  # loop.h EcModel
-            # p, x0, z0, floor; i_target, i_speed; target, rtol, h0, t_max; max_steps;
-            # ts, xs, zs, ys; their capacities; n.  ec_solve_run and ec_solve_sens: loop.c's loop
-            # specialised to the run and to the run with its sensitivities; ec_solve: the same loop
-            # for the EcModel given first (tests/integration/test_compiled_loop_bounds.py).
-            solve_args = ([_REAL] * 4 + [ctypes.c_int] * 2 + [ctypes.c_double] * 4 + [ctypes.c_int] + [_REAL] * 4
-                          + [ctypes.c_long] * 4 + [ctypes.POINTER(ctypes.c_int)])
-            for solve, first in ((lib.ec_solve_run, []), (lib.ec_solve_sens, []), (lib.ec_solve, [ctypes.c_void_p])):
-                solve.restype, solve.argtypes = ctypes.c_int, first + solve_args
-            # model; p, n; v, y, z, rates; duration; best, its length
-            lib.ec_extremes.restype = ctypes.c_int
-            lib.ec_extremes.argtypes = ([ctypes.c_void_p, _REAL, ctypes.c_int] + [_REAL] * 4
-                                        + [ctypes.c_double, _REAL, ctypes.c_int])
+            self._run_model = lib.ec_model(0)  # loop.h EcModel
             self._lib = lib
+            if studies:
+                self._studies = lib
             self._sens_buffers = None
             self._buffers = _buffers(self.nx, self.nz, self.ny)
             self._t, self._x, self._z, self._y = self._buffers[0]
             self._n = ctypes.c_int()
             self._out = self._buffers[1]
+
+    def _library(self, studies: bool):
+        """The run's library (or the studies'), loaded with its entry points' signatures."""
+        hybrid = bool(self.mech.automata)
+        lib = _load(self._source(studies), _generic_sources(hybrid, studies), self._build, hybrid, studies)
+        if lib is None:
+            return None
+        lib.ec_model.restype = ctypes.c_void_p
+        lib.ec_model.argtypes = [ctypes.c_int]
+        # p, x0, z0, floor; i_target, i_speed; target, rtol, h0, t_max; max_steps;
+        # ts, xs, zs, ys; their capacities; n.  ec_solve_run and ec_solve_sens: loop.c's loop
+        # specialised to the run and to the run with its sensitivities; ec_solve: the same loop
+        # for the EcModel given first (tests/integration/test_compiled_loop_bounds.py).
+        solve_args = ([_REAL] * 4 + [ctypes.c_int] * 2 + [ctypes.c_double] * 4 + [ctypes.c_int] + [_REAL] * 4
+                      + [ctypes.c_long] * 4 + [ctypes.POINTER(ctypes.c_int)])
+        solves = ((lib.ec_solve_run, []), (lib.ec_solve, [ctypes.c_void_p])) + (
+            ((lib.ec_solve_sens, []),) if studies else ())
+        for solve, first in solves:
+            solve.restype, solve.argtypes = ctypes.c_int, first + solve_args
+        # model; p, n; v, y, z, rates; duration; best, its length
+        lib.ec_extremes.restype = ctypes.c_int
+        lib.ec_extremes.argtypes = ([ctypes.c_void_p, _REAL, ctypes.c_int] + [_REAL] * 4
+                                    + [ctypes.c_double, _REAL, ctypes.c_int])
+        return lib
+
+    def study_library(self):
+        """The studies' library (the sweep's ec_sweep_run, the sensitivities' ec_solve_sens),
+        built on first need (from the cache where it is there), or None where it cannot be
+        (no compiler, or not in the cache and this runs on cached libraries only)."""
+        if self._studies is None and self._lib is not None:
+            self._studies = self._library(True) or False
+        return self._studies or None
 
     @property
     def available(self) -> bool:
@@ -205,16 +234,18 @@ class NativeRuns:
         S = ca.reshape(xa[nx:], nx, n_p)
         return ca.Function("sens_ode_rates", [xa, z, p], [ca.vertcat(ode(xa[:nx], z, p), ca.vec(A @ S + B))])
 
-    def _source(self) -> str:
-        """The model's translation unit: CasADi's code of its functions, and the two EcModels
-        (loop.h) that hand them to loop.c, with the settings from the Python constants."""
+    def _source(self, studies: bool = False) -> str:
+        """The model's translation unit: CasADi's code of its functions, and the EcModels
+        (loop.h) that hand them to loop.c, with the settings from the Python constants: the
+        run's (``studies`` False), or with the sweep's start figures and the run with its
+        sensitivities as well."""
         n_all = self.nx * (1 + len(self.mech.dae.p))
         # Dense outputs: generated code writes a sparse output's nonzeros only, and the C reads
         # vectors whole (a sensitivity that is zero by structure came back as stale memory).
         ode, newton = self._ode(), self._newton()
-        functions = [_dense(f) for f in (newton, ode, self._newton(n_all), self._sens_ode(ode), self._outputs(),
-                                          self._slopes, self._rest(), self._accel_slope())] + [
-                         _dense(self._stage(newton, ode), cse=True)]
+        run = [newton, ode, self._outputs(), self._slopes]
+        extra = [self._newton(n_all), self._sens_ode(ode), self._rest(), self._accel_slope()] if studies else []
+        functions = [_dense(f) for f in run + extra] + [_dense(self._stage(newton, ode), cse=True)]
         gen = ca.CodeGenerator("stage.c", {"with_header": False})
         if self.mech.automata:  # hybrid_loop.c's indicators, beside the model's other functions
             functions.append(automata_table.indicators(self.mech.dae, self.mech.automata, "hybrid_indicators"))
@@ -223,27 +254,36 @@ class NativeRuns:
         rows = [Evaluator.OUTPUTS.index(name) for name in FIGURES]
         settings = (f"{{{ROUNDS}, {CONVERGED!r}, {JUMP!r}, {ABSTOL_FRACTION!r}, {SEARCH}, {RETRIES}, "
                     f"{SAME_ROOT!r}, {HIDDEN!r}}}")
+        kinds = ((self.nx, "", "stage_course, stage_course_work"),) + (((n_all, "sens_", "0, 0"),) if studies else ())
         models = [f"{{{n}, {self.nz}, {self.ny}, {{{', '.join(map(str, rows))}}}, {pre}newton_step, {pre}ode_rates, "
                   f"outputs, slopes, {pre}newton_step_work, {pre}ode_rates_work, outputs_work, slopes_work, {settings}, "
                   f"{stage}}}"
-                  for n, pre, stage in ((self.nx, "", "stage_course, stage_course_work"), (n_all, "sens_", "0, 0"))]
-        return (gen.dump() + '\n#include "loop.h"\n\n'
+                  for n, pre, stage in kinds]
+        unit = (gen.dump() + '\n#include "loop.h"\n\n'
                 f"_Static_assert({len(FIGURES)} == EC_FIGURES, \"the figures searched: extremes/search.py FIGURES\");\n"
                 f"_Static_assert({self._slopes.size1_out(0)} == EC_FIGURES, \"one slope a figure\");\n"
                 + "".join(f"_Static_assert({r} < {self.ny}, \"a figure's row among the outputs\");\n" for r in rows)
                 + f"_Static_assert(EC_BUS_FIGURE == {FIGURES.index('bus_voltage')}, "
                   "\"loop.c takes figure EC_BUS_FIGURE negated: the bus\");\n"
-                "static const EcModel MODELS[2] = {\n    " + ",\n    ".join(models) + "};\n"
-                f"static const EcStart START = {{{2 * self.ny + 2 + self.nz}, rest_figures, accel_slope, "
-                "rest_figures_work, accel_slope_work};\n\n"
-                "/* The loop, written once (loop.c, which sweep.c includes), specialised below to this model's\n"
-                " * run, its run with the sensitivities and a sweep of runs: the EcModels are constants here. */\n"
-                '#include "sweep.c"\n\n'
-                "EC_SPECIALISED(ec_solve_run, &MODELS[0])\nEC_SPECIALISED(ec_solve_sens, &MODELS[1])\n"
-                "EC_SWEEP_SPECIALISED(ec_sweep_run, &MODELS[0], &START)\n\n"
-                "/* The model's run (0) or its run with the sensitivities (1), for ec_extremes and ec_solve. */\n"
-                "const EcModel* ec_model(int sensitivities) { return &MODELS[sensitivities != 0]; }\n"
-                + self._hybrid_source())
+                f"static const EcModel MODELS[{len(models)}] = {{\n    " + ",\n    ".join(models) + "};\n")
+        if studies:
+            unit += (f"static const EcStart START = {{{2 * self.ny + 2 + self.nz}, rest_figures, accel_slope, "
+                     "rest_figures_work, accel_slope_work};\n\n"
+                     "/* The loop, written once (loop.c, which sweep.c includes), specialised below to this model's\n"
+                     " * run, its run with the sensitivities and a sweep of runs: the EcModels are constants here. */\n"
+                     '#include "sweep.c"\n\n'
+                     "EC_SPECIALISED(ec_solve_run, &MODELS[0])\nEC_SPECIALISED(ec_solve_sens, &MODELS[1])\n"
+                     "EC_SWEEP_SPECIALISED(ec_sweep_run, &MODELS[0], &START)\n\n"
+                     "/* The model's run (0) or its run with the sensitivities (1), for ec_extremes and ec_solve. */\n"
+                     "const EcModel* ec_model(int sensitivities) { return &MODELS[sensitivities != 0]; }\n")
+        else:
+            unit += ("\n/* The loop, written once (loop.c), specialised below to this model's run: the EcModel is\n"
+                     " * a constant here. */\n"
+                     '#include "loop.c"\n\n'
+                     "EC_SPECIALISED(ec_solve_run, &MODELS[0])\n\n"
+                     "/* The model's run, for ec_extremes and ec_solve (its sensitivities: the studies' library). */\n"
+                     "const EcModel* ec_model(int sensitivities) { return sensitivities ? 0 : &MODELS[0]; }\n")
+        return unit + self._hybrid_source()
 
     def _hybrid_source(self) -> str:
         """For a mechanism with automata: their table and indicator function, and the hybrid
@@ -294,6 +334,9 @@ class NativeRuns:
         there) of the run from (x0, z0) at rest, the sensitivity equations stepped with
         it (their error measured with the states', so the steps differ a little from the
         run's own: the crossing moves by ~1e-10)."""
+        lib = self.study_library()
+        if lib is None:  # the studies' library cannot be had here: IDAS's sensitivities (derivatives.py)
+            return -1, None, None, None, None
         n_p = len(self.mech.dae.p)
         n_all = self.nx * (1 + n_p)
         if self._sens_buffers is None:
@@ -309,7 +352,7 @@ class NativeRuns:
         floor = np.concatenate([FLOOR * x_scale, (x_scale[:, None] / size[None, :]).T.ravel()])
         xa = np.concatenate([np.asarray(x0, dtype=float), np.zeros(self.nx * n_p)])  # x0 does not depend on p
         n = ctypes.c_int()  # its own count: extremes() reads the run's
-        code = self._step(self._lib.ec_solve_sens, self._sens_buffers, n, p, xa, z0, floor, i_target, target, t_char)
+        code = self._step(lib.ec_solve_sens, self._sens_buffers, n, p, xa, z0, floor, i_target, target, t_char)
         last = n.value - 1
         end = x[last]
         return code, t[last], end[:self.nx].copy(), end[self.nx:].reshape(n_p, self.nx).T.copy(), y[last].copy()
