@@ -48,7 +48,7 @@ from .shared_views import SharedRun, ViewIntegrators
 from .interrupts import checked
 from .start import Prober, first_horizon
 from .steady_state import SteadyState, steady_state
-from .transient import Transient, Z_RESOLUTION
+from .transient import UNDETERMINED, Transient, Z_RESOLUTION
 
 # Display units where a mechanism built in code gave none: SI, by the body's kind.
 SI_UNITS = {"linear": {"position": "m", "speed": "m/s", "force": "N"},
@@ -110,12 +110,15 @@ def alone(mech: Mechanism, view: Mechanism, p: np.ndarray) -> np.ndarray:
 
 @dataclass
 class SupplyFigures:
-    """The shared figures of one supply over the whole run, SI."""
+    """The shared figures of one supply over the whole run, SI; with [brownout], each
+    interval its controllers' outputs were off (None without the section: no key in the JSON)."""
     peak_supply_current: float | None   # A, the battery's total
     min_bus_voltage: float | None       # V
+    brownouts: list | None = None       # brownouts.Brownout, time order
 
     def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        return {"peak_supply_current": self.peak_supply_current, "min_bus_voltage": self.min_bus_voltage} | (
+            {} if self.brownouts is None else {"brownouts": [b.as_dict() for b in self.brownouts]})
 
 
 @dataclass
@@ -137,17 +140,6 @@ class SeveralSimulator:
     comparable with its own file's."""
 
     def __init__(self, mech: Mechanism, rtol: float = 1e-10):
-        if mech.brownout is not None:
-            raise EveryCalcError("[brownout] acts in a run of one target so far; a file with several targets "
-                                 "notes where its bus falls under 6.75 V without it: remove [brownout].")
-        if any(a.name == "supply_limit" for a in mech.automata):
-            raise EveryCalcError("a lower supply limit (supply_current_lower_limit) acts in a run of one target so "
-                                 "far; in a file with several targets remove supply_current_lower_limit and "
-                                 "supply_current_lower_time.")
-        latch = next((a.parameters[0].rsplit(".", 1)[0] for a in mech.automata if a.name == "slip"), None)
-        if latch is not None:   # its automaton is run by the one-target engine only (idas/events.py)
-            raise EveryCalcError(f"{latch}: a slip latch (static and kinetic friction) acts in a run of one target "
-                                 f"so far; give one friction coefficient (a FrictionClamp) with several targets.")
         self.mech, self.dae = mech, mech.dae
         starts = continuation_starts(mech)
         # By the file's [targets.NAME]; a target built without a name, by its variable.
@@ -200,11 +192,16 @@ class SeveralSimulator:
             if start.outputs["accel"] <= 0:
                 reasons[i] = (f"the mechanism cannot start: at rest the drive gives "
                               f"{show(self.views[i], start.outputs['effort'], 'force')}, not more than the load")
+            elif start.outputs["accel"] < start.accel_rounding:   # as a one-target run says it (transient.py)
+                reasons[i] = UNDETERMINED.format(margin=start.outputs["accel"] / start.accel_rounding)
             else:
                 horizons.append(first_horizon(self.views[i].target, start.free, start.outputs["accel"],
                                               start.half["accel"])[:2])
         if not horizons:
             return self._ended(runs, None, reasons, (np.zeros(1), x[:, None], z[:, None]))
+        if self.mech.automata:   # modes switched at events: IDAS's interpreter of them (several_hybrid.py)
+            from .several_hybrid import run_hybrid
+            return run_hybrid(self, runs, starts, x, z, reasons, horizons)
         samples, hits = self._windows(runs, starts, x, z, reasons, horizons)
         return self._result(runs, samples, hits, reasons)
 

@@ -36,7 +36,8 @@ from ..algebra import along_the_loop
 from ..brownouts import TIME_RTOL
 from ..evaluate import NoOperatingPoint
 from .integrators import OutOfWork, Run, Stopped
-from .stretch import stretch
+from .crossings import last_stretch
+from .stretch import settled, stretch
 
 NO_PROGRESS = 1e-12     # a state that moved less than this of its scale since the last chain has not moved
 
@@ -119,6 +120,7 @@ class Chatter(Exception):
 class Runner:
     def __init__(self, run: Run, automata, horizon: float, t_char: float, free: float):
         self.run, self.ev, self.t_char, self.free, self.horizon = run, run.ev, t_char, free, horizon
+        self.mech = run.mech    # whose automata, roles and [brownout] the reasons read (several_hybrid.py: the whole)
         self.base = np.array(run.p, dtype=float)
         self.modes = Modes(automata, run.mech.dae.p_names)
         self.guards, self.rows = guards_fn(self.ev, automata)
@@ -138,6 +140,27 @@ class Runner:
         if Y is None:
             Z, Y = self.run.integrators.outputs(X.copy(), Z.copy(), p)
         self.out.ts.append(t), self.out.xs.append(X), self.out.zs.append(Z), self.out.ys.append(Y)
+
+    # The target, as stretch.py asks of it (several_hybrid.py's runner answers for each of several).
+    def crossed(self, X) -> np.ndarray:
+        """The samples (columns of X) at or past the target."""
+        return np.flatnonzero(X[self.k] >= self.goal)
+
+    def land(self, x0, z0, t0, past):
+        """(t, x, z) on the target, from the sample (x0, z0, t0) short of it (``past``: the first beyond)."""
+        return last_stretch(self.run, x0, z0, t0)
+
+    def reached(self, t, x, z, p):
+        """The target landed on at t with no guard crossed first: the run ends (None)."""
+        self.keep(t, x, z, p)
+        self.out.t_hit = t
+        return None
+
+    def seen(self, X):
+        self.fastest = max(self.fastest, np.max(np.abs(X[self.ev.i_speed])))
+
+    def settled(self, x, z, p) -> str | None:
+        return settled(self, x, z, p)
 
     def values(self, x, z, p) -> np.ndarray:
         return np.array(self.guards(x, z, p)[0]).ravel()
@@ -248,7 +271,7 @@ class Runner:
         for a, automaton in enumerate(self.modes.automata):
             waited = all(self.modes.since[a] + tr.dwell <= t for tr in self.modes.out_of(a))
             if automaton.name == "brownout" and waited:
-                why = never_recovers(self.run.mech, self.out, a, self.modes.current[a], (x, z, self.p))
+                why = never_recovers(self.mech, self.out, a, self.modes.current[a], (x, z, self.p))
                 if why:
                     self.out.reason = why
                     return True
@@ -259,7 +282,7 @@ class Runner:
         last = self.out.switches[-1]
         automaton = self.modes.automata[last.automaton]
         if automaton.name == "brownout":
-            return no_progress(self.run.mech, self.out, last.automaton)
+            return no_progress(self.mech, self.out, last.automaton)
         shown = ", ".join(f"{a.name} {m}" for a, m in zip(self.modes.automata, self.modes.current))
         return (f"the mechanism makes no progress: at t = {last.t:.6g} s its modes ({shown}) switch back to where "
                 f"they were at t = {since:.6g} s with the state unmoved, and would repeat so for ever")

@@ -8,7 +8,10 @@ they go straight to the next dwell's end, where nothing but the target can come 
 Among the samples, the first with an armed guard positive brackets a crossing with
 the one before, located exactly (brownouts.crossing_of; several in one interval: the
 earliest); the target is the last stretch onto it (crossings.last_stretch), unless a
-guard turned positive on the way there.
+guard turned positive on the way there.  What the target is, where it is crossed and
+landed on, and when the motion has settled short of it, the runner says (events.Runner's
+crossed, land, reached, seen, settled): a run of several targets goes on past the first
+(several_hybrid.py).
 """
 from __future__ import annotations
 
@@ -18,7 +21,6 @@ import numpy as np
 
 from ..brownouts import crossing_of
 from ..evaluate import BUS
-from .crossings import last_stretch
 from .integrators import GRID, OutOfWork, Stopped, show
 from .marching import march
 from .windows import _brownout_branch
@@ -102,7 +104,7 @@ def stretch(runner, x, z, t):
             grid[-1] = t_dwell
         Z, Y = run.integrators.outputs(X.copy(), Z.copy(), p)
         G = np.array(runner.guards(X, Z, p)[0]).reshape(-1, len(grid))[rows] if rows else np.zeros((0, len(grid)))
-        up, hit = np.flatnonzero(np.any(G > 0, axis=0)), np.flatnonzero(X[runner.k] >= runner.goal)
+        up, hit = np.flatnonzero(np.any(G > 0, axis=0)), runner.crossed(X)
         j = min(up[0] if up.size else len(grid), hit[0] if hit.size else len(grid))
         if j == len(grid) and stop is not None and grid.size:
             # The limited branch folded (an EMF over twice the bus there): the bus drops onto
@@ -123,13 +125,13 @@ def stretch(runner, x, z, t):
             continue
         if j == len(grid):
             runner.keep(grid, X, Z, p, Y)
-            runner.fastest = max(runner.fastest, np.max(np.abs(X[runner.ev.i_speed])))
+            runner.seen(X)
             x, z, t = X[:, -1], Z[:, -1], grid[-1]
             if to_dwell:
                 runner.last[key] = t - began
                 return t, x, z, None, True
             if not math.isfinite(t_dwell):
-                why = settled(runner, x, z, p)
+                why = runner.settled(x, z, p)
                 if why:
                     out.reason = why
                     return None
@@ -140,12 +142,10 @@ def stretch(runner, x, z, t):
         f0 = runner.values(x0, z0, p)[rows] if rows else np.zeros(0)
         t1, f1 = grid[j], G[:, j]
         if hit.size and hit[0] == j:
-            t_hit, x_hit, z_hit = last_stretch(run, x0, z0, t0)
+            t_hit, x_hit, z_hit = runner.land(x0, z0, t0, X[:, j])
             f_hit = runner.values(x_hit, z_hit, p)[rows] if rows else np.zeros(0)
             if not np.any(f_hit > 0):
-                runner.keep(t_hit, x_hit, z_hit, p)
-                out.t_hit = t_hit
-                return None
+                return runner.reached(t_hit, x_hit, z_hit, p)
             t1, f1 = t_hit, f_hit   # a guard turned positive first: on the way there
         crossing = [i for i in range(len(rows)) if f1[i] > 0]
         t_c, x_c, z_c, r = _earliest(runner, t0, x0, z0, t1, [rows[i] for i in crossing],
