@@ -211,9 +211,14 @@ class SeveralSimulator:
         finest[~np.isfinite(finest)] = 0.0
         scale = np.concatenate([np.ones(len(self.dae.x)), np.maximum(np.maximum(np.abs(z), 1.0), finest)])
         for view, ev, start in zip(self.views, self.evs, starts):
-            _, t_char, _ = first_horizon(view.target, start.free, start.outputs["accel"], start.half["accel"])
             scale[ev.i_speed] = start.free
-            scale[ev.i_pos] = view.target.value if view.target.kind == "position" else start.free * t_char
+            if view.target.kind == "position":
+                scale[ev.i_pos] = view.target.value
+                continue
+            # A body that cannot start (its controller at zero duty) has no time scale of its own: 1 s.
+            t_char = first_horizon(view.target, start.free, start.outputs["accel"], start.half["accel"])[1] if (
+                start.outputs["accel"] > 0) else 1.0
+            scale[ev.i_pos] = start.free * t_char
         return scale
 
     def _windows(self, runs, starts, x, z, reasons, horizons):

@@ -106,6 +106,14 @@ def stretch(runner, x, z, t):
         G = np.array(runner.guards(X, Z, p)[0]).reshape(-1, len(grid))[rows] if rows else np.zeros((0, len(grid)))
         up, hit = np.flatnonzero(np.any(G > 0, axis=0)), runner.crossed(X)
         j = min(up[0] if up.size else len(grid), hit[0] if hit.size else len(grid))
+        if rows and stop is None and not (up.size and up[0] == j):   # a guard's crossing no sample shows
+            finer = runner.hidden(t, x, z, grid[:j + 1], X[:, :j + 1], Z[:, :j + 1], p, rows)
+            if finer is not None:   # the window's samples, finer, up to the first with a guard positive
+                (grid, X, Z), to_dwell = finer, False
+                Z, Y = run.integrators.outputs(X.copy(), Z.copy(), p)
+                G = np.array(runner.guards(X, Z, p)[0]).reshape(-1, len(grid))[rows]
+                up, hit = np.flatnonzero(np.any(G > 0, axis=0)), runner.crossed(X)
+                j = min(up[0] if up.size else len(grid), hit[0] if hit.size else len(grid))
         if j == len(grid) and stop is not None and grid.size:
             # The limited branch folded (an EMF over twice the bus there): the bus drops onto
             # the full-duty branch (windows.py), an event if a guard is positive there.
