@@ -12,7 +12,7 @@ import numpy as np
 
 from .mechanism import Mechanism
 from .output import pyplot, save_figure
-from .report import Result, draw_traces, start_angle, table as one_table, to_json as one_json
+from .report import Result, brownout_row, draw_traces, start_angle, table as one_table, to_json as one_json
 from .simulate.several import ALONE_NOTE, SeveralRun, SeveralSimulator, SupplyFigures
 from .units import from_si
 
@@ -75,6 +75,8 @@ def table(result: SeveralResult) -> str:
         for what, value, unit in (("peak supply current", s.peak_supply_current, "A"),
                                   ("lowest bus voltage", s.min_bus_voltage, "V")):
             lines.append(f"  {what:<22}{'-' if value is None else f'{value:.5g} {unit}'}")
+        if s.brownouts is not None:   # [brownout]: when every controller on it was off
+            lines.append(f"  {'brownouts (outputs off)':<22}  {brownout_row(s.brownouts) if s.brownouts else 'none'}")
     lines.append(f"  note: {ALONE_NOTE}")
     return "\n".join(lines)
 
@@ -106,6 +108,7 @@ def figure(result: SeveralResult):
             for ax in (pair[0], pair[1]):
                 ax.axvline(tr.time_to_target, color="grey", ls=":")
     _label_currents(axes[-2], axes[-1], result)
+    _shade_brownouts(axes, result)
     reached = [f"{n} {r.transient.time_to_target:.4g} s" for n, r in result.targets.items() if r.transient.reached]
     axes[0].set_title(f"{result.mechanism.name}: " + (", ".join(reached) if reached else "no target reached"))
     for ax in axes:
@@ -131,3 +134,18 @@ def _label_currents(ax, bus_ax, result: SeveralResult) -> None:
             lines[2 * k + 1].remove()
             buses[k].remove()
     ax.legend(loc="best")
+
+
+def _shade_brownouts(axes, result: SeveralResult) -> None:
+    """Where a supply's controllers were off ([brownout]): shaded on every axis, labelled on the bus's."""
+    ends = [r.transient.traces["time"][-1] for r in result.targets.values() if len(r.transient.traces.get("time", []))]
+    labelled = False
+    for name, s in result.supplies.items():
+        for b in s.brownouts or []:
+            end = b.end if b.end is not None else max(ends, default=b.start)
+            for ax in axes:
+                ax.axvspan(b.start, end, color="C3", alpha=0.15, lw=0,
+                           label=None if labelled or ax is not axes[-1] else f"{name}: outputs off (brownout)")
+            labelled = True
+    if labelled:
+        axes[-1].legend(loc="best")

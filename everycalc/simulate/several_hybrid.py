@@ -97,7 +97,8 @@ class SeveralRunner(Runner):
         tt, XX, ZZ = np.concatenate([[t], grid]), np.hstack([x[:, None], X]), np.hstack([z[:, None], Z])
         for _ in range(REFINE_LEVELS):
             G, rate = (np.array(v).reshape(-1, len(tt))[rows] for v in self.guards(XX, ZZ, p))
-            up = np.flatnonzero(np.any(G > 0, axis=0))
+            # Not the first: the window's start, an event's (a guard just crossed is at its zero there).
+            up = np.flatnonzero(np.any(G[:, 1:] > 0, axis=0)) + 1
             if up.size:
                 return tt[1:up[0] + 1], XX[:, 1:up[0] + 1], ZZ[:, 1:up[0] + 1]
             brackets = sorted({b for g, r in zip(G, rate) for b in _may_cross(tt, g, r)})
