@@ -177,11 +177,14 @@ def test_a_graph_file_takes_the_brownout_table_as_a_template_does():
         Mechanism.from_dict(with_(GRAPH, brownout={"voltage": "7 V", "recovery": "6 V"}))
 
 
-def test_what_does_not_take_brownout_yet_says_so_in_one_line():
-    """A several-target run has no events: it refuses [brownout] in one line rather than
-    ignoring it.  (The FMU takes it: tests/integration/test_fmu_brownout.py.)"""
-    from everycalc.errors import EveryCalcError
+def test_a_several_target_run_takes_brownout_as_a_one_target_run_does():
+    """The several-target engine (simulate/several_hybrid.py) on this one-target file: the same
+    events as the hybrid scipy model.  (It refused [brownout] before; several targets on one
+    battery: tests/integration/test_several_hybrid.py.)"""
     from everycalc.simulate.several import SeveralSimulator
-    mech = Mechanism.from_dict(with_(DRIVETRAIN, brownout={}))
-    with pytest.raises(EveryCalcError, match=r"\[brownout\]"):
-        SeveralSimulator(mech)
+    run = SeveralSimulator(Mechanism.from_dict(with_(GRAPH, brownout={"neutral": "brake"}))).run()
+    t_ref, ref = SCIPY.run(0.5, neutral="brake")
+    (tr,) = run.transients.values()
+    assert tr.reached and tr.time_to_target == pytest.approx(t_ref, abs=1e-6)
+    assert len(tr.brownouts) == len(ref) == len(run.supplies["battery"].brownouts)
+    assert [b.start for b in tr.brownouts] == pytest.approx([s for s, _ in ref], abs=1e-6)

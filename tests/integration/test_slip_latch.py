@@ -12,6 +12,7 @@ there, m*dv/dt = A - B*v, a first-order approach to A/B: two phases in closed fo
 take the drive's torque less mu_k*m*g*r; the wheel grips when its rim comes down to the ground
 speed, and the two are one body from there (scipy, with the exact switch).
 """
+import json
 import math
 
 import pytest
@@ -155,15 +156,19 @@ def test_a_graph_file_with_the_latch_solves_as_the_template(write_toml, capsys):
 
 
 @pytest.mark.engine_free
-def test_several_targets_refuse_a_latch_in_one_line(write_toml, capsys):
+def test_several_targets_take_a_latch_on_the_drivetrain(write_toml, capsys):
+    """models/robot.toml with the latch: the drivetrain's JSON has its slip, the elevator's none
+    (against the hand model: tests/integration/test_several_hybrid.py)."""
     from everycalc.cli import main
     text = (MODELS / "robot.toml").read_text().replace(
         'type = "FrictionClamp"', 'type = "SlipLatchClamp"').replace(
         "friction_coefficient = 1.1", "static_friction_coefficient = 1.1\nkinetic_friction_coefficient = 0.9")
     path = write_toml(text, "robot_latch.toml")
-    assert main(["solve", str(path)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "a slip latch (static and kinetic friction) acts in a run of one target" in err
+    assert main(["solve", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)["targets"]
+    (slip,) = out["drive"]["transient"]["slip"]
+    assert slip[0] == 0.0 and 0 < slip[1] < out["drive"]["transient"]["time_to_target"]
+    assert "slip" not in out["elevator"]["transient"]
 
 
 def test_sensitivities_across_the_latch_say_they_are_not_computed(write_toml):

@@ -1,0 +1,202 @@
+"""Several targets with modes switched at events (issue 17 items 1, 3, 4 on several targets:
+simulate/several_hybrid.py) against what is independent of it: the robot of models/robot.toml
+written out by hand for scipy with its modes (robot_hybrid_scipy.py), and brownout_scipy.py's
+drivetrain for two identical drivetrains on R, which run as one on 2R."""
+from __future__ import annotations
+
+import copy
+import json
+import time
+
+import numpy as np
+import pytest
+
+import everycalc
+from everycalc.mechanism import Mechanism
+from everycalc.report import table, to_json
+from everycalc.simulate.several import SeveralSimulator
+from everycalc.simulate.transient import Simulator
+from everycalc.toml_file import read_toml
+from tests.conftest import MODELS
+from tests.robot_builder import ROBOT
+
+from .robot_hybrid_scipy import RobotModes
+from .test_brownout import GRAPH, SCIPY
+
+pytestmark = pytest.mark.engine_free   # IDAS's interpreter: the compiled loop follows one target
+BROWNOUT_R = 0.024   # ohm: driving and lifting at once, the bus falls under 6.75 V; either alone, not
+LOWER = (25.0, 15.0, 0.003)   # A, A, s per controller: the elevator's upper and lower supply limits, the time
+LATCH = (1.1, 0.9)            # the drivetrain's static and kinetic friction coefficients
+
+
+def robot_file(resistance=None, brownout=False, latch=None, lower=None, **duties) -> Mechanism:
+    """models/robot.toml with a battery resistance, [brownout], a slip latch on the drivetrain,
+    CTRE's lower supply limit on the elevator's controller, and duties."""
+    d = read_toml(MODELS / "robot.toml")
+    parts = d["components"]
+    if resistance is not None:
+        parts["battery"]["resistance"] = f"{resistance} ohm"
+    if brownout:
+        d["brownout"] = {}
+    if latch:
+        del parts["traction"]["friction_coefficient"]
+        parts["traction"] |= {"type": "SlipLatchClamp", "static_friction_coefficient": latch[0],
+                              "kinetic_friction_coefficient": latch[1]}
+    if lower:
+        parts["elevator_controller"] |= {
+            "type": "StatorSupplyLimitedController", "supply_current_limit": f"{lower[0]} A",
+            "supply_current_lower_limit": f"{lower[1]} A", "supply_current_lower_time": f"{lower[2]} s"}
+    for name, duty in duties.items():
+        parts[name]["duty"] = duty
+    return Mechanism.from_dict(d)
+
+
+def off_intervals(switches) -> list[list]:
+    """The hand model's brownout switches as intervals off, an off-on-off at one time one interval."""
+    out = []
+    for t, what, _, to in switches:
+        if what != "brownout":
+            continue
+        if to == "off":
+            if out and out[-1][1] == t:
+                out[-1][1] = None
+            else:
+                out.append([t, None])
+        else:
+            out[-1][1] = t
+    return out
+
+
+@pytest.fixture(scope="module")
+def browning_robot():
+    res = everycalc.solve(robot_file(BROWNOUT_R, brownout=True))
+    times, switches = RobotModes(ROBOT | {"resistance": BROWNOUT_R, "brownout": (6.75, 7.5, 0.02)}).run()
+    return res, times, off_intervals(switches)
+
+
+def test_driving_and_lifting_at_once_brown_out_where_the_hand_model_says(browning_robot):
+    """"Do we brown out when we drive and lift at once": the drivetrain's slip current and the
+    elevator's supply current together pull the bus under 6.75 V 1.6 ms in, and every
+    re-enable browns out again while the elevator is still at its current limit."""
+    res, times, ref = browning_robot
+    battery = res.supplies["battery"]
+    assert len(battery.brownouts) == len(ref) > 10
+    np.testing.assert_allclose([[b.start, b.end] for b in battery.brownouts], ref, rtol=0, atol=1e-6)
+    for b in battery.brownouts:
+        assert b.min_bus_voltage == pytest.approx(6.75, abs=1e-6)   # off at the level, every time
+    for name, t_ref in zip(("drive", "elevator"), times):
+        tr = res.targets[name].transient
+        assert tr.reached and tr.time_to_target == pytest.approx(t_ref, abs=1e-6)
+        # Each target's brownouts are its supply's up to its time.
+        assert [(b.start, b.end) for b in tr.brownouts] == [(b.start, b.end) for b in battery.brownouts
+                                                             if b.start <= tr.time_to_target]
+    out = json.loads(json.dumps(to_json(res)))
+    assert len(out["supplies"]["battery"]["brownouts"]) == len(ref)
+    assert out["targets"]["drive"]["transient"]["brownouts"][0]["start"] == pytest.approx(ref[0][0], abs=1e-6)
+    text = table(res)
+    assert f"brownouts (outputs off)  {len(ref)}: the first {ref[0][0]:.4g} s" in text
+
+
+def test_driving_or_lifting_alone_does_not_brown_out(browning_robot):
+    """On the same battery either mechanism alone keeps the bus above 6.75 V: the
+    brownouts are the two together."""
+    both = browning_robot[0]
+    for duties, moving in (({"elevator_controller": 0.0}, "drive"), ({"drive_controller": 0.0}, "elevator")):
+        res = everycalc.solve(robot_file(BROWNOUT_R, brownout=True, **duties))
+        battery = res.supplies["battery"]
+        assert battery.brownouts == [] and battery.min_bus_voltage > 6.75
+        tr = res.targets[moving].transient
+        assert tr.reached and tr.time_to_target < both.targets[moving].transient.time_to_target
+        # Without the section the same run, through the windows without events.
+        plain = everycalc.solve(robot_file(BROWNOUT_R, **duties)).targets[moving].transient
+        assert tr.time_to_target == pytest.approx(plain.time_to_target, abs=1e-8)
+
+
+def test_the_elevator_s_lower_supply_limit_beside_the_drivetrain_switches_where_the_hand_model_says():
+    res = everycalc.solve(robot_file(lower=LOWER))
+    e = dict(ROBOT["elevator"], supply=LOWER)
+    times, switches = RobotModes(ROBOT | {"elevator": e}).run()
+    ref = {(src, to): t for t, what, src, to in switches if what == "supply"}
+    assert set(ref) == {("free", "holding"), ("holding", "lower"), ("lower", "free")}
+    out = to_json(res)["targets"]
+    held = out["elevator"]["transient"]["supply_limit"]
+    assert held["lower_limit_from"] == pytest.approx(ref["holding", "lower"], abs=1e-6)
+    assert held["lower_limit_until"] == pytest.approx(ref["lower", "free"], abs=1e-6)
+    np.testing.assert_allclose(held["held"], [[ref["free", "holding"], ref["lower", "free"]]], rtol=0, atol=1e-6)
+    assert "supply_limit" not in out["drive"]["transient"]   # its controller has none
+    for name, t_ref in zip(("drive", "elevator"), times):
+        assert res.targets[name].transient.time_to_target == pytest.approx(t_ref, abs=1e-6)
+    assert "lower supply limit in force" in table(res)
+
+
+def test_the_drivetrain_s_slip_latch_beside_the_elevator_grips_where_the_hand_model_says():
+    res = everycalc.solve(robot_file(latch=LATCH))
+    d = dict(ROBOT["drive"], latch=LATCH)
+    times, switches = RobotModes(ROBOT | {"drive": d}).run()
+    grips = [t for t, what, src, to in switches if what == "slip" and to == "grip"]
+    assert len(grips) == 1
+    drive, lift = res.targets["drive"].transient, res.targets["elevator"].transient
+    assert drive.slip == [[0.0, pytest.approx(grips[0], abs=1e-6)]]
+    assert lift.slip is None and "slip" not in to_json(res)["targets"]["elevator"]["transient"]
+    for tr, t_ref in zip((drive, lift), times):
+        assert tr.time_to_target == pytest.approx(t_ref, abs=1e-6)
+    assert "wheel slipped" in table(res)
+
+
+def drivetrains(n: int, resistance: float, brownout: dict, controller: dict | None = None,
+                motors: int | None = None) -> Mechanism:
+    """``n`` copies of test_brownout.GRAPH's drivetrain, each its own controller (``controller``:
+    another) and ``motors`` motors if given, on one battery."""
+    comps = {"battery": dict(GRAPH["components"]["battery"], resistance=f"{resistance} ohm"), "ground": {"type": "Ground"}}
+    bus_p, bus_n, connections, targets = ["battery.p"], ["battery.n", "ground.g"], [], {}
+    for k in range(1, n + 1):
+        for name in ("controller", "motor", "gearbox", "drive", "load"):
+            comps[f"{name}{k}"] = copy.deepcopy(GRAPH["components"][name])
+        if controller is not None:
+            comps[f"controller{k}"] = controller
+        if motors is not None:
+            comps[f"motor{k}"]["count"] = motors
+        bus_p.append(f"controller{k}.bus_p"), bus_n.append(f"controller{k}.bus_n")
+        connections += [[f"controller{k}.out_p", f"motor{k}.p"], [f"controller{k}.out_n", f"motor{k}.n"],
+                        [f"motor{k}.flange", f"gearbox{k}.flange_a"], [f"gearbox{k}.flange_b", f"drive{k}.flange_a"],
+                        [f"drive{k}.flange_b", f"load{k}.flange"]]
+        targets[f"drive{k}"] = {"variable": f"load{k}.s", "value": "0.5 m"}
+    return Mechanism.from_dict({"name": f"{n} drivetrains", "connections": [bus_p, bus_n] + connections,
+                                "components": comps, "targets": targets, "brownout": brownout})
+
+
+@pytest.mark.parametrize("neutral", ["coast", "brake"])
+def test_two_identical_drivetrains_on_r_brown_out_as_one_on_2r(neutral):
+    """Each draws what one draws, so the bus through R is one's through 2R: the brownouts of
+    brownout_scipy's drivetrain on 0.04 ohm (more than ten: each re-enable browns out again),
+    and its time, for both."""
+    run = SeveralSimulator(drivetrains(2, 0.02, {"neutral": neutral})).run()
+    t_ref, ref = SCIPY.run(0.5, neutral=neutral)
+    assert SCIPY.R == 0.04 and len(ref) > 10
+    nan = float("nan")
+    got = [[b.start, nan if b.end is None else b.end] for b in run.supplies["battery"].brownouts]
+    np.testing.assert_allclose(got, [[s, nan if e is None else e] for s, e in ref], rtol=0, atol=1e-6)
+    for tr in run.transients.values():
+        assert tr.reached and tr.time_to_target == pytest.approx(t_ref, abs=1e-6)
+        assert len(tr.brownouts) == len(ref)
+
+
+def test_a_run_browning_out_at_every_re_enable_is_not_reached_with_its_reason_quickly():
+    """Two plain drivetrains of two motors each at stall on 0.02 ohm, as one on 0.04 (which
+    browns out so too): re-enabled from rest each time, they brown out at once, and nothing
+    moves while they are off.  (Four motors each: the z solve at rest from zero resistance
+    crawls in damped Newton steps past its 100 and says the bus collapses; left as it is.)"""
+    plain = {"type": "MotorController", "count": 2}
+    sim = SeveralSimulator(drivetrains(2, 0.02, {}, plain, motors=2))
+    began = time.process_time()
+    run = sim.run()
+    spent = time.process_time() - began
+    for tr in run.transients.values():
+        assert not tr.reached and tr.time_to_target is None
+        assert "at every re-enable" in tr.reason and "no progress" in tr.reason
+    (b,) = run.supplies["battery"].brownouts
+    assert b.start == 0.0 and b.end is None
+    assert spent < 1.0
+    one = Simulator(drivetrains(1, 0.04, {}, plain, motors=2)).run()
+    assert not one.reached and "at every re-enable" in one.reason
+    assert b.min_bus_voltage == pytest.approx(one.brownouts[0].min_bus_voltage, rel=1e-9)
