@@ -41,7 +41,7 @@ from .brownouts import note as brownout_note, under
 from .evaluate import BUS, MOTOR, SUPPLY, Evaluator, NoOperatingPoint, continuation_starts, quiet, starting_guess
 from .extremes.peaks import refine_extremes
 from .idas.crossings import last_stretch, touched
-from .idas.integrators import GRID, Stopped, show
+from .idas.integrators import GRID, SI_COMMON, SI_UNITS, Stopped, show
 from .idas.marching import march
 from .idas.windows import MAX_HORIZON, MAX_WINDOWS, _brownout
 from .shared_views import SharedRun, ViewIntegrators
@@ -50,9 +50,6 @@ from .start import Prober, first_horizon
 from .steady_state import SteadyState, steady_state
 from .transient import UNDETERMINED, Transient, Z_RESOLUTION
 
-# Display units where a mechanism built in code gave none: SI, by the body's kind.
-SI_UNITS = {"linear": {"position": "m", "speed": "m/s", "force": "N"},
-            "rotary": {"position": "rad", "speed": "rad/s", "force": "N*m"}}
 ALONE_NOTE = ("each target's steady-state figures are its own mechanism's alone on the supply (the other "
               "controllers at zero duty); the transient runs them all together")
 
@@ -93,7 +90,7 @@ def target_view(mech: Mechanism, body: Body) -> Mechanism:
     motor = next(m for m in roles.motors if m.component == body.motor)
     units = mech.display_units.get(body.target.name, mech.display_units)
     if "position" not in units:
-        units = {**SI_UNITS[body.kind], "current": "A", "voltage": "V", "time": "s"}
+        units = {**SI_UNITS[body.kind], **SI_COMMON}   # a mechanism built in code without display units
     return dataclasses.replace(mech, roles=Roles([supply], [controller], [motor], [body]), display_units=units,
                                _dae=mech.dae)
 

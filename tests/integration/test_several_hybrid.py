@@ -5,6 +5,7 @@ drivetrain for two identical drivetrains on R, which run as one on 2R."""
 from __future__ import annotations
 
 import copy
+import math
 import json
 import time
 
@@ -200,3 +201,48 @@ def test_a_run_browning_out_at_every_re_enable_is_not_reached_with_its_reason_qu
     one = Simulator(drivetrains(1, 0.04, {}, plain, motors=2)).run()
     assert not one.reached and "at every re-enable" in one.reason
     assert b.min_bus_voltage == pytest.approx(one.brownouts[0].min_bus_voltage, rel=1e-9)
+
+
+def capped_pair() -> Mechanism:
+    """test_start_within_rounding's MiniCIM whose traction cap equals its load (1 N*m), beside
+    a copy whose load is half that, on one battery: two targets."""
+    comps = {"battery": {"type": "Battery"}, "ground": {"type": "Ground"}}
+    connections, targets = [["battery.p"], ["battery.n", "ground.g"]], {}
+    for k, load in (("capped", "1.0 N*m"), ("free", "0.5 N*m")):
+        comps |= {f"{k}_controller": {"type": "CurrentLimitedController", "current_limit": "10.0 A"},
+                  f"{k}_motor": {"type": "DCMotor", "motor": "MiniCIM"}, f"{k}_gearbox": {"type": "Gearbox", "ratio": 399},
+                  f"{k}_traction": {"type": "FrictionClamp", "friction_coefficient": 1, "normal_force": "1.0 N",
+                                    "radius": "1.0 m"},
+                  f"{k}_load": {"type": "Inertia", "inertia": "1.0 kg*m^2"},
+                  f"{k}_resist": {"type": "ConstantTorque", "torque": load}}
+        connections[0].append(f"{k}_controller.bus_p"), connections[1].append(f"{k}_controller.bus_n")
+        connections += [[f"{k}_controller.out_p", f"{k}_motor.p"], [f"{k}_controller.out_n", f"{k}_motor.n"],
+                        [f"{k}_motor.flange", f"{k}_gearbox.flange_a"], [f"{k}_gearbox.flange_b", f"{k}_traction.flange_a"],
+                        [f"{k}_traction.flange_b", f"{k}_load.flange", f"{k}_resist.flange"]]
+        targets[k] = {"variable": f"{k}_load.phi", "value": "1.0 rad"}
+    return Mechanism.from_dict({"name": "capped pair", "connections": connections, "components": comps,
+                                "targets": targets})
+
+
+@pytest.mark.parametrize("below, words", [(0.0, "the mechanism cannot start"),
+                                          (1.5e-14, "whether the mechanism starts is not determined"),
+                                          (1e-12, "whether the mechanism starts is not determined")])
+def test_a_target_whose_start_is_within_rounding_says_so_and_the_other_runs_on(below, words):
+    """As a one-target run says it (transient.UNDETERMINED: 1.5e-14 N*m under the cap, 0.0037
+    of the forces' rounding, was integrated as a creep of 9e6 s there): not integrated, one
+    sentence; the other target slips at the cap, at (1 - 0.5) N*m / 1 kg*m^2, to 1 rad in 2 s."""
+    sim = SeveralSimulator(capped_pair())
+    run = sim.run(sim.dae.parameters(**{"capped_resist.torque": 1.0 - below}))
+    capped, free = run.transients["capped"], run.transients["free"]
+    assert not capped.reached and capped.reason.startswith(words)
+    assert free.reached and free.time_to_target == pytest.approx(math.sqrt(2 * 1.0 / 0.5), rel=1e-7)
+
+
+def test_a_reason_is_shown_in_si_where_a_mechanism_built_in_code_has_no_display_units():
+    """integrators.show read display_units["speed"] and raised KeyError for such a mechanism
+    (a collapse's reason, "once the speed passes about ...")."""
+    import dataclasses
+    from everycalc.simulate.idas.integrators import show
+    from tests.robot_builder import case_b_elevators, neo_arms
+    assert show(dataclasses.replace(case_b_elevators(1, 0.0), display_units={}), 2.5, "speed") == "2.5 m/s"
+    assert show(dataclasses.replace(neo_arms(1, 0.0), display_units={}), 3.0, "force") == "3 N*m"

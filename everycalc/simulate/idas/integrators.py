@@ -49,9 +49,18 @@ class OutOfWork(Stopped):
     """The run's work budget is spent: it ends where it got to, with that as its reason."""
 
 
+# Display units where a mechanism built in code gave none: SI, by the body's kind.
+SI_UNITS = {"linear": {"position": "m", "speed": "m/s", "force": "N"},
+            "rotary": {"position": "rad", "speed": "rad/s", "force": "N*m"}}
+SI_COMMON = {"current": "A", "voltage": "V", "time": "s"}
+
+
 def show(mech: Mechanism, si_value: float, what: str) -> str:
-    """A figure in the mechanism file's own units, for a reason a person reads."""
-    unit = mech.display_units[what]
+    """A figure in the mechanism file's own units, for a reason a person reads (SI where a
+    mechanism built in code gave no display units: a KeyError on a collapse's reason before)."""
+    unit = mech.display_units.get(what)
+    if unit is None:
+        unit = {**SI_UNITS[mech.kind], **SI_COMMON}[what]
     return f"{from_si(si_value, unit):.5g} {unit}"
 
 
