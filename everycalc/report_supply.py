@@ -25,6 +25,8 @@ def supply_limit_held(result) -> dict | None:
     tr = result.transient
     if len(ctls) != 1 or len(mech.roles.controllers) != 1:
         return None
+    if tr.supply_limit is not None:   # a target of several: read on the whole run (simulate/several_supply.py)
+        return tr.supply_limit
     timed = [a for a, automaton in enumerate(mech.automata) if automaton.name == "supply_limit"
              and automaton.parameters[0].startswith(ctls[0].component + ".")]
     if timed:

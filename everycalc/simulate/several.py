@@ -44,6 +44,7 @@ from .idas.crossings import last_stretch, touched
 from .idas.integrators import GRID, SI_COMMON, SI_UNITS, Stopped, show
 from .idas.marching import march
 from .idas.windows import MAX_HORIZON, MAX_WINDOWS, _brownout
+from .several_supply import held as supply_held, held_function
 from .shared_views import SharedRun, ViewIntegrators
 from .interrupts import checked
 from .start import Prober, first_horizon
@@ -326,6 +327,7 @@ class SeveralSimulator:
             upto = t <= until
             ti, Xi, Zi, Yi = self._figures(run, t[upto], X[:, upto], Z[:, upto])
             spans[i] = (until, Yi)
+            held = held_function(self.mech, self.views[i])
             ev = self.evs[i]
             traces = {"time": ti, "position": Xi[ev.i_pos], "speed": Xi[ev.i_speed], "motor_current": Yi[MOTOR],
                       "supply_current": Yi[SUPPLY], "bus_voltage": Yi[BUS]}
@@ -335,7 +337,8 @@ class SeveralSimulator:
                 hits[i][0] if i in hits else None, i in hits, reasons.get(i), float(Xi[ev.i_speed, -1]),
                 float(np.max(np.abs(Yi[MOTOR]))), float(np.max(np.abs(Yi[SUPPLY]))), float(np.min(Yi[BUS])),
                 traces, list(dict.fromkeys(run.notes + runs[0].notes))  # the run's events are every target's
-                + ([brownout_note(dips)] if dips else []), brownouts=dips)
+                + ([brownout_note(dips)] if dips else []), brownouts=dips,
+                supply_limit=None if held is None else supply_held(run, held, ti, Xi, Zi, [(0, len(ti), run.p)]))
         supplies = {}
         for s in self.mech.roles.supplies:
             on = [i for i, v in enumerate(self.views) if v.supply.component == s.component]

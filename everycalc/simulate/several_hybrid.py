@@ -32,6 +32,7 @@ from .extremes.peaks import refine_extremes
 from .idas.crossings import REFINE_LEVELS, last_stretch
 from .idas.events import Runner
 from .idas.marching import refine
+from .several_supply import held as supply_held, held_function
 from .transient import Transient
 
 
@@ -186,7 +187,7 @@ def result(sim, runs, runner, out):
     transients, spans = {}, {}
     for i, (name, run, view, ev) in enumerate(zip(sim.names, runs, sim.views, sim.evs)):
         until = hits.get(i, end)
-        ti, Xi, Yi = _span(run, out, runner.ps, until, i == 0)
+        ti, Xi, Zi, Yi, groups = _span(run, out, runner.ps, until, i == 0)
         spans[i] = (until, Yi)
         traces = {"time": ti, "position": Xi[ev.i_pos], "speed": Xi[ev.i_speed],
                   "motor_current": Yi[MOTOR], "supply_current": Yi[SUPPLY], "bus_voltage": Yi[BUS]}
@@ -203,6 +204,9 @@ def result(sim, runs, runner, out):
             hits.get(i), i in hits, None if i in hits else reasons.get(i), float(Xi[ev.i_speed, -1]),
             float(np.max(np.abs(Yi[MOTOR]))), float(np.max(np.abs(Yi[SUPPLY]))), float(np.min(Yi[BUS])),
             traces, notes, None, mine, switches, slip=slip)
+        held = held_function(mech, view)
+        if held is not None:
+            transients[name].supply_limit = supply_held(run, held, ti, Xi, Zi, groups)
     supplies = {}
     for s in mech.roles.supplies:
         on = [i for i, v in enumerate(sim.views) if v.supply.component == s.component]
@@ -211,7 +215,7 @@ def result(sim, runs, runner, out):
             continue
         # A view whose span is the run's has its supply's rows refined already.
         whole = next((i for i in on if spans[i][0] == end), None)
-        Y = spans[whole][1] if whole is not None else _span(runs[on[0]], out, runner.ps, end, on[0] == 0)[2]
+        Y = spans[whole][1] if whole is not None else _span(runs[on[0]], out, runner.ps, end, on[0] == 0)[3]
         a = by_bus.get(s.bus)
         listed = None if mech.brownout is None else [] if a is None else [
             Brownout(b.start, b.end if b.end is None or b.end <= end else None, b.min_bus_voltage)
@@ -223,14 +227,15 @@ def result(sim, runs, runner, out):
 def _span(run, out, ps, until, own):
     """A view's samples up to ``until`` with its outputs, the extremes refined between them
     within each stretch of one set of modes (refine_extremes: its re-integrations need one
-    parameter vector): (t, X, Y).  ``own``: the samples' outputs are this view's already."""
+    parameter vector): (t, X, Z, Y, groups), groups (first, last + 1, p) of each stretch's
+    samples.  ``own``: the samples' outputs are this view's already."""
     groups = []   # consecutive blocks in the same modes: one stretch
     for k, (tb, p) in enumerate(zip(out.ts, ps)):
         if groups and np.array_equal(groups[-1][0], p):
             groups[-1][1].append(k)
         else:
             groups.append((p, [k]))
-    ts, xs, ys = [], [], []
+    ts, xs, zs, ys, ranges = [], [], [], [], []
     rates = run.start_rates
     try:
         for p, blocks in groups:
@@ -249,10 +254,11 @@ def _span(run, out, ps, until, own):
                 # Out of the start, a figure's rates at rest say nothing (peaks.refine_extremes' first look).
                 run.start_rates = rates if t[0] == 0 else None
                 t, X, Z, Y = refine_extremes(run, t, X, Z, Y)
-            ts.append(t), xs.append(X), ys.append(Y)
+            first = sum(len(a) for a in ts)
+            ts.append(t), xs.append(X), zs.append(Z), ys.append(Y), ranges.append((first, first + len(t), p))
     finally:
         run.start_rates = rates
-    return np.concatenate(ts), np.hstack(xs), np.hstack(ys)
+    return np.concatenate(ts), np.hstack(xs), np.hstack(zs), np.hstack(ys), ranges
 
 
 def _outputs(run, X, Z, p):

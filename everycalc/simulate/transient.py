@@ -98,6 +98,9 @@ class Transient:
     # With a slip latch (static and kinetic friction: mechanism/slip.py): the intervals
     # [start, end] the wheel slipped (end None: still slipping at the end); None without one.
     slip: list | None = None
+    # A several-target run's transient.supply_limit, read on the whole DAE's samples
+    # (several_supply.py); None otherwise (report_supply.py reads a one-target run's itself).
+    supply_limit: dict | None = None
 
     def plotted_traces(self) -> dict[str, np.ndarray]:
         """The traces as a plot draws them: the samples, filled in where a straight line

@@ -30,9 +30,9 @@ LOWER = (25.0, 15.0, 0.003)   # A, A, s per controller: the elevator's upper and
 LATCH = (1.1, 0.9)            # the drivetrain's static and kinetic friction coefficients
 
 
-def robot_file(resistance=None, brownout=False, latch=None, lower=None, **duties) -> Mechanism:
+def robot_file(resistance=None, brownout=False, latch=None, lower=None, supply=None, **duties) -> Mechanism:
     """models/robot.toml with a battery resistance, [brownout], a slip latch on the drivetrain,
-    CTRE's lower supply limit on the elevator's controller, and duties."""
+    CTRE's lower supply limit on the elevator's controller (or its supply limit alone), and duties."""
     d = read_toml(MODELS / "robot.toml")
     parts = d["components"]
     if resistance is not None:
@@ -47,6 +47,8 @@ def robot_file(resistance=None, brownout=False, latch=None, lower=None, **duties
         parts["elevator_controller"] |= {
             "type": "StatorSupplyLimitedController", "supply_current_limit": f"{lower[0]} A",
             "supply_current_lower_limit": f"{lower[1]} A", "supply_current_lower_time": f"{lower[2]} s"}
+    if supply:
+        parts["elevator_controller"] |= {"type": "StatorSupplyLimitedController", "supply_current_limit": f"{supply} A"}
     for name, duty in duties.items():
         parts[name]["duty"] = duty
     return Mechanism.from_dict(d)
@@ -128,6 +130,21 @@ def test_the_elevator_s_lower_supply_limit_beside_the_drivetrain_switches_where_
     for name, t_ref in zip(("drive", "elevator"), times):
         assert res.targets[name].transient.time_to_target == pytest.approx(t_ref, abs=1e-6)
     assert "lower supply limit in force" in table(res)
+
+
+def test_the_elevator_s_supply_limit_beside_the_drivetrain_holds_where_the_hand_model_says():
+    """Without a lower limit, transient.supply_limit from the whole run's state (several_supply.py):
+    the view's own position and speed, the other body at rest, put it 1.6e-5 s and 3e-5 s off."""
+    res = everycalc.solve(robot_file(supply=30.0))
+    e = dict(ROBOT["elevator"], supply=(30.0, 30.0, math.inf))
+    times, switches = RobotModes(ROBOT | {"elevator": e}).run()
+    ref = [t for t, what, _, _ in switches if what == "supply"]
+    assert len(ref) == 2
+    held = to_json(res)["targets"]["elevator"]["transient"]["supply_limit"]
+    np.testing.assert_allclose(held["held"], [ref], rtol=0, atol=1e-6)
+    assert held["lower_limit_from"] is None and held["lower_limit_until"] is None
+    for name, t_ref in zip(("drive", "elevator"), times):
+        assert res.targets[name].transient.time_to_target == pytest.approx(t_ref, abs=1e-6)
 
 
 def test_the_drivetrain_s_slip_latch_beside_the_elevator_grips_where_the_hand_model_says():
