@@ -230,7 +230,7 @@ def _span(run, out, ps, until, own):
     parameter vector): (t, X, Z, Y, groups), groups (first, last + 1, p) of each stretch's
     samples.  ``own``: the samples' outputs are this view's already."""
     groups = []   # consecutive blocks in the same modes: one stretch
-    for k, (tb, p) in enumerate(zip(out.ts, ps)):
+    for k, p in enumerate(ps):
         if groups and np.array_equal(groups[-1][0], p):
             groups[-1][1].append(k)
         else:
@@ -238,7 +238,7 @@ def _span(run, out, ps, until, own):
     ts, xs, zs, ys, ranges = [], [], [], [], []
     rates = run.start_rates
     try:
-        for p, blocks in groups:
+        for g, (p, blocks) in enumerate(groups):
             t = np.concatenate([np.atleast_1d(out.ts[k]) for k in blocks])
             keep = t <= until
             if not keep.any():
@@ -251,8 +251,8 @@ def _span(run, out, ps, until, own):
             else:
                 Z, Y = run.integrators.outputs(X.copy(), Z.copy(), p)
             if len(t) > 1:
-                # Out of the start, a figure's rates at rest say nothing (peaks.refine_extremes' first look).
-                run.start_rates = rates if t[0] == 0 else None
+                # Past the start's modes, a figure's rates at rest say nothing (refine_extremes' first look).
+                run.start_rates = rates if g == 0 else None
                 t, X, Z, Y = refine_extremes(run, t, X, Z, Y)
             first = sum(len(a) for a in ts)
             ts.append(t), xs.append(X), zs.append(Z), ys.append(Y), ranges.append((first, first + len(t), p))
@@ -260,8 +260,3 @@ def _span(run, out, ps, until, own):
         run.start_rates = rates
     return np.concatenate(ts), np.hstack(xs), np.hstack(zs), np.hstack(ys), ranges
 
-
-def _outputs(run, X, Z, p):
-    """A view's outputs at samples of one set of modes."""
-    run.p = p
-    return run.integrators.outputs(np.array(X, dtype=float), np.array(Z, dtype=float), p)[1]
