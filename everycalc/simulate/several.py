@@ -28,7 +28,6 @@ just past its angle and back inside one sample interval).
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
 from functools import cached_property
 
 import casadi as ca
@@ -44,6 +43,8 @@ from .idas.crossings import last_stretch, touched
 from .idas.integrators import GRID, SI_COMMON, SI_UNITS, Stopped, show
 from .idas.marching import march
 from .idas.windows import MAX_HORIZON, MAX_WINDOWS, _brownout
+from .several_hybrid import run_hybrid
+from .several_result import SeveralRun, SupplyFigures
 from .several_supply import held as supply_held, held_function
 from .shared_views import SharedRun, ViewIntegrators
 from .interrupts import checked
@@ -104,30 +105,6 @@ def alone(mech: Mechanism, view: Mechanism, p: np.ndarray) -> np.ndarray:
         if c.component != own:
             q[names.index(c.duty)] = 0.0
     return q
-
-
-@dataclass
-class SupplyFigures:
-    """The shared figures of one supply over the whole run, SI; with [brownout], each
-    interval its controllers' outputs were off (None without the section: no key in the JSON)."""
-    peak_supply_current: float | None   # A, the battery's total
-    min_bus_voltage: float | None       # V
-    brownouts: list | None = None       # brownouts.Brownout, time order
-
-    def as_dict(self) -> dict:
-        return {"peak_supply_current": self.peak_supply_current, "min_bus_voltage": self.min_bus_voltage} | (
-            {} if self.brownouts is None else {"brownouts": [b.as_dict() for b in self.brownouts]})
-
-
-@dataclass
-class SeveralRun:
-    """One run of a mechanism with several targets: each target's Transient (its time,
-    its motors' peak, and the battery's peak current and lowest bus up to its time),
-    each supply's figures over the whole run, and the run's samples."""
-    transients: dict[str, Transient]
-    supplies: dict[str, SupplyFigures]
-    traces: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-    notes: list[str] = field(default_factory=list)
 
 
 class SeveralSimulator:
@@ -198,7 +175,6 @@ class SeveralSimulator:
         if not horizons:
             return self._ended(runs, None, reasons, (np.zeros(1), x[:, None], z[:, None]))
         if self.mech.automata:   # modes switched at events: IDAS's interpreter of them (several_hybrid.py)
-            from .several_hybrid import run_hybrid
             return run_hybrid(self, runs, starts, x, z, reasons, horizons)
         samples, hits = self._windows(runs, starts, x, z, reasons, horizons)
         return self._result(runs, samples, hits, reasons)

@@ -32,6 +32,7 @@ from .extremes.peaks import refine_extremes
 from .idas.crossings import REFINE_LEVELS, last_stretch
 from .idas.events import Runner
 from .idas.marching import refine
+from .several_result import SeveralRun, SupplyFigures
 from .several_supply import held as supply_held, held_function
 from .transient import Transient
 
@@ -176,7 +177,6 @@ def latches_of(sim, i) -> list[int]:
 
 
 def result(sim, runs, runner, out):
-    from .several import SeveralRun, SupplyFigures
     mech = sim.mech
     t, X, Z = np.concatenate(out.ts), np.hstack(out.xs), np.hstack(out.zs)
     hits, reasons = runner.hits, runner.reasons
