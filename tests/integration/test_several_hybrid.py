@@ -98,6 +98,10 @@ def test_driving_and_lifting_at_once_brown_out_where_the_hand_model_says(brownin
     assert out["targets"]["drive"]["transient"]["brownouts"][0]["start"] == pytest.approx(ref[0][0], abs=1e-6)
     text = table(res)
     assert f"brownouts (outputs off)  {len(ref)}: the first {ref[0][0]:.4g} s" in text
+    from everycalc.report_several import figure
+    bus = figure(res).axes[-1]   # each interval off shaded, the bus's axis saying what
+    assert [h.get_label() for h in bus.get_legend().legend_handles] == ["battery: outputs off (brownout)"]
+    assert len(bus.patches) == len(ref)
 
 
 def test_driving_or_lifting_alone_does_not_brown_out(browning_robot):
