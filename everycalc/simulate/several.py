@@ -28,7 +28,6 @@ just past its angle and back inside one sample interval).
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
 from functools import cached_property
 
 import casadi as ca
@@ -41,18 +40,18 @@ from .brownouts import note as brownout_note, under
 from .evaluate import BUS, MOTOR, SUPPLY, Evaluator, NoOperatingPoint, continuation_starts, quiet, starting_guess
 from .extremes.peaks import refine_extremes
 from .idas.crossings import last_stretch, touched
-from .idas.integrators import GRID, Stopped, show
+from .idas.integrators import GRID, SI_COMMON, SI_UNITS, Stopped, show
 from .idas.marching import march
 from .idas.windows import MAX_HORIZON, MAX_WINDOWS, _brownout
+from .several_hybrid import run_hybrid
+from .several_result import SeveralRun, SupplyFigures
+from .several_supply import held as supply_held, held_function
 from .shared_views import SharedRun, ViewIntegrators
 from .interrupts import checked
 from .start import Prober, first_horizon
 from .steady_state import SteadyState, steady_state
-from .transient import Transient, Z_RESOLUTION
+from .transient import UNDETERMINED, Transient, Z_RESOLUTION
 
-# Display units where a mechanism built in code gave none: SI, by the body's kind.
-SI_UNITS = {"linear": {"position": "m", "speed": "m/s", "force": "N"},
-            "rotary": {"position": "rad", "speed": "rad/s", "force": "N*m"}}
 ALONE_NOTE = ("each target's steady-state figures are its own mechanism's alone on the supply (the other "
               "controllers at zero duty); the transient runs them all together")
 
@@ -93,7 +92,7 @@ def target_view(mech: Mechanism, body: Body) -> Mechanism:
     motor = next(m for m in roles.motors if m.component == body.motor)
     units = mech.display_units.get(body.target.name, mech.display_units)
     if "position" not in units:
-        units = {**SI_UNITS[body.kind], "current": "A", "voltage": "V", "time": "s"}
+        units = {**SI_UNITS[body.kind], **SI_COMMON}   # a mechanism built in code without display units
     return dataclasses.replace(mech, roles=Roles([supply], [controller], [motor], [body]), display_units=units,
                                _dae=mech.dae)
 
@@ -108,27 +107,6 @@ def alone(mech: Mechanism, view: Mechanism, p: np.ndarray) -> np.ndarray:
     return q
 
 
-@dataclass
-class SupplyFigures:
-    """The shared figures of one supply over the whole run, SI."""
-    peak_supply_current: float | None   # A, the battery's total
-    min_bus_voltage: float | None       # V
-
-    def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-
-@dataclass
-class SeveralRun:
-    """One run of a mechanism with several targets: each target's Transient (its time,
-    its motors' peak, and the battery's peak current and lowest bus up to its time),
-    each supply's figures over the whole run, and the run's samples."""
-    transients: dict[str, Transient]
-    supplies: dict[str, SupplyFigures]
-    traces: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-    notes: list[str] = field(default_factory=list)
-
-
 class SeveralSimulator:
     """IDAS for a mechanism with several targets, built on first use and reused across runs.
 
@@ -137,17 +115,6 @@ class SeveralSimulator:
     comparable with its own file's."""
 
     def __init__(self, mech: Mechanism, rtol: float = 1e-10):
-        if mech.brownout is not None:
-            raise EveryCalcError("[brownout] acts in a run of one target so far; a file with several targets "
-                                 "notes where its bus falls under 6.75 V without it: remove [brownout].")
-        if any(a.name == "supply_limit" for a in mech.automata):
-            raise EveryCalcError("a lower supply limit (supply_current_lower_limit) acts in a run of one target so "
-                                 "far; in a file with several targets remove supply_current_lower_limit and "
-                                 "supply_current_lower_time.")
-        latch = next((a.parameters[0].rsplit(".", 1)[0] for a in mech.automata if a.name == "slip"), None)
-        if latch is not None:   # its automaton is run by the one-target engine only (idas/events.py)
-            raise EveryCalcError(f"{latch}: a slip latch (static and kinetic friction) acts in a run of one target "
-                                 f"so far; give one friction coefficient (a FrictionClamp) with several targets.")
         self.mech, self.dae = mech, mech.dae
         starts = continuation_starts(mech)
         # By the file's [targets.NAME]; a target built without a name, by its variable.
@@ -200,11 +167,15 @@ class SeveralSimulator:
             if start.outputs["accel"] <= 0:
                 reasons[i] = (f"the mechanism cannot start: at rest the drive gives "
                               f"{show(self.views[i], start.outputs['effort'], 'force')}, not more than the load")
+            elif start.outputs["accel"] < start.accel_rounding:   # as a one-target run says it (transient.py)
+                reasons[i] = UNDETERMINED.format(margin=start.outputs["accel"] / start.accel_rounding)
             else:
                 horizons.append(first_horizon(self.views[i].target, start.free, start.outputs["accel"],
                                               start.half["accel"])[:2])
         if not horizons:
             return self._ended(runs, None, reasons, (np.zeros(1), x[:, None], z[:, None]))
+        if self.mech.automata:   # modes switched at events: IDAS's interpreter of them (several_hybrid.py)
+            return run_hybrid(self, runs, starts, x, z, reasons, horizons)
         samples, hits = self._windows(runs, starts, x, z, reasons, horizons)
         return self._result(runs, samples, hits, reasons)
 
@@ -214,9 +185,14 @@ class SeveralSimulator:
         finest[~np.isfinite(finest)] = 0.0
         scale = np.concatenate([np.ones(len(self.dae.x)), np.maximum(np.maximum(np.abs(z), 1.0), finest)])
         for view, ev, start in zip(self.views, self.evs, starts):
-            _, t_char, _ = first_horizon(view.target, start.free, start.outputs["accel"], start.half["accel"])
             scale[ev.i_speed] = start.free
-            scale[ev.i_pos] = view.target.value if view.target.kind == "position" else start.free * t_char
+            if view.target.kind == "position":
+                scale[ev.i_pos] = view.target.value
+                continue
+            # A body that cannot start (its controller at zero duty) has no time scale of its own: 1 s.
+            t_char = first_horizon(view.target, start.free, start.outputs["accel"], start.half["accel"])[1] if (
+                start.outputs["accel"] > 0) else 1.0
+            scale[ev.i_pos] = start.free * t_char
         return scale
 
     def _windows(self, runs, starts, x, z, reasons, horizons):
@@ -327,6 +303,7 @@ class SeveralSimulator:
             upto = t <= until
             ti, Xi, Zi, Yi = self._figures(run, t[upto], X[:, upto], Z[:, upto])
             spans[i] = (until, Yi)
+            held = held_function(self.mech, self.views[i])
             ev = self.evs[i]
             traces = {"time": ti, "position": Xi[ev.i_pos], "speed": Xi[ev.i_speed], "motor_current": Yi[MOTOR],
                       "supply_current": Yi[SUPPLY], "bus_voltage": Yi[BUS]}
@@ -336,7 +313,8 @@ class SeveralSimulator:
                 hits[i][0] if i in hits else None, i in hits, reasons.get(i), float(Xi[ev.i_speed, -1]),
                 float(np.max(np.abs(Yi[MOTOR]))), float(np.max(np.abs(Yi[SUPPLY]))), float(np.min(Yi[BUS])),
                 traces, list(dict.fromkeys(run.notes + runs[0].notes))  # the run's events are every target's
-                + ([brownout_note(dips)] if dips else []), brownouts=dips)
+                + ([brownout_note(dips)] if dips else []), brownouts=dips,
+                supply_limit=None if held is None else supply_held(run, held, ti, Xi, Zi, [(0, len(ti), run.p)]))
         supplies = {}
         for s in self.mech.roles.supplies:
             on = [i for i, v in enumerate(self.views) if v.supply.component == s.component]
