@@ -96,12 +96,14 @@ def both_paths(request):
         yield path
 
 
-# The modules that take longest (measured: pytest --durations on 2 cores), started first so that
-# no long one starts last while the other worker idles; every module keeps its own order.
-LONGEST_FIRST = ["test_machine_independence.py", "test_supply_and_smart_limits.py", "test_limits_and_failures.py",
-                 "test_graph_files.py", "test_min_time.py", "test_fmu_cosim.py", "test_plots.py",
-                 "test_fmu_names_and_checks.py", "test_invariants.py", "test_names_and_units.py",
-                 "test_several_targets.py", "test_output_files.py", "test_friction_files.py", "test_rotor_inertia.py"]
+# The modules that take longest (measured: each test's duration on 2 cores, summed a module; the
+# "fmu" group of SHARED_FMUS, led by test_fmu_cosim, the longest of all), started first so that no
+# long one starts last while the other worker idles; every module keeps its own order.
+LONGEST_FIRST = ["test_fmu_cosim.py", "test_machine_independence.py", "test_supply_and_smart_limits.py",
+                 "test_limits_and_failures.py", "test_invariants.py", "test_several_hybrid.py", "test_several_targets.py",
+                 "test_friction_files.py", "test_plots.py", "test_supply_lower_limit.py", "test_graph_files.py",
+                 "test_two_bodies.py", "test_fmu_brownout.py", "test_inspect_views.py", "test_extreme_physics.py",
+                 "test_fmu_several_inputs.py", "test_brownout.py", "test_fmu_events.py"]
 
 
 SHARED_FMUS = {"test_fmu_cosim", "test_fmu_export", "test_fmu_names_and_checks", "test_fmu_state"}

@@ -37,7 +37,8 @@ pytestmark = pytest.mark.xdist_group("machine_independence")
 ARM = ISSUE_ARM  # tests/conftest.py
 ARM_TIME = 0.19164  # s: the issue's figure from a quiet machine, printed to 5 digits
 COMPILER_DELAY = 5  # s a compile takes: more than the whole of the old 4 s budget
-BUSY = 4            # busy processes: twice the cores of the CI machine
+BUSY = 2            # busy processes, one a core of the CI machine: with the six solves, 4x more
+                    # runnable processes than cores (each busy one also takes CPU from the other worker)
 
 
 @pytest.fixture(scope="module")
