@@ -62,6 +62,9 @@ class Dae:
     aliases: dict[str, tuple[str, float]] = field(default_factory=dict)
     # A name this mechanism lacks -> why, and what adds it ("this mechanism has no current limit; ...").
     missing: dict[str, str] = field(default_factory=dict)
+    # parameter -> (Bounds, why): a narrower range the mechanism holds it to, and the sentence
+    # that says why (mechanism/back_drive.py: the seed's gearbox kept where nothing back-drives it).
+    guards: dict = field(default_factory=dict)
 
     # -- names -----------------------------------------------------------
     # Each a fresh list of names read once from the symbols (a CasADi call each: 30 of them
@@ -153,6 +156,11 @@ class Dae:
             if other in values and name in values and not values[name] < values[other]:
                 raise EveryCalcError(f"{name} must be less than {other}, got {values[name]:g} and "
                                      f"{values[other]:g}.")
+        for param, (bounds, why) in self.guards.items():
+            if not bounds.holds(values[param]):
+                unit = self.p_checks[param].unit if param in self.p_checks else "1"
+                raise EveryCalcError(f"{given.get(param, param)} = {values[param]:g}{'' if unit == '1' else ' ' + unit} "
+                                     f"(not {bounds.text(unit)}): {why}.")
         return np.array([values[n] for n in self.p_names], dtype=float)
 
     def _value(self, name: str, param: str, scale: float, value) -> float:
@@ -193,6 +201,10 @@ class Dae:
         bounds = [(self.p_checks[n].bounds if n in self.p_checks else None) for n in names]
         lowest = [(math.nextafter(b.lo, math.inf) if b.lo_open else b.lo) if b else -math.inf for b in bounds]
         highest = [b.hi if b else math.inf for b in bounds]
+        for i, n in enumerate(names):   # a guard narrows the range; parameters() says why
+            if n in self.guards:
+                g = self.guards[n][0]
+                lowest[i], highest[i] = max(lowest[i], math.nextafter(g.lo, math.inf) if g.lo_open else g.lo), min(highest[i], g.hi)
         whole = [i for i, b in enumerate(bounds) if b and b.whole]
         partners = {i: f"{n.rsplit('.', 1)[0]}.{b.below}" for i, (n, b) in enumerate(zip(names, bounds)) if b and b.below}
         pairs = [(i, names.index(other)) for i, other in partners.items() if other in names]

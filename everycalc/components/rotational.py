@@ -40,11 +40,11 @@ class LossyGearbox(Gearbox):
     friction.py's stick law: L = clamp(L + M*(w/T + der(w)), lo, hi) (turning, L is at
     the band's end the motion picks, exactly; held, der(w) = -w/T).  The band's ends are
     the two losses joined at tau_in = 0, where both are zero, with a corner rounded within
-    SOFTNESS of ``torque_scale``.  ``efficiency`` = ``back_efficiency`` gives Gearbox's
-    law; a plain Gearbox is that law without the loss variable.
+    SOFTNESS of ``torque_scale``.  Driven from the input the law is Gearbox's; ``back_efficiency``
+    defaults to ``efficiency`` (bound to its symbol, so a sweep of one moves both).
     """
-    back_efficiency = Param("1", "torque efficiency when the output side drives, 0 to 1", None,
-                            Bounds(0, 1, lo_open=True))
+    back_efficiency = Param("1", "torque efficiency when the output side drives, 0 to 1 (default: the "
+                            "efficiency)", None, Bounds(0, 1, lo_open=True))
     hold_time = Param("s", "time over which the output coming to a stop inside the band decays", 1e-3,
                       Bounds(1e-6, 1))
     hold_scale = Param("kg*m^2", "numerical scale of the holding law (any value > 0; the output's inertia "
@@ -53,8 +53,19 @@ class LossyGearbox(Gearbox):
                          "the motors' stall torque is best)", 1.0, "positive")
 
     def __init__(self, name, **values):
-        super().__init__(name, **values)
+        given = "back_efficiency" in values
+        super().__init__(name, **({"back_efficiency": 1.0} | values))
+        if not given:   # the efficiency's own symbol: one parameter, as the issue's default reads
+            del self.param_values["back_efficiency"]
+            self._param_syms["back_efficiency"] = self._param_syms["efficiency"]
         self.loss = self.var("loss", "N*m", "torque lost at the output, opposing the motion")
+
+    def scaled_by(self, inertia):
+        """Bind hold_scale to the output's inertia (an expression of the body's parameters), so
+        the holding law stays linear for any value a study gives them, and no bare scale is
+        left for it to set."""
+        self.param_values.pop("hold_scale", None)
+        self._param_syms["hold_scale"] = inertia
 
     def band(self):
         """(lo, hi): the loss at the output turning backwards and forwards, for tau_in."""

@@ -10,7 +10,7 @@ from ..dae import Dae
 from ..errors import EveryCalcError
 from ..system import System
 from ..toml_file import read_toml
-from . import brownout, graph_file, parts, slip, supply_limit, templates
+from . import back_drive, brownout, graph_file, parts, slip, supply_limit, templates
 from .roles import Body, Roles, Target, find_roles
 
 
@@ -33,14 +33,19 @@ class Mechanism:
     # The modes switched at events (hybrid.py's Automaton): a brownout, a supply limit's
     # timer, a wheel's slip latch; () for a mechanism without modes.
     automata: tuple = ()
+    # parameter -> (Bounds, why): the values that keep a mechanism with the seed's gearbox never
+    # back-driven (mechanism/back_drive.py); a study's value outside is refused with the why.
+    guards: dict = field(default_factory=dict)
     # (data, si, components) it was built from, for worker processes to build it again
     # (studies/sweep_workers.py)
     source: tuple | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
-        if not self.automata:   # a brownout's, each controller's lower supply limit, each slip latch's
+        if not self.automata:   # a brownout's, each controller's lower supply limit, each slip latch's,
+            # each lossy gearbox's direction of power
             self.automata = (brownout.automata(self.brownout, self.roles)
-                             + supply_limit.automata(self.system, self.roles) + slip.automata(self.system))
+                             + supply_limit.automata(self.system, self.roles) + slip.automata(self.system)
+                             + back_drive.automata(self.system))
 
     @classmethod
     def of_system(cls, system: System, targets: list[Target], **fields) -> "Mechanism":
@@ -54,6 +59,7 @@ class Mechanism:
             dae = self.system.flatten(keep={body.component for body in self.roles.targets})
             if self.name_tables is not None:
                 dae.aliases, dae.missing = self.name_tables(dae)
+            dae.guards = {k: v for k, v in self.guards.items() if k in dae.p_names}
             self._dae = dae
         return self._dae
 

@@ -18,8 +18,8 @@ from ..names import ARM, name_tables
 from ..system import System
 from ..units import SI, finite, no_unit, to_si
 from ..components import modes
-from . import brownout
-from .traction import output_inertia as _output_inertia, required as _required, traction as _traction
+from . import back_drive, brownout
+from .traction import required as _required, traction as _traction
 from .roles import Target
 
 TARGET = Bounds(1e-10, 1e5)
@@ -189,12 +189,7 @@ def _drive_train(spec: dict, s: System):
     rotor = m.get("rotor_inertia", figures.pop("rotor_inertia", 0.0))  # the file's, else a library figure
     mot = s.add(c.DCMotor("motor", count=count, rotor_inertia=rotor, **figures))
     ctl_c = s.add(_controller(spec["controller"], duty, mot, figures, neutral))
-    if "back_efficiency" in g:
-        # The law at zero speed is a holding band, which needs the output's acceleration.
-        gb = s.add(c.LossyGearbox("gearbox", ratio=ratio, efficiency=eff, back_efficiency=g["back_efficiency"],
-                                  torque_scale=mot.count * mot.stall_torque, hold_scale=_output_inertia(spec)))
-    else:
-        gb = s.add(c.Gearbox("gearbox", ratio=ratio, efficiency=eff))
+    gb = s.add(back_drive.gearbox(spec, ratio, eff, mot))
     s.connect(bat.p, ctl_c.bus_p)
     s.connect(bat.n, ctl_c.bus_n, gnd.g)
     s.connect(ctl_c.out_p, mot.p)
@@ -311,6 +306,7 @@ def build(data: dict, si: bool = False) -> tuple[System, list[Target], dict]:
     system, targets, fields = (_build_linear if spec[""]["kind"] == "linear" else _build_rotary)(spec, written)
     fields["brownout"] = brownout.settings(spec["brownout"])
     fields["keys_given"] = keys_given
+    fields["guards"] = back_drive.guards(spec, system)
     return system, targets, fields
 
 
@@ -336,6 +332,8 @@ def _build_linear(spec: dict, written: dict):
     s.add(wheel)
     resist = s.add(c.ConstantForce("resist", force=ld.get("force", 0.0)))
     s.connect(out, wheel.flange_a)
+    if isinstance(gb, c.LossyGearbox):
+        gb.scaled_by(body.mass * wheel.radius**2)
     node = [wheel.flange_b, body.flange, resist.flange] + _friction(spec, s, body, "linear")
     if "spring_rate" in ld or "spring_preload" in ld:
         spring = s.add(c.Spring("spring", rate=ld.get("spring_rate", 0.0), preload=ld.get("spring_preload", 0.0)))
@@ -365,6 +363,8 @@ def _build_rotary(spec: dict, written: dict):
     # so that a sweep over the mass or the distance moves the inertia with them.
     inertia = ld["inertia"] if "inertia" in ld else arm.mass * arm.cg_distance**2
     body = s.add(c.Inertia("load", inertia=inertia))  # first: its angle names the merged state
+    if isinstance(gb, c.LossyGearbox):
+        gb.scaled_by(body.inertia)
     resist = s.add(c.ConstantTorque("resist", torque=ld.get("torque", 0.0)))
     node = [out, body.flange, resist.flange] + ([s.add(arm).flange] if arm else []) + _friction(spec, s, body,
                                                                                                   "rotary")

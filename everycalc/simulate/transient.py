@@ -207,12 +207,16 @@ class Simulator:
                 states = done.pop("states")
                 return Transient(**done, slip=slip_intervals(mech, done["switches"])).with_wheel(self.wheel, states,
                                                                                                  run.p)
-        if mech.automata:  # modes switched at events: IDAS's windows (idas/events.py)
-            return self._hybrid(run, x, start, horizon, t_char)
+        # A gearbox's direction of power sets no parameter, its events only end the compiled loop's
+        # steps at the law's kink (back_drive.py): IDAS, within its tolerance across it, leaves it
+        # off (the last automata: the others keep their indices); the plain compiled loop may not.
+        modal = tuple(a for a in mech.automata if a.parameters)
+        if modal:  # modes switched at events: IDAS's windows (idas/events.py)
+            return self._hybrid(run, x, start, horizon, t_char, modal)
         # (Bodies joined by a clamp: their figures are no function of the target's speed alone, so
         # the peaks are refined in time after the loop: _native.)
         if (self._compiled and (self.currents_of_speed or ev.gripping is not None) and not run.notes
-                and horizon < native.STIFF * t_char):
+                and horizon < native.STIFF * t_char and not mech.automata):
             done = self._native(run, x, start, t_char)
             if done is not None:
                 self.compiled_last = True
@@ -331,12 +335,12 @@ class Simulator:
             return None
         return self._result(run, [t], [X], [Z], float(t[-1]), None, known=(Z, Y), extremes=extremes)
 
-    def _hybrid(self, run: Run, x, start, horizon, t_char) -> Transient:
+    def _hybrid(self, run: Run, x, start, horizon, t_char, automata) -> Transient:
         """A run with modes (mech.automata, idas/events.py): its samples carry the outputs of
         their own modes, so the figures are those of the samples and the events; what the
         switches mean (the brownouts) is read from them."""
         ev = self.ev
-        out = hybrid(run, start, horizon, t_char)
+        out = hybrid(run, start, horizon, t_char, automata)
         t, X, Y = np.concatenate(out.ts), np.hstack(out.xs), np.hstack(out.ys)
         traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
                   "motor_current": Y[MOTOR], "supply_current": Y[SUPPLY], "bus_voltage": Y[BUS]}

@@ -29,28 +29,58 @@ def flywheel(target, back=ETA_BACK, torque=-T, duty=1.0):
             "controller": {"duty": duty}, "load": {"inertia": J, "torque": torque}, "target": target}
 
 
-def two_phase_time(target: float) -> float:
+def back_speed(eta_back: float = ETA_BACK) -> float:
+    return W_FREE * (1 + T * eta_back / (G * T_S))
+
+
+def two_phase_time(target: float, eta_back: float = ETA_BACK) -> float:
     w_drive = W_FREE * (1 + T / (G * ETA * T_S))      # where the driving phase would settle
     tau_drive = J * W_F / (G * G * ETA * T_S)
-    tau_back = J * W_F * ETA_BACK / (G * G * T_S)
+    tau_back = J * W_F * eta_back / (G * G * T_S)
     return (-tau_drive * math.log(1 - W_FREE / w_drive)
-            + tau_back * math.log((W_BACK - W_FREE) / (W_BACK - target)))
+            + tau_back * math.log((back_speed(eta_back) - W_FREE) / (back_speed(eta_back) - target)))
 
 
-def test_a_pushed_flywheel_settles_at_the_back_driven_speed():
-    res = everycalc.solve(everycalc.Mechanism.from_dict(flywheel({"speed": 0.5 * (W_FREE + W_BACK)}), si=True))
-    assert res.steady_state.loaded_speed == pytest.approx(W_BACK, rel=1e-8)
-    # The seed's gearbox passes the braking torque times eta, not over eta_back: it settles faster.
+# back_efficiency given (0.6), and left out: then it is the efficiency (issue 17's default).
+GIVEN_AND_DEFAULT = [pytest.param(ETA_BACK, ETA_BACK, id="given"), pytest.param(None, ETA, id="default")]
+
+
+@pytest.mark.parametrize("back, eta_back", GIVEN_AND_DEFAULT)
+def test_a_pushed_flywheel_settles_at_the_back_driven_speed(back, eta_back):
+    w_back = back_speed(eta_back)
+    res = everycalc.solve(everycalc.Mechanism.from_dict(flywheel({"speed": 0.5 * (W_FREE + w_back)}, back=back),
+                                                        si=True))
+    assert res.steady_state.loaded_speed == pytest.approx(w_back, rel=1e-8)
+
+
+def test_the_seeds_gearbox_settles_faster_than_the_default():
+    # The seed's gearbox (a graph file's Gearbox) passes the braking torque times eta, not over
+    # eta_back = eta: past the free speed it settles 1/eta^2 as far as the default does.
     w_seed = W_FREE * (1 + T / (G * ETA * T_S))
-    seed = everycalc.solve(everycalc.Mechanism.from_dict(flywheel({"speed": 100.0}, back=None), si=True))
+    seed = everycalc.solve(everycalc.Mechanism.from_dict(seed_flywheel({"speed": 100.0}), si=True))
     assert seed.steady_state.loaded_speed == pytest.approx(w_seed, rel=1e-8)
-    assert w_seed > 1.1 * W_BACK
+    assert w_seed - W_FREE == pytest.approx((back_speed(ETA) - W_FREE) / ETA**2, rel=1e-12)
 
 
+def seed_flywheel(target) -> dict:
+    """The pushed flywheel as a graph file with the seed's Gearbox (eta whichever way)."""
+    comps = {"battery": {"type": "Battery"}, "ground": {"type": "Ground"}, "controller": {"type": "MotorController"},
+             "motor": {"type": "DCMotor", **MOTOR, "count": 1}, "gearbox": {"type": "Gearbox", "ratio": G, "efficiency": ETA},
+             "load": {"type": "Inertia", "inertia": J}, "resist": {"type": "ConstantTorque", "torque": -T}}
+    links = [["battery.p", "controller.bus_p"], ["battery.n", "controller.bus_n", "ground.g"],
+             ["controller.out_p", "motor.p"], ["controller.out_n", "motor.n"], ["motor.flange", "gearbox.flange_a"],
+             ["gearbox.flange_b", "load.flange", "resist.flange"]]
+    kind, value = next(iter(target.items()))
+    return {"name": "seed flywheel", "components": comps, "connections": links,
+            "target": {"variable": "load.w" if kind == "speed" else "load.phi", "value": value}}
+
+
+@pytest.mark.parametrize("back, eta_back", GIVEN_AND_DEFAULT)
 @pytest.mark.parametrize("between", [0.01, 0.5, 0.9])
-def test_a_speed_target_past_the_free_speed_takes_the_two_phases_closed_form_time(between):
-    target = W_FREE + between * (W_BACK - W_FREE)
-    assert times(flywheel({"speed": target})) == pytest.approx([two_phase_time(target)] * 2, rel=1e-8)
+def test_a_speed_target_past_the_free_speed_takes_the_two_phases_closed_form_time(between, back, eta_back):
+    target = W_FREE + between * (back_speed(eta_back) - W_FREE)
+    assert times(flywheel({"speed": target}, back=back)) == pytest.approx([two_phase_time(target, eta_back)] * 2,
+                                                                         rel=1e-8)
 
 
 def test_at_rest_the_gearbox_holds_a_load_within_its_band():
@@ -72,16 +102,14 @@ def test_past_the_band_a_load_back_drives_the_gearbox_to_the_closed_form_speed()
     assert np.max(np.abs(speed - w)) <= 1e-7 * abs(a / b)
 
 
-def test_without_back_efficiency_the_gearbox_is_the_seeds():
+def test_without_back_efficiency_the_gearbox_is_lossy_by_its_efficiency_where_it_can_be_back_driven():
     mech = everycalc.Mechanism.from_dict(flywheel({"speed": 100.0}, back=None), si=True)
-    assert type(mech.system.components["gearbox"]) is everycalc.components.Gearbox
-    assert "gearbox.back_efficiency" not in mech.dae.p_names
-
-
-def test_back_efficiency_equal_to_efficiency_is_lossy_both_ways():
-    # eta both ways is not the seed's law: back-driven, the output torque is over eta, not times it.
-    res = everycalc.solve(everycalc.Mechanism.from_dict(flywheel({"speed": 100.0}, back=ETA), si=True))
-    assert res.steady_state.loaded_speed == pytest.approx(W_FREE * (1 + T * ETA / (G * T_S)), rel=1e-8)
+    assert type(mech.system.components["gearbox"]) is everycalc.components.LossyGearbox
+    # one parameter: the back efficiency is the efficiency's own symbol, so a sweep of one moves both
+    assert "gearbox.back_efficiency" not in mech.dae.p_names and "gearbox.efficiency" in mech.dae.p_names
+    # A load that only resists never back-drives it: there the seed's Gearbox is that law.
+    lift = everycalc.Mechanism.from_dict(flywheel({"speed": 100.0}, back=None, torque=0.5), si=True)
+    assert type(lift.system.components["gearbox"]) is everycalc.components.Gearbox
 
 
 def first_order_time(mass: float, a: float, b: float, w0: float, w1: float) -> float:

@@ -7,8 +7,9 @@ E_load = T*(angle turned) - (kinetic energy gained), and the motors take
 E_motor = -integral of N*tau_each*G*w dt, their torque read from their current by the seed's
 eq 16 (tau = T_s*(i - I_f*V/V_nom)/(I_s - I_f), at V = duty*bus: no limit is set).  The
 gearbox passes eta_back of what it is given: E_motor = eta_back*E_load, so E_motor <= E_load.
-The seed's gearbox (no back_efficiency) passes 1/eta of it, more than it is given; the test
-checks that it fails there, so the check can tell the two apart.
+Without back_efficiency, eta_back is the efficiency (issue 17's default).  The seed's gearbox (a
+graph file's Gearbox) passes 1/eta of it, more than it is given; the test checks that it fails
+there, so the check can tell the two apart.
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ MOTORS = ["NEO", "Falcon 500", "Kraken X60", "CIM", "775pro", "NEO 550"]
 
 
 def back_driven_energies(motor: str, count: int, ratio: float, eff: float, back: float | None, inertia: float,
-                         push: float, between: float) -> tuple[float, float]:
+                         push: float, between: float, seed: bool = False) -> tuple[float, float]:
     """(E_motor, E_load) over the back-driven part of a run to a speed ``between`` the free speed
     (0) and the back-driven settling speed (1)."""
     fig = motor_figures(motor)
@@ -34,9 +35,13 @@ def back_driven_energies(motor: str, count: int, ratio: float, eff: float, back:
                                                "nominal_voltage"))
     w_free = wf / ratio
     w_back = w_free * (1 + push * (back or eff) / (count * ratio * ts))
-    gearbox = {"ratio": ratio, "efficiency": eff} | ({"back_efficiency": back} if back else {})
-    spec = {"name": "pushed", "kind": "rotary", "motor": {"name": motor, "count": count}, "gearbox": gearbox,
-            "load": {"inertia": inertia, "torque": -push}, "target": {"speed": w_free + between * (w_back - w_free)}}
+    target = w_free + between * (w_back - w_free)
+    if seed:   # a graph file's Gearbox: the seed's law, eta whichever way
+        spec = seed_flywheel(target, motor=motor, count=count, ratio=ratio, eff=eff, inertia=inertia, push=push)
+    else:      # back None: the default, the efficiency
+        gearbox = {"ratio": ratio, "efficiency": eff} | ({"back_efficiency": back} if back else {})
+        spec = {"name": "pushed", "kind": "rotary", "motor": {"name": motor, "count": count}, "gearbox": gearbox,
+                "load": {"inertia": inertia, "torque": -push}, "target": {"speed": target}}
     res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
     assert res.reached, res.reason
     tr = res.traces
@@ -50,10 +55,23 @@ def back_driven_energies(motor: str, count: int, ratio: float, eff: float, back:
     return e_motor, e_load
 
 
+def seed_flywheel(target, *, motor, count, ratio, eff, inertia, push) -> dict:
+    comps = {"battery": {"type": "Battery"}, "ground": {"type": "Ground"}, "controller": {"type": "MotorController",
+                                                                                     "count": count},
+             "motor": {"type": "DCMotor", "motor": motor, "count": count},
+             "gearbox": {"type": "Gearbox", "ratio": ratio, "efficiency": eff},
+             "load": {"type": "Inertia", "inertia": inertia}, "resist": {"type": "ConstantTorque", "torque": -push}}
+    links = [["battery.p", "controller.bus_p"], ["battery.n", "controller.bus_n", "ground.g"],
+             ["controller.out_p", "motor.p"], ["controller.out_n", "motor.n"], ["motor.flange", "gearbox.flange_a"],
+             ["gearbox.flange_b", "load.flange", "resist.flange"]]
+    return {"name": "seed's", "components": comps, "connections": links, "target": {"variable": "load.w", "value": target}}
+
+
 @st.composite
 def pushed_flywheel(draw):
     return dict(motor=draw(st.sampled_from(MOTORS)), count=draw(st.integers(1, 4)),
-                ratio=draw(st.floats(2, 50)), eff=draw(st.floats(0.5, 1)), back=draw(st.floats(0.3, 1)),
+                ratio=draw(st.floats(2, 50)), eff=draw(st.floats(0.5, 1)),
+                back=draw(st.one_of(st.none(), st.floats(0.3, 1))),   # None: the default, the efficiency
                 inertia=draw(st.floats(1e-3, 0.1)), between=draw(st.floats(0.2, 0.9)),
                 push_share=draw(st.floats(0.1, 2)))
 
@@ -69,13 +87,13 @@ def test_a_back_driven_gearbox_generates_no_power(case):
     assert e_motor <= e_load * (1 + QUADRATURE), (e_motor, e_load)
 
 
-@pytest.mark.parametrize("back", [0.4, 0.8, 1.0])
+@pytest.mark.parametrize("back", [0.4, 0.8, 1.0, None])
 def test_a_back_driven_gearbox_passes_back_efficiency_of_the_power_it_is_given(back):
     e_motor, e_load = back_driven_energies("NEO", 1, 10.0, 0.8, back, 0.01, 3.0, 0.8)
-    assert e_motor == pytest.approx(back * e_load, rel=QUADRATURE)
+    assert e_motor == pytest.approx((back or 0.8) * e_load, rel=QUADRATURE)   # None: the default, eta
 
 
 def test_the_seeds_gearbox_generates_power_back_driven():
-    e_motor, e_load = back_driven_energies("NEO", 1, 10.0, 0.8, None, 0.01, 3.0, 0.8)
+    e_motor, e_load = back_driven_energies("NEO", 1, 10.0, 0.8, None, 0.01, 3.0, 0.8, seed=True)
     assert e_motor == pytest.approx(e_load / 0.8, rel=QUADRATURE)
     assert e_motor > 1.2 * e_load
