@@ -38,7 +38,8 @@ PARTS = [
     (("motor.rotor_inertia",), "rotor inertia", None, "[motor] rotor_inertia"),
     (("load.coulomb_friction", "friction.coulomb_friction"), "Coulomb friction", None, "[load] coulomb_friction"),
     (("load.viscous_friction", "friction.viscous_friction"), "viscous friction", None, "[load] viscous_friction"),
-    (("gearbox.back_efficiency",), "back efficiency (the gearbox's law is the seed's)", None,
+    (("gearbox.back_efficiency",), "back efficiency of its own (by default it is the efficiency; a gearbox "
+     "nothing back-drives has the seed's law, the same there: docs/architecture.md)", None,
      "[gearbox] back_efficiency"),
     (("drive.radius", "drive.diameter"), "drive", "linear", "[drive] diameter"),
     (("load.inertia",), "inertia", "rotary", "[load] inertia"),

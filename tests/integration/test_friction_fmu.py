@@ -1,6 +1,7 @@
 """The FMU of a mechanism with friction on its load and a lossy gearbox back-driven past its free
-speed: ``everycalc fmu check`` validates it and finds Model Exchange and Co-Simulation within
-1e-6 and 1e-5 of each output's range of IDAS."""
+speed (the default one: no back_efficiency, so eta_back is the efficiency, with its direction of
+power as an event indicator): ``everycalc fmu check`` validates it and finds Model Exchange and
+Co-Simulation within 1e-6 and 1e-5 of each output's range of IDAS."""
 from tests.integration.test_cli import run
 
 PUSHED_FLYWHEEL = """\
@@ -11,7 +12,6 @@ name = "NEO"
 [gearbox]
 ratio = 10
 efficiency = 0.9
-back_efficiency = 0.6
 [load]
 inertia = "0.01 kg*m^2"
 torque = "-1.5 N*m"
