@@ -9,6 +9,7 @@ which settles at (w_f/G)*(1 + T*eta_back/(G*T_s)).  Each phase is first order, s
 a speed between the free speed and that one is the sum of two logarithms.
 """
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -131,3 +132,46 @@ def test_with_a_rotor_inertia_the_gearbox_passes_its_inertial_torque_by_the_same
     spec = flywheel({"speed": target})
     spec["motor"]["rotor_inertia"] = j_r
     assert times(spec) == pytest.approx([t_star] * 2, rel=1e-8)
+
+
+def model(name: str, **sections) -> dict:
+    """A bundled model's data, sections replaced or added (``None`` removes one)."""
+    from everycalc.toml_file import read_toml
+    data = read_toml(Path(__file__).parents[2] / "models" / f"{name}.toml")
+    for section, body in sections.items():
+        if body is None:
+            data.pop(section, None)
+        else:
+            data[section] = body
+    return data
+
+
+@pytest.mark.parametrize("data, lossy", [
+    # loads that only resist: the seed's gearbox, which is the same law there
+    (model("case_b_elevator"), False), (model("case_c_sprint"), False), (model("elevator_kraken"), False),
+    (model("case_a_drivetrain"), False), (model("arm_neo"), False),   # the arm ends at vertical
+    # loads that can give the gearbox power, and drives that weaken mid-run
+    (model("arm_neo", target={"angle": "150 deg"}), True), (model("arm_neo", target={"speed": "5 rad/s"}), True),
+    (model("case_b_elevator", load={"mass": "154 lb", "force": "-10 lbf"}), True),
+    (model("case_b_elevator", load={"mass": "154 lb", "spring_rate": "100 N/m"}), True),
+    (model("case_b_elevator", brownout={}), True),
+    (model("elevator_kraken", controller={"supply_current_limit": "60 A", "supply_current_lower_limit": "40 A",
+                                          "supply_current_lower_time": "1 s"}), True),
+    # behind [traction] the holding band has no rate to read: the seed's (back_efficiency is refused there)
+    (model("case_a_drivetrain", load={"mass": "154 lb", "force": "-10 lbf"}), False),
+], ids=["case B", "case C", "kraken", "case A", "arm to vertical", "arm past vertical", "arm to a speed",
+        "assisting force", "spring", "brownout", "lower supply limit", "traction"])
+def test_a_template_gets_the_lossy_gearbox_where_it_can_be_back_driven(data, lossy):
+    mech = everycalc.Mechanism.from_dict(data)
+    assert isinstance(mech.system.components["gearbox"], everycalc.components.LossyGearbox) == lossy
+    assert any(a.name == "gearbox" for a in mech.automata) == lossy   # its direction of power's events
+
+
+def test_a_study_value_that_would_back_drive_the_seeds_gearbox_is_refused_in_one_line():
+    from tests.integration.test_cli import assert_one_line_error, run
+    assert_one_line_error(run("sweep", "models/case_b_elevator.toml", "--vary", "load.force=-100 N:100 N:3"),
+                          "load.force = -100 N", "back_efficiency")
+    arm = everycalc.Mechanism.from_dict(model("arm_neo"))
+    with pytest.raises(everycalc.errors.EveryCalcError, match="arm.start_angle .*passes 90 degrees.*back_efficiency"):
+        arm.dae.parameters(**{"arm.start_angle": 0.0})   # a 120 degree travel from horizontal: past vertical
+    assert arm.dae.parameters(**{"arm.start_angle": -math.pi / 2}) is not None   # from straight down: to horizontal
