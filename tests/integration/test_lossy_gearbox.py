@@ -175,3 +175,20 @@ def test_a_study_value_that_would_back_drive_the_seeds_gearbox_is_refused_in_one
     with pytest.raises(everycalc.errors.EveryCalcError, match="arm.start_angle .*passes 90 degrees.*back_efficiency"):
         arm.dae.parameters(**{"arm.start_angle": 0.0})   # a 120 degree travel from horizontal: past vertical
     assert arm.dae.parameters(**{"arm.start_angle": -math.pi / 2}) is not None   # from straight down: to horizontal
+
+
+def test_an_arm_kept_on_the_seeds_gearbox_that_stops_short_is_run_by_the_lossy_one():
+    # 30 kg at 0.4 m is more than the drive holds at horizontal (104 N*m through 0.9 at 40 A):
+    # the arm comes to rest short of vertical.  There the seed's gearbox would let it fall back and
+    # settle lower; the run is made by the LossyGearbox, which holds it where it stopped.
+    weak = model("arm_neo", arm={"mass": "30 kg", "cg_distance": "0.4 m", "start_angle": "-30 deg"})
+    given = model("arm_neo", arm=weak["arm"], gearbox={"ratio": 60, "efficiency": 0.9, "back_efficiency": 0.9})
+    mech, lossy = everycalc.Mechanism.from_dict(weak), everycalc.Mechanism.from_dict(given)
+    assert type(mech.system.components["gearbox"]) is everycalc.components.Gearbox
+    kept, by_lossy = everycalc.solve(mech).transient, everycalc.solve(lossy).transient
+    assert not kept.reached and kept.reason == by_lossy.reason and "comes to rest at 10.84 deg" in kept.reason
+    assert kept.final_speed == by_lossy.final_speed
+    # a sweep's point that stops short is a single solve's, so the same
+    from everycalc.studies.sweep import Axis, sweep
+    swept = sweep(mech, [Axis("arm.mass", np.array([5.0, 30.0]))], jobs=1)
+    assert list(swept.reached) == [True, False] and swept.reasons[1] == by_lossy.reason
