@@ -159,7 +159,8 @@ class Dae:
         for param, (bounds, why) in self.guards.items():
             if not bounds.holds(values[param]):
                 unit = self.p_checks[param].unit if param in self.p_checks else "1"
-                raise EveryCalcError(f"{given.get(param, param)} = {values[param]:g}{'' if unit == '1' else ' ' + unit} "
+                shown_unit = "" if unit == "1" else f" {unit}"
+                raise EveryCalcError(f"{given.get(param, param)} = {values[param]:g}{shown_unit} "
                                      f"(not {bounds.text(unit)}): {why}.")
         return np.array([values[n] for n in self.p_names], dtype=float)
 
@@ -204,7 +205,8 @@ class Dae:
         for i, n in enumerate(names):   # a guard narrows the range; parameters() says why
             if n in self.guards:
                 g = self.guards[n][0]
-                lowest[i], highest[i] = max(lowest[i], math.nextafter(g.lo, math.inf) if g.lo_open else g.lo), min(highest[i], g.hi)
+                low = math.nextafter(g.lo, math.inf) if g.lo_open else g.lo
+                lowest[i], highest[i] = max(lowest[i], low), min(highest[i], g.hi)
         whole = [i for i, b in enumerate(bounds) if b and b.whole]
         partners = {i: f"{n.rsplit('.', 1)[0]}.{b.below}" for i, (n, b) in enumerate(zip(names, bounds)) if b and b.below}
         pairs = [(i, names.index(other)) for i, other in partners.items() if other in names]

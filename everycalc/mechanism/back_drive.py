@@ -18,7 +18,8 @@ An arm under gravity whose travel to a position target stays within 90 degrees o
 either way only resists too: a run that reaches its target never stopped on the way (the drive
 is then never back-driven), and one that stops short is not reached under either law (after
 coming to rest it never gets past that angle again: the motor's work over any motion back and
-forth is negative), so its figures differ only in how it fails (docs/architecture.md).
+forth is negative); from there the laws part, so that run is made again by the LossyGearbox
+(simulate/back_driven.py).
 
 Otherwise the gearbox can be back-driven: a load that assists (a negative force or torque, a
 spring, an arm past vertical or to a speed target), a [brownout] (brake shorts the motors; coast
@@ -59,6 +60,15 @@ def reason(spec: dict) -> str | None:
     return None
 
 
+def switched(spec: dict) -> bool:
+    """A [brownout] or a lower supply limit: their gearbox stays the seed's unless back_efficiency
+    is given (not yet the default there: their tests' independent hybrid models are of the seed's
+    law, and a coasting motor's free-current torque alone back-drives it: docs/architecture.md)."""
+    ctl = spec["controller"]
+    return bool(spec["brownout"]) or bool(ctl.get("supply_current_lower_limit") is not None
+                                          and ctl.get("supply_current_lower_time"))
+
+
 def _arm_travel(spec: dict) -> tuple[float, float] | None:
     """(start angle, end angle) of an arm's travel, +-inf to a speed target; None: no arm."""
     arm = spec["arm"] or (spec["load"] if spec["load"].get("gravity") and spec[""]["kind"] == "rotary" else {})
@@ -93,7 +103,7 @@ def gearbox(spec: dict, ratio, efficiency, motor) -> c.Gearbox:
     refuses the key there), so behind one the gearbox stays the seed's (docs/architecture.md).
     The holding law's scale is bound to the body's inertia once it exists (LossyGearbox.scaled_by)."""
     g = spec["gearbox"]
-    if "back_efficiency" not in g and (spec["traction"] or reason(spec) is None):
+    if "back_efficiency" not in g and (spec["traction"] or reason(spec) is None or switched(spec)):
         return c.Gearbox("gearbox", ratio=ratio, efficiency=efficiency)
     back = {"back_efficiency": g["back_efficiency"]} if "back_efficiency" in g else {}
     return c.LossyGearbox("gearbox", ratio=ratio, efficiency=efficiency, **back,

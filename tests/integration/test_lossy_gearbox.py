@@ -66,7 +66,8 @@ def test_the_seeds_gearbox_settles_faster_than_the_default():
 def seed_flywheel(target) -> dict:
     """The pushed flywheel as a graph file with the seed's Gearbox (eta whichever way)."""
     comps = {"battery": {"type": "Battery"}, "ground": {"type": "Ground"}, "controller": {"type": "MotorController"},
-             "motor": {"type": "DCMotor", **MOTOR, "count": 1}, "gearbox": {"type": "Gearbox", "ratio": G, "efficiency": ETA},
+             "motor": {"type": "DCMotor", **MOTOR, "count": 1},
+             "gearbox": {"type": "Gearbox", "ratio": G, "efficiency": ETA},
              "load": {"type": "Inertia", "inertia": J}, "resist": {"type": "ConstantTorque", "torque": -T}}
     links = [["battery.p", "controller.bus_p"], ["battery.n", "controller.bus_n", "ground.g"],
              ["controller.out_p", "motor.p"], ["controller.out_n", "motor.n"], ["motor.flange", "gearbox.flange_a"],
@@ -154,9 +155,10 @@ def model(name: str, **sections) -> dict:
     (model("arm_neo", target={"angle": "150 deg"}), True), (model("arm_neo", target={"speed": "5 rad/s"}), True),
     (model("case_b_elevator", load={"mass": "154 lb", "force": "-10 lbf"}), True),
     (model("case_b_elevator", load={"mass": "154 lb", "spring_rate": "100 N/m"}), True),
-    (model("case_b_elevator", brownout={}), True),
+    # drives switched mid-run: the seed's until back_efficiency is given (not yet the default there)
+    (model("case_b_elevator", brownout={}), False),
     (model("elevator_kraken", controller={"supply_current_limit": "60 A", "supply_current_lower_limit": "40 A",
-                                          "supply_current_lower_time": "1 s"}), True),
+                                          "supply_current_lower_time": "1 s"}), False),
     # behind [traction] the holding band has no rate to read: the seed's (back_efficiency is refused there)
     (model("case_a_drivetrain", load={"mass": "154 lb", "force": "-10 lbf"}), False),
 ], ids=["case B", "case C", "kraken", "case A", "arm to vertical", "arm past vertical", "arm to a speed",

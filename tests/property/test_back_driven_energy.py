@@ -64,7 +64,8 @@ def seed_flywheel(target, *, motor, count, ratio, eff, inertia, push) -> dict:
     links = [["battery.p", "controller.bus_p"], ["battery.n", "controller.bus_n", "ground.g"],
              ["controller.out_p", "motor.p"], ["controller.out_n", "motor.n"], ["motor.flange", "gearbox.flange_a"],
              ["gearbox.flange_b", "load.flange", "resist.flange"]]
-    return {"name": "seed's", "components": comps, "connections": links, "target": {"variable": "load.w", "value": target}}
+    return {"name": "seed's", "components": comps, "connections": links,
+            "target": {"variable": "load.w", "value": target}}
 
 
 @st.composite
