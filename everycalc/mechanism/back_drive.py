@@ -13,18 +13,13 @@ resistance: no mode switched in time) and a load that only resists (a constant f
 >= 0, gravity on a lift, Coulomb and viscous friction), the net force falls as the speed rises
 and is positive at rest, so the speed rises monotonically towards the loaded speed and never
 reaches it: der(w) > 0 all the way, and the gearbox's input torque,
-tau_in = (J*der(w) + F)/(G*eta), stays positive.  Rotor inertia and traction change neither.
-An arm under gravity whose travel to a position target stays within 90 degrees of horizontal
-either way only resists too: a run that reaches its target never stopped on the way (the drive
-is then never back-driven), and one that stops short is not reached under either law (after
-coming to rest it never gets past that angle again: the motor's work over any motion back and
-forth is negative); from there the laws part, so that run is made again by the LossyGearbox
-(simulate/back_driven.py).
+tau_in = (J*der(w) + F)/(G*eta), stays positive.  Rotor inertia changes nothing.
 
-Otherwise the gearbox can be back-driven: a load that assists (a negative force or torque, a
-spring, an arm past vertical or to a speed target), a [brownout] (brake shorts the motors; coast
-lets a resisting load pull the body back) or a lower supply limit (a drive that weakens with time
-lets the load pull it back).  Those get the LossyGearbox.
+A load that assists (a negative force or torque) back-drives it: the LossyGearbox.  So can an
+arm (past vertical gravity assists; one the drive cannot hold falls back), a spring, a [brownout]
+(brake shorts the motors; coast leaves them their free current's torque, which the body drives)
+and a lower supply limit (a drive that weakens with time lets the load pull the body back); those
+keep the seed's gearbox unless back_efficiency is given: not yet the default there (``kept``).
 
 The decision reads the file's values; ``guards`` keeps it true for the values a study may set
 (an override or a sweep of the force past zero is refused with the fix, not run with the seed's
@@ -32,15 +27,8 @@ law).
 """
 from __future__ import annotations
 
-import math
-
 from .. import components as c
 from ..components.base import Bounds
-
-# 90 degrees, and 1e-12 of it: an angle written in degrees comes to pi/2 give or take its last
-# bit, and past vertical by that much gravity assists by 1e-12 of its torque, which back-drives
-# no motor short of its free speed.
-VERTICAL = math.pi / 2 * (1 + 1e-12)
 
 
 def reason(spec: dict) -> str | None:
@@ -54,46 +42,44 @@ def reason(spec: dict) -> str | None:
         return "the load assists the motion"
     if "spring_rate" in ld or "spring_preload" in ld:
         return "a spring gives back what it stores"
-    arm = _arm_travel(spec)
-    if arm is not None and not (-VERTICAL <= arm[0] and arm[1] <= VERTICAL):
-        return "the arm's travel passes 90 degrees from horizontal, where gravity assists"
+    if spec["arm"] or (spec[""]["kind"] == "rotary" and ld.get("gravity")):
+        return "gravity on an arm assists past vertical, and pulls back an arm the drive cannot hold"
     return None
 
 
-def switched(spec: dict) -> bool:
-    """A [brownout] or a lower supply limit: their gearbox stays the seed's unless back_efficiency
-    is given (not yet the default there: their tests' independent hybrid models are of the seed's
-    law, and a coasting motor's free-current torque alone back-drives it: docs/architecture.md)."""
-    ctl = spec["controller"]
-    return bool(spec["brownout"]) or bool(ctl.get("supply_current_lower_limit") is not None
-                                          and ctl.get("supply_current_lower_time"))
+def kept(spec: dict) -> bool:
+    """Where the gearbox stays the seed's without back_efficiency, back-drivable or not (not yet the
+    default there, docs/architecture.md): behind [traction] (the holding band needs the output's
+    acceleration, which a slipping clamp leaves free), with an arm, a spring, a [brownout] or a
+    lower supply limit (their tests' independent models, swings, springs and brownouts, are of the
+    seed's law, and under the direction-aware one their figures move: a coasting drivetrain's
+    brownouts by 9e-5 s), or with an efficiency of 1 (lossless both ways: the two laws are one,
+    the band at rest [0, 0])."""
+    return _kept_as_written(spec) or spec["gearbox"].get("efficiency", 1.0) == 1.0
 
 
-def _arm_travel(spec: dict) -> tuple[float, float] | None:
-    """(start angle, end angle) of an arm's travel, +-inf to a speed target; None: no arm."""
-    arm = spec["arm"] or (spec["load"] if spec["load"].get("gravity") and spec[""]["kind"] == "rotary" else {})
-    if not arm:
-        return None
-    start = arm.get("start_angle", 0.0)
-    angle = spec["target"].get("angle")
-    return (start, start + angle) if angle is not None else (start, math.inf)
+def _kept_as_written(spec: dict) -> bool:
+    ld, ctl = spec["load"], spec["controller"]
+    arm = spec["arm"] or (ld.get("gravity") and spec[""]["kind"] == "rotary")
+    return bool(spec["traction"] or spec["brownout"] or arm or "spring_rate" in ld or "spring_preload" in ld
+                or (ctl.get("supply_current_lower_limit") is not None and ctl.get("supply_current_lower_time")))
 
 
 def guards(spec: dict, system) -> dict[str, tuple[Bounds, str]]:
-    """parameter -> (the range that keeps a never-back-driven mechanism so, why), where ``reason``
-    let it keep the seed's gearbox; else none."""
-    if type(system.components["gearbox"]) is not c.Gearbox or reason(spec) is not None:
+    """parameter -> (the range that keeps it so, why), where the seed's gearbox stands for the
+    direction-aware one: never back-driven (``reason`` None), or lossless; else none."""
+    if type(system.components["gearbox"]) is not c.Gearbox:
         return {}
-    why = ("back-drives the gearbox, and this mechanism's (its file's load only resisting) has the seed's law, "
-           "which passes power back at 1/eta; give [gearbox] back_efficiency (the efficiency, for the default) "
-           "so that it knows which way power flows")
-    out = {"resist.force" if spec[""]["kind"] == "linear" else "resist.torque":
-           (Bounds(0, 1e6), f"a load that assists the motion {why}")}
-    travel = _arm_travel(spec)
-    if travel is not None:
-        out["arm.start_angle"] = (Bounds(-VERTICAL, VERTICAL - (travel[1] - travel[0])),
-                                  f"an arm whose travel passes 90 degrees from horizontal {why}")
-    return out
+    fix = "give [gearbox] back_efficiency (the efficiency, for the default) so that it knows which way power flows"
+    if reason(spec) is None:
+        return {"resist.force" if spec[""]["kind"] == "linear" else "resist.torque": (Bounds(0, 1e6), (
+            f"a load that assists the motion back-drives the gearbox, and this mechanism's (its file's load only "
+            f"resisting) has the seed's law, which passes power back at 1/eta; {fix}"))}
+    if not _kept_as_written(spec):   # kept only for being lossless: it stays so
+        return {"gearbox.efficiency": (Bounds(1, 1), (
+            f"a gearbox that loses power can be back-driven here, and this mechanism's (its file's lossless) has "
+            f"the seed's law, which passes power back at 1/eta; {fix}"))}
+    return {}
 
 
 def gearbox(spec: dict, ratio, efficiency, motor) -> c.Gearbox:
@@ -103,7 +89,7 @@ def gearbox(spec: dict, ratio, efficiency, motor) -> c.Gearbox:
     refuses the key there), so behind one the gearbox stays the seed's (docs/architecture.md).
     The holding law's scale is bound to the body's inertia once it exists (LossyGearbox.scaled_by)."""
     g = spec["gearbox"]
-    if "back_efficiency" not in g and (spec["traction"] or reason(spec) is None or switched(spec)):
+    if "back_efficiency" not in g and (reason(spec) is None or kept(spec)):
         return c.Gearbox("gearbox", ratio=ratio, efficiency=efficiency)
     back = {"back_efficiency": g["back_efficiency"]} if "back_efficiency" in g else {}
     return c.LossyGearbox("gearbox", ratio=ratio, efficiency=efficiency, **back,

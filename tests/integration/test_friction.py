@@ -120,10 +120,13 @@ def test_ks_of_a_rotary_load():
 
 def test_friction_on_a_load_with_a_rotor_inertia():
     # The rotor lumps into the load through the gearbox (J + G^2*eta*J_r), the friction on the load.
+    # The target, 80 rad/s, comes before the power turns round (at 93 rad/s, where the rotors'
+    # inertial torque meets the motors': test_lossy_gearbox.py has the phase past it), so the
+    # gearbox passes eta all the way, whichever law it has.
     j_r, g, eta, j, push, level = 1e-4, 10.0, 0.9, 0.01, 1.5, 0.1
     spec = {"name": "flywheel", "kind": "rotary", "motor": dict(MOTOR, count=1, rotor_inertia=j_r),
             "gearbox": {"ratio": g, "efficiency": eta},
-            "load": {"inertia": j, "torque": -push, "coulomb_friction": level}, "target": {"speed": 150.0}}
+            "load": {"inertia": j, "torque": -push, "coulomb_friction": level}, "target": {"speed": 80.0}}
     a, b = g * eta * 0.43 + push - level, g * g * eta * 0.43 / MOTOR["free_speed"]
-    t_star = -(j + g * g * eta * j_r) / b * math.log(1 - 150.0 * b / a)
+    t_star = -(j + g * g * eta * j_r) / b * math.log(1 - 80.0 * b / a)
     assert times(spec) == pytest.approx([t_star] * 2, rel=1e-8)

@@ -150,19 +150,22 @@ def model(name: str, **sections) -> dict:
 @pytest.mark.parametrize("data, lossy", [
     # loads that only resist: the seed's gearbox, which is the same law there
     (model("case_b_elevator"), False), (model("case_c_sprint"), False), (model("elevator_kraken"), False),
-    (model("case_a_drivetrain"), False), (model("arm_neo"), False),   # the arm ends at vertical
-    # loads that can give the gearbox power, and drives that weaken mid-run
-    (model("arm_neo", target={"angle": "150 deg"}), True), (model("arm_neo", target={"speed": "5 rad/s"}), True),
+    (model("case_a_drivetrain"), False),
+    # a load that assists: the lossy gearbox
     (model("case_b_elevator", load={"mass": "154 lb", "force": "-10 lbf"}), True),
-    (model("case_b_elevator", load={"mass": "154 lb", "spring_rate": "100 N/m"}), True),
-    # drives switched mid-run: the seed's until back_efficiency is given (not yet the default there)
-    (model("case_b_elevator", brownout={}), False),
-    (model("elevator_kraken", controller={"supply_current_limit": "60 A", "supply_current_lower_limit": "40 A",
-                                          "supply_current_lower_time": "1 s"}), False),
-    # behind [traction] the holding band has no rate to read: the seed's (back_efficiency is refused there)
-    (model("case_a_drivetrain", load={"mass": "154 lb", "force": "-10 lbf"}), False),
-], ids=["case B", "case C", "kraken", "case A", "arm to vertical", "arm past vertical", "arm to a speed",
-        "assisting force", "spring", "brownout", "lower supply limit", "traction"])
+    (model("elevator_kraken", load={"mass": "25 lb", "force": "-100 N"}), True),
+    # back-drivable, but the seed's until back_efficiency is given (not yet the default there)
+    (model("arm_neo"), False), (model("arm_neo", target={"angle": "150 deg"}), False),
+    (model("case_b_elevator", load={"mass": "154 lb", "spring_rate": "100 N/m"}), False),
+    (model("case_b_elevator", load={"mass": "154 lb", "force": "-10 lbf"}, brownout={}), False),
+    (model("elevator_kraken", load={"mass": "25 lb", "force": "-100 N"},
+           controller={"supply_current_limit": "60 A", "supply_current_lower_limit": "40 A",
+                       "supply_current_lower_time": "1 s"}), False),
+    (model("case_a_drivetrain", load={"mass": "154 lb", "force": "-10 lbf"}), False),   # [traction]
+    # lossless both ways: the two laws are one
+    (model("case_b_elevator", load={"mass": "154 lb", "force": "-10 lbf"}, gearbox={"ratio": 100}), False),
+], ids=["case B", "case C", "kraken", "case A", "assisting force", "assisting force, limited", "arm", "arm past vertical",
+        "spring", "brownout", "lower supply limit", "traction", "lossless"])
 def test_a_template_gets_the_lossy_gearbox_where_it_can_be_back_driven(data, lossy):
     mech = everycalc.Mechanism.from_dict(data)
     assert isinstance(mech.system.components["gearbox"], everycalc.components.LossyGearbox) == lossy
@@ -173,24 +176,7 @@ def test_a_study_value_that_would_back_drive_the_seeds_gearbox_is_refused_in_one
     from tests.integration.test_cli import assert_one_line_error, run
     assert_one_line_error(run("sweep", "models/case_b_elevator.toml", "--vary", "load.force=-100 N:100 N:3"),
                           "load.force = -100 N", "back_efficiency")
-    arm = everycalc.Mechanism.from_dict(model("arm_neo"))
-    with pytest.raises(everycalc.errors.EveryCalcError, match="arm.start_angle .*passes 90 degrees.*back_efficiency"):
-        arm.dae.parameters(**{"arm.start_angle": 0.0})   # a 120 degree travel from horizontal: past vertical
-    assert arm.dae.parameters(**{"arm.start_angle": -math.pi / 2}) is not None   # from straight down: to horizontal
-
-
-def test_an_arm_kept_on_the_seeds_gearbox_that_stops_short_is_run_by_the_lossy_one():
-    # 30 kg at 0.4 m is more than the drive holds at horizontal (104 N*m through 0.9 at 40 A):
-    # the arm comes to rest short of vertical.  There the seed's gearbox would let it fall back and
-    # settle lower; the run is made by the LossyGearbox, which holds it where it stopped.
-    weak = model("arm_neo", arm={"mass": "30 kg", "cg_distance": "0.4 m", "start_angle": "-30 deg"})
-    given = model("arm_neo", arm=weak["arm"], gearbox={"ratio": 60, "efficiency": 0.9, "back_efficiency": 0.9})
-    mech, lossy = everycalc.Mechanism.from_dict(weak), everycalc.Mechanism.from_dict(given)
-    assert type(mech.system.components["gearbox"]) is everycalc.components.Gearbox
-    kept, by_lossy = everycalc.solve(mech).transient, everycalc.solve(lossy).transient
-    assert not kept.reached and kept.reason == by_lossy.reason and "comes to rest at 10.84 deg" in kept.reason
-    assert kept.final_speed == by_lossy.final_speed
-    # a sweep's point that stops short is a single solve's, so the same
-    from everycalc.studies.sweep import Axis, sweep
-    swept = sweep(mech, [Axis("arm.mass", np.array([5.0, 30.0]))], jobs=1)
-    assert list(swept.reached) == [True, False] and swept.reasons[1] == by_lossy.reason
+    lossless = everycalc.Mechanism.from_dict(model("case_b_elevator", load={"mass": "154 lb", "force": "-10 lbf"},
+                                                   gearbox={"ratio": 100}))
+    with pytest.raises(everycalc.errors.EveryCalcError, match="gearbox.efficiency = 0.8 .*back_efficiency"):
+        lossless.dae.parameters(**{"gearbox.efficiency": 0.8})

@@ -230,7 +230,8 @@ def with_overrides(draw):
     overrides = {}
     for name in names:
         param, scale = dae.resolve(name)
-        b = dae.p_checks[param].bounds.scaled(1 / scale)
+        # within the parameter's range, or the narrower one a guard holds this mechanism to (back_drive.py)
+        b = dae.guards.get(param, (dae.p_checks[param].bounds,))[0].scaled(1 / scale)
         if b.whole:
             overrides[name] = draw(st.integers(int(b.lo), int(min(b.hi, 8))))
         else:
