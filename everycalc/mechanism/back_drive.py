@@ -55,7 +55,11 @@ def kept(spec: dict) -> bool:
     seed's law, and under the direction-aware one their figures move: a coasting drivetrain's
     brownouts by 9e-5 s), or with an efficiency of 1 (lossless both ways: the two laws are one,
     the band at rest [0, 0])."""
-    return _kept_as_written(spec) or spec["gearbox"].get("efficiency", 1.0) == 1.0
+    return _kept_as_written(spec) or _lossless(spec)
+
+
+def _lossless(spec: dict) -> bool:
+    return spec["gearbox"].get("efficiency", 1.0) == 1.0
 
 
 def _kept_as_written(spec: dict) -> bool:
@@ -68,14 +72,14 @@ def _kept_as_written(spec: dict) -> bool:
 def guards(spec: dict, system) -> dict[str, tuple[Bounds, str]]:
     """parameter -> (the range that keeps it so, why), where the seed's gearbox stands for the
     direction-aware one: never back-driven (``reason`` None), or lossless; else none."""
-    if type(system.components["gearbox"]) is not c.Gearbox:
-        return {}
+    if type(system.components["gearbox"]) is not c.Gearbox or _kept_as_written(spec):
+        return {}   # the lossy one, or the seed's whatever the values (an arm, traction, ...)
     fix = "give [gearbox] back_efficiency (the efficiency, for the default) so that it knows which way power flows"
     if reason(spec) is None:
         return {"resist.force" if spec[""]["kind"] == "linear" else "resist.torque": (Bounds(0, 1e6), (
             f"a load that assists the motion back-drives the gearbox, and this mechanism's (its file's load only "
             f"resisting) has the seed's law, which passes power back at 1/eta; {fix}"))}
-    if not _kept_as_written(spec):   # kept only for being lossless: it stays so
+    if _lossless(spec):   # a load that assists, the seed's kept only for being lossless: it stays so
         return {"gearbox.efficiency": (Bounds(1, 1), (
             f"a gearbox that loses power can be back-driven here, and this mechanism's (its file's lossless) has "
             f"the seed's law, which passes power back at 1/eta; {fix}"))}
