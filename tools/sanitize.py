@@ -28,9 +28,11 @@ The libraries are built into a cache of their own (empty unless ``--cache`` name
 are part of the cache key anyway), and each process runs with the sanitizers' runtime preloaded,
 as a sanitized shared library loaded into an unsanitized interpreter needs.  CasADi opens its
 plugins with RTLD_DEEPBIND, which AddressSanitizer refuses (google/sanitizers#611), so a
-four-line shim preloaded before it drops that flag from dlopen.  Reports go to files
-(``log_path``) as well as stderr, since the engine silences file descriptor 2 around some C
-calls.  Leak detection is off: CPython's own allocations at exit are not ours.  A sanitized
+four-line shim preloaded before it drops that flag from dlopen.  AddressSanitizer's reports
+go to a file an item (``log_path``), UBSan's to the item's stderr; both are read, and an item
+whose process a sanitizer ended is not clean even without its report (nothing here silences
+file descriptor 2, as the command line does).  Leak detection is off: CPython's own
+allocations at exit are not ours.  A sanitized
 build is slow (a hybrid unit takes minutes on a loaded machine), so the engine's compile limit
 (machine_time.COMPILER_SECONDS) is raised to COMPILE_SECONDS in these processes only.
 
@@ -143,7 +145,7 @@ def _loop(name: str, overrides: dict) -> int:
     sens = everycalc.sensitivities(mech, **overrides)
     engine = "compiled loop" if sim.compiled_last else "IDAS (the loop declined)"
     return _line(result.reached and sens.time_to_target is not None,
-                 f"{name} {overrides or ''}: {engine}, time {result.time_to_target}, "
+                 f"{name}{' ' + str(overrides) if overrides else ''}: {engine}, time {result.time_to_target}, "
                  f"{len(sens.d_time_to_target or {})} sensitivities")
 
 
@@ -197,7 +199,7 @@ def _hybrid(name: str) -> int:
         kinds = sorted({sim.mech.automata[s.automaton].name for s in result.switches})
         ok = sim.compiled_last and bool(result.switches) and (
             result.reached if end == "reached" else end in (result.reason or ""))
-        failures += _line(ok, f"{name} {label}: {'compiled hybrid loop' if sim.compiled_last else 'IDAS'}, "
+        failures += _line(ok, f"{name}{' ' + label if label else ''}: {'compiled hybrid loop' if sim.compiled_last else 'IDAS'}, "
                               f"time {result.time_to_target}, {len(result.switches)} switches ({', '.join(kinds)})")
     return failures
 
