@@ -37,7 +37,9 @@ build is slow (a hybrid unit takes minutes on a loaded machine), so the engine's
 (machine_time.COMPILER_SECONDS) is raised to COMPILE_SECONDS in these processes only.
 
 Run:  python tools/sanitize.py [--jobs N] [--cache DIR] [--only WORD ...] [--list]
-      (needs gcc with libasan and libubsan; 20-60 minutes)
+      (needs gcc with libasan and libubsan.  Slow: on a loaded 2-core machine the 46 items took
+      110 minutes between them, 35 in three streams; a sanitized unit with automata builds in
+      3-14 minutes, an FMU's in 0.5-6, and a library built once serves every later item)
 Exit status 0 when clean, 1 when a sanitizer or a check failed, 2 when it cannot run here.
 """
 from __future__ import annotations
