@@ -37,9 +37,10 @@ build is slow (a hybrid unit takes minutes on a loaded machine), so the engine's
 (machine_time.COMPILER_SECONDS) is raised to COMPILE_SECONDS in these processes only.
 
 Run:  python tools/sanitize.py [--jobs N] [--cache DIR] [--only WORD ...] [--list]
-      (needs gcc with libasan and libubsan.  Slow: on a loaded 2-core machine the 46 items took
-      110 minutes between them, 35 in three streams; a sanitized unit with automata builds in
-      3-14 minutes, an FMU's in 0.5-6, and a library built once serves every later item)
+      (needs gcc with libasan and libubsan.  Slow: on a loaded 2-core machine, from an empty
+      cache, the 46 items took 59 minutes between them and 31 with --jobs 2 (110 and 35 under
+      heavier load); an item that builds a sanitized unit with automata takes 2-14 minutes, and
+      a library built once serves every later item)
 Exit status 0 when clean, 1 when a sanitizer or a check failed, 2 when it cannot run here.
 """
 from __future__ import annotations
