@@ -166,6 +166,93 @@ static int onto_target(Ctx *c, const casadi_real *x, const casadi_real *z_acc, d
     return !(fabs(s_hi) <= 1e-13 * fabs(target));
 }
 
+/* One run of the loop between its steps (solve below; sweep.c steps two at once): its arrays
+ * (EC_RUN declares them in the caller's frame), where it is and what it keeps. */
+#define EC_RUNNING (-1)   /* run_begin, run_ready and run_after: the run goes on */
+typedef struct {
+    Ctx *c;
+    casadi_real *x, *k, *xn, *err, *z_acc, *top;   /* the state, the stages' rates, ...; c->z, c->y beside */
+    double t, h, h0, target, rtol, t_max;
+    int i_target, i_speed, max_steps, steps, *n;
+    double *ts, *xs, *zs, *ys;
+    long cap[4];
+} Run;
+
+/* The arrays of a run of the model m with the context c (EC_WORK's), in the caller's frame. */
+#define EC_RUN(r, ctx, model)                                                                      \
+    casadi_real r##x_[(model)->nx], r##z_[(model)->nz + 1], r##k_[DP_STAGES * (model)->nx],         \
+        r##xn_[(model)->nx], r##err_[(model)->nx], r##za_[(model)->nz + 1], r##y_[(model)->ny],      \
+        r##top_[(model)->nx];                                                                      \
+    (ctx)->z = r##z_; (ctx)->y = r##y_;                                                            \
+    Run r = {ctx, r##x_, r##k_, r##xn_, r##err_, r##za_, r##top_}
+
+/* The run r from (x0, z0) at t = 0 (solve's arguments): EC_RUNNING, or why it cannot start. */
+EC_INLINE int run_begin(Run *r, const double *x0, const double *z0, const double *floor, int i_target,
+                        int i_speed, double target, double rtol, double h0, double t_max, int max_steps,
+                        double *ts, double *xs, double *zs, double *ys, const long *cap, int *n) {
+    Ctx *c = r->c;
+    const int N = c->m->nx;
+    r->t = 0; r->h = h0; r->h0 = h0; r->target = target; r->rtol = rtol; r->t_max = t_max;
+    r->i_target = i_target; r->i_speed = i_speed; r->max_steps = max_steps; r->steps = 0; r->n = n;
+    r->ts = ts; r->xs = xs; r->zs = zs; r->ys = ys;
+    for (int i = 0; i < 4; ++i) r->cap[i] = cap[i];
+    *n = 0;
+    copy(r->x, x0, N);
+    for (int i = 0; i < N; ++i) r->top[i] = EC_MAX(fabs(x0[i]), floor[i]);
+    copy(c->z, z0, c->m->nz);
+    if (rates(c, r->x, c->z, r->k, c->y)) return EC_NO_START;
+    if (keep(c->m, n, r->t, r->x, c->z, c->y, ts, xs, zs, ys, r->cap)) return EC_BUFFER_FULL;
+    return EC_RUNNING;
+}
+
+/* Before the run's next step: EC_RUNNING (z kept for a retry), or why it ends. */
+EC_INLINE int run_ready(Run *r) {
+    if (r->steps >= r->max_steps) return EC_MAX_STEPS;
+    if (!(r->h > 1e-14 * EC_MAX(r->t, r->h0))) return EC_STEP_VANISHED;
+    copy(r->z_acc, r->c->z, r->c->m->nz);
+    return EC_RUNNING;
+}
+
+/* After the step dp_step took (`failed` its value): the step accepted, retried shorter or
+ * landed on the target; EC_RUNNING, or the run's code. */
+EC_INLINE int run_after(Run *r, int failed) {
+    Ctx *c = r->c;
+    const EcModel *m = c->m;
+    const int N = m->nx, NZ = m->nz;
+    casadi_real *x = r->x, *xn = r->xn, *err = r->err, *top = r->top, *z = c->z;
+    ++r->steps;
+    if (failed) {
+        copy(z, r->z_acc, NZ);
+        r->h *= DP_FAILED_SHRINK;
+        return EC_RUNNING;
+    }
+    const double rtol = r->rtol, abstol_fraction = m->settings.abstol_fraction;
+    double e = 0;
+    for (int i = 0; i < N; ++i)
+        e = EC_MAX(e, fabs(err[i]) / (rtol * (abstol_fraction * EC_MAX(top[i], fabs(xn[i]))
+                                              + EC_MAX(fabs(x[i]), fabs(xn[i])))));
+    if (!(e <= 1)) {
+        copy(z, r->z_acc, NZ);
+        r->h *= dp_factor(e);
+        return EC_RUNNING;
+    }
+    if (xn[r->i_target] >= r->target) {
+        double hx;
+        if (onto_target(c, x, r->z_acc, r->h, r->k, xn, err, r->i_target, r->target, &hx)) return EC_STEP_VANISHED;
+        if (keep(m, r->n, r->t + hx, xn, z, c->y, r->ts, r->xs, r->zs, r->ys, r->cap)) return EC_BUFFER_FULL;
+        return EC_REACHED;
+    }
+    r->t += r->h;
+    copy(x, xn, N);
+    copy(r->k, r->k + (DP_STAGES - 1) * N, N);
+    if (x[r->i_speed] < top[r->i_speed] * (1 - 1e-9)) return EC_SPEED_FELL;
+    for (int i = 0; i < N; ++i) top[i] = EC_MAX(top[i], fabs(x[i]));
+    if (keep(m, r->n, r->t, x, z, c->y, r->ts, r->xs, r->zs, r->ys, r->cap)) return EC_BUFFER_FULL;
+    if (r->t > r->t_max) return EC_PAST_T_MAX;
+    r->h *= dp_factor(e);
+    return EC_RUNNING;
+}
+
 /* From (x0, z0) at t = 0 until the state i_target reaches target (from below):
  * samples at the start, after every accepted step, and at the target (ts, and
  * xs, zs, ys one sample after another; cap_t, cap_x, cap_z, cap_y the numbers each
@@ -184,53 +271,16 @@ EC_INLINE int solve(const EcModel *m, const double *p, const double *x0, const d
                     int i_target, int i_speed, double target, double rtol, double h0, double t_max, int max_steps,
                     double *ts, double *xs, double *zs, double *ys, long cap_t, long cap_x, long cap_z, long cap_y,
                     int *n) {
-    const int N = m->nx, NZ = m->nz;
     const long cap[4] = {cap_t, cap_x, cap_z, cap_y};
     *n = 0;
-    if (!(i_target >= 0 && i_target < N && i_speed >= 0 && i_speed < N)) return EC_BAD_CALL;
+    if (!(i_target >= 0 && i_target < m->nx && i_speed >= 0 && i_speed < m->nx)) return EC_BAD_CALL;
     EC_WORK(c, m, p);
-    casadi_real x[N], z[NZ + 1], k[DP_STAGES * N], xn[N], err[N], z_acc[NZ + 1], y[m->ny], top[N];
-    double t = 0, h = h0;
-    const double abstol_fraction = m->settings.abstol_fraction;
-    c.z = z; c.y = y;
-    copy(x, x0, N);
-    for (int i = 0; i < N; ++i) top[i] = EC_MAX(fabs(x0[i]), floor[i]);
-    copy(z, z0, NZ);
-    if (rates(&c, x, z, k, y)) return EC_NO_START;
-    if (keep(m, n, t, x, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
-    for (int steps = 0; steps < max_steps; ++steps) {
-        if (!(h > 1e-14 * EC_MAX(t, h0))) return EC_STEP_VANISHED;
-        copy(z_acc, z, NZ);
-        if (dp_step(N, stage_rates, &c, x, h, k, xn, err)) {
-            copy(z, z_acc, NZ);
-            h *= DP_FAILED_SHRINK;
-            continue;
-        }
-        double e = 0;
-        for (int i = 0; i < N; ++i)
-            e = EC_MAX(e, fabs(err[i]) / (rtol * (abstol_fraction * EC_MAX(top[i], fabs(xn[i]))
-                                                  + EC_MAX(fabs(x[i]), fabs(xn[i])))));
-        if (!(e <= 1)) {
-            copy(z, z_acc, NZ);
-            h *= dp_factor(e);
-            continue;
-        }
-        if (xn[i_target] >= target) {
-            double hx;
-            if (onto_target(&c, x, z_acc, h, k, xn, err, i_target, target, &hx)) return EC_STEP_VANISHED;
-            if (keep(m, n, t + hx, xn, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
-            return EC_REACHED;
-        }
-        t += h;
-        copy(x, xn, N);
-        copy(k, k + (DP_STAGES - 1) * N, N);
-        if (x[i_speed] < top[i_speed] * (1 - 1e-9)) return EC_SPEED_FELL;
-        for (int i = 0; i < N; ++i) top[i] = EC_MAX(top[i], fabs(x[i]));
-        if (keep(m, n, t, x, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
-        if (t > t_max) return EC_PAST_T_MAX;
-        h *= dp_factor(e);
-    }
-    return EC_MAX_STEPS;
+    EC_RUN(r, &c, m);
+    int code = run_begin(&r, x0, z0, floor, i_target, i_speed, target, rtol, h0, t_max, max_steps, ts, xs, zs, ys,
+                         cap, n);
+    while (code == EC_RUNNING && (code = run_ready(&r)) == EC_RUNNING)
+        code = run_after(&r, dp_step(m->nx, stage_rates, &c, r.x, r.h, r.k, r.xn, r.err));
+    return code;
 }
 
 /* ec_solve (loop.h) for the model MODEL (a constant expression in the including unit): the
