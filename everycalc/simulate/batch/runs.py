@@ -85,6 +85,8 @@ class BatchRuns:
         lib.ec_sweep_run.argtypes = ([ctypes.POINTER(_Settings), _REAL, ctypes.c_int, _REAL, ctypes.c_long,
                                       ctypes.POINTER(ctypes.c_int), ctypes.c_long] + [_REAL] * 4 + [ctypes.c_long] * 4)
         self._sweep = lib.ec_sweep_run
+        # sweep.c runs two points side by side, each lane in its half of these: a run's samples each
+        self._buffers = loop._buffers(self.runs.nx, self.runs.nz, self.runs.ny, runs=2)
         self._x_rest = np.ascontiguousarray(ev.state(), dtype=float)
         self._continuation = np.ascontiguousarray(ev.continuations[0], dtype=float)
         self._guess = np.ascontiguousarray(ev.guess, dtype=float)   # nz x n_p, by rows, as sweep.c reads it
@@ -107,7 +109,7 @@ class BatchRuns:
         out, vouched = np.empty((n, len(FIGURES))), np.zeros(n, dtype=np.intc)
         code = self._sweep(ctypes.byref(self.settings), cols.ctypes.data_as(_REAL), n, out.ctypes.data_as(_REAL),
                            out.size, vouched.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), vouched.size,
-                           *self.runs._buffers[1])
+                           *self._buffers[1])
         if code:
             raise RuntimeError(f"the compiled sweep refused its call (code {code})")   # a bug here, not the user's
         return Batch(vouched.astype(bool), *(out[:, k].copy() for k in range(len(FIGURES))))

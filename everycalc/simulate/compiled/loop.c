@@ -184,7 +184,7 @@ typedef struct {
         r##xn_[(model)->nx], r##err_[(model)->nx], r##za_[(model)->nz + 1], r##y_[(model)->ny],      \
         r##top_[(model)->nx];                                                                      \
     (ctx)->z = r##z_; (ctx)->y = r##y_;                                                            \
-    Run r = {ctx, r##x_, r##k_, r##xn_, r##err_, r##za_, r##top_}
+    Run r = {.c = ctx, .x = r##x_, .k = r##k_, .xn = r##xn_, .err = r##err_, .z_acc = r##za_, .top = r##top_}
 
 /* The run r from (x0, z0) at t = 0 (solve's arguments): EC_RUNNING, or why it cannot start. */
 EC_INLINE int run_begin(Run *r, const double *x0, const double *z0, const double *floor, int i_target,

@@ -88,10 +88,11 @@ def _generic_sources(hybrid: bool = False) -> dict[str, str]:
         name: (fmu / name).read_text() for name in ("dopri5.h",) + (("automata.h",) if hybrid else ())}
 
 
-def _buffers(nx: int, nz: int, ny: int):
-    """The arrays one run's samples go to (t, x, z, y: MAX_STEPS + 2 samples, as ec_solve
-    keeps at most), and ec_solve's arguments for them: their pointers, then their capacities."""
-    cap = MAX_STEPS + 2
+def _buffers(nx: int, nz: int, ny: int, runs: int = 1):
+    """The arrays the samples of ``runs`` runs go to (t, x, z, y: MAX_STEPS + 2 samples a run,
+    as ec_solve keeps at most; a sweep's two lanes share them by halves), and ec_solve's
+    arguments for them: their pointers, then their capacities."""
+    cap = runs * (MAX_STEPS + 2)
     arrays = (np.empty(cap), np.empty((cap, nx)), np.empty((cap, max(nz, 1))), np.empty((cap, ny)))
     return arrays, [a.ctypes.data_as(_REAL) for a in arrays] + [ctypes.c_long(a.size) for a in arrays]
 

@@ -123,37 +123,102 @@ EC_INLINE int z_at_rest(Ctx *c, const EcSweepSettings *s, const double *p, casad
     return 0;
 }
 
-/* One column: its figures into out (EC_SWEEP_FIGURES of them), 1 if the single solve would
- * take them as they are, 0 if it must solve the point itself. */
-EC_INLINE int one_point(const EcModel *m, const EcStart *st, const EcSweepSettings *s, const double *p, double *out,
-                     double *ts, double *xs, double *zs, double *ys, const long *cap) {
+/* -- Two points at a time ----------------------------------------------------------------------
+ * A stage of the run is a chain of dependent divisions (Newton's steps on z, then dx/dt): on
+ * Case B it waits on the divider's latency, ~75 ns, most of a point's time, with the divider
+ * idle between.  So the sweep runs two points side by side, a lane each, and steps both runs
+ * together: stage s of the one and then of the other, whose independent chain fills the gaps
+ * (1.5-1.9x a stage).  Each run keeps its own step length, Newton steps, acceptance and
+ * samples, and each point's numbers are those of its run alone: the same operations on the
+ * same values as loop.c's solve, only interleaved with another's. */
+
+#define EC_DECLINED (-2)   /* point_start: the single solve must solve the point itself */
+
+/* A lane: the point it runs (column j, -1 none) and its run, with what its end needs. */
+typedef struct {
+    Ctx c;
+    Run r;
+    int j, code, n;           /* code: EC_RUNNING, else the run's or EC_DECLINED */
+    casadi_real *z, *rest;    /* z at rest; the figures at rest (EcStart rest) */
+    casadi_real *floor;
+    double *ts, *xs, *zs, *ys;
+    long cap[4];
+} Lane;
+
+/* dopri5.h's dp_step for the runs of lanes l with live[l] (failed[l] its value for lane l):
+ * each stage's state by dp_step's expressions, then the stage's rates of one run after the
+ * other.  A run whose stage fails stops there, as dp_step returns. */
+EC_INLINE void dp_step_lanes(int n, Lane *lane, const int *live, int *failed) {
+    const double (*a)[DP_STAGES - 1] = DP_A, *e = DP_E;
+    for (int l = 0; l < 2; ++l) failed[l] = !live[l];
+    for (int s = 1; s < DP_STAGES; ++s) {
+        for (int l = 0; l < 2; ++l) {
+            if (failed[l]) continue;
+            const Run *r = &lane[l].r;
+            const double *x = r->x, h = r->h, *k1 = r->k, *k2 = k1 + n, *k3 = k1 + 2 * n, *k4 = k1 + 3 * n,
+                         *k5 = k1 + 4 * n, *k6 = k1 + 5 * n;
+            double *xn = r->xn;
+            int i;
+            switch (s) {   /* dp_step's lines, one a stage */
+            case 1: for (i = 0; i < n; i++) xn[i] = x[i] + h * (a[1][0] * k1[i]); break;
+            case 2: for (i = 0; i < n; i++) xn[i] = x[i] + h * (a[2][0] * k1[i] + a[2][1] * k2[i]); break;
+            case 3:
+                for (i = 0; i < n; i++) xn[i] = x[i] + h * (a[3][0] * k1[i] + a[3][1] * k2[i] + a[3][2] * k3[i]);
+                break;
+            case 4:
+                for (i = 0; i < n; i++)
+                    xn[i] = x[i] + h * (a[4][0] * k1[i] + a[4][1] * k2[i] + a[4][2] * k3[i] + a[4][3] * k4[i]);
+                break;
+            case 5:
+                for (i = 0; i < n; i++)
+                    xn[i] = x[i] + h * (a[5][0] * k1[i] + a[5][1] * k2[i] + a[5][2] * k3[i] + a[5][3] * k4[i]
+                                        + a[5][4] * k5[i]);
+                break;
+            default:  /* a[6][1] is 0 */
+                for (i = 0; i < n; i++)
+                    xn[i] = x[i] + h * (a[6][0] * k1[i] + a[6][2] * k3[i] + a[6][3] * k4[i] + a[6][4] * k5[i]
+                                        + a[6][5] * k6[i]);
+            }
+        }
+        for (int l = 0; l < 2; ++l)
+            if (!failed[l]) failed[l] = stage_rates(&lane[l].c, s, lane[l].r.xn, lane[l].r.k + s * n);
+    }
+    for (int l = 0; l < 2; ++l) {
+        if (failed[l]) continue;
+        const Run *r = &lane[l].r;
+        const double h = r->h, *k1 = r->k, *k3 = k1 + 2 * n, *k4 = k1 + 3 * n, *k5 = k1 + 4 * n, *k6 = k1 + 5 * n,
+                     *k7 = k1 + 6 * n;
+        for (int i = 0; i < n; i++)  /* e[1] is 0 */
+            r->err[i] = h * (e[0] * k1[i] + e[2] * k3[i] + e[3] * k4[i] + e[4] * k5[i] + e[5] * k6[i] + e[6] * k7[i]);
+    }
+}
+
+/* The column p's start in lane L: z at rest, the tests before the run, the scales, the run
+ * begun (run_begin's code: EC_RUNNING, or why it ended at once), or EC_DECLINED. */
+EC_INLINE int point_start(Lane *L, const EcStart *st, const EcSweepSettings *s, const double *p) {
+    Ctx *c = &L->c;
+    const EcModel *m = c->m;
     const int NX = m->nx, NZ = m->nz, NY = m->ny;
-    casadi_int sz[4];
-    sweep_work_sizes(m, st, sz);
-    const casadi_real *arg[sz[0]];
-    casadi_real *res[sz[1]];
-    casadi_int iw[sz[2]];
-    casadi_real w[sz[3]], scratch[3 * (NZ + 1)];
-    Ctx c = {m, p, arg, res, iw, w, 0, 0, scratch, scratch + NZ + 1, scratch + 2 * (NZ + 1)};
-    casadi_real z[NZ + 1], rest[st->n_rest], x_half[NX], z_half[NZ + 1], y_half[NY], floor[NX];
-    if (z_at_rest(&c, s, p, z)) return 0;
-    if (call1(&c, st->rest, s->x_rest, z, p, rest)) return 0;
-    const casadi_real *at_rest = rest, *rates = rest + NY, *resolution = rest + 2 * NY + 1;
+    casadi_real *z = L->z, *rest = L->rest, *floor = L->floor, x_half[NX], z_half[NZ + 1], y_half[NY];
+    c->p = p;
+    if (z_at_rest(c, s, p, z)) return EC_DECLINED;
+    if (call1(c, st->rest, s->x_rest, z, p, rest)) return EC_DECLINED;
+    const casadi_real *at_rest = rest, *resolution = rest + 2 * NY + 1;
     const double free = rest[2 * NY], accel0 = at_rest[0], rounding = rest[2 * NY + 1 + NZ];
     const double bus0 = at_rest[m->figure_row[EC_BUS_FIGURE]], emf = p[s->i_emf];
     for (int i = 0; i < st->n_rest; ++i)
-        if (!isfinite(rest[i])) return 0;
-    if (!(accel0 > 0)) return 0;                            /* cannot start: the single solve's reason */
-    if (s->i_limit >= 0 && bus0 < 0.5 * emf) return 0;      /* maybe a brownout at rest: its note */
-    for (int i = 0; i < NZ; ++i)                            /* z blurred by rounding: a note or a reason */
-        if (fabs(z[i]) > 0 && resolution[i] / fabs(z[i]) > s->blurred) return 0;
-    if (accel0 < s->hair * rounding) return 0;              /* a hair's margin at rest: a note */
+        if (!isfinite(rest[i])) return EC_DECLINED;
+    if (!(accel0 > 0)) return EC_DECLINED;                            /* cannot start: the single solve's reason */
+    if (s->i_limit >= 0 && bus0 < 0.5 * emf) return EC_DECLINED;      /* maybe a brownout at rest: its note */
+    for (int i = 0; i < NZ; ++i)                                      /* z blurred by rounding: a note or a reason */
+        if (fabs(z[i]) > 0 && resolution[i] / fabs(z[i]) > s->blurred) return EC_DECLINED;
+    if (accel0 < s->hair * rounding) return EC_DECLINED;              /* a hair's margin at rest: a note */
     /* the acceleration at half the free speed, z from z at rest (the lenient solve: its last iterate) */
     copy(x_half, s->x_rest, NX);
     x_half[s->i_speed] += 0.5 * free;
     copy(z_half, z, NZ);
-    newton(&c, x_half, z_half, s->start_rounds);
-    if (call1(&c, m->outputs, x_half, z_half, p, y_half)) return 0;
+    newton(c, x_half, z_half, s->start_rounds);
+    if (call1(c, m->outputs, x_half, z_half, p, y_half)) return EC_DECLINED;
     const double accel_half = y_half[0];
     /* start.first_horizon and Simulator.scales */
     double slope = (accel0 - accel_half) / (0.5 * free);
@@ -163,18 +228,29 @@ EC_INLINE int one_point(const EcModel *m, const EcStart *st, const EcSweepSettin
         horizon = 1.1 * (s->target / v_run + tau);
     else
         horizon = s->target < v_run ? -1.1 * tau * log1p(-s->target / v_run) : 5 * tau;
-    if (s->in_distance && v_run < 100 * s->creep * free) return 0;   /* maybe creeping: the single solve sees */
-    if (!(horizon < s->stiff * t_char)) return 0;                     /* stiff: IDAS */
+    if (s->in_distance && v_run < 100 * s->creep * free) return EC_DECLINED;   /* maybe creeping: the single solve sees */
+    if (!(horizon < s->stiff * t_char)) return EC_DECLINED;                     /* stiff: IDAS */
     for (int i = 0; i < NX; ++i) floor[i] = s->floor * 1.0;
     {
         double reach = s->in_distance ? EC_MIN(sqrt(2 * accel0 * s->target), 10 * v_run) : free;
         floor[s->i_speed] = s->floor * EC_MIN(free, reach);
         floor[s->i_pos] = s->floor * (s->target_is_position ? s->target : free * t_char);
     }
-    int n = 0;
-    int code = solve(m, p, s->x_rest, z, floor, s->i_target, s->i_speed, s->target, s->rtol, s->first_step * t_char,
-                     s->t_max * t_char, s->max_steps, ts, xs, zs, ys, cap[0], cap[1], cap[2], cap[3], &n);
+    return run_begin(&L->r, s->x_rest, z, floor, s->i_target, s->i_speed, s->target, s->rtol,
+                     s->first_step * t_char, s->t_max * t_char, s->max_steps, L->ts, L->xs, L->zs, L->ys, L->cap,
+                     &L->n);
+}
+
+/* The end of lane L's point, its run ended with `code`: its figures into out (EC_SWEEP_FIGURES
+ * of them), 1 if the single solve would take them as they are, 0 if it must solve the point. */
+EC_INLINE int point_end(Lane *L, const EcStart *st, const EcSweepSettings *s, int code, double *out) {
+    Ctx *c = &L->c;
+    const EcModel *m = c->m;
+    const int NX = m->nx, NY = m->ny, n = L->n;
+    const double *p = c->p, *ts = L->ts, *xs = L->xs, *zs = L->zs, *ys = L->ys;
     if (code != EC_REACHED || n < 1) return 0;
+    const casadi_real *rates = L->rest + NY;
+    const double free = L->rest[2 * NY], emf = p[s->i_emf];
     /* Simulator._native's checks: time forward, the speed rising throughout (to 1e-9 of its
      * most), every output finite, the bus above zero */
     double v_top = -INFINITY;
@@ -207,34 +283,78 @@ EC_INLINE int one_point(const EcModel *m, const EcStart *st, const EcSweepSettin
     const double kappa = rate > 0 && t_hit > 0 ? s->target / (rate * t_hit) : INFINITY;
     if (!(kappa <= s->sensitive)) return 0;
     const double free_at_emf = free * p[s->i_emf] / p[s->i_nominal];   /* steady_state.free_speed_at_emf */
-    const double loaded = loaded_speed(&c, st, s, z, free_at_emf);
+    const double loaded = loaded_speed(c, st, s, L->z, free_at_emf);
     if (!isfinite(loaded)) return 0;
     out[0] = t_hit; out[1] = v_end; out[2] = best[0]; out[3] = best[1]; out[4] = -best[EC_BUS_FIGURE];
     out[5] = loaded;
     return 1;
 }
 
+/* Lane L ready for its run's next step (run_ready), its points ended as they end (their
+ * figures and flags written) and the next columns begun: 1 if it steps, 0 if no column is left. */
+EC_INLINE int lane_ready(Lane *L, const EcStart *st, const EcSweepSettings *s, const double *P, int n, int *next,
+                         double *out, int *vouched) {
+    for (;;) {
+        if (L->j >= 0) {
+            if (L->code == EC_RUNNING) L->code = run_ready(&L->r);
+            if (L->code == EC_RUNNING) return 1;
+            double *o = out + (size_t)L->j * EC_SWEEP_FIGURES;
+            vouched[L->j] = L->code != EC_DECLINED && point_end(L, st, s, L->code, o);
+            if (!vouched[L->j])
+                for (int k = 0; k < EC_SWEEP_FIGURES; ++k) o[k] = NAN;
+            L->j = -1;
+        }
+        if (*next >= n) return 0;
+        L->j = (*next)++;
+        L->code = point_start(L, st, s, P + (size_t)L->j * s->n_p);
+    }
+}
+
 /* The n columns of P (n_p numbers each, one after another): out[EC_SWEEP_FIGURES * j + k] the
  * figure k of column j (time to target, speed there, peak |motor current|, peak |supply
  * current|, lowest bus, loaded speed), vouched[j] 1 where the single solve would give the
  * same run, 0 where the caller must solve column j itself (its figures then NaN).  ts, xs,
- * zs, ys: one run's samples (cap[0..3] the numbers each holds), reused column by column.
+ * zs, ys: the samples of the two lanes' runs, each buffer's first half the one lane's and its
+ * second the other's (cap[0..3] the numbers each buffer holds), reused column by column.
  * Returns 0, or EC_BAD_CALL where the outputs' capacities (cap_out, cap_vouched) are short
  * or an index is out of range. */
 EC_INLINE int sweep(const EcModel *m, const EcStart *st, const EcSweepSettings *s, const double *P, int n,
                     double *out, long cap_out, int *vouched, long cap_vouched, double *ts, double *xs, double *zs,
                     double *ys, long cap_t, long cap_x, long cap_z, long cap_y) {
-    const long cap[4] = {cap_t, cap_x, cap_z, cap_y};
+    const long cap[4] = {cap_t / 2, cap_x / 2, cap_z / 2, cap_y / 2};   /* a lane's half of each */
     if (n < 0 || (long)n * EC_SWEEP_FIGURES > cap_out || (long)n > cap_vouched) return EC_BAD_CALL;
     if (st->n_rest != 2 * m->ny + 2 + m->nz || s->n_p < 1) return EC_BAD_CALL;
     const int idx[6] = {s->i_pos, s->i_speed, s->i_target, s->i_emf, s->i_nominal, s->i_limit};
     for (int i = 0; i < 6; ++i)
         if (idx[i] < (i == 5 ? -1 : 0) || idx[i] >= (i < 3 ? m->nx : s->n_p)) return EC_BAD_CALL;
-    for (int j = 0; j < n; ++j) {
-        double *o = out + (size_t)j * EC_SWEEP_FIGURES;
-        vouched[j] = one_point(m, st, s, P + (size_t)j * s->n_p, o, ts, xs, zs, ys, cap);
-        if (!vouched[j])
-            for (int k = 0; k < EC_SWEEP_FIGURES; ++k) o[k] = NAN;
+    const int NX = m->nx, NZ = m->nz;
+    casadi_int sz[4];
+    sweep_work_sizes(m, st, sz);
+    /* each lane's own work arrays, so that the two runs' stages share no memory */
+    const casadi_real *arg[2][sz[0]];
+    casadi_real *res[2][sz[1]];
+    casadi_int iw[2][sz[2]];
+    casadi_real w[2][sz[3]], scratch[2][3 * (NZ + 1)], z_rest[2][NZ + 1], rest[2][st->n_rest], floor[2][NX];
+    Lane lane[2];
+    for (int l = 0; l < 2; ++l) {
+        lane[l].c = (Ctx){m, 0, arg[l], res[l], iw[l], w[l], 0, 0, scratch[l], scratch[l] + NZ + 1,
+                          scratch[l] + 2 * (NZ + 1)};
+        lane[l].j = -1; lane[l].code = EC_RUNNING; lane[l].n = 0;
+        lane[l].z = z_rest[l]; lane[l].rest = rest[l]; lane[l].floor = floor[l];
+        lane[l].ts = ts + l * cap[0]; lane[l].xs = xs + l * cap[1]; lane[l].zs = zs + l * cap[2];
+        lane[l].ys = ys + l * cap[3];
+        for (int i = 0; i < 4; ++i) lane[l].cap[i] = cap[i];
+    }
+    EC_RUN(r0, &lane[0].c, m);
+    EC_RUN(r1, &lane[1].c, m);
+    lane[0].r = r0; lane[1].r = r1;
+    int next = 0, live[2], failed[2];
+    for (;;) {
+        for (int l = 0; l < 2; ++l) live[l] = lane_ready(&lane[l], st, s, P, n, &next, out, vouched);
+        if (!live[0] && !live[1]) break;
+        dp_step_lanes(NX, lane, live, failed);
+        for (int l = 0; l < 2; ++l)
+            if (live[l]) lane[l].code = run_after(&lane[l].r, failed[l]);
     }
     return 0;
 }
