@@ -41,6 +41,17 @@ class _Settings(ctypes.Structure):
     _fields_ += [(k, ctypes.c_double) for k in ("target", "rtol", "floor", "first_step", "t_max")]
     _fields_ += [("max_steps", ctypes.c_int)]
     _fields_ += [(k, ctypes.c_double) for k in ("stiff", "creep", "sensitive", "hair", "blurred")]
+    _fields_ += [("lanes", ctypes.c_int)]
+
+
+# Points a sweep runs side by side where a stage of the run is small (compiled/sweep.c): Case B's
+# stage (107 instructions, two rounds of Newton's steps on one unknown and dx/dt) waits on a chain
+# of dependent divisions, which other runs' stages fill; a large one (the Kraken elevator's 553, a
+# 2x2 solve) keeps the divider busy by itself.  CPU time a point of 1,000 measured with 1, 2 and 4
+# lanes: Case B and C 142-149, 119-120, 112-117 us; Case A, the arm and the Kraken elevator (417-559
+# instructions) 193-337 us with one lane, the same or up to 5% more with more.  The figures are
+# the same either way, to the bit: only the order the runs' operations are done in changes.
+LANES, SMALL_STAGE = 4, 250
 
 
 FIGURES = ("time_to_target", "final_speed", "peak_current", "peak_supply_current", "min_bus_voltage",
@@ -85,8 +96,9 @@ class BatchRuns:
         lib.ec_sweep_run.argtypes = ([ctypes.POINTER(_Settings), _REAL, ctypes.c_int, _REAL, ctypes.c_long,
                                       ctypes.POINTER(ctypes.c_int), ctypes.c_long] + [_REAL] * 4 + [ctypes.c_long] * 4)
         self._sweep = lib.ec_sweep_run
-        # sweep.c runs two points side by side, each lane in its half of these: a run's samples each
-        self._buffers = loop._buffers(self.runs.nx, self.runs.nz, self.runs.ny, runs=2)
+        lanes = LANES if self.runs.stage_size <= SMALL_STAGE else 1
+        # sweep.c runs `lanes` points side by side, each lane in its part of these: a run's samples each
+        self._buffers = loop._buffers(self.runs.nx, self.runs.nz, self.runs.ny, runs=lanes)
         self._x_rest = np.ascontiguousarray(ev.state(), dtype=float)
         self._continuation = np.ascontiguousarray(ev.continuations[0], dtype=float)
         self._guess = np.ascontiguousarray(ev.guess, dtype=float)   # nz x n_p, by rows, as sweep.c reads it
@@ -97,7 +109,7 @@ class BatchRuns:
             self._guess.ctypes.data_as(_REAL), ROOT_OPTS["max_iter"], ev.i_pos, ev.i_speed, sim.integrators.target_index, sim.probe.i_emf,
             names.index(mech.motor.nominal_voltage), -1 if limit is None else limit, target.kind == "position",
             sim.in_distance, target.value, loop.RTOL, loop.FLOOR, loop.FIRST_STEP, loop.T_MAX, loop.MAX_STEPS,
-            loop.STIFF, transient.CREEP, transient.SENSITIVE, transient.HAIR, transient.BLURRED)
+            loop.STIFF, transient.CREEP, transient.SENSITIVE, transient.HAIR, transient.BLURRED, lanes)
 
     def __call__(self, P: np.ndarray) -> Batch:
         """Figures for the parameter columns of P (n_p x N)."""

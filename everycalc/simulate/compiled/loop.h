@@ -78,6 +78,7 @@ typedef struct {
     double rtol, floor, first_step, t_max;  /* loop.py RTOL, FLOOR, FIRST_STEP, T_MAX */
     int max_steps;                          /* loop.py MAX_STEPS */
     double stiff, creep, sensitive, hair, blurred;  /* loop.py STIFF; transient.py CREEP, SENSITIVE, HAIR, BLURRED */
+    int lanes;                  /* points run side by side (sweep.c), 1 to 4 */
 } EcSweepSettings;
 
 /* The figures a sweep's point returns (sweep.c ec_sweep). */

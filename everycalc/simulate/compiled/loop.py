@@ -106,7 +106,7 @@ class NativeRuns:
         self.mech, self.ev, dae = mech, ev, mech.dae
         self._slopes = ca.Function("slopes", figure_slopes.sx_in(), figure_slopes.call(figure_slopes.sx_in()))
         self.nx, self.nz, self.ny = len(dae.x), len(dae.z), len(ev.OUTPUTS)
-        self._lib = None
+        self._lib, self.stage_size = None, 0
         # The loop follows one target; a mechanism with several goes to IDAS (simulate/several.py).
         hybrid = bool(mech.automata)
         lib = (_load(self._source(), _generic_sources(hybrid), build, hybrid) if len(mech.roles.targets) == 1
@@ -213,9 +213,10 @@ class NativeRuns:
         # Dense outputs: generated code writes a sparse output's nonzeros only, and the C reads
         # vectors whole (a sensitivity that is zero by structure came back as stale memory).
         ode, newton = self._ode(), self._newton()
+        stage = _dense(self._stage(newton, ode), cse=True)
+        self.stage_size = stage.n_instructions()   # batch/runs.py: how many points a sweep runs side by side
         functions = [_dense(f) for f in (newton, ode, self._newton(n_all), self._sens_ode(ode), self._outputs(),
-                                          self._slopes, self._rest(), self._accel_slope())] + [
-                         _dense(self._stage(newton, ode), cse=True)]
+                                          self._slopes, self._rest(), self._accel_slope())] + [stage]
         gen = ca.CodeGenerator("stage.c", {"with_header": False})
         if self.mech.automata:  # hybrid_loop.c's indicators, beside the model's other functions
             functions.append(automata_table.indicators(self.mech.dae, self.mech.automata, "hybrid_indicators"))

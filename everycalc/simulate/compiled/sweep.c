@@ -123,15 +123,18 @@ EC_INLINE int z_at_rest(Ctx *c, const EcSweepSettings *s, const double *p, casad
     return 0;
 }
 
-/* -- Two points at a time ----------------------------------------------------------------------
+/* -- Points side by side ----------------------------------------------------------------------
  * A stage of the run is a chain of dependent divisions (Newton's steps on z, then dx/dt): on
  * Case B it waits on the divider's latency, ~75 ns, most of a point's time, with the divider
- * idle between.  So the sweep runs two points side by side, a lane each, and steps both runs
- * together: stage s of the one and then of the other, whose independent chain fills the gaps
- * (1.5-1.9x a stage).  Each run keeps its own step length, Newton steps, acceptance and
- * samples, and each point's numbers are those of its run alone: the same operations on the
- * same values as loop.c's solve, only interleaved with another's. */
+ * idle between.  So the sweep runs several points side by side (s->lanes of them, a lane
+ * each) and steps their runs together: stage s of one, then of the next, whose independent
+ * chains fill the gaps (Case B's sweep 1.2-1.3x; a larger stage, the Kraken elevator's, keeps
+ * the divider busy by itself, and its sweep runs one lane: batch/runs.py chooses).  Each run
+ * keeps its own step length, Newton steps, acceptance and samples, and each point's numbers
+ * are those of its run alone: the same operations on the same values as loop.c's solve, only
+ * interleaved with others'. */
 
+#define EC_LANES_MAX 4     /* EcSweepSettings.lanes at most */
 #define EC_DECLINED (-2)   /* point_start: the single solve must solve the point itself */
 
 /* A lane: the point it runs (column j, -1 none) and its run, with what its end needs. */
@@ -145,14 +148,14 @@ typedef struct {
     long cap[4];
 } Lane;
 
-/* dopri5.h's dp_step for the runs of lanes l with live[l] (failed[l] its value for lane l):
+/* dopri5.h's dp_step for the runs of the lanes l with live[l] (failed[l] its value for lane l):
  * each stage's state by dp_step's expressions, then the stage's rates of one run after the
  * other.  A run whose stage fails stops there, as dp_step returns. */
-EC_INLINE void dp_step_lanes(int n, Lane *lane, const int *live, int *failed) {
+EC_INLINE void dp_step_lanes(int n, Lane *lane, int lanes, const int *live, int *failed) {
     const double (*a)[DP_STAGES - 1] = DP_A, *e = DP_E;
-    for (int l = 0; l < 2; ++l) failed[l] = !live[l];
+    for (int l = 0; l < lanes; ++l) failed[l] = !live[l];
     for (int s = 1; s < DP_STAGES; ++s) {
-        for (int l = 0; l < 2; ++l) {
+        for (int l = 0; l < lanes; ++l) {
             if (failed[l]) continue;
             const Run *r = &lane[l].r;
             const double *x = r->x, h = r->h, *k1 = r->k, *k2 = k1 + n, *k3 = k1 + 2 * n, *k4 = k1 + 3 * n,
@@ -180,10 +183,10 @@ EC_INLINE void dp_step_lanes(int n, Lane *lane, const int *live, int *failed) {
                                         + a[6][5] * k6[i]);
             }
         }
-        for (int l = 0; l < 2; ++l)
+        for (int l = 0; l < lanes; ++l)
             if (!failed[l]) failed[l] = stage_rates(&lane[l].c, s, lane[l].r.xn, lane[l].r.k + s * n);
     }
-    for (int l = 0; l < 2; ++l) {
+    for (int l = 0; l < lanes; ++l) {
         if (failed[l]) continue;
         const Run *r = &lane[l].r;
         const double h = r->h, *k1 = r->k, *k3 = k1 + 2 * n, *k4 = k1 + 3 * n, *k5 = k1 + 4 * n, *k6 = k1 + 5 * n,
@@ -314,46 +317,50 @@ EC_INLINE int lane_ready(Lane *L, const EcStart *st, const EcSweepSettings *s, c
  * figure k of column j (time to target, speed there, peak |motor current|, peak |supply
  * current|, lowest bus, loaded speed), vouched[j] 1 where the single solve would give the
  * same run, 0 where the caller must solve column j itself (its figures then NaN).  ts, xs,
- * zs, ys: the samples of the two lanes' runs, each buffer's first half the one lane's and its
- * second the other's (cap[0..3] the numbers each buffer holds), reused column by column.
+ * zs, ys: the samples of the lanes' runs, each buffer in s->lanes equal parts, one a lane
+ * (cap_t, cap_x, cap_z, cap_y the numbers each buffer holds), reused column by column.
  * Returns 0, or EC_BAD_CALL where the outputs' capacities (cap_out, cap_vouched) are short
  * or an index is out of range. */
 EC_INLINE int sweep(const EcModel *m, const EcStart *st, const EcSweepSettings *s, const double *P, int n,
                     double *out, long cap_out, int *vouched, long cap_vouched, double *ts, double *xs, double *zs,
                     double *ys, long cap_t, long cap_x, long cap_z, long cap_y) {
-    const long cap[4] = {cap_t / 2, cap_x / 2, cap_z / 2, cap_y / 2};   /* a lane's half of each */
+    const int lanes = s->lanes;
     if (n < 0 || (long)n * EC_SWEEP_FIGURES > cap_out || (long)n > cap_vouched) return EC_BAD_CALL;
-    if (st->n_rest != 2 * m->ny + 2 + m->nz || s->n_p < 1) return EC_BAD_CALL;
+    if (st->n_rest != 2 * m->ny + 2 + m->nz || s->n_p < 1 || lanes < 1 || lanes > EC_LANES_MAX) return EC_BAD_CALL;
     const int idx[6] = {s->i_pos, s->i_speed, s->i_target, s->i_emf, s->i_nominal, s->i_limit};
     for (int i = 0; i < 6; ++i)
         if (idx[i] < (i == 5 ? -1 : 0) || idx[i] >= (i < 3 ? m->nx : s->n_p)) return EC_BAD_CALL;
-    const int NX = m->nx, NZ = m->nz;
+    const long cap[4] = {cap_t / lanes, cap_x / lanes, cap_z / lanes, cap_y / lanes};   /* a lane's part of each */
+    const int NX = m->nx, NZ = m->nz, NY = m->ny;
     casadi_int sz[4];
     sweep_work_sizes(m, st, sz);
-    /* each lane's own work arrays, so that the two runs' stages share no memory */
-    const casadi_real *arg[2][sz[0]];
-    casadi_real *res[2][sz[1]];
-    casadi_int iw[2][sz[2]];
-    casadi_real w[2][sz[3]], scratch[2][3 * (NZ + 1)], z_rest[2][NZ + 1], rest[2][st->n_rest], floor[2][NX];
-    Lane lane[2];
-    for (int l = 0; l < 2; ++l) {
-        lane[l].c = (Ctx){m, 0, arg[l], res[l], iw[l], w[l], 0, 0, scratch[l], scratch[l] + NZ + 1,
+    /* each lane's own work arrays and run, so that the runs' stages share no memory */
+    const casadi_real *arg[lanes][sz[0]];
+    casadi_real *res[lanes][sz[1]];
+    casadi_int iw[lanes][sz[2]];
+    casadi_real w[lanes][sz[3]], scratch[lanes][3 * (NZ + 1)], z_rest[lanes][NZ + 1], rest[lanes][st->n_rest],
+        floor[lanes][NX];
+    casadi_real x[lanes][NX], z[lanes][NZ + 1], k[lanes][DP_STAGES * NX], xn[lanes][NX], err[lanes][NX],
+        z_acc[lanes][NZ + 1], y[lanes][NY], top[lanes][NX];
+    Lane lane[lanes];
+    for (int l = 0; l < lanes; ++l) {
+        lane[l].c = (Ctx){m, 0, arg[l], res[l], iw[l], w[l], z[l], y[l], scratch[l], scratch[l] + NZ + 1,
                           scratch[l] + 2 * (NZ + 1)};
+        lane[l].r = (Run){.c = &lane[l].c, .x = x[l], .k = k[l], .xn = xn[l], .err = err[l], .z_acc = z_acc[l],
+                          .top = top[l]};
         lane[l].j = -1; lane[l].code = EC_RUNNING; lane[l].n = 0;
         lane[l].z = z_rest[l]; lane[l].rest = rest[l]; lane[l].floor = floor[l];
         lane[l].ts = ts + l * cap[0]; lane[l].xs = xs + l * cap[1]; lane[l].zs = zs + l * cap[2];
         lane[l].ys = ys + l * cap[3];
         for (int i = 0; i < 4; ++i) lane[l].cap[i] = cap[i];
     }
-    EC_RUN(r0, &lane[0].c, m);
-    EC_RUN(r1, &lane[1].c, m);
-    lane[0].r = r0; lane[1].r = r1;
-    int next = 0, live[2], failed[2];
+    int next = 0, live[lanes], failed[lanes];
     for (;;) {
-        for (int l = 0; l < 2; ++l) live[l] = lane_ready(&lane[l], st, s, P, n, &next, out, vouched);
-        if (!live[0] && !live[1]) break;
-        dp_step_lanes(NX, lane, live, failed);
-        for (int l = 0; l < 2; ++l)
+        int any = 0;
+        for (int l = 0; l < lanes; ++l) any |= live[l] = lane_ready(&lane[l], st, s, P, n, &next, out, vouched);
+        if (!any) break;
+        dp_step_lanes(NX, lane, lanes, live, failed);
+        for (int l = 0; l < lanes; ++l)
             if (live[l]) lane[l].code = run_after(&lane[l].r, failed[l]);
     }
     return 0;
