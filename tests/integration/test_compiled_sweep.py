@@ -9,6 +9,7 @@ import pytest
 import everycalc
 from everycalc.simulate import Simulator, steady_state
 from everycalc.simulate.batch.runs import FIGURES, BatchRuns
+from everycalc.simulate.compiled import loop
 from tests.conftest import MODELS, compiler_found
 
 pytestmark = pytest.mark.skipif(not compiler_found(), reason="no C compiler on PATH ($CC or gcc): no compiled sweep")
@@ -66,3 +67,25 @@ def test_the_sweep_checks_the_capacity_of_its_outputs():
     bad.i_target = 5                                           # a state the model does not have
     assert call(out.size, 3, bad) == 7 and np.all(vouched == -1)
     assert call(out.size, 3) == 0 and np.all(vouched == 1)
+
+
+@pytest.mark.parametrize("name,ratios", [("case_b_elevator", (20, 300)), ("elevator_kraken", (3, 40))])
+def test_points_side_by_side_are_the_points_one_at_a_time(name, ratios):
+    # sweep.c runs up to four points side by side where a stage is small, their runs' operations
+    # interleaved: each point's figures must be those of its run alone, to the bit, whatever the
+    # lanes (one lane is the sweep one point after another).
+    mech = everycalc.load(MODELS / f"{name}.toml")
+    runs = BatchRuns(Simulator(mech))
+    runs._buffers = loop._buffers(runs.runs.nx, runs.runs.nz, runs.runs.ny, runs=4)  # each lane a full run's
+    P = _columns(mech, *ratios, 13)   # not a multiple of the lanes: some run alone at the end
+    figures = {}
+    for lanes in (1, 2, 3, 4):
+        runs.settings.lanes = lanes
+        figures[lanes] = runs(P)
+    assert figures[1].fast.sum() >= 6
+    for lanes in (2, 3, 4):
+        for k in ("fast",) + FIGURES:
+            assert np.array_equal(getattr(figures[lanes], k), getattr(figures[1], k), equal_nan=True), (lanes, k)
+    runs.settings.lanes = 5   # more than sweep.c's EC_LANES_MAX: refused, nothing run
+    with pytest.raises(RuntimeError, match="refused"):
+        runs(P)
