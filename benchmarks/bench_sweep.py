@@ -20,7 +20,10 @@ the other so they see the same load on a shared machine:
     (Dormand-Prince, first same as last) times the steps the run accepted (its samples), a
     lower bound, since the rejected steps, the secant steps onto the target, the start, the
     peak search and the loaded speed are left out.  Timed in CPU time, as is "one core's
-    CPU", to compare work with work on a shared machine.
+    CPU", to compare work with work on a shared machine.  The sweep runs several points side
+    by side where a stage is small (compiled/sweep.c's lanes: four on Case B, one on the Kraken
+    elevator), their stages' chains of divisions overlapping, so a point may cost less than
+    this floor of one run's stages each after the one before.
 The ratios to scipy are medians of rounds whose two sides ran one after the other, in wall time
 and in CPU time (on a loaded machine the 30 s scipy loop waits for a core far more than the
 0.2-0.5 s sweep does, and its wall-time ratio then overstates the gain: read the CPU one there).
@@ -156,7 +159,8 @@ def section(label, path, lo, hi, scipy_one, goal):
         fl, stages = floor_per_point(one, P)
         print(f"  compiled floor                    {fl * 1e6:7.1f} us a point ({stages:.0f} stages a point x "
               f"{fl / stages * 1e9:.0f} ns a right-hand side, CPU time); one core's CPU "
-              f"{cm1 / N * 1e6:.1f} us a point is {cm1 / N / fl:4.2f}x it")
+              f"{cm1 / N * 1e6:.1f} us a point is {cm1 / N / fl:4.2f}x it ({one.batch.settings.lanes} "
+              f"point(s) side by side)")
 
 
 def main():
