@@ -3,10 +3,11 @@
 A sweep's points go through the compiled loop in one call into C (compiled/sweep.c):
 for every parameter column, z at rest by the continuation, the scales, the run from
 rest to the target (loop.c, the single solve's loop with its settings), its checks,
-its peaks and the loaded speed, with no Python in between.  A column whose run the
-loop cannot vouch for (the single solve would leave it to IDAS or add a note: see
-sweep.c) is marked, and left to ``Simulator.run`` by the caller, which then decides
-exactly as a single solve does.
+its peaks and the loaded speed, with no Python in between (up to LANES columns side by
+side, their runs stepped together where a stage is small: the same figures, to the bit,
+as one after another).  A column whose run the loop cannot vouch for (the single solve
+would leave it to IDAS or add a note: see sweep.c) is marked, and left to
+``Simulator.run`` by the caller, which then decides exactly as a single solve does.
 
 Every figure is the single compiled solve's, but for the start: z at rest is solved here
 by the loop's own Newton steps (stage calls until the last step is under 1e-12 of z),

@@ -166,7 +166,7 @@ static int onto_target(Ctx *c, const casadi_real *x, const casadi_real *z_acc, d
     return !(fabs(s_hi) <= 1e-13 * fabs(target));
 }
 
-/* One run of the loop between its steps (solve below; sweep.c steps two at once): its arrays
+/* One run of the loop between its steps (solve below; sweep.c steps several at once): its arrays
  * (EC_RUN declares them in the caller's frame), where it is and what it keeps. */
 #define EC_RUNNING (-1)   /* run_begin, run_ready and run_after: the run goes on */
 typedef struct {

@@ -90,7 +90,7 @@ def _generic_sources(hybrid: bool = False) -> dict[str, str]:
 
 def _buffers(nx: int, nz: int, ny: int, runs: int = 1):
     """The arrays the samples of ``runs`` runs go to (t, x, z, y: MAX_STEPS + 2 samples a run,
-    as ec_solve keeps at most; a sweep's two lanes share them by halves), and ec_solve's
+    as ec_solve keeps at most; a sweep's lanes share them in equal parts), and ec_solve's
     arguments for them: their pointers, then their capacities."""
     cap = runs * (MAX_STEPS + 2)
     arrays = (np.empty(cap), np.empty((cap, nx)), np.empty((cap, max(nz, 1))), np.empty((cap, ny)))
