@@ -91,10 +91,11 @@ def _generic_sources(hybrid: bool = False, studies: bool = False) -> dict[str, s
         name: (fmu / name).read_text() for name in ("dopri5.h",) + (("automata.h",) if hybrid else ())}
 
 
-def _buffers(nx: int, nz: int, ny: int):
-    """The arrays one run's samples go to (t, x, z, y: MAX_STEPS + 2 samples, as ec_solve
-    keeps at most), and ec_solve's arguments for them: their pointers, then their capacities."""
-    cap = MAX_STEPS + 2
+def _buffers(nx: int, nz: int, ny: int, runs: int = 1):
+    """The arrays the samples of ``runs`` runs go to (t, x, z, y: MAX_STEPS + 2 samples a run,
+    as ec_solve keeps at most; a sweep's lanes share them in equal parts), and ec_solve's
+    arguments for them: their pointers, then their capacities."""
+    cap = runs * (MAX_STEPS + 2)
     arrays = (np.empty(cap), np.empty((cap, nx)), np.empty((cap, max(nz, 1))), np.empty((cap, ny)))
     return arrays, [a.ctypes.data_as(_REAL) for a in arrays] + [ctypes.c_long(a.size) for a in arrays]
 
@@ -116,7 +117,7 @@ class NativeRuns:
         self.mech, self.ev, dae = mech, ev, mech.dae
         self._slopes = ca.Function("slopes", figure_slopes.sx_in(), figure_slopes.call(figure_slopes.sx_in()))
         self.nx, self.nz, self.ny = len(dae.x), len(dae.z), len(ev.OUTPUTS)
-        self._lib, self._studies, self._build = None, None, build
+        self._lib, self._studies, self._build, self.stage_size = None, None, build, 0
         # The loop follows one target; a mechanism with several goes to IDAS (simulate/several.py).
         lib = self._library(studies) if len(mech.roles.targets) == 1 else None
         if lib is not None:
@@ -245,9 +246,11 @@ class NativeRuns:
         ode, newton = self._ode(), self._newton()
         run = [newton, ode, self._outputs(), self._slopes]
         extra = [self._newton(n_all), self._sens_ode(ode), self._rest(), self._accel_slope()] if studies else []
+        stage = _dense(self._stage(newton, ode), cse=True)
+        self.stage_size = stage.n_instructions()   # batch/runs.py: how many points a sweep runs side by side
         # Common subexpressions merged in every function (the same operations on the same values,
         # computed once: the same numbers, ~10% less code to compile).
-        functions = [_dense(f, cse=True) for f in run + extra + [self._stage(newton, ode)]]
+        functions = [_dense(f, cse=True) for f in run + extra] + [stage]
         gen = ca.CodeGenerator("stage.c", {"with_header": False})
         if self.mech.automata:  # hybrid_loop.c's indicators, beside the model's other functions
             functions.append(automata_table.indicators(self.mech.dae, self.mech.automata, "hybrid_indicators"))
