@@ -97,6 +97,24 @@ class Switch:
     target: str
 
 
+def sampled_intervals(on, t, edge) -> list[list]:
+    """The intervals [start, end] where a condition held, from its value ``on[k]`` at the samples
+    ``t[k]`` of a run without its modes (a plain supply limit's hold): each change between
+    samples k and k+1 at ``edge(k)``; one still holding at the end closes at the last sample."""
+    out, start = [], float(t[0]) if on[0] else None
+    for k in range(len(t) - 1):
+        if on[k + 1] != on[k]:
+            at = edge(k)
+            if on[k + 1]:
+                start = at
+            else:
+                out.append([start, at])
+                start = None
+    if start is not None:
+        out.append([start, float(t[-1])])
+    return out
+
+
 def intervals(switches: list[Switch], index: int, automaton: Automaton) -> list[list]:
     """The intervals [start, end] that automaton ``index`` spent in its ``report`` modes
     (end None: still in one when the run ended); intervals that meet are one."""

@@ -36,6 +36,7 @@ def supply_limit_held(result) -> dict | None:
     t = tr.traces.get("time")
     if t is None or len(t) < 2:
         return out
+    from .hybrid import sampled_intervals
     from .simulate.evaluate import Evaluator   # here: report.py is imported before the engine is needed
     from scipy.integrate import solve_ivp      # here: only a run with a supply limit needs them
     from scipy.optimize import brentq
@@ -75,17 +76,7 @@ def supply_limit_held(result) -> dict | None:
         if not (a * b < 0):   # held changed on rounding alone: the sample's side
             return float(t[k + 1])
         return float(brentq(g, t[k], t[k + 1], xtol=1e-15, rtol=4 * np.finfo(float).eps))
-    start = float(t[0]) if held[0] else None
-    for k in range(len(t) - 1):
-        if held[k + 1] != held[k]:
-            at = edge(k)
-            if held[k + 1]:
-                start = at
-            else:
-                out["held"].append([start, at])
-                start = None
-    if start is not None:
-        out["held"].append([start, float(t[-1])])
+    out["held"] += sampled_intervals(held, t, edge)
     return out
 
 

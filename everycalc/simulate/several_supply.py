@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 
 from ..mechanism.supply_limit import _count, commanded_supply_current
+from ..hybrid import sampled_intervals
 from .algebra import along_the_loop
 from .brownouts import crossing_of
 
@@ -52,15 +53,4 @@ def held(run, fn, t, X, Z, groups) -> dict:
         found = crossing_of(run, float(t[j]), X[:, j], Z[:, j], float(t[j + 1] - t[j]),
                             lambda x, z, p: tuple(float(v) for v in fn(x, z, p)), values[j], values[j + 1])
         return float(found[0]) if found is not None else float(t[j + 1])
-    out, start = [], float(t[0]) if on[0] else None
-    for j in range(len(t) - 1):
-        if on[j + 1] != on[j]:
-            at = edge(j)
-            if on[j + 1]:
-                start = at
-            else:
-                out.append([start, at])
-                start = None
-    if start is not None:
-        out.append([start, float(t[-1])])
-    return {"held": out, "lower_limit_from": None, "lower_limit_until": None}
+    return {"held": sampled_intervals(on, t, edge), "lower_limit_from": None, "lower_limit_until": None}
