@@ -40,38 +40,64 @@ static const double DP_E[DP_STAGES] = {71.0 / 57600, 0, -71.0 / 16695, 71.0 / 19
  * if it cannot be evaluated there (no solution of the algebraic loop). */
 typedef int (*DpRates)(void *ctx, int stage, const double *x, double *dx);
 
+/* Stage s+1's state (s = 1..6; 6: the fifth-order solution) from x and k1..ks into xn, the
+ * tableau's zeros left out: the one writing of the stages, for dp_step and for a caller that
+ * steps several runs stage by stage (compiled/sweep.c).  Called with a constant s, inlined,
+ * the switch folds away: a loop over the tableau's rows cost the compiled loop 5% on a model
+ * of two states. */
+static inline void dp_stage_state(int n, int s, const double *x, double h, const double *k, double *xn) {
+    const double *k1 = k, *k2 = k + n, *k3 = k + 2 * n, *k4 = k + 3 * n, *k5 = k + 4 * n, *k6 = k + 5 * n;
+    const double (*a)[DP_STAGES - 1] = DP_A;
+    int i;
+    switch (s) {
+    case 1: for (i = 0; i < n; i++) xn[i] = x[i] + h * (a[1][0] * k1[i]); break;
+    case 2: for (i = 0; i < n; i++) xn[i] = x[i] + h * (a[2][0] * k1[i] + a[2][1] * k2[i]); break;
+    case 3: for (i = 0; i < n; i++) xn[i] = x[i] + h * (a[3][0] * k1[i] + a[3][1] * k2[i] + a[3][2] * k3[i]); break;
+    case 4:
+        for (i = 0; i < n; i++)
+            xn[i] = x[i] + h * (a[4][0] * k1[i] + a[4][1] * k2[i] + a[4][2] * k3[i] + a[4][3] * k4[i]);
+        break;
+    case 5:
+        for (i = 0; i < n; i++)
+            xn[i] = x[i] + h * (a[5][0] * k1[i] + a[5][1] * k2[i] + a[5][2] * k3[i] + a[5][3] * k4[i]
+                                + a[5][4] * k5[i]);
+        break;
+    default:  /* 6; a[6][1] is 0 */
+        for (i = 0; i < n; i++)
+            xn[i] = x[i] + h * (a[6][0] * k1[i] + a[6][2] * k3[i] + a[6][3] * k4[i] + a[6][4] * k5[i]
+                                + a[6][5] * k6[i]);
+    }
+}
+
+/* h times the fifth-order rates' combination minus the embedded fourth-order one's, into err. */
+static inline void dp_error(int n, double h, const double *k, double *err) {
+    const double *k1 = k, *k3 = k + 2 * n, *k4 = k + 3 * n, *k5 = k + 4 * n, *k6 = k + 5 * n, *k7 = k + 6 * n;
+    const double *e = DP_E;
+    for (int i = 0; i < n; i++)  /* e[1] is 0 */
+        err[i] = h * (e[0] * k1[i] + e[2] * k3[i] + e[3] * k4[i] + e[4] * k5[i] + e[5] * k6[i] + e[6] * k7[i]);
+}
+
 /* One step of length h from x, of n states.  k holds DP_STAGES * n values, stage after
  * stage; k[0..n) must be the rates at x on entry, and k[6n..7n) are the rates at xn on
  * return (the next step's k1).  xn receives the fifth-order solution (and serves as the
- * stages' scratch before), err h times the fifth-order rates' combination minus the
- * embedded fourth-order one's.  Returns the first nonzero of ``rates``, or 0.  The
- * stages are written out with the tableau's zeros left out: a loop over its rows cost
- * the compiled loop 5% on a model of two states. */
+ * stages' scratch before), err its error estimate (dp_error).  Returns the first nonzero
+ * of ``rates``, or 0.  The stages one by one, each with its constant s (dp_stage_state). */
 static inline int dp_step(int n, DpRates rates, void *ctx, const double *x, double h, double *k, double *xn,
                           double *err) {
-    const double *k1 = k, *k2 = k + n, *k3 = k + 2 * n, *k4 = k + 3 * n, *k5 = k + 4 * n, *k6 = k + 5 * n,
-                 *k7 = k + 6 * n;
-    const double (*a)[DP_STAGES - 1] = DP_A, *e = DP_E;
-    int i, failed;
-    for (i = 0; i < n; i++) xn[i] = x[i] + h * (a[1][0] * k1[i]);
+    int failed;
+    dp_stage_state(n, 1, x, h, k, xn);
     if ((failed = rates(ctx, 1, xn, k + n))) return failed;
-    for (i = 0; i < n; i++) xn[i] = x[i] + h * (a[2][0] * k1[i] + a[2][1] * k2[i]);
+    dp_stage_state(n, 2, x, h, k, xn);
     if ((failed = rates(ctx, 2, xn, k + 2 * n))) return failed;
-    for (i = 0; i < n; i++) xn[i] = x[i] + h * (a[3][0] * k1[i] + a[3][1] * k2[i] + a[3][2] * k3[i]);
+    dp_stage_state(n, 3, x, h, k, xn);
     if ((failed = rates(ctx, 3, xn, k + 3 * n))) return failed;
-    for (i = 0; i < n; i++)
-        xn[i] = x[i] + h * (a[4][0] * k1[i] + a[4][1] * k2[i] + a[4][2] * k3[i] + a[4][3] * k4[i]);
+    dp_stage_state(n, 4, x, h, k, xn);
     if ((failed = rates(ctx, 4, xn, k + 4 * n))) return failed;
-    for (i = 0; i < n; i++)
-        xn[i] = x[i] + h * (a[5][0] * k1[i] + a[5][1] * k2[i] + a[5][2] * k3[i] + a[5][3] * k4[i]
-                            + a[5][4] * k5[i]);
+    dp_stage_state(n, 5, x, h, k, xn);
     if ((failed = rates(ctx, 5, xn, k + 5 * n))) return failed;
-    for (i = 0; i < n; i++)  /* a[6][1] is 0 */
-        xn[i] = x[i] + h * (a[6][0] * k1[i] + a[6][2] * k3[i] + a[6][3] * k4[i] + a[6][4] * k5[i]
-                            + a[6][5] * k6[i]);
+    dp_stage_state(n, 6, x, h, k, xn);
     if ((failed = rates(ctx, 6, xn, k + 6 * n))) return failed;
-    for (i = 0; i < n; i++)  /* e[1] is 0 */
-        err[i] = h * (e[0] * k1[i] + e[2] * k3[i] + e[3] * k4[i] + e[4] * k5[i] + e[5] * k6[i] + e[6] * k7[i]);
+    dp_error(n, h, k, err);
     return 0;
 }
 

@@ -152,48 +152,15 @@ typedef struct {
  * each stage's state by dp_step's expressions, then the stage's rates of one run after the
  * other.  A run whose stage fails stops there, as dp_step returns. */
 EC_INLINE void dp_step_lanes(int n, Lane *lane, int lanes, const int *live, int *failed) {
-    const double (*a)[DP_STAGES - 1] = DP_A, *e = DP_E;
     for (int l = 0; l < lanes; ++l) failed[l] = !live[l];
     for (int s = 1; s < DP_STAGES; ++s) {
-        for (int l = 0; l < lanes; ++l) {
-            if (failed[l]) continue;
-            const Run *r = &lane[l].r;
-            const double *x = r->x, h = r->h, *k1 = r->k, *k2 = k1 + n, *k3 = k1 + 2 * n, *k4 = k1 + 3 * n,
-                         *k5 = k1 + 4 * n, *k6 = k1 + 5 * n;
-            double *xn = r->xn;
-            int i;
-            switch (s) {   /* dp_step's lines, one a stage */
-            case 1: for (i = 0; i < n; i++) xn[i] = x[i] + h * (a[1][0] * k1[i]); break;
-            case 2: for (i = 0; i < n; i++) xn[i] = x[i] + h * (a[2][0] * k1[i] + a[2][1] * k2[i]); break;
-            case 3:
-                for (i = 0; i < n; i++) xn[i] = x[i] + h * (a[3][0] * k1[i] + a[3][1] * k2[i] + a[3][2] * k3[i]);
-                break;
-            case 4:
-                for (i = 0; i < n; i++)
-                    xn[i] = x[i] + h * (a[4][0] * k1[i] + a[4][1] * k2[i] + a[4][2] * k3[i] + a[4][3] * k4[i]);
-                break;
-            case 5:
-                for (i = 0; i < n; i++)
-                    xn[i] = x[i] + h * (a[5][0] * k1[i] + a[5][1] * k2[i] + a[5][2] * k3[i] + a[5][3] * k4[i]
-                                        + a[5][4] * k5[i]);
-                break;
-            default:  /* a[6][1] is 0 */
-                for (i = 0; i < n; i++)
-                    xn[i] = x[i] + h * (a[6][0] * k1[i] + a[6][2] * k3[i] + a[6][3] * k4[i] + a[6][4] * k5[i]
-                                        + a[6][5] * k6[i]);
-            }
-        }
+        for (int l = 0; l < lanes; ++l)   /* dopri5.h's stages, one at a time, lane after lane */
+            if (!failed[l]) dp_stage_state(n, s, lane[l].r.x, lane[l].r.h, lane[l].r.k, lane[l].r.xn);
         for (int l = 0; l < lanes; ++l)
             if (!failed[l]) failed[l] = stage_rates(&lane[l].c, s, lane[l].r.xn, lane[l].r.k + s * n);
     }
-    for (int l = 0; l < lanes; ++l) {
-        if (failed[l]) continue;
-        const Run *r = &lane[l].r;
-        const double h = r->h, *k1 = r->k, *k3 = k1 + 2 * n, *k4 = k1 + 3 * n, *k5 = k1 + 4 * n, *k6 = k1 + 5 * n,
-                     *k7 = k1 + 6 * n;
-        for (int i = 0; i < n; i++)  /* e[1] is 0 */
-            r->err[i] = h * (e[0] * k1[i] + e[2] * k3[i] + e[3] * k4[i] + e[4] * k5[i] + e[5] * k6[i] + e[6] * k7[i]);
-    }
+    for (int l = 0; l < lanes; ++l)
+        if (!failed[l]) dp_error(n, lane[l].r.h, lane[l].r.k, lane[l].r.err);
 }
 
 /* The column p's start in lane L: z at rest, the tests before the run, the scales, the run
