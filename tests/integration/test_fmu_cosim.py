@@ -184,11 +184,14 @@ print(json.dumps(out))
 
 def test_the_fmu_runs_in_a_fresh_venv_with_only_fmpy(tmp_path):
     """A virtual environment made here, with nothing but `pip install fmpy`: no
-    CasADi, no EveryCalc.  Its results are those of this environment's fmpy."""
+    CasADi, no EveryCalc (not even pip: this environment's pip installs into it, --python,
+    pip >= 22.3 as Python 3.11 ships; installing pip into the venv was 5.6 s of the test's
+    ~24).  Its results are those of this environment's fmpy."""
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
-    subprocess.run([str(py), "-m", "pip", "install", "-q", "fmpy"], check=True, capture_output=True)
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "fmpy"], check=True,
+                   capture_output=True)
     script = tmp_path / "run.py"
     script.write_text(RUN_WITHOUT_EVERYCALC)
     fmu = shutil.copy(exported("elevator_kraken", 3), tmp_path / "elevator.fmu")
