@@ -57,6 +57,7 @@ class TimeDerivative:
 
     def __init__(self, mech: Mechanism, rtol: float = SENSITIVITY_RTOL):
         self.mech, self.sim = mech, Simulator(mech, rtol=rtol)
+        self.sim.studies_library = True   # the compiled run's sensitivities are the studies' library's
         self.ev, self.I, self.dae = self.sim.ev, self.sim.integrators, mech.dae
         self.n_p = len(self.dae.p)
         self._aug: dict[tuple[str, int], ca.Function] = {}

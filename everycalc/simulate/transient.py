@@ -140,6 +140,9 @@ class Simulator:
         self._build = compiled != "cached"
         self._compiled = (native.enabled() if compiled in (None, "cached") else bool(compiled)) and rtol >= native.RTOL
         self._native_runs = None
+        # The compiled loop's studies' library at once (its sensitivities: derivatives.py), not the
+        # run's first and the studies' after it, which compiled the run's code twice.
+        self.studies_library = False
         self.compiled_last = False   # whether the last run was the compiled loop's (derivatives.py)
         dae = self.dae = mech.dae
         self.integrators = Integrators(mech, self.ev, rtol)
@@ -306,7 +309,8 @@ class Simulator:
         limited branch folds (IDAS follows a brownout); the search for the peaks in
         speed gives up."""
         if self._native_runs is None:
-            self._native_runs = native.NativeRuns(self.mech, self.ev, self.integrators.figure_slopes, self._build)
+            self._native_runs = native.NativeRuns(self.mech, self.ev, self.integrators.figure_slopes, self._build,
+                                                  studies=self.studies_library)
         if not self._native_runs.available:
             self._compiled = False
             return None
