@@ -309,7 +309,7 @@ class Simulator:
         limited branch folds (IDAS follows a brownout); the search for the peaks in
         speed gives up."""
         if self._native_runs is None:
-            self._native_runs = native.NativeRuns(self.mech, self.ev, self.integrators.figure_slopes, self._build,
+            self._native_runs = native.NativeRuns(self.mech, self.ev, self.integrators.figure_parts, self._build,
                                                   studies=self.studies_library)
         if not self._native_runs.available:
             self._compiled = False

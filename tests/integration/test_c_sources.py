@@ -74,7 +74,7 @@ def _compile_generated_unit(tmp_path, edit=lambda src: src, studies=False):
     without -Werror's extras."""
     mech = everycalc.load(MODELS / "elevator_kraken.toml")
     sim = everycalc.Simulator(mech)
-    runs = loop.NativeRuns(mech, sim.ev, sim.integrators.figure_slopes, build=False)
+    runs = loop.NativeRuns(mech, sim.ev, sim.integrators.figure_parts, build=False)
     unit = tmp_path / "model.c"
     unit.write_text(edit(runs._source(studies)))
     cmd = [GCC, "-fsyntax-only", "-std=c11", "-Werror=implicit-function-declaration", f"-I{LOOP_SRC}", f"-I{FMU_SRC}",
@@ -108,7 +108,7 @@ def test_the_constants_the_c_shares_with_python_are_defined_once(per_model):
     assert factor == 1e3   # the issue's "the limit x1000"
     assert f"#define NO_LIMIT_FACTOR {factor!r}" in (per_model / "config.h").read_text()
     sim = everycalc.Simulator(mech)
-    runs = loop.NativeRuns(mech, sim.ev, sim.integrators.figure_slopes, build=False)
+    runs = loop.NativeRuns(mech, sim.ev, sim.integrators.figure_parts, build=False)
     unit, run_unit = runs._source(studies=True), runs._source()
     settings = (f"{{{loop.ROUNDS}, {search.CONVERGED!r}, {loop.JUMP!r}, {loop.ABSTOL_FRACTION!r}, {search.SEARCH}, "
                 f"{search.RETRIES}, {search.SAME_ROOT!r}, {search.HIDDEN!r}}}")

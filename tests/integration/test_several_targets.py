@@ -141,11 +141,11 @@ def test_the_studies_say_they_need_one_target():
 
 def test_the_compiled_loop_declines_several_targets():
     sim = SeveralSimulator(robot())
-    native = NativeRuns(sim.mech, sim.evs[0], sim.integrators[0].figure_slopes)
+    native = NativeRuns(sim.mech, sim.evs[0], sim.integrators[0].figure_parts)
     assert not native.available
     if compiler_found():  # and the same builder's one-target mechanism it takes
         one = Simulator(case_b_elevators(1, 0.0))
-        assert NativeRuns(one.mech, one.ev, one.integrators.figure_slopes).available
+        assert NativeRuns(one.mech, one.ev, one.integrators.figure_parts).available
 
 
 def test_robot_toml_is_the_builder_s_robot(robot_result):

@@ -87,7 +87,7 @@ class BatchRuns:
     def __init__(self, sim, build: bool = True):
         mech, ev = sim.mech, sim.ev
         self.mech, self.n_p = mech, len(mech.dae.p)
-        self.runs = (loop.NativeRuns(mech, ev, sim.integrators.figure_slopes, build, studies=True) if batch_applies(sim)
+        self.runs = (loop.NativeRuns(mech, ev, sim.integrators.figure_parts, build, studies=True) if batch_applies(sim)
                      else None)
         self.available = self.runs is not None and self.runs.available
         if not self.available:

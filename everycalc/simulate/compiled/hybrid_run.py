@@ -93,7 +93,7 @@ def hybrid_transient(sim, run, x, start, t_char) -> dict | None:
     """The run of ``sim`` (transient.Simulator) from rest by the compiled hybrid loop, as the
     fields of its Transient, or None where the loop cannot give it (IDAS then runs it)."""
     if sim._native_runs is None:
-        sim._native_runs = native.NativeRuns(sim.mech, sim.ev, sim.integrators.figure_slopes,
+        sim._native_runs = native.NativeRuns(sim.mech, sim.ev, sim.integrators.figure_parts,
                                              studies=sim.studies_library)
     runs = sim._native_runs
     if not runs.available:

@@ -303,9 +303,9 @@ int ec_solve(const EcModel *m, const double *p, const double *x0, const double *
 /* -- Peaks between samples: extremes/search.py's search, in C ----------------------------------
  * slopes(v, z guess, p) -> (the figures |motor current|, |supply current|, -bus at rest but
  * for the speed v, their slopes in v, z after Newton steps, the last step relative to z):
- * Integrators.figure_slopes, generated beside the stage function.  See extremes/search.py for
- * the method and its constants (EcSettings carries them); this is the same, point for point,
- * so the compiled run and IDAS's agree. */
+ * Integrators.figure_slopes, its steps calls of the run's newton_step (loop.py _slopes).  See
+ * extremes/search.py for the method and its constants (EcSettings carries them); this is the
+ * same, point for point, so the compiled run and IDAS's agree. */
 
 typedef struct { double y, dy; casadi_real *z; } Point;
 

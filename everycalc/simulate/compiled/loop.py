@@ -27,6 +27,7 @@ from ...mechanism import Mechanism
 from ..algebra import along_the_loop, newton_steps
 from ..evaluate import Evaluator
 from ..rounding import rounding_noise
+from ..idas.integrators import FIGURE_NEWTON_STEPS, FigureParts
 from ..extremes.search import CONVERGED, FIGURES, HIDDEN, RETRIES, SAME_ROOT, SEARCH
 from . import automata_table
 from .build import shared_library
@@ -109,13 +110,13 @@ class NativeRuns:
     (``studies``, or ``study_library``).  A single solve then compiles about half the code
     (the sweep's start figures and the sensitivities' functions are as large as the run's)."""
 
-    def __init__(self, mech: Mechanism, ev: Evaluator, figure_slopes: ca.Function, build: bool = True,
+    def __init__(self, mech: Mechanism, ev: Evaluator, figure_parts: FigureParts, build: bool = True,
                  studies: bool = False):
-        """``figure_slopes``: Integrators.figure_slopes, the point solve of the search for
-        peaks in speed (extremes/search.py), compiled here beside the run's functions;
-        ``studies``: load the studies' library at once (a sweep)."""
+        """``figure_parts``: Integrators.figure_parts, the pieces of the point solve of the
+        search for peaks in speed (extremes/search.py), composed here (_slopes) from the run's
+        Newton function; ``studies``: load the studies' library at once (a sweep)."""
         self.mech, self.ev, dae = mech, ev, mech.dae
-        self._slopes = ca.Function("slopes", figure_slopes.sx_in(), figure_slopes.call(figure_slopes.sx_in()))
+        self._figure_parts = figure_parts
         self.nx, self.nz, self.ny = len(dae.x), len(dae.z), len(ev.OUTPUTS)
         self._lib, self._studies, self._build, self.stage_size = None, None, build, 0
         # The loop follows one target; a mechanism with several goes to IDAS (simulate/several.py).
@@ -191,6 +192,21 @@ class NativeRuns:
         z2, step2 = newton.call([x, z1, p])
         return ca.Function("stage_course", [x, zg, p], [z1, step1, z2, step2, ode.call([x, z2, p])[0]], {"cse": True})
 
+    def _slopes(self, newton: ca.Function) -> ca.Function:
+        """Integrators.figure_slopes for the C: the same FIGURE_NEWTON_STEPS steps as calls of
+        the run's one-step ``newton`` (NEWTON is 1), then the figures, so the generated code holds
+        the step once, not unrolled four times beside it (a third of a unit's lines, of gcc's
+        time): the same operations on the same values, the same numbers."""
+        assert NEWTON == 1, "figure_slopes takes FIGURE_NEWTON_STEPS steps: calls of a one-step newton"
+        parts, dae = self._figure_parts, self.mech.dae
+        v, zg, p = ca.MX.sym("v"), ca.MX.sym("z", self.nz), ca.MX.sym("p", len(dae.p))
+        x, z = parts.state_at(v), zg
+        step = ca.MX(0)
+        for _ in range(FIGURE_NEWTON_STEPS if self.nz else 0):
+            z, step = newton(x, z, p)
+        y, dy = _dense(parts.figures, cse=True)(x, z, p)
+        return ca.Function("slopes", [v, zg, p], [y, dy, z, step])
+
     def _outputs(self) -> ca.Function:
         """(x, z, p) -> the outputs (Evaluator.OUTPUTS), at the accepted points only."""
         dae = self.mech.dae
@@ -244,13 +260,14 @@ class NativeRuns:
         # Dense outputs: generated code writes a sparse output's nonzeros only, and the C reads
         # vectors whole (a sensitivity that is zero by structure came back as stale memory).
         ode, newton = self._ode(), self._newton()
-        run = [newton, ode, self._outputs(), self._slopes]
         extra = [self._newton(n_all), self._sens_ode(ode), self._rest(), self._accel_slope()] if studies else []
         stage = _dense(self._stage(newton, ode), cse=True)
         self.stage_size = stage.n_instructions()   # batch/runs.py: how many points a sweep runs side by side
         # Common subexpressions merged in every function (the same operations on the same values,
         # computed once: the same numbers, ~10% less code to compile).
-        functions = [_dense(f, cse=True) for f in run + extra] + [stage]
+        newton_c = _dense(newton, cse=True)
+        slopes = self._slopes(newton_c)   # calls newton_c: its code is there once
+        functions = [newton_c] + [_dense(f, cse=True) for f in [ode, self._outputs()] + extra] + [slopes, stage]
         gen = ca.CodeGenerator("stage.c", {"with_header": False})
         if self.mech.automata:  # hybrid_loop.c's indicators, beside the model's other functions
             functions.append(automata_table.indicators(self.mech.dae, self.mech.automata, "hybrid_indicators"))
@@ -266,7 +283,7 @@ class NativeRuns:
                   for n, pre, stage in kinds]
         unit = (gen.dump() + '\n#include "loop.h"\n\n'
                 f"_Static_assert({len(FIGURES)} == EC_FIGURES, \"the figures searched: extremes/search.py FIGURES\");\n"
-                f"_Static_assert({self._slopes.size1_out(0)} == EC_FIGURES, \"one slope a figure\");\n"
+                f"_Static_assert({slopes.size1_out(0)} == EC_FIGURES, \"one slope a figure\");\n"
                 + "".join(f"_Static_assert({r} < {self.ny}, \"a figure's row among the outputs\");\n" for r in rows)
                 + f"_Static_assert(EC_BUS_FIGURE == {FIGURES.index('bus_voltage')}, "
                   "\"loop.c takes figure EC_BUS_FIGURE negated: the bus\");\n"

@@ -36,6 +36,24 @@ MAX_CALLS = 5_000       # and integrator calls: each costs a start (IDACalcIC) w
 # Counted in work, never in time: see machine_time.py for the guard apart.
 
 
+# Newton steps a point of the search for peaks in speed takes (figure_slopes): from the last
+# bisection point's z, quadratic from there.
+FIGURE_NEWTON_STEPS = 4
+
+
+@dataclass(frozen=True)
+class FigureParts:
+    """figure_slopes' pieces: ``figures`` (x, z, p) -> (the figures, their slopes in the
+    speed); the rest state ``rest`` whose speed, row ``i_speed``, the search sets."""
+    figures: ca.Function
+    rest: np.ndarray
+    i_speed: int
+
+    def state_at(self, v):
+        """The rest state with the speed v (symbolic: SX or MX)."""
+        return ca.vertcat(*[v if i == self.i_speed else x0 for i, x0 in enumerate(self.rest)])
+
+
 class Stopped(Exception):
     """IDAS gave up; carries the reason for the result, IDAS's code, and whether the
     bus collapses."""
@@ -162,21 +180,27 @@ class Integrators:
         return ca.Function("consistent", [zg, x, p], [z, self.ev.outputs_fn(x, z, p), step])
 
     @cached_property
-    def figure_slopes(self) -> ca.Function:
-        """(v, z guess, p) -> (figures, d(figures)/dv, z, residual) at rest but for the speed
-        v: the figures |motor current|, |supply current| and -bus, z by Newton steps from
-        the guess, d/dv with z following v through 0 = alg (the implicit function
-        theorem), and the largest residual left, relative to z's Newton step.  Where
-        nothing depends on the position, these are the run's figures as it passes v."""
+    def figure_parts(self) -> FigureParts:
+        """The pieces of ``figure_slopes``, written once: the compiled loop composes the same
+        steps from its own Newton function (compiled/loop.py _slopes)."""
         dae, ev = self.dae, self.ev
-        v, zg, p = ca.SX.sym("v"), ca.SX.sym("z", len(dae.z)), ca.SX.sym("p", len(dae.p))
-        x = ca.vertcat(*[v if i == ev.i_speed else x0 for i, x0 in enumerate(ev.state())])
         y = ev.output_exprs
         y = ca.vertcat(ca.fabs(y[2]), ca.fabs(y[3]), -y[4])
         dy = along_the_loop(dae, y, dae.xs)[:, ev.i_speed]
-        at = ca.Function("figures", [dae.xs, dae.zs, dae.ps], [y, dy])
-        z, step = newton_steps(dae, x, zg, p, 4)  # from the last bisection point's z: quadratic from there
-        y_v, dy_v = at(x, z, p)
+        return FigureParts(ca.Function("figures", [dae.xs, dae.zs, dae.ps], [y, dy]), ev.state(), ev.i_speed)
+
+    @cached_property
+    def figure_slopes(self) -> ca.Function:
+        """(v, z guess, p) -> (figures, d(figures)/dv, z, residual) at rest but for the speed
+        v: the figures |motor current|, |supply current| and -bus, z by FIGURE_NEWTON_STEPS
+        Newton steps from the guess, d/dv with z following v through 0 = alg (the implicit
+        function theorem), and the largest residual left, relative to z's Newton step.  Where
+        nothing depends on the position, these are the run's figures as it passes v."""
+        parts, dae = self.figure_parts, self.dae
+        v, zg, p = ca.SX.sym("v"), ca.SX.sym("z", len(dae.z)), ca.SX.sym("p", len(dae.p))
+        x = parts.state_at(v)
+        z, step = newton_steps(dae, x, zg, p, FIGURE_NEWTON_STEPS)
+        y_v, dy_v = parts.figures(x, z, p)
         return ca.Function("figure_slopes", [v, zg, p], [y_v, dy_v, z, step])
 
     def slopes_map(self, n: int) -> ca.Function:
