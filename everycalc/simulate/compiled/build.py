@@ -28,13 +28,20 @@ from ..machine_time import COMPILER_SECONDS, MachineTimeLimit
 # either way; no operation is reordered): the one lets gcc take sqrt in line, the other lets
 # the generated functions call CasADi's small helpers (casadi_sq, casadi_fabs) directly rather
 # than through the library's symbol table (a sweep's runs, 10-20% faster).
-FLAGS = ["-O2", "-fPIC", "-shared", "-fno-math-errno", "-fno-semantic-interposition"]
+FLAGS = ["-fPIC", "-shared", "-fno-math-errno", "-fno-semantic-interposition"]
+# Neither level changes a number (no -ffast-math: IEEE operations in the written order either
+# way; the baseline x86-64 has no fused multiply-add to contract into).  A single solve's run is
+# a fraction of a millisecond of C inside its Python call, where -O1 compiles in about half of
+# -O2's time (the first solve of a new mechanism waits for it); a study's library runs
+# thousands of times: -O2.
+RUN_LEVEL, STUDIES_LEVEL = "-O1", "-O2"
 
 
-def flags() -> list[str]:
-    """FLAGS and $EVERYCALC_CFLAGS (tools/sanitize.py builds with the sanitizers through it);
-    part of the cache key, so a library built with other flags is never taken for this one."""
-    return FLAGS + shlex.split(os.environ.get("EVERYCALC_CFLAGS", ""))
+def flags(level: str = STUDIES_LEVEL) -> list[str]:
+    """The optimisation ``level``, FLAGS and $EVERYCALC_CFLAGS (tools/sanitize.py builds with the
+    sanitizers through it); part of the cache key, so a library built with other flags is never
+    taken for this one."""
+    return [level] + FLAGS + shlex.split(os.environ.get("EVERYCALC_CFLAGS", ""))
 
 
 def cache_dir() -> Path:
@@ -44,10 +51,11 @@ def cache_dir() -> Path:
     return Path(base) / "everycalc"
 
 
-def shared_library(source: str, name: str, build: bool = True, beside: dict[str, str] | None = None) -> Path | None:
-    """The shared library of the C ``source``, from the cache or built there with gcc;
-    ``beside``: more files by name that the source includes, written into the same folder
-    and part of the cache key;
+def shared_library(source: str, name: str, build: bool = True, beside: dict[str, str] | None = None,
+                   level: str = STUDIES_LEVEL) -> Path | None:
+    """The shared library of the C ``source``, from the cache or built there with gcc at the
+    optimisation ``level``; ``beside``: more files by name that the source includes, written
+    into the same folder and part of the cache key;
     None without a compiler, where the build fails, or where the cache lacks it and
     ``build`` is False.  Beside each library its content's hash: a file that does not
     match it (damaged on disk) is never loaded (a truncated one kills the process that
@@ -58,7 +66,7 @@ def shared_library(source: str, name: str, build: bool = True, beside: dict[str,
     try:
         beside = dict(beside or {})
         files = "".join(f"\0{k}\0{beside[k]}" for k in sorted(beside))
-        key = hashlib.sha256((source + files + " ".join(flags()) + ca.__version__).encode()).hexdigest()[:20]
+        key = hashlib.sha256((source + files + " ".join(flags(level)) + ca.__version__).encode()).hexdigest()[:20]
         folder = cache_dir()
         library, check = folder / f"{name}_{key}.so", folder / f"{name}_{key}.sha256"
         if not _intact(library, check):
@@ -72,7 +80,7 @@ def shared_library(source: str, name: str, build: bool = True, beside: dict[str,
                     (Path(tmp) / other).write_text(text)
                 built, digest = Path(tmp) / "lib.so", Path(tmp) / "lib.sha256"
                 try:
-                    subprocess.run([compiler, *flags(), str(c_file), "-o", str(built), "-lm"], check=True,
+                    subprocess.run([compiler, *flags(level), str(c_file), "-o", str(built), "-lm"], check=True,
                                    capture_output=True, timeout=COMPILER_SECONDS)
                 except subprocess.TimeoutExpired:
                     # A compiler this slow is the machine's limit, not a reason for the run to fall

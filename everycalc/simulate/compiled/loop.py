@@ -30,7 +30,7 @@ from ..rounding import rounding_noise
 from ..idas.integrators import FIGURE_NEWTON_STEPS, FigureParts
 from ..extremes.search import CONVERGED, FIGURES, HIDDEN, RETRIES, SAME_ROOT, SEARCH
 from . import automata_table
-from .build import shared_library
+from .build import RUN_LEVEL, STUDIES_LEVEL, shared_library
 
 RTOL = 1e-10            # per step: lands 5e-11 from the exact time on the bundled models
 ABSTOL_FRACTION = 1e-2  # of rtol, on the largest size each state has had (as the IDAS windows')
@@ -59,7 +59,7 @@ def _load(source: str, beside: dict[str, str], build: bool, hybrid: bool = False
     """The library of the model's ``source`` and the generic files ``beside`` it, loaded
     (every entry point there: ``studies``, the sweep's and the sensitivities' too), or None:
     IDAS runs.  (A damaged file never gets here: shared_library checks its content's hash.)"""
-    library = shared_library(source, "everycalc_native", build, beside)
+    library = shared_library(source, "everycalc_native", build, beside, STUDIES_LEVEL if studies else RUN_LEVEL)
     if library is None:
         return None
     try:
