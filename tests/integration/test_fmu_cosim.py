@@ -1,8 +1,10 @@
 """Co-simulation (closed loop, communication steps), the model structure, and the
 FMU on its own: in a fresh virtual environment with only fmpy, from its sources."""
 import ctypes
+import importlib.metadata
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -165,6 +167,7 @@ def test_fmi_2_and_fmi_3_declare_the_same_structure():
 
 RUN_WITHOUT_EVERYCALC = """
 import json, sys
+sys.path.insert(0, sys.argv[2])   # fmpy and what it requires, nothing else: no site-packages (-S)
 for absent in ("casadi", "everycalc"):
     try:
         __import__(absent)
@@ -182,22 +185,38 @@ print(json.dumps(out))
 """
 
 
-def test_the_fmu_runs_in_a_fresh_venv_with_only_fmpy(tmp_path):
-    """A virtual environment made here, with nothing but `pip install fmpy`: no
-    CasADi, no EveryCalc (not even pip: this environment's pip installs into it, --python,
-    pip >= 22.3 as Python 3.11 ships; installing pip into the venv was 5.6 s of the test's
-    ~24).  Its results are those of this environment's fmpy."""
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
-    py = venv / "bin" / "python"
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "fmpy"], check=True,
-                   capture_output=True)
+def _requirements(name: str, found: dict) -> dict:
+    """The distribution ``name`` and every one it requires (not its extras'), by name."""
+    dist = importlib.metadata.distribution(name)
+    key = dist.metadata["Name"].lower()
+    if key not in found:
+        found[key] = dist
+        for requirement in dist.requires or []:
+            if "extra ==" not in requirement:
+                try:
+                    _requirements(re.match(r"[A-Za-z0-9_.-]+", requirement).group(0), found)
+                except importlib.metadata.PackageNotFoundError:
+                    pass   # a requirement for another platform or Python
+    return found
+
+
+def test_the_fmu_runs_with_only_fmpy_and_what_it_requires(tmp_path):
+    """A Python without site-packages (-I -S) whose path holds fmpy and the distributions it
+    requires, linked from this environment, and nothing else: no CasADi, no EveryCalc (the
+    script checks that neither imports).  Its results are those of this environment's fmpy.
+    (A fresh venv with `pip install fmpy` showed the same, in ~16 s of the suite's time, most
+    of it pip copying numpy.)"""
+    lib = tmp_path / "only_fmpy"
+    lib.mkdir()
+    for dist in _requirements("fmpy", {}).values():
+        for top in {Path(f).parts[0] for f in dist.files or [] if Path(f).parts[0] not in ("..", "__pycache__")}:
+            if not (lib / top).exists():
+                (lib / top).symlink_to(Path(dist.locate_file(top)))
     script = tmp_path / "run.py"
     script.write_text(RUN_WITHOUT_EVERYCALC)
     fmu = shutil.copy(exported("elevator_kraken", 3), tmp_path / "elevator.fmu")
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
-    run = subprocess.run([str(py), "-I", str(script), str(fmu)], capture_output=True, text=True, cwd=tmp_path,
-                         env=env)
+    run = subprocess.run([sys.executable, "-I", "-S", str(script), str(fmu), str(lib)], capture_output=True,
+                         text=True, cwd=tmp_path)
     assert run.returncode == 0, run.stderr[-2000:]
     there = json.loads(run.stdout)
     for kind, (position, bus) in there.items():
