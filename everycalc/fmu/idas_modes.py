@@ -93,15 +93,8 @@ class Modes:
         return z, p
 
     def _z_after(self, x, z, p, remembered):
-        ev = self.loop.ev
-        for guess in ([remembered] if remembered is not None else []) + [z]:
-            try:
-                found = np.array(ev.z_solver()(guess, x, p)).ravel()
-                if np.all(np.isfinite(found)):
-                    return found
-            except RuntimeError:
-                pass
-        return ev.z_continued(x, p)
+        """z in the new modes: from where the target mode left it, else from z before the switch."""
+        return self.loop.ev.z_at(x, p, remembered, z)
 
     def _try(self, x, z, p, h: float, t: float):
         """(x, z) after h from t in the current modes by one IDAS call, or None where IDAS cannot

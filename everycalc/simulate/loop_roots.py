@@ -21,12 +21,15 @@ class LoopRoots(Evaluator):
         self.continuations = continuation_starts(mech)
         self.guess = starting_guess(mech)
 
-    def z_at(self, x: np.ndarray, p: np.ndarray, guess: np.ndarray | None = None) -> np.ndarray:
-        """z at (x, p): Newton from ``guess``, and where that fails (its branch ended, or no
-        guess), the continuation that finds the operating point at rest."""
-        if guess is not None:
+    def z_at(self, x: np.ndarray, p: np.ndarray, guess: np.ndarray | None = None, *more) -> np.ndarray:
+        """z at (x, p): Newton from ``guess`` (then from each of ``more`` in turn), and where
+        that fails (its branch ended, or no guess), the continuation that finds the operating
+        point at rest."""
+        for g in (guess, *more):
+            if g is None:
+                continue
             try:
-                z = np.array(self.z_solver()(guess, x, p)).ravel()
+                z = np.array(self.z_solver()(g, x, p)).ravel()
                 if np.all(np.isfinite(z)):
                     return z
             except RuntimeError:
