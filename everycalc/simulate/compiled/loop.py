@@ -80,14 +80,15 @@ def enabled() -> bool:
 
 
 def _generic_sources(hybrid: bool = False, studies: bool = False) -> dict[str, str]:
-    """The files the model's unit includes: loop.c and loop.h beside this module (and sweep.c
+    """The files the model's unit includes: loop.c, peaks.c and their headers beside this module (and sweep.c
     for the studies' unit), and the Dormand-Prince header the FMUs use too (fmu/src, shipped as
     everycalc.fmu_sources); for a mechanism with automata, hybrid_loop.c and the FMU's
     automata.h as well."""
     from ...fmu.codegen import source_files  # here: the FMU package is not loaded for a run otherwise
     here = importlib.resources.files(__package__)
     fmu = source_files() / "src"
-    loops = (("sweep.c",) if studies else ()) + ("loop.c", "loop.h") + (("hybrid_loop.c",) if hybrid else ())
+    loops = (("sweep.c",) if studies else ()) + ("loop.c", "loop.h", "loop_work.h", "peaks.c") + (
+        ("hybrid_loop.c",) if hybrid else ())
     return {name: here.joinpath(name).read_text() for name in loops} | {
         name: (fmu / name).read_text() for name in ("dopri5.h",) + (("automata.h",) if hybrid else ())}
 
@@ -293,7 +294,7 @@ class NativeRuns:
                      "rest_figures_work, accel_slope_work};\n\n"
                      "/* The loop, written once (loop.c, which sweep.c includes), specialised below to this model's\n"
                      " * run, its run with the sensitivities and a sweep of runs: the EcModels are constants here. */\n"
-                     '#include "sweep.c"\n\n'
+                     '#include "sweep.c"\n#include "peaks.c"\n\n'
                      "EC_SPECIALISED(ec_solve_run, &MODELS[0])\nEC_SPECIALISED(ec_solve_sens, &MODELS[1])\n"
                      "EC_SWEEP_SPECIALISED(ec_sweep_run, &MODELS[0], &START)\n\n"
                      "/* The model's run (0) or its run with the sensitivities (1), for ec_extremes and ec_solve. */\n"
@@ -301,7 +302,7 @@ class NativeRuns:
         else:
             unit += ("\n/* The loop, written once (loop.c), specialised below to this model's run: the EcModel is\n"
                      " * a constant here. */\n"
-                     '#include "loop.c"\n\n'
+                     '#include "loop.c"\n#include "peaks.c"\n\n'
                      "EC_SPECIALISED(ec_solve_run, &MODELS[0])\n\n"
                      "/* The model's run, for ec_extremes and ec_solve (its sensitivities: the studies' library). */\n"
                      "const EcModel* ec_model(int sensitivities) { return sensitivities ? 0 : &MODELS[0]; }\n")
