@@ -1,5 +1,5 @@
 """The peak search in speed written twice, extremes/search.py (through peaks.extremes_in_speed)
-and its port in C (compiled/loop.c ec_extremes, through NativeRuns.extremes), run on the same
+and its port in C (compiled/peaks.c ec_extremes, through NativeRuns.extremes), run on the same
 samples of the same compiled run, against the closed form of a current limit letting go.
 
 A limited drive's supply current rises with the speed (the motor current held, the duty
