@@ -197,7 +197,6 @@ def _drive_path(system: System, nodes, owner: str):
     """(motor, [(transmission, forward)...] from the motor to the body, (component, port) on
     the body's node that the drive reaches it through), or None.  A transmission is a part
     with flange_a and flange_b; forward when the path enters at flange_a."""
-    comps = system.components
     start = nodes.get((owner, "flange"))
     if start is None:
         return None
