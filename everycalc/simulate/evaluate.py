@@ -89,18 +89,24 @@ def starting_guess(mech: Mechanism) -> np.ndarray:
     voltage that flattening kept as an unknown (two separate circuits leave each controller's
     v_bus so), which starts at its battery's EMF.  That is the bus at zero resistance, where
     the continuation starts; at 0 V instead, the controller's supply current v_out*i_out/v_bus
-    divides by zero and Newton fails at its first step.  Every engine starts from here: the
-    Python continuation, the start's probe (start.py) and the FMU's C (fmu/codegen.py writes
-    these pairs into config.h)."""
+    divides by zero and Newton fails at its first step.  Likewise each controller's terminal
+    voltage kept as an unknown (a [brownout]'s switchable controller, components/modes.py)
+    starts at its battery's EMF, what full duty applies there: at 0 V the supply current
+    v_out*i_out/v_bus, quadratic in v_out at rest, has no slope, so Newton's first step
+    overshoots it by the whole stall current, and its line search, weighing that against
+    volts, crawled at steps of 1/128 and ran out of its 100 iterations (eight CIMs at rest on
+    0.01 ohm: "the bus voltage collapses" where the bus sits at 6.6 V).  Every engine starts
+    from here: the Python continuation, the start's probe (start.py) and the FMU's C
+    (fmu/codegen.py writes these pairs into config.h)."""
     dae = mech.dae
     z_names, p_names = dae.z_names, dae.p_names
     guess = np.zeros((len(z_names), len(p_names)))
     for supply in mech.roles.supplies:
-        buses = [supply.bus] + [c.bus for c in mech.roles.controllers if c.supply == supply.component]
-        for name in buses:
-            bus = dae.expr(name)
-            if bus.is_symbolic() and bus.name() in z_names:
-                guess[z_names.index(bus.name()), p_names.index(supply.emf)] = 1.0
+        on = [c for c in mech.roles.controllers if c.supply == supply.component]
+        for name in [supply.bus] + [c.bus for c in on] + [c.terminal for c in on]:
+            v = dae.expr(name)
+            if v.is_symbolic() and v.name() in z_names:
+                guess[z_names.index(v.name()), p_names.index(supply.emf)] = 1.0
     return guess
 
 
@@ -217,11 +223,21 @@ class Evaluator:
         Each goes from its start to p through the start with zero battery
         resistance: there the bus is the battery's EMF and the loop is all but
         linear, so Newton converges from z = 0 (each bus at its EMF: starting_guess) even at speed, where it may not
-        with the resistance in (a brownout found mid-run)."""
-        for start in self.continuations[skip:]:
+        with the resistance in (a brownout found mid-run).
+
+        Where both fail, the last resort (not with ``skip``: a search for another branch) is
+        Newton straight from the guess with the resistances in.  A [brownout]'s controllers
+        keep their terminal voltages among z, and from the zero-resistance state, whose
+        current through the battery's resistance would put the bus far below zero (1048 A of
+        eight CIMs through 0.03 ohm from 12 V), Newton's damped steps were drawn to the bus's
+        zero, where the supply current v_out*i_out/v_bus is 0/0, and ran out of their 100:
+        "the bus collapses" where it sits at 3.3 V.  From the guess (no current, the bus at
+        its EMF) the loop at rest, linear but for that quotient, is solved in two steps.
+        Last, so it changes no branch the continuations find (start.py's probe, likewise)."""
+        for start in self.continuations[skip:] + ([None] if not skip else []):
             try:
                 z, before = self.guess @ p, None
-                for point in self.continuation_points(start):
+                for point in self.continuation_points(start) if start is not None else ():
                     if before is None or np.any(point != before):  # a point solved already is not solved again
                         z = self.z_solver()(z, x, p * point)
                     before = point

@@ -42,6 +42,7 @@ class Prober:
         self.ev, self.rounding = ev, rounding
         self.function = self._function()
         self.fast = Buffered(self.function)
+        self._direct = None     # the probe straight from the guess with the resistances in (_function)
         nx, nz, no = len(ev.dae.x), len(ev.dae.z), len(ev.OUTPUTS)
         ends = np.cumsum([0, nz, no, no, 1, no, nx, nz, 1, 1])
         self._parts = list(zip(ends[:-1], ends[1:]))  # where each piece sits in the probe's output
@@ -49,7 +50,7 @@ class Prober:
         self.i_limit = names.index(limit) if limit in names else None
         self.i_emf = names.index(ev.mech.supply.emf)
 
-    def _function(self) -> ca.Function:
+    def _function(self, direct: bool = False) -> ca.Function:
         """p -> [z at rest; outputs at rest; outputs at half free speed; free speed; rates at rest;
         ode at rest; resolution of z; rounding of the acceleration; motor current at the
         continuation's start].
@@ -60,6 +61,9 @@ class Prober:
         a point equal to the one before it, as for the first continuation, is solved again
         from its own solution: the rootfinder stops at once).  The half-speed
         point only sizes the first window, so its solve may fail without harm.
+
+        ``direct``: z at rest solved straight from the guess with the resistances in, the
+        last resort where both continuations fail (Evaluator.z_continued's, which see).
 
         The resolution of z: rounding leaves each residual nonzero by its rounding
         error (rounding.py), so z can be solved no finer than |g_z^-1| times that.
@@ -74,7 +78,7 @@ class Prober:
         rest = ca.DM(ev.state())
         half = ev.state_expr(0.5 * free, p)   # the others gripping, where clamps join bodies
         z_start = ca.mtimes(ca.DM(ev.guess), p)  # evaluate.starting_guess
-        for point in ev.continuation_points(start):  # as Evaluator.z_continued
+        for point in () if direct else ev.continuation_points(start):  # as Evaluator.z_continued
             z_start = ev.z_solver()(z_start, rest, p * point)
         z = ev.z_solver()(z_start, rest, p)
         z_half = ev.z_solver(strict=False)(z, half, p)
@@ -102,9 +106,15 @@ class Prober:
 
     def __call__(self, p) -> Start:
         nz = len(self.ev.dae.z)
-        for n, start in enumerate(self.ev.continuations):  # see Evaluator.z_at_rest
+        starts = self.ev.continuations
+        for n, start in enumerate(starts + [None]):  # as Evaluator.z_continued; None: the direct solve
+            fast = self.fast
+            if start is None:
+                if self._direct is None:   # built where it is needed only
+                    self._direct = Buffered(self._function(direct=True))
+                fast, start = self._direct, np.ones(len(p))
             try:
-                flat = self.fast(p, start)[0].ravel()  # numpy in place: fast_call.py
+                flat = fast(p, start)[0].ravel()  # numpy in place: fast_call.py
             except RuntimeError:
                 continue
             # Newton's steps can run off to infinity without failing (a singular Jacobian where

@@ -206,8 +206,7 @@ def test_two_identical_drivetrains_on_r_brown_out_as_one_on_2r(neutral):
 def test_a_run_browning_out_at_every_re_enable_is_not_reached_with_its_reason_quickly():
     """Two plain drivetrains of two motors each at stall on 0.02 ohm, as one on 0.04 (which
     browns out so too): re-enabled from rest each time, they brown out at once, and nothing
-    moves while they are off.  (Four motors each: the z solve at rest from zero resistance
-    crawls in damped Newton steps past its 100 and says the bus collapses; left as it is.)"""
+    moves while they are off.  (Four motors each: test_brownout_at_rest.py.)"""
     plain = {"type": "MotorController", "count": 2}
     sim = SeveralSimulator(drivetrains(2, 0.02, {}, plain, motors=2))
     began = time.process_time()
