@@ -29,9 +29,8 @@ from ..hybrid import intervals
 from .brownouts import Brownout, _acted, _bus_of, acted_note
 from .evaluate import BUS, MOTOR, SUPPLY
 from .extremes.peaks import refine_extremes
-from .idas.crossings import REFINE_LEVELS, last_stretch
+from .idas.crossings import last_stretch
 from .idas.events import Runner
-from .idas.marching import refine
 from .several_result import SeveralRun, SupplyFigures
 from .several_supply import held as supply_held, held_function
 from .transient import Transient
@@ -87,33 +86,6 @@ class SeveralRunner(Runner):
         self.hits[self.landed] = float(t)
         return (t, x, z, None, True) if self.open() else None
 
-    def hidden(self, t, x, z, grid, X, Z, p, rows):
-        """A guard's crossing that no sample of the window shows: a guard peaking between
-        samples close enough under zero that it may pass it and come back (a brownout's bus
-        dipping under the level at the corner where a current limit lets go, 1.5 ms into a
-        first interval 13 ms long) is looked at closer, GRID/2 times finer a level, as a
-        one-target run looks for a target hidden between samples (crossings.touched).  The window's
-        samples after t, finer, up to the first with a guard positive; None where none is."""
-        run = self.run
-        run.p = p
-        tt, XX, ZZ = np.concatenate([[t], grid]), np.hstack([x[:, None], X]), np.hstack([z[:, None], Z])
-        for _ in range(REFINE_LEVELS):
-            G, rate = (np.array(v).reshape(-1, len(tt))[rows] for v in self.guards(XX, ZZ, p))
-            # Not the first: the window's start, an event's (a guard just crossed is at its zero there).
-            up = np.flatnonzero(np.any(G[:, 1:] > 0, axis=0)) + 1
-            if up.size:
-                return tt[1:up[0] + 1], XX[:, 1:up[0] + 1], ZZ[:, 1:up[0] + 1]
-            brackets = sorted({b for g, r in zip(G, rate) for b in _may_cross(tt, g, r)})
-            if not brackets:
-                return None
-            lo, hi = brackets[0]
-            fine = refine(run, lo, hi, tt, XX, ZZ)
-            if fine is None:
-                return None
-            tt = np.concatenate([tt[:lo + 1], fine[0], tt[hi:]])
-            XX, ZZ = np.hstack([XX[:, :lo + 1], fine[1], XX[:, hi:]]), np.hstack([ZZ[:, :lo + 1], fine[2], ZZ[:, hi:]])
-        return None
-
     def seen(self, X):
         for i in self.open():
             self.fastests[i] = max(self.fastests[i], np.max(np.abs(X[self.sim.evs[i].i_speed])))
@@ -124,19 +96,6 @@ class SeveralRunner(Runner):
             if why:
                 self.reasons[i] = why
         return None if self.open() else "every target is reached or settled short of it"
-
-
-def _may_cross(tt, g, rate) -> list[tuple[int, int]]:
-    """Brackets (lo, hi) of samples between which g, under zero at both, may pass zero: where
-    its tangent at either end reaches zero within the interval (a sharp dip of the bus as a
-    current limit lets go, a few ms into a window 13 ms a sample), or around a peak that
-    stands within twice its rise from its lower neighbour of zero (crossings.near_peaks')."""
-    h = np.diff(tt)
-    ahead = (rate[:-1] > 0) & (g[:-1] + rate[:-1] * h >= 0)
-    behind = (rate[1:] < 0) & (g[1:] - rate[1:] * h >= 0)
-    out = [(j, j + 1) for j in np.flatnonzero((ahead | behind) & (h > 0))]
-    return out + [(j - 1, j + 1) for j in range(1, len(g) - 1) if g[j - 1] <= g[j] >= g[j + 1]
-                  and g[j] + 2 * (g[j] - min(g[j - 1], g[j + 1])) >= 0 and tt[j + 1] > tt[j - 1]]
 
 
 def first_window(sim, starts, horizons) -> float:

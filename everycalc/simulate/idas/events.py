@@ -156,11 +156,6 @@ class Runner:
         self.out.t_hit = t
         return None
 
-    def hidden(self, t, x, z, grid, X, Z, p, rows):
-        """A guard's crossing between samples none of which shows it: here not looked for
-        (several_hybrid.py's runner looks); None."""
-        return None
-
     def seen(self, X):
         self.fastest = max(self.fastest, np.max(np.abs(X[self.ev.i_speed])))
 

@@ -7,7 +7,8 @@ window far past the fold of the limited branch costs a march); with no guard arm
 they go straight to the next dwell's end, where nothing but the target can come first.
 Among the samples, the first with an armed guard positive brackets a crossing with
 the one before, located exactly (brownouts.crossing_of; several in one interval: the
-earliest); the target is the last stretch onto it (crossings.last_stretch), unless a
+earliest); a guard that passes zero and back between two samples none of which shows it
+is looked for closer (``hidden``), for one target as for several; the target is the last stretch onto it (crossings.last_stretch), unless a
 guard turned positive on the way there.  What the target is, where it is crossed and
 landed on, and when the motion has settled short of it, the runner says (events.Runner's
 crossed, land, reached, seen, settled): a run of several targets goes on past the first
@@ -22,7 +23,8 @@ import numpy as np
 from ..brownouts import crossing_of
 from ..evaluate import BUS
 from .integrators import GRID, OutOfWork, Stopped, show
-from .marching import march
+from .crossings import REFINE_LEVELS
+from .marching import march, refine
 from .windows import _brownout_branch
 
 MAX_HORIZON = 50        # longest window, in units of the time to free speed (as windows.py)
@@ -66,6 +68,47 @@ def _earliest(runner, t0, x0, z0, t1, rows, f0, f1):
     return best
 
 
+def hidden(runner, t, x, z, grid, X, Z, p, rows):
+    """A guard's crossing that no sample of the window shows: a guard peaking between
+    samples close enough under zero that it may pass it and come back (a brownout's bus
+    dipping under the level at the corner where a current limit lets go, 1.5 ms into a
+    first interval 13 ms long) is looked at closer, GRID/2 times finer a level, as a
+    run looks for a target hidden between samples (crossings.touched).  The window's
+    samples after t, finer, up to the first with a guard positive; None where none is."""
+    run = runner.run
+    run.p = p
+    tt, XX, ZZ = np.concatenate([[t], grid]), np.hstack([x[:, None], X]), np.hstack([z[:, None], Z])
+    for _ in range(REFINE_LEVELS):
+        G, rate = (np.array(v).reshape(-1, len(tt))[rows] for v in runner.guards(XX, ZZ, p))
+        # Not the first: the window's start, an event's (a guard just crossed is at its zero there).
+        up = np.flatnonzero(np.any(G[:, 1:] > 0, axis=0)) + 1
+        if up.size:
+            return tt[1:up[0] + 1], XX[:, 1:up[0] + 1], ZZ[:, 1:up[0] + 1]
+        brackets = sorted({b for g, r in zip(G, rate) for b in may_cross(tt, g, r)})
+        if not brackets:
+            return None
+        lo, hi = brackets[0]
+        fine = refine(run, lo, hi, tt, XX, ZZ)
+        if fine is None:
+            return None
+        tt = np.concatenate([tt[:lo + 1], fine[0], tt[hi:]])
+        XX, ZZ = np.hstack([XX[:, :lo + 1], fine[1], XX[:, hi:]]), np.hstack([ZZ[:, :lo + 1], fine[2], ZZ[:, hi:]])
+    return None
+
+
+def may_cross(tt, g, rate) -> list[tuple[int, int]]:
+    """Brackets (lo, hi) of samples between which g, under zero at both, may pass zero: where
+    its tangent at either end reaches zero within the interval (a sharp dip of the bus as a
+    current limit lets go, a few ms into a window 13 ms a sample), or around a peak that
+    stands within twice its rise from its lower neighbour of zero (crossings.near_peaks')."""
+    h = np.diff(tt)
+    ahead = (rate[:-1] > 0) & (g[:-1] + rate[:-1] * h >= 0)
+    behind = (rate[1:] < 0) & (g[1:] - rate[1:] * h >= 0)
+    out = [(j, j + 1) for j in np.flatnonzero((ahead | behind) & (h > 0))]
+    return out + [(j - 1, j + 1) for j in range(1, len(g) - 1) if g[j - 1] <= g[j] >= g[j + 1]
+                  and g[j] + 2 * (g[j] - min(g[j - 1], g[j + 1])) >= 0 and tt[j + 1] > tt[j - 1]]
+
+
 def stretch(runner, x, z, t):
     """From (x, z) at t in the current modes to the next event: (t, x, z, forced, sampled)
     there, forced the (automaton, indicator) whose crossing was located (None at a time
@@ -107,7 +150,7 @@ def stretch(runner, x, z, t):
         up, hit = np.flatnonzero(np.any(G > 0, axis=0)), runner.crossed(X)
         j = min(up[0] if up.size else len(grid), hit[0] if hit.size else len(grid))
         if rows and stop is None and not (up.size and up[0] == j):   # a guard's crossing no sample shows
-            finer = runner.hidden(t, x, z, grid[:j + 1], X[:, :j + 1], Z[:, :j + 1], p, rows)
+            finer = hidden(runner, t, x, z, grid[:j + 1], X[:, :j + 1], Z[:, :j + 1], p, rows)
             if finer is not None:   # the window's samples, finer, up to the first with a guard positive
                 (grid, X, Z), to_dwell = finer, False
                 Z, Y = run.integrators.outputs(X.copy(), Z.copy(), p)
