@@ -18,6 +18,20 @@ supply current it would draw with no supply limit at all, the bus solved anew (t
 only rises as the limit holds, and the commanded current with it), so the rule's two
 readings agree.  The dwell is the file's supply_current_lower_time: a study that varies
 that parameter does not move it.
+
+While a [brownout] has the controller's outputs off (mechanism/brownout.py, its mode
+parameter ``enabled`` 0) the controller draws no supply current, and the current its
+command would draw is none either: a disabled output is neutral, whatever duty the robot
+program last asked for.  So the limit does not hold there, and the rule reads plainly:
+"held for supply_current_lower_time without a break" is broken, "holding" goes back to
+"free" as the outputs go off (the timer starts from zero the next time the limit holds,
+at the re-enable at the soonest); and in "lower" the current the command would draw has
+fallen below the lower limit, so the upper limit is in force again.  That is also what
+the controller does: CTRE's SupplyCurrentLowerTime counts the time the firmware spends
+limiting to SupplyCurrentLimit, and a neutral output limits nothing.  In the indicators
+the commanded current is multiplied by ``enabled`` (commanded_supply_current), so every
+engine (IDAS's interpreter, the compiled loop, the FMU: they read these indicators)
+switches at the brownout's own event, in the chain of switches at that instant.
 """
 from __future__ import annotations
 
@@ -68,7 +82,8 @@ def commanded_supply_current(ctl, motor):
     """dae -> the supply current of all ``ctl``'s controllers at the terminal voltage their
     duty commands (duty x bus, down to the stator limit's where that holds), the bus as it
     is: the motors' law is linear in the voltage, i(V) = i + (V - v_out)/R with R their
-    resistance in parallel, V_nom/(count*I_stall)."""
+    resistance in parallel, V_nom/(count*I_stall).  None while a [brownout] has the outputs
+    off (the module's note): the current times the controller's ``enabled`` mode, where it has one."""
     n = ctl.component
 
     def drawn(dae):
@@ -77,5 +92,14 @@ def commanded_supply_current(ctl, motor):
         volts = duty * bus
         if ctl.current_limit is not None:
             volts = ca.fmin(volts, v + (_count(dae, ctl, motor) * dae.expr(ctl.current_limit) - i) * r)
-        return volts * (i + (volts - v) / r) / bus
+        return _enabled(dae, n) * volts * (i + (volts - v) / r) / bus
     return drawn
+
+
+def _enabled(dae, controller: str):
+    """The controller's ``enabled`` mode (components/modes.py): 1 its outputs drive, 0 a
+    brownout has them off; 1 without a [brownout] (no such parameter)."""
+    try:
+        return dae.expr(f"{controller}.enabled")
+    except KeyError:
+        return 1.0

@@ -89,25 +89,40 @@ def starting_guess(mech: Mechanism) -> np.ndarray:
     voltage that flattening kept as an unknown (two separate circuits leave each controller's
     v_bus so), which starts at its battery's EMF.  That is the bus at zero resistance, where
     the continuation starts; at 0 V instead, the controller's supply current v_out*i_out/v_bus
-    divides by zero and Newton fails at its first step.  Likewise each controller's terminal
-    voltage kept as an unknown (a [brownout]'s switchable controller, components/modes.py)
-    starts at its battery's EMF, what full duty applies there: at 0 V the supply current
-    v_out*i_out/v_bus, quadratic in v_out at rest, has no slope, so Newton's first step
-    overshoots it by the whole stall current, and its line search, weighing that against
-    volts, crawled at steps of 1/128 and ran out of its 100 iterations (eight CIMs at rest on
-    0.01 ohm: "the bus voltage collapses" where the bus sits at 6.6 V).  Every engine starts
-    from here: the Python continuation, the start's probe (start.py) and the FMU's C
-    (fmu/codegen.py writes these pairs into config.h)."""
+    divides by zero and Newton fails at its first step.  Every engine starts from here: the
+    Python continuation, the start's probe (start.py) and the FMU's C (fmu/codegen.py writes
+    these pairs into config.h)."""
     dae = mech.dae
     z_names, p_names = dae.z_names, dae.p_names
     guess = np.zeros((len(z_names), len(p_names)))
     for supply in mech.roles.supplies:
-        on = [c for c in mech.roles.controllers if c.supply == supply.component]
-        for name in [supply.bus] + [c.bus for c in on] + [c.terminal for c in on]:
-            v = dae.expr(name)
-            if v.is_symbolic() and v.name() in z_names:
-                guess[z_names.index(v.name()), p_names.index(supply.emf)] = 1.0
+        buses = [supply.bus] + [c.bus for c in mech.roles.controllers if c.supply == supply.component]
+        for name in buses:
+            bus = dae.expr(name)
+            if bus.is_symbolic() and bus.name() in z_names:
+                guess[z_names.index(bus.name()), p_names.index(supply.emf)] = 1.0
     return guess
+
+
+def direct_start(dae, guess: np.ndarray) -> ca.Function:
+    """(x, p) -> z where the last resort of Evaluator.z_continued starts, Newton straight at
+    full resistance: the continuations' guess (starting_guess: no current, each bus at its
+    EMF), and each switchable controller's terminal voltage ([brownout]: components/modes.py
+    keeps it among z) what its mode applies there: enabled at full duty the bus there, its
+    battery's EMF; disabled none.  At 0 V enabled, the supply current v_out*i_out/v_bus,
+    quadratic in v_out at rest, has no slope, so Newton's first step overshoots it by the whole
+    stall current and CasADi's line search, weighing that against volts, crawls at steps of
+    1/128 past its 100 iterations (eight CIMs at rest on 0.01 ohm said "the bus voltage
+    collapses" where the bus sits at 6.6 V).  The continuations keep starting at 0 V, as the
+    FMU's C does (its undamped Newton cycles on a slip clamp's law at rest from the EMF)."""
+    z0 = ca.mtimes(ca.DM(guess), dae.ps)
+    z = [z0[k] for k in range(len(dae.z_names))]
+    for name in dae.p_names:
+        controller = name.removesuffix(".enabled")
+        if controller != name and f"{controller}.v_out" in dae.z_names:
+            bus = ca.substitute(dae.expr(f"{controller}.v_bus"), dae.zs, z0)
+            z[dae.z_names.index(f"{controller}.v_out")] = dae.expr(name) * bus
+    return ca.Function("direct_start", [dae.xs, dae.ps], [ca.vertcat(*z) if z else ca.SX(0, 1)])
 
 
 # slip: of a traction clamp, relative to the free speed at the gearbox output
@@ -135,6 +150,11 @@ class Evaluator:
         self.between = clamps_between_bodies(mech)
         self.gripping = grip_function(dae, self.i_pos, self.i_speed, self.between)
         self.guess = starting_guess(mech)
+
+    @cached_property
+    def direct_start(self) -> ca.Function:
+        """(x, p) -> z where the last resort of z_continued starts (direct_start)."""
+        return direct_start(self.dae, self.guess)
 
     @cached_property
     def free_fn(self) -> ca.Function:
@@ -226,17 +246,20 @@ class Evaluator:
         with the resistance in (a brownout found mid-run).
 
         Where both fail, the last resort (not with ``skip``: a search for another branch) is
-        Newton straight from the guess with the resistances in.  A [brownout]'s controllers
-        keep their terminal voltages among z, and from the zero-resistance state, whose
-        current through the battery's resistance would put the bus far below zero (1048 A of
-        eight CIMs through 0.03 ohm from 12 V), Newton's damped steps were drawn to the bus's
-        zero, where the supply current v_out*i_out/v_bus is 0/0, and ran out of their 100:
-        "the bus collapses" where it sits at 3.3 V.  From the guess (no current, the bus at
-        its EMF) the loop at rest, linear but for that quotient, is solved in two steps.
-        Last, so it changes no branch the continuations find (start.py's probe, likewise)."""
+        Newton straight at full resistance from ``direct_start`` (no current, each bus at its
+        EMF, each enabled terminal voltage at the bus).  A [brownout]'s controllers keep their
+        terminal voltages among z, and the continuation at zero resistance crawled from 0 V
+        (direct_start says why), or from its state, whose current through the battery's
+        resistance would put the bus far below zero (1048 A of eight CIMs through 0.03 ohm from
+        12 V), Newton's damped steps were drawn to the bus's zero, where the supply current
+        v_out*i_out/v_bus is 0/0, and ran out of their 100: "the bus collapses" where it sits
+        at 3.3 V.  From the direct start the loop at rest, linear but for that quotient, is
+        solved in two steps.  Last, so it changes no branch the continuations find (start.py's
+        probe, likewise), and taken only where it is physical (``_physical``)."""
         for start in self.continuations[skip:] + ([None] if not skip else []):
             try:
-                z, before = self.guess @ p, None
+                z, before = (self.guess @ p if start is not None else
+                             np.array(self.direct_start(x, p)).ravel()), None
                 for point in self.continuation_points(start) if start is not None else ():
                     if before is None or np.any(point != before):  # a point solved already is not solved again
                         z = self.z_solver()(z, x, p * point)
@@ -244,9 +267,18 @@ class Evaluator:
                 z = np.array(self.z_solver()(z, x, p)).ravel()
             except RuntimeError:
                 continue
-            if np.all(np.isfinite(z)):  # Newton can run off to infinity without failing (start.py)
-                return z
+            if np.all(np.isfinite(z)) and (start is not None or self._physical(x, z, p)):
+                return z   # Newton can run off to infinity without failing (start.py)
         raise no_operating_point(self.mech, p)
+
+    def _physical(self, x, z, p) -> bool:
+        """Whether z, solved straight at full resistance, is a physical operating point: its
+        figures finite and the bus above 0 V.  The loop has a spurious root there, the battery
+        shorted (the bus 0 V, i = -E/R: the supply current v_out*i_out/v_bus 0/0), which no
+        continuation from zero resistance reaches (its bus is the EMF) but a start at full
+        resistance may."""
+        out = np.array(self.outputs_fn(x, z, p)).ravel()
+        return bool(np.all(np.isfinite(out)) and out[self.OUTPUTS.index("bus_voltage")] > 0)
 
     def at(self, x: np.ndarray, p: np.ndarray, z: np.ndarray | None = None,
            guess: np.ndarray | None = None, same_branch: bool = False) -> dict[str, float]:

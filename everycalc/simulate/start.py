@@ -77,7 +77,7 @@ class Prober:
         free = ev.free_fn(p)
         rest = ca.DM(ev.state())
         half = ev.state_expr(0.5 * free, p)   # the others gripping, where clamps join bodies
-        z_start = ca.mtimes(ca.DM(ev.guess), p)  # evaluate.starting_guess
+        z_start = ev.direct_start(rest, p) if direct else ca.mtimes(ca.DM(ev.guess), p)  # evaluate.starting_guess
         for point in () if direct else ev.continuation_points(start):  # as Evaluator.z_continued
             z_start = ev.z_solver()(z_start, rest, p * point)
         z = ev.z_solver()(z_start, rest, p)
@@ -119,7 +119,8 @@ class Prober:
                 continue
             # Newton's steps can run off to infinity without failing (a singular Jacobian where
             # a limit and a traction cap both sit saturated at z = 0): the next continuation.
-            if np.all(np.isfinite(flat[:nz])):
+            # The direct solve may land on the battery shorted instead (Evaluator._physical).
+            if np.all(np.isfinite(flat[:nz])) and (fast is self.fast or self._physical(flat)):
                 break
         else:
             raise no_operating_point(self.ev.mech, p)
@@ -129,6 +130,12 @@ class Prober:
         note = (BROWNOUT_AT_REST.format(bus=at_rest["bus_voltage"])
                 if self._browned_out(p, n, at_rest, current[0]) else None)
         return Start(z, at_rest, half, float(free[0]), rates, ode, resolution, float(rounding[0]), note)
+
+    def _physical(self, flat) -> bool:
+        """The direct solve's outputs at rest finite and its bus above 0 V (Evaluator._physical)."""
+        a, b = self._parts[1]
+        outputs = flat[a:b]
+        return bool(np.all(np.isfinite(outputs)) and outputs[self.ev.OUTPUTS.index("bus_voltage")] > 0)
 
     def _browned_out(self, p, continuation, start, current_without_resistance) -> bool:
         """At rest the bus is below half the EMF, past the battery's maximum-power

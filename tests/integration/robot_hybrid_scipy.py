@@ -18,7 +18,8 @@ Modes, each rule as issue 17 writes it:
     nearest duty x bus among the candidates its stator and supply limits allow (the supply
     limit's root of a*V^2 - k*V - S*V_bus = 0, test_supply_and_smart_limits.terminal's);
     the upper limit is in force until it has held ``time`` without a break, then the lower
-    one until the supply current the command would draw falls under it.
+    one until the supply current the command would draw falls under it; outputs off in a
+    brownout draw none, so either way the upper limit is in force again as they go off.
 """
 from __future__ import annotations
 
@@ -26,10 +27,23 @@ import math
 
 import numpy as np
 from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
-from .robot_scipy import NEO, Robot, _root
+from .robot_scipy import NEO, Robot
 
 TOL = dict(method="DOP853", rtol=1e-12, atol=1e-14)
+
+
+def _bus(f, guess, emf):
+    """The bus, the root of f (increasing in it), bracketed from ``guess`` and the EMF without
+    leaving the positive bus (robot_scipy._root's symmetric bracket, grown from the EMF at a
+    re-enable, stepped below 0 V, where a supply limit's root has no meaning)."""
+    lo, hi = min(guess, emf) * (1 - 1e-9), max(guess, emf)
+    while f(lo) > 0:
+        lo *= 0.9
+    while f(hi) < 0:
+        hi *= 1.1
+    return brentq(f, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
 
 
 class RobotModes(Robot):
@@ -110,7 +124,7 @@ class RobotModes(Robot):
             tau2, i2, vout2 = self._elevator_in(V, v2, on, limit)
             supply = (V * d["count"] * i1 + vout2 * e["count"] * i2) / V
             return dict(T=T, tau2=tau2, supply=supply, bus=V)
-        V = self.E if not on else _root(lambda V: V - (self.E - self.R * parts(V)["supply"]), self.V, self.E)
+        V = self.E if not on else _bus(lambda V: V - (self.E - self.R * parts(V)["supply"]), self.V, self.E)
         self.V = V
         return parts(V)
 
@@ -161,7 +175,8 @@ class RobotModes(Robot):
                     sup, since_sup, located = "holding", t, None
                     switches.append((t, "supply", "free", "holding"))
                     continue
-                if sup == "holding" and (located == "lets_go" or (on and self.held(x, modes) < -1e-9)):
+                # Off, the controller draws nothing: the limit does not hold (supply_limit.py's note).
+                if sup == "holding" and (not on or located == "lets_go" or self.held(x, modes) < -1e-9):
                     sup, located = "free", None
                     switches.append((t, "supply", "holding", "free"))
                     continue
@@ -169,7 +184,7 @@ class RobotModes(Robot):
                     sup, located = "lower", None
                     switches.append((t, "supply", "holding", "lower"))
                     continue
-                if sup == "lower" and (located == "under_lower" or (on and self.held(x, modes) < -1e-9)):
+                if sup == "lower" and (not on or located == "under_lower" or self.held(x, modes) < -1e-9):
                     sup, located = "free", None
                     switches.append((t, "supply", "lower", "free"))
                     continue

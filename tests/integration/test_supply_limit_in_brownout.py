@@ -1,0 +1,122 @@
+"""CTRE's lower supply limit while a [brownout] has the outputs off (issue 17 items 1 and 3
+together): a disabled controller draws no supply current, and its command (a neutral output)
+would draw none, so the limit does not hold there; the timer "held without a break" breaks
+and a lower limit in force gives way (mechanism/supply_limit.py).  Before, the timer ran on
+through the brownout and the lower limit stayed, read from the duty times the bus the outputs
+were not applying.
+
+Two drivetrains on one battery (pair_hybrid_scipy.py), drive A behind CTRE's 12 A supply
+limit per controller with a 6 A lower limit, drive B behind its 40 A stator limit alone: B's
+current climbing with its speed takes the bus under 6.75 V while A's limit holds.  Against the
+hand-written hybrid model, every switch in order and at its time, and both times to target.
+The rule is written once, in the automata's indicators, which IDAS's interpreter (here: the
+several-target run), the compiled loop and the FMU all evaluate (hybrid.indicator_function);
+the last test reads those indicators with the outputs off."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import everycalc
+from everycalc.hybrid import indicator_function
+from everycalc.mechanism import Mechanism
+from everycalc.report import to_json
+from everycalc.simulate.several import SeveralSimulator
+
+from .pair_hybrid_scipy import Pair
+
+pytestmark = pytest.mark.engine_free   # several targets: IDAS's interpreter
+R, UPPER, LOWER = 0.035, 12.0, 6.0
+CIM = {"free_speed": "5330 rpm", "stall_torque": "2.41 N*m", "stall_current": "131 A", "free_current": "2.7 A",
+       "count": 4}
+
+
+def pair(time: float, target: float) -> Mechanism:
+    comps = {"battery": {"type": "Battery", "voltage": "12 V", "resistance": f"{R} ohm"}, "ground": {"type": "Ground"}}
+    connections, targets = [["battery.p"], ["battery.n", "ground.g"]], {}
+    for k in ("a", "b"):
+        ctl = {"type": "CurrentLimitedController", "current_limit": "40 A", "count": 4}
+        if k == "a":
+            ctl |= {"type": "StatorSupplyLimitedController", "supply_current_limit": f"{UPPER} A",
+                    "supply_current_lower_limit": f"{LOWER} A", "supply_current_lower_time": f"{time} s"}
+        comps |= {f"{k}_controller": ctl, f"{k}_motors": {"type": "DCMotor", **CIM},
+                  f"{k}_gearbox": {"type": "Gearbox", "ratio": 10.71, "efficiency": 0.95},
+                  f"{k}_wheels": {"type": "Wheel", "radius": "3 in"}, f"{k}_chassis": {"type": "Mass", "mass": "60 kg"}}
+        connections[0].append(f"{k}_controller.bus_p"), connections[1].append(f"{k}_controller.bus_n")
+        connections += [[f"{k}_controller.out_p", f"{k}_motors.p"], [f"{k}_controller.out_n", f"{k}_motors.n"],
+                        [f"{k}_motors.flange", f"{k}_gearbox.flange_a"], [f"{k}_gearbox.flange_b", f"{k}_wheels.flange_a"],
+                        [f"{k}_wheels.flange_b", f"{k}_chassis.flange"]]
+        targets[k] = {"variable": f"{k}_chassis.s", "value": f"{target} m"}
+    return Mechanism.from_dict({"name": "a supply-limited drive beside a stator-limited one", "connections": connections,
+                                "components": comps, "targets": targets, "brownout": {}})
+
+
+def compare(time, target):
+    """The engine's switches and times against the hand model's; the hand model's switches."""
+    mech = pair(time, target)
+    res = everycalc.solve(mech)
+    run = res.targets
+    t_ref, ref = Pair(12.0, R, UPPER, LOWER, time).run(target=target)
+    names = {"brownout": "brownout", "supply_limit": "supply"}
+    last = max((r.transient for r in run.values()), key=lambda tr: tr.time_to_target)   # its switches: the whole run's
+    got = [(s.t, names[mech.automata[s.automaton].name], s.source, s.target) for s in last.switches]
+    assert [g[1:] for g in got] == [r[1:] for r in ref]
+    np.testing.assert_allclose([g[0] for g in got], [r[0] for r in ref], rtol=0, atol=1e-6)
+    for name, t in zip(("a", "b"), t_ref):
+        tr = run[name].transient
+        assert tr.reached and tr.time_to_target == pytest.approx(t, abs=1e-6)
+    return to_json(res)["targets"], ref
+
+
+def test_a_brownout_breaks_the_timer_and_each_re_enable_starts_it_from_zero():
+    """A's limit holds from rest; B browns the bus out at 33 ms, 17 ms short of the 50 ms the
+    lower limit waits for: the hold is broken there, and at every re-enable it holds again
+    from zero for 73 us until the next brownout; the lower limit never takes over (the timer
+    running on through the brownouts had it in force from 50 ms)."""
+    run, ref = compare(0.05, 0.02)
+    offs = [t for t, what, _, to in ref if what == "brownout" and to == "off"]
+    assert len(offs) == 6 and 0.03 < offs[0] < 0.05 < run["b"]["transient"]["time_to_target"]
+    assert all(any(t == t_off and src == "holding" and to == "free" for t, _, src, to in ref) for t_off in offs)
+    assert not any(to == "lower" for *_, to in ref)
+    held = run["a"]["transient"]["supply_limit"]
+    assert held["lower_limit_from"] is None and len(held["held"]) == len(offs)
+
+
+def test_a_brownout_ends_the_lower_limit_in_force():
+    """With a 20 ms timer the lower limit takes over at 20 ms, and B browns the bus out at 86 ms
+    with it in force: the upper limit is in force again from there (a disabled controller's
+    current is below any limit), so each re-enable, drawing A's upper limit, browns out at once,
+    and both coast to their targets."""
+    run, ref = compare(0.02, 0.05)
+    (into,) = [t for t, _, _, to in ref if to == "lower"]
+    (out_of,) = [t for t, _, src, _ in ref if src == "lower"]
+    first_off = next(t for t, what, _, to in ref if what == "brownout" and to == "off")
+    assert into == pytest.approx(0.02, abs=1e-12) and out_of == first_off
+    held = run["a"]["transient"]["supply_limit"]
+    assert held["lower_limit_from"] == pytest.approx(into, abs=1e-6)
+    assert held["lower_limit_until"] == pytest.approx(out_of, abs=1e-6)
+
+
+def test_the_indicators_every_engine_reads_see_no_supply_current_with_the_outputs_off():
+    """hybrid.indicator_function (generated as C for the compiled loop and the FMU, evaluated by
+    IDAS's interpreter): at speed, with A's command over its limit, the supply limit holds with
+    the outputs on; with them off its "holds" is negative and "lets_go" and "under_lower" are
+    the limits themselves, so the chain at the brownout goes back to "free"."""
+    mech = pair(0.05, 0.02)
+    dae = mech.dae
+    fn, rows = indicator_function(dae, mech.automata)
+    a = next(i for i, automaton in enumerate(mech.automata) if automaton.name == "supply_limit")
+    ev = SeveralSimulator(mech).evs[0]   # z of the whole DAE
+    x = np.array(dae.x0, dtype=float)
+    x[dae.x_names.index("a_chassis.v")] = x[dae.x_names.index("b_chassis.v")] = 0.5
+    values = {}
+    for enabled in (1.0, 0.0):
+        p = dae.parameters()
+        for c in ("a", "b"):
+            p[dae.p_names.index(f"{c}_controller.enabled")] = enabled
+        g = np.array(fn(x, ev.z_continued(x, p), p)).ravel()
+        values[enabled] = {name: g[r] for r, (i, name) in enumerate(rows) if i == a}
+    assert values[1.0]["holds"] > 0
+    assert values[0.0]["holds"] == pytest.approx(-4 * UPPER, abs=1e-9)
+    assert values[0.0]["lets_go"] == pytest.approx(4 * UPPER, abs=1e-9)
+    assert values[0.0]["under_lower"] == pytest.approx(4 * LOWER, abs=1e-9)
