@@ -4,8 +4,8 @@ there, not that it collapses.  With a [brownout] each controller's terminal volt
 among the algebraic unknowns (components/modes.py); the z solve at rest crawled from 0 V
 in damped Newton steps past its 100 (12.5 V, 0.005 ohm), or, from the zero-resistance
 state, was drawn to the bus's zero (12 V, 0.03 ohm), and said "the bus voltage collapses"
-of a linear circuit whose bus sits at 8.9 V or 3.3 V (evaluate.starting_guess,
-Evaluator.z_continued, start.Prober).  Against what is independent of the engine: the
+of a linear circuit whose bus sits at 8.9 V or 3.3 V (now a last resort solves it straight
+from evaluate.direct_start: Evaluator.z_continued, start.Prober).  Against what is independent of the engine: the
 bus at rest in closed form, and brownout_scipy's drivetrain (two identical drives on R
 run as one on 2R)."""
 from __future__ import annotations
