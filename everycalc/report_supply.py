@@ -76,8 +76,24 @@ def supply_limit_held(result) -> dict | None:
         if not (a * b < 0):   # held changed on rounding alone: the sample's side
             return float(t[k + 1])
         return float(brentq(g, t[k], t[k + 1], xtol=1e-15, rtol=4 * np.finfo(float).eps))
-    out["held"] += sampled_intervals(held, t, edge)
+    out["held"] += _without(sampled_intervals(held, t, edge), tr.brownouts if mech.brownout else [])
     return out
+
+
+def _without(spans: list[list], off) -> list[list]:
+    """The intervals ``spans`` less those a [brownout] had the outputs off (``off``: Brownouts,
+    an end None to the end of the run): off, a controller draws no supply current and its
+    command, a neutral output, would draw none, so the limit does not hold there
+    (mechanism/supply_limit.py).  The samples' values are read at the file's modes, outputs on."""
+    for b in off:
+        cut = []
+        for start, end in spans:
+            if b.start > start:
+                cut.append([start, min(end, b.start)])
+            if b.end is not None and b.end < end:
+                cut.append([max(start, b.end), end])
+        spans = [[s, e] for s, e in cut if e > s]
+    return spans
 
 
 def _from_switches(tr, a: int, automaton) -> dict:

@@ -120,3 +120,19 @@ def test_the_indicators_every_engine_reads_see_no_supply_current_with_the_output
     assert values[0.0]["holds"] == pytest.approx(-4 * UPPER, abs=1e-9)
     assert values[0.0]["lets_go"] == pytest.approx(4 * UPPER, abs=1e-9)
     assert values[0.0]["under_lower"] == pytest.approx(4 * LOWER, abs=1e-9)
+
+
+def test_a_plain_supply_limit_is_not_held_while_the_outputs_are_off(monkeypatch):
+    """Without a lower limit the held intervals are read on the samples with the outputs on
+    (report_supply.py); where a [brownout] had them off, the controller drew nothing and the
+    limit did not hold.  test_fmu_events.py's drivetrain with its 30 A limit alone on 0.08 ohm:
+    off from t = 0 to the end (each re-enable browns out at once), no supply current, nothing
+    held (the reading with the outputs on had it held from 0 to the first re-enable)."""
+    from .test_fmu_events import DRIVETRAIN
+    monkeypatch.setenv("EVERYCALC_NATIVE", "0")   # IDAS: no compiled loop built for this one
+    spec = dict(DRIVETRAIN, controller={"supply_current_limit": "30 A"}, battery={"resistance": "0.08 ohm"})
+    res = everycalc.solve(Mechanism.from_dict(spec))
+    (b,) = res.transient.brownouts
+    assert not res.transient.reached and b.start == 0.0 and b.end is None
+    assert np.max(np.abs(np.asarray(res.transient.traces["supply_current"])[1:])) < 1e-12
+    assert to_json(res)["transient"]["supply_limit"]["held"] == []
