@@ -43,6 +43,8 @@ from .idas.crossings import last_stretch, touched
 from .idas.integrators import GRID, SI_COMMON, SI_UNITS, Stopped, show
 from .idas.marching import march
 from .idas.windows import MAX_HORIZON, MAX_WINDOWS, _brownout
+from .compiled import loop as native
+from .several_compiled import compiled_run
 from .several_hybrid import run_hybrid
 from .several_result import SeveralRun, SupplyFigures
 from .several_supply import held as supply_held, held_function
@@ -116,6 +118,11 @@ class SeveralSimulator:
 
     def __init__(self, mech: Mechanism, rtol: float = 1e-10):
         self.mech, self.dae = mech, mech.dae
+        # With modes, the compiled loop's run of every target (several_compiled.py), as a one-target
+        # Simulator's: not with EVERYCALC_NATIVE=0, nor for a tolerance tighter than its own.
+        self._compiled = native.enabled() and rtol >= native.RTOL
+        self._native = None
+        self.compiled_last = False   # whether the last run was the compiled loop's
         starts = continuation_starts(mech)
         # By the file's [targets.NAME]; a target built without a name, by its variable.
         self.names = [b.target.name or b.target.variable for b in mech.roles.targets]
@@ -174,7 +181,13 @@ class SeveralSimulator:
                                               start.half["accel"])[:2])
         if not horizons:
             return self._ended(runs, None, reasons, (np.zeros(1), x[:, None], z[:, None]))
-        if self.mech.automata:   # modes switched at events: IDAS's interpreter of them (several_hybrid.py)
+        self.compiled_last = False
+        if self.mech.automata:   # modes switched at events: the compiled loop's (several_compiled.py), else
+            if self._compiled and not any(r.notes for r in runs):   # IDAS's interpreter (several_hybrid.py)
+                done = compiled_run(self, runs, starts, x, z, reasons, horizons)
+                if done is not None:
+                    self.compiled_last = True
+                    return done
             return run_hybrid(self, runs, starts, x, z, reasons, horizons)
         samples, hits = self._windows(runs, starts, x, z, reasons, horizons)
         return self._result(runs, samples, hits, reasons)

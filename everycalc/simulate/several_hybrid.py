@@ -176,7 +176,11 @@ def latches_of(sim, i) -> list[int]:
     return found
 
 
-def result(sim, runs, runner, out):
+def result(sim, runs, runner, out, span=None):
+    """The SeveralRun of the run ``out`` (``runner``: its hits, reasons and each block's
+    parameters), each view's samples up to its time by ``span`` (_span's arguments and answer;
+    _span where None)."""
+    span = span or _span
     mech = sim.mech
     t, X, Z = np.concatenate(out.ts), np.hstack(out.xs), np.hstack(out.zs)
     hits, reasons = runner.hits, runner.reasons
@@ -187,7 +191,7 @@ def result(sim, runs, runner, out):
     transients, spans = {}, {}
     for i, (name, run, view, ev) in enumerate(zip(sim.names, runs, sim.views, sim.evs)):
         until = hits.get(i, end)
-        ti, Xi, Zi, Yi, groups = _span(run, out, runner.ps, until, i == 0)
+        ti, Xi, Zi, Yi, groups = span(run, out, runner.ps, until, i == 0)
         spans[i] = (until, Yi)
         traces = {"time": ti, "position": Xi[ev.i_pos], "speed": Xi[ev.i_speed],
                   "motor_current": Yi[MOTOR], "supply_current": Yi[SUPPLY], "bus_voltage": Yi[BUS]}
@@ -215,7 +219,7 @@ def result(sim, runs, runner, out):
             continue
         # A view whose span is the run's has its supply's rows refined already.
         whole = next((i for i in on if spans[i][0] == end), None)
-        Y = spans[whole][1] if whole is not None else _span(runs[on[0]], out, runner.ps, end, on[0] == 0)[3]
+        Y = spans[whole][1] if whole is not None else span(runs[on[0]], out, runner.ps, end, on[0] == 0)[3]
         a = by_bus.get(s.bus)
         listed = None if mech.brownout is None else [] if a is None else [
             Brownout(b.start, b.end if b.end is None or b.end <= end else None, b.min_bus_voltage)

@@ -11,7 +11,12 @@
  * the z the new mode had when it was last left, else from the old mode's), and the new
  * modes' transitions are checked at once, up to HY_CHAIN switches at one instant.  Each
  * switch is recorded (time, automaton, source, target) and the point is sampled on both
- * sides of it.  The target is located as loop.c locates it, in whatever mode it is reached. */
+ * sides of it.  The target is located as loop.c locates it, in whatever mode it is reached.
+ *
+ * Several targets (mechanisms sharing a supply: simulate/several_compiled.py): each state's
+ * crossing of its target is located so, the earliest of those crossed in a step first; the
+ * run goes on from there as from an accepted step's end (a guard crossed later in the step is
+ * found again by the next) until every target is reached.  One target: the same operations. */
 #ifndef EC_INLINE   /* loop.c's (which defines it), unless the including unit has it already */
 #include "loop.c"
 #endif
@@ -125,22 +130,30 @@ EC_INLINE double pending_dwell(const HyAutomaton *A, const HyMode *s, double t) 
 }
 
 /* From (x0, z0) at t = 0, in the automata's initial modes (p's mode parameters replaced by
- * theirs), until the state i_target reaches target: ec_solve's samples (with the point sampled
- * again after each switch, at the same time) and the switches in sw_t (time) and sw (automaton,
- * transition's source, target: three a switch), *n_sw of them.  Returns ec_solve's codes, and
+ * theirs), until each state i_targets[j] (j < n_targets) has reached targets[j] (hit_t[j] the
+ * time, NAN until then): ec_solve's samples (with the point sampled again after each switch, at
+ * the same time) and the switches in sw_t (time) and sw (automaton, transition's source, target:
+ * three a switch), *n_sw of them, and where sw_k is given, the index of the sample each switch's
+ * new modes begin with (the one before it: the state it left).  Returns ec_solve's codes, and
  * EC_STUCK where the modes and the state after an event are those after the one before (the
  * run would repeat forever), EC_CHATTERS past HY_CHAIN switches at one instant, EC_NO_SWITCH
  * where z cannot be solved after a switch. */
 EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p0, const double *x0,
-                           const double *z0, const double *floor, int i_target, double target, double rtol,
-                           double h0, double t_max, int max_steps, double *ts, double *xs, double *zs, double *ys,
-                           long cap_t, long cap_x, long cap_z, long cap_y, int *n, double *sw_t, int *sw,
-                           long cap_sw, int *n_sw) {
+                           const double *z0, const double *floor, int n_targets, const int *i_targets,
+                           const double *targets, double *hit_t, double rtol, double h0, double t_max,
+                           int max_steps, double *ts, double *xs, double *zs, double *ys, long cap_t, long cap_x,
+                           long cap_z, long cap_y, int *n, double *sw_t, int *sw, int *sw_k, long cap_sw,
+                           int *n_sw) {
     const int N = m->nx, NZ = m->nz, NI = hy->table->n_indicators, NA = hy->table->n;
     const HyTable *T = hy->table;
     const long cap[4] = {cap_t, cap_x, cap_z, cap_y};
     *n = 0; *n_sw = 0;
-    if (!(i_target >= 0 && i_target < N)) return EC_BAD_CALL;
+    if (!(n_targets >= 1)) return EC_BAD_CALL;
+    for (int j = 0; j < n_targets; ++j) {
+        if (!(i_targets[j] >= 0 && i_targets[j] < N)) return EC_BAD_CALL;
+        hit_t[j] = NAN;
+    }
+    int n_open = n_targets, crossed[n_targets];
     double p[hy->n_p];
     copy(p, p0, hy->n_p);
     EC_WORK(c, m, p);
@@ -188,6 +201,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             copy(memory + (size_t)left * (NZ + 1), z, NZ);
             remembered[left] = 1;
             hy_apply(T, s, p);
+            if (sw_k) sw_k[*n_sw - 1] = *n;   /* the sample kept below */
             copy(z_acc, z, NZ);
             if (!(remembered[entered] && (copy(z, memory + (size_t)entered * (NZ + 1), NZ), !resolve(&c, x, z, k, y)))) {
                 copy(z, z_acc, NZ);
@@ -244,12 +258,36 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                 if (restep(&hc, taken)) return EC_STEP_VANISHED;
                 state_event = 1;
             }
-            if (xn[i_target] >= target) {
-                /* The target within the step (or before its event): loop.c's secant on the length. */
+            int n_crossed = 0;
+            for (int j = 0; j < n_targets; ++j)
+                if (isnan(hit_t[j]) && xn[i_targets[j]] >= targets[j]) crossed[n_crossed++] = j;
+            if (n_crossed) {
+                /* A target within the step (or before its event): loop.c's secant on the length;
+                 * of several, each located from the step's end, the earliest landed on. */
                 double hx;
-                if (onto_target(&c, x, z_acc, taken, k, xn, err, i_target, target, &hx)) return EC_STEP_VANISHED;
+                int j = crossed[0];
+                if (n_crossed > 1) {
+                    double first = INFINITY;
+                    for (int q = 0; q < n_crossed; ++q) {
+                        if (restep(&hc, taken) || onto_target(&c, x, z_acc, taken, k, xn, err, i_targets[crossed[q]],
+                                                              targets[crossed[q]], &hx)) return EC_STEP_VANISHED;
+                        if (hx < first) first = hx, j = crossed[q];
+                    }
+                    if (restep(&hc, taken)) return EC_STEP_VANISHED;
+                }
+                if (onto_target(&c, x, z_acc, taken, k, xn, err, i_targets[j], targets[j], &hx)) return EC_STEP_VANISHED;
                 if (keep(m, n, t + hx, xn, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
-                return EC_REACHED;
+                hit_t[j] = t + hx;
+                if (--n_open == 0) return EC_REACHED;
+                /* On from the landing as from a step's end: its indicators (and any guard positive
+                 * there fired) at the events' head. */
+                t += hx;
+                copy(x, xn, N);
+                copy(k, k + (DP_STAGES - 1) * N, N);
+                for (int i = 0; i < N; ++i) top[i] = EC_MAX(top[i], fabs(x[i]));
+                if (t > t_max) return EC_PAST_T_MAX;
+                h = EC_MAX(len * dp_factor(e), h);
+                break;
             }
             t = state_event ? t + taken : landing ? t_event : t + len;
             copy(x, xn, N);
@@ -265,12 +303,23 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
 }
 
 /* The hybrid solve for the model MODEL with its automata HYBRID (constant expressions in the
- * including unit): the entry point NAME, with solve_hybrid's arguments but those two. */
+ * including unit): the entry points NAME (one target) and NAME##_several (n_targets, their hit
+ * times and each switch's sample: solve_hybrid's arguments but those two), one copy of the loop. */
 #define EC_HYBRID_SPECIALISED(NAME, MODEL, HYBRID)                                                           \
+    int NAME##_several(const double *p, const double *x0, const double *z0, const double *floor,             \
+                       int n_targets, const int *i_targets, const double *targets, double *hit_t, double rtol, \
+                       double h0, double t_max, int max_steps, double *ts, double *xs, double *zs, double *ys,  \
+                       long cap_t, long cap_x, long cap_z, long cap_y, int *n, double *sw_t, int *sw,          \
+                       int *sw_k, long cap_sw, int *n_sw) {                                                    \
+        return solve_hybrid(MODEL, HYBRID, p, x0, z0, floor, n_targets, i_targets, targets, hit_t, rtol, h0,   \
+                            t_max, max_steps, ts, xs, zs, ys, cap_t, cap_x, cap_z, cap_y, n, sw_t, sw, sw_k,    \
+                            cap_sw, n_sw);                                                                     \
+    }                                                                                                          \
     int NAME(const double *p, const double *x0, const double *z0, const double *floor, int i_target,         \
              double target, double rtol, double h0, double t_max, int max_steps, double *ts, double *xs,      \
              double *zs, double *ys, long cap_t, long cap_x, long cap_z, long cap_y, int *n, double *sw_t,    \
              int *sw, long cap_sw, int *n_sw) {                                                               \
-        return solve_hybrid(MODEL, HYBRID, p, x0, z0, floor, i_target, target, rtol, h0, t_max, max_steps, ts, \
-                            xs, zs, ys, cap_t, cap_x, cap_z, cap_y, n, sw_t, sw, cap_sw, n_sw);              \
+        double hit_t;                                                                                          \
+        return NAME##_several(p, x0, z0, floor, 1, &i_target, &target, &hit_t, rtol, h0, t_max, max_steps, ts, \
+                              xs, zs, ys, cap_t, cap_x, cap_z, cap_y, n, sw_t, sw, 0, cap_sw, n_sw);           \
     }
