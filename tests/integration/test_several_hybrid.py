@@ -1,7 +1,10 @@
-"""Several targets with modes switched at events (issue 17 items 1, 3, 4 on several targets:
-simulate/several_hybrid.py) against what is independent of it: the robot of models/robot.toml
-written out by hand for scipy with its modes (robot_hybrid_scipy.py), and brownout_scipy.py's
-drivetrain for two identical drivetrains on R, which run as one on 2R."""
+"""Several targets with modes switched at events (issue 17 items 1, 3, 4 on several targets)
+against what is independent of it: the robot of models/robot.toml written out by hand for scipy
+with its modes (robot_hybrid_scipy.py), and brownout_scipy.py's drivetrain for two identical
+drivetrains on R, which run as one on 2R.  Each run with modes is checked on both engines
+(both_paths): the compiled loop's (simulate/several_compiled.py), which takes them, and IDAS's
+interpreter (several_hybrid.py), which takes what the loop cannot finish; ``solved`` checks
+which one ran.  The references are computed once for both."""
 from __future__ import annotations
 
 import copy
@@ -24,7 +27,6 @@ from tests.robot_builder import ROBOT
 from .robot_hybrid_scipy import RobotModes
 from .test_brownout import GRAPH, SCIPY
 
-pytestmark = pytest.mark.engine_free   # IDAS's interpreter: the compiled loop follows one target
 BROWNOUT_R = 0.024   # ohm: driving and lifting at once, the bus falls under 6.75 V; either alone, not
 LOWER = (25.0, 15.0, 0.003)   # A, A, s per controller: the elevator's upper and lower supply limits, the time
 LATCH = (1.1, 0.9)            # the drivetrain's static and kinetic friction coefficients
@@ -54,6 +56,27 @@ def robot_file(resistance=None, brownout=False, latch=None, lower=None, supply=N
     return Mechanism.from_dict(d)
 
 
+def solved(mech: Mechanism, path: str | None):
+    """everycalc.solve(mech), its several-target run by the engine ``path`` names (both_paths):
+    the compiled loop's, or IDAS's where EVERYCALC_NATIVE=0."""
+    from everycalc.simulate import several
+    took, run = [], several.SeveralSimulator.run
+
+    def watched(sim, *args, **kw):
+        out = run(sim, *args, **kw)
+        took.append(sim.compiled_last)
+        return out
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(several.SeveralSimulator, "run", watched)
+        res = everycalc.solve(mech)
+    assert took == [path == "compiled"], f"the run was {'not ' if path == 'compiled' else ''}the compiled loop's"
+    return res
+
+
+def engine_took(sim: SeveralSimulator, path: str | None):
+    assert sim.compiled_last == (path == "compiled")
+
+
 def off_intervals(switches) -> list[list]:
     """The hand model's brownout switches as intervals off, an off-on-off at one time one interval."""
     out = []
@@ -71,10 +94,14 @@ def off_intervals(switches) -> list[list]:
 
 
 @pytest.fixture(scope="module")
-def browning_robot():
-    res = everycalc.solve(robot_file(BROWNOUT_R, brownout=True))
+def browning_reference():
     times, switches = RobotModes(ROBOT | {"resistance": BROWNOUT_R, "brownout": (6.75, 7.5, 0.02)}).run()
-    return res, times, off_intervals(switches)
+    return times, off_intervals(switches)
+
+
+@pytest.fixture(scope="module")
+def browning_robot(both_paths, browning_reference):
+    return solved(robot_file(BROWNOUT_R, brownout=True), both_paths), *browning_reference
 
 
 def test_driving_and_lifting_at_once_brown_out_where_the_hand_model_says(browning_robot):
@@ -104,12 +131,12 @@ def test_driving_and_lifting_at_once_brown_out_where_the_hand_model_says(brownin
     assert len(bus.patches) == len(ref)
 
 
-def test_driving_or_lifting_alone_does_not_brown_out(browning_robot):
+def test_driving_or_lifting_alone_does_not_brown_out(browning_robot, both_paths):
     """On the same battery either mechanism alone keeps the bus above 6.75 V: the
     brownouts are the two together."""
     both = browning_robot[0]
     for duties, moving in (({"elevator_controller": 0.0}, "drive"), ({"drive_controller": 0.0}, "elevator")):
-        res = everycalc.solve(robot_file(BROWNOUT_R, brownout=True, **duties))
+        res = solved(robot_file(BROWNOUT_R, brownout=True, **duties), both_paths)
         battery = res.supplies["battery"]
         assert battery.brownouts == [] and battery.min_bus_voltage > 6.75
         tr = res.targets[moving].transient
@@ -119,8 +146,8 @@ def test_driving_or_lifting_alone_does_not_brown_out(browning_robot):
         assert tr.time_to_target == pytest.approx(plain.time_to_target, abs=1e-8)
 
 
-def test_the_elevator_s_lower_supply_limit_beside_the_drivetrain_switches_where_the_hand_model_says():
-    res = everycalc.solve(robot_file(lower=LOWER))
+def test_the_elevator_s_lower_supply_limit_beside_the_drivetrain_switches_where_the_hand_model_says(both_paths):
+    res = solved(robot_file(lower=LOWER), both_paths)
     e = dict(ROBOT["elevator"], supply=LOWER)
     times, switches = RobotModes(ROBOT | {"elevator": e}).run()
     ref = {(src, to): t for t, what, src, to in switches if what == "supply"}
@@ -151,8 +178,8 @@ def test_the_elevator_s_supply_limit_beside_the_drivetrain_holds_where_the_hand_
         assert res.targets[name].transient.time_to_target == pytest.approx(t_ref, abs=1e-6)
 
 
-def test_the_drivetrain_s_slip_latch_beside_the_elevator_grips_where_the_hand_model_says():
-    res = everycalc.solve(robot_file(latch=LATCH))
+def test_the_drivetrain_s_slip_latch_beside_the_elevator_grips_where_the_hand_model_says(both_paths):
+    res = solved(robot_file(latch=LATCH), both_paths)
     d = dict(ROBOT["drive"], latch=LATCH)
     times, switches = RobotModes(ROBOT | {"drive": d}).run()
     grips = [t for t, what, src, to in switches if what == "slip" and to == "grip"]
@@ -188,11 +215,13 @@ def drivetrains(n: int, resistance: float, brownout: dict, controller: dict | No
 
 
 @pytest.mark.parametrize("neutral", ["coast", "brake"])
-def test_two_identical_drivetrains_on_r_brown_out_as_one_on_2r(neutral):
+def test_two_identical_drivetrains_on_r_brown_out_as_one_on_2r(neutral, both_paths):
     """Each draws what one draws, so the bus through R is one's through 2R: the brownouts of
     brownout_scipy's drivetrain on 0.04 ohm (more than ten: each re-enable browns out again),
     and its time, for both."""
-    run = SeveralSimulator(drivetrains(2, 0.02, {"neutral": neutral})).run()
+    sim = SeveralSimulator(drivetrains(2, 0.02, {"neutral": neutral}))
+    run = sim.run()
+    engine_took(sim, both_paths)
     t_ref, ref = SCIPY.run(0.5, neutral=neutral)
     assert SCIPY.R == 0.04 and len(ref) > 10
     nan = float("nan")
@@ -203,7 +232,7 @@ def test_two_identical_drivetrains_on_r_brown_out_as_one_on_2r(neutral):
         assert len(tr.brownouts) == len(ref)
 
 
-def test_a_run_browning_out_at_every_re_enable_is_not_reached_with_its_reason_quickly():
+def test_a_run_browning_out_at_every_re_enable_is_not_reached_with_its_reason_quickly(both_paths):
     """Two plain drivetrains of two motors each at stall on 0.02 ohm, as one on 0.04 (which
     browns out so too): re-enabled from rest each time, they brown out at once, and nothing
     moves while they are off.  (Four motors each: the z solve at rest from zero resistance
@@ -213,6 +242,7 @@ def test_a_run_browning_out_at_every_re_enable_is_not_reached_with_its_reason_qu
     began = time.process_time()
     run = sim.run()
     spent = time.process_time() - began
+    engine_took(sim, both_paths)
     for tr in run.transients.values():
         assert not tr.reached and tr.time_to_target is None
         assert "at every re-enable" in tr.reason and "no progress" in tr.reason

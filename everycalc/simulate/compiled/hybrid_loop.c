@@ -277,8 +277,13 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                 }
                 if (onto_target(&c, x, z_acc, taken, k, xn, err, i_targets[j], targets[j], &hx)) return EC_STEP_VANISHED;
                 if (keep(m, n, t + hx, xn, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
-                hit_t[j] = t + hx;
-                if (--n_open == 0) return EC_REACHED;
+                /* and those there already, reached at the same instant (two identical drivetrains) */
+                for (int q = 0; q < n_crossed; ++q)
+                    if (crossed[q] == j || xn[i_targets[crossed[q]]] >= targets[crossed[q]]) {
+                        hit_t[crossed[q]] = t + hx;
+                        --n_open;
+                    }
+                if (n_open == 0) return EC_REACHED;
                 /* On from the landing as from a step's end: its indicators (and any guard positive
                  * there fired) at the events' head. */
                 t += hx;
