@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import ctypes
 
+import casadi as ca
 import numpy as np
 
-from ..hybrid import Switch
-from .brownouts import no_progress
+from ..hybrid import Switch, intervals
+from .brownouts import Brownout, _bus_of, no_progress
+from .evaluate import BUS, Evaluator
 from .compiled import loop as native
 from .compiled.hybrid_run import REACHED, STUCK, stuck_reason
 from .idas.events import Hybrid, Modes
@@ -30,12 +32,22 @@ from .idas.events import Hybrid, Modes
 _INT = ctypes.POINTER(ctypes.c_int)
 
 
+class AllViews:
+    """What the compiled loop keeps at each sample for a several-target run: every view's
+    outputs, one view's after another (NativeRuns' ``ev`` reads OUTPUTS, outputs_fn, i_speed)."""
+
+    def __init__(self, evs):
+        self.OUTPUTS = [name for ev in evs for name in ev.OUTPUTS]
+        self.i_speed, dae = evs[0].i_speed, evs[0].dae
+        self.outputs_fn = ca.Function("outputs", [dae.xs, dae.zs, dae.ps], [ca.vertcat(*(ev.output_exprs for ev in evs))])
+
+
 class SeveralNative:
     """The compiled run of every target of one mechanism with automata, built once."""
 
     def __init__(self, sim):
-        self.mech = sim.mech
-        self.runs = native.NativeRuns(sim.mech, sim.evs[0], sim.integrators[0].figure_slopes, several=True)
+        self.mech, self.evs = sim.mech, sim.evs
+        self.runs = native.NativeRuns(sim.mech, AllViews(sim.evs), sim.integrators[0].figure_slopes, several=True)
         self.available = self.runs.available
         if not self.available:
             return
@@ -63,6 +75,22 @@ class SeveralNative:
                          + [ctypes.byref(self._n), self._sw_t.ctypes.data_as(native._REAL),
                             self._sw.ctypes.data_as(_INT), self._sw_k.ctypes.data_as(_INT),
                             ctypes.c_long(len(self._sw_t)), ctypes.byref(self._n_sw)])
+
+    def acted(self, Y, firsts):
+        """brownouts._acted for this run (``Y`` every view's outputs at the samples, ``firsts`` each
+        switch's first sample): the bus at each switch that turns the outputs off read from the
+        sample before it, the state it left, in the outputs of a view on that bus."""
+        ny = len(self.evs[0].OUTPUTS)
+
+        def acted(mech, out, a: int) -> list[Brownout]:
+            automaton = mech.automata[a]
+            bus = _bus_of(mech, automaton)
+            view = next(i for i, ev in enumerate(self.evs) if ev.mech.supply.bus == bus)
+            going_off = [(s.t, float(Y[view * ny + BUS, k - 1])) for s, k in zip(out.switches, firsts)
+                         if s.automaton == a and s.target in automaton.report and s.source not in automaton.report]
+            return [Brownout(start, end, min(v for t, v in going_off if start <= t and (end is None or t <= end)))
+                    for start, end in intervals(out.switches, a, automaton)]
+        return acted
 
     def __call__(self, p, x0, z0, floor, i_targets, targets, t_char):
         """(code, t, X, Z, Y, switches, each switch's first sample, each target's time (NaN: not reached))."""
@@ -102,7 +130,7 @@ def compiled_run(sim, runs, starts, x, z, reasons, horizons):
     code, t, X, Z, Y, switches, firsts, hit_t = loop(run.p, x, z, floor, ks, goals, t_char)
     if code not in (REACHED, STUCK) or not len(t) or not (np.isfinite(X).all() and np.isfinite(Y).all()):
         return None
-    out, ps = _blocks(mech, run.p, t, X, Z, Y, switches, firsts)
+    out, blocks = _blocks(mech, run.p, t, X, Z, Y, switches, firsts)
     reasons = dict(reasons)
     hits = {i: float(h) for i, h in zip(open_, hit_t) if np.isfinite(h)}
     if code == STUCK:   # the modes repeat with no progress: every target not reached ends so
@@ -110,8 +138,9 @@ def compiled_run(sim, runs, starts, x, z, reasons, horizons):
         why = (no_progress(mech, out, last.automaton) if mech.automata[last.automaton].name == "brownout"
                else stuck_reason(mech, [], switches))
         reasons |= {i: why for i in open_ if i not in hits}
-    runner = _Ended(hits, reasons, ps)
-    return result(sim, runs, runner, out, span=SampledSpans(out, ps, Y))
+    spans = SampledSpans(t, X, Z, Y, blocks, sim.evs)
+    return result(sim, runs, _Ended(hits, reasons, [p for _, p in blocks]), out, span=spans,
+                  acted=loop.acted(Y, firsts))
 
 
 class _Ended:
@@ -123,53 +152,38 @@ class _Ended:
 
 
 def _blocks(mech, base, t, X, Z, Y, switches, firsts):
-    """The compiled run's samples as events.Hybrid's: blocks of one set of modes (a new block
-    at each switch's first sample), each switch with the state it left (the sample before it,
-    in its source modes), and each block's parameters."""
+    """The compiled run's samples as events.Hybrid's (one block: its readers concatenate them),
+    each switch with the state it left (the sample before it, in its source modes), and the
+    blocks of one set of modes: (first sample, parameters), a new one at each switch's first."""
     modes = Modes(mech.automata, mech.dae.p_names)
     p = modes.p(base)
-    out, ps = Hybrid(switches=list(switches)), []
-    bounds = [0] + list(firsts) + [len(t)]
-    for b, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])):
-        if b:
-            s = switches[b - 1]
-            out.left.append((X[:, lo - 1].copy(), Z[:, lo - 1].copy(), p))
-            modes.current[s.automaton] = s.target
-            p = modes.p(base)
-        if hi > lo:
-            out.ts.append(t[lo:hi]), out.xs.append(X[:, lo:hi]), out.zs.append(Z[:, lo:hi])
-            out.ys.append(Y[:, lo:hi]), ps.append(p)
-    return out, ps
+    ny = len(Evaluator.OUTPUTS)   # the first view's outputs: the run's own (SeveralSimulator's runs[0])
+    out, blocks = Hybrid(ts=[t], xs=[X], zs=[Z], ys=[Y[:ny]], switches=list(switches)), [(0, p)]
+    for s, k in zip(switches, firsts):
+        out.left.append((X[:, k - 1], Z[:, k - 1], p))
+        modes.current[s.automaton] = s.target
+        p = modes.p(base)
+        blocks.append((k, p))
+    return out, blocks
 
 
 class SampledSpans:
     """several_hybrid._span's answer from the compiled run's samples: a view's samples up to a
-    time with its outputs there (the first view's the loop's own; another's evaluated at
-    once over every sample), the blocks of one set of modes; no refinement between them."""
+    time with its outputs there (the loop keeps every view's), and the runs of samples in one
+    set of modes; no refinement between them."""
 
-    def __init__(self, out, ps, Y):
-        self.t = np.concatenate(out.ts)
-        self.X, self.Z = np.hstack(out.xs), np.hstack(out.zs)
-        sizes = [len(b) for b in out.ts]
-        self.P = np.repeat(np.array(ps).T, sizes, axis=1)
-        self.own = np.hstack(out.ys)
-        self.groups, first = [], 0
-        for p, size in zip(ps, sizes):
+    def __init__(self, t, X, Z, Y, blocks, evs):
+        self.t, self.X, self.Z, self.Y, self.evs = t, X, Z, Y, evs
+        starts = [k for k, _ in blocks] + [len(t)]
+        self.groups = []
+        for (first, p), end in zip(blocks, starts[1:]):
             if self.groups and np.array_equal(self.groups[-1][2], p):
-                self.groups[-1][1] += size
-            else:
-                self.groups.append([first, first + size, p])
-            first += size
-        self._outputs: dict[int, np.ndarray] = {}
-
-    def outputs(self, ev) -> np.ndarray:
-        if id(ev) not in self._outputs:
-            f = ev.outputs_fn.map(len(self.t))
-            self._outputs[id(ev)] = np.array(f(self.X, self.Z, self.P))
-        return self._outputs[id(ev)]
+                self.groups[-1][1] = end
+            elif end > first:
+                self.groups.append([first, end, p])
 
     def __call__(self, run, out, ps, until, own):
         m = int(np.searchsorted(self.t, until, side="right"))
-        Y = self.own if own else self.outputs(run.ev)
+        view, ny = next(i for i, ev in enumerate(self.evs) if ev is run.ev), len(Evaluator.OUTPUTS)
         groups = [(lo, min(hi, m), p) for lo, hi, p in self.groups if lo < m]
-        return self.t[:m], self.X[:, :m], self.Z[:, :m], Y[:, :m], groups
+        return self.t[:m], self.X[:, :m], self.Z[:, :m], self.Y[view * ny:(view + 1) * ny, :m], groups

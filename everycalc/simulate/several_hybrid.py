@@ -176,17 +176,19 @@ def latches_of(sim, i) -> list[int]:
     return found
 
 
-def result(sim, runs, runner, out, span=None):
+def result(sim, runs, runner, out, span=None, acted=None):
     """The SeveralRun of the run ``out`` (``runner``: its hits, reasons and each block's
     parameters), each view's samples up to its time by ``span`` (_span's arguments and answer;
-    _span where None)."""
-    span = span or _span
+    _span where None), each brownout automaton's intervals by ``acted`` (brownouts._acted's).
+    What depends on the mechanism alone (its functions) is built once a simulator."""
+    span, acted = span or _span, acted or _acted
     mech = sim.mech
+    built = sim.__dict__.setdefault("_result_parts", {})
     t, X, Z = np.concatenate(out.ts), np.hstack(out.xs), np.hstack(out.zs)
     hits, reasons = runner.hits, runner.reasons
     end = max(hits.values()) if len(hits) == len(sim.views) else float(t[-1])
     # Each brownout automaton's intervals, by the bus it watches.
-    brownouts = {a: _acted(mech, out, a) for a, automaton in enumerate(mech.automata) if automaton.name == "brownout"}
+    brownouts = {a: acted(mech, out, a) for a, automaton in enumerate(mech.automata) if automaton.name == "brownout"}
     by_bus = {_bus_of(mech, mech.automata[a]): a for a in brownouts}
     transients, spans = {}, {}
     for i, (name, run, view, ev) in enumerate(zip(sim.names, runs, sim.views, sim.evs)):
@@ -199,7 +201,8 @@ def result(sim, runs, runner, out, span=None):
         mine = [] if a is None else [Brownout(s, e, b.min_bus_voltage) for (s, e), b in
                                      zip(_clip([[b.start, b.end] for b in brownouts[a]], until), brownouts[a])]
         notes = list(dict.fromkeys(run.notes + runs[0].notes)) + ([acted_note(mech.brownout, mine)] if mine else [])
-        latches = latches_of(sim, i)
+        latches = built["latches", i] if ("latches", i) in built else built.setdefault(("latches", i),
+                                                                                         latches_of(sim, i))
         slip = None if not latches else sorted(
             (iv for a_ in latches for iv in _clip(intervals(out.switches, a_, mech.automata[a_]), until)),
             key=lambda iv: iv[0])
@@ -208,7 +211,7 @@ def result(sim, runs, runner, out, span=None):
             hits.get(i), i in hits, None if i in hits else reasons.get(i), float(Xi[ev.i_speed, -1]),
             float(np.max(np.abs(Yi[MOTOR]))), float(np.max(np.abs(Yi[SUPPLY]))), float(np.min(Yi[BUS])),
             traces, notes, None, mine, switches, slip=slip)
-        held = held_function(mech, view)
+        held = built["held", i] if ("held", i) in built else built.setdefault(("held", i), held_function(mech, view))
         if held is not None:
             transients[name].supply_limit = supply_held(run, held, ti, Xi, Zi, groups)
     supplies = {}

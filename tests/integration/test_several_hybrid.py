@@ -39,8 +39,8 @@ def robot_file(resistance=None, brownout=False, latch=None, lower=None, supply=N
     parts = d["components"]
     if resistance is not None:
         parts["battery"]["resistance"] = f"{resistance} ohm"
-    if brownout:
-        d["brownout"] = {}
+    if brownout:   # True: the section's defaults; a dict: its keys
+        d["brownout"] = brownout if isinstance(brownout, dict) else {}
     if latch:
         del parts["traction"]["friction_coefficient"]
         parts["traction"] |= {"type": "SlipLatchClamp", "static_friction_coefficient": latch[0],

@@ -76,6 +76,58 @@ static int probe(void *ctx, double len, double *ind) {
     return indicators(h, h->xn, h->c->z, ind);
 }
 
+/* A crossing no step end shows: an active guard under zero at both ends of the accepted step of
+ * length len (ind0, ind1) that heads up at its start fast enough to pass zero within it (its rate
+ * the step before's mean, (ind0 - before) / len_before), as a bus dips under a brownout's level
+ * at the corner where a current limit lets go and rises again, a few microseconds of a step.
+ * The guard's largest value in the step is searched for (golden section: it rises, then falls)
+ * until an active guard is positive: 1, the length there in *h_pos and the indicators there in
+ * ind1; 0 where none is (the step's end in xn, z and y again); -1 where a probe fails. */
+#define HY_HIDDEN_ROUNDS 40   /* golden-section probes at most a guard: the bracket to 5e-9 of the step */
+
+/* hidden_crossing's probe at length hx: the guard r's value there in *f; 1 where an active guard is
+ * positive there (the indicators then in ind1, hx in *h_pos), -1 where the probe fails, else 0. */
+static int probe_guard(HyCtx *h, const int *active, int r, double hx, double *at, double *f, double *ind1,
+                       double *h_pos) {
+    const int NI = h->hy->table->n_indicators;
+    if (probe(h, hx, at)) return -1;
+    *f = at[r];
+    for (int o = 0; o < NI; ++o)
+        if (active[o] && at[o] > 0) {
+            copy(ind1, at, NI);
+            *h_pos = hx;
+            return 1;
+        }
+    return 0;
+}
+
+static int hidden_crossing(HyCtx *h, const int *active, const double *ind0, double *ind1, const double *before,
+                           double len_before, double len, double *h_pos) {
+    const int NI = h->hy->table->n_indicators;
+    const double g = 0.6180339887498949;
+    double at[NI + 1];
+    int probed = 0, got;
+    for (int r = 0; r < NI; ++r) {
+        const double rate = (ind0[r] - before[r]) / len_before;
+        if (!active[r] || !(ind0[r] <= 0 && ind1[r] <= 0 && rate > 0 && ind0[r] + rate * len > 0)) continue;
+        double a = 0, b = len, x1 = b - g * (b - a), x2 = a + g * (b - a), f1, f2;
+        probed = 1;
+        if ((got = probe_guard(h, active, r, x1, at, &f1, ind1, h_pos)) ||
+            (got = probe_guard(h, active, r, x2, at, &f2, ind1, h_pos))) return got;
+        for (int it = 0; it < HY_HIDDEN_ROUNDS; ++it) {
+            if (f1 < f2) {   /* the largest lies in [x1, b] */
+                a = x1; x1 = x2; f1 = f2; x2 = a + g * (b - a);
+                if ((got = probe_guard(h, active, r, x2, at, &f2, ind1, h_pos))) return got;
+            } else {         /* in [a, x2] */
+                b = x2; x2 = x1; f2 = f1; x1 = b - g * (b - a);
+                if ((got = probe_guard(h, active, r, x1, at, &f1, ind1, h_pos))) return got;
+            }
+        }
+    }
+    if (probed && restep(h, len)) return -1;
+    return 0;
+}
+
 /* z at x in the current modes from the guess z (in place), dx/dt into xdot and the outputs
  * into y: Newton's steps until they settle, however far the switch moved z. */
 EC_INLINE int resolve(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot, casadi_real *y) {
@@ -163,7 +215,8 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     casadi_real *ires[EC_MAX(isz[1], 1)], iw_w[isz[3] + 1];
     casadi_int iw_i[isz[2] + 1];
     casadi_real x[N], z[NZ + 1], k[DP_STAGES * N], xn[N], err[N], z_acc[NZ + 1], y[m->ny], top[N];
-    double ind0[NI + 1], ind1[NI + 1], before_x[N];
+    double ind0[NI + 1], ind1[NI + 1], ind_before[NI + 1], len_before = 0, before_x[N];
+    int have_before = 0;
     int active[NI + 1], modes_before[NA + 1], total_modes = 0;
     double pending_before[NA + 1];
     for (int a = 0; a < NA; ++a) total_modes += T->automata[a].n_modes;
@@ -228,6 +281,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
         }
         /* -- a step in the current modes, cut at the next dwell's end -- */
         hy_active(T, s, t, active);
+        have_before = 0;   /* the rates of the guards the hidden crossings' test reads: from a step in these modes */
         const double t_event = hy_next_time(T, s, t);
         for (;; ++steps) {
             if (steps >= max_steps) return EC_MAX_STEPS;
@@ -253,8 +307,12 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             double taken = len;
             int state_event = 0;
             if (indicators(&hc, xn, z, ind1)) return EC_NO_SWITCH;
-            if (hy_crossed(T, active, ind1)) {
-                if (hy_locate(T, active, ind0, ind1, len, probe, &hc, &taken)) return EC_STEP_VANISHED;
+            double h_cross = len;
+            int hidden = !hy_crossed(T, active, ind1) && have_before
+                ? hidden_crossing(&hc, active, ind0, ind1, ind_before, len_before, len, &h_cross) : 0;
+            if (hidden < 0) return EC_STEP_VANISHED;
+            if (hidden || hy_crossed(T, active, ind1)) {
+                if (hy_locate(T, active, ind0, ind1, h_cross, probe, &hc, &taken)) return EC_STEP_VANISHED;
                 if (restep(&hc, taken)) return EC_STEP_VANISHED;
                 state_event = 1;
             }
@@ -302,6 +360,9 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             if (t > t_max) return EC_PAST_T_MAX;
             h = EC_MAX(len * dp_factor(e), landing || state_event ? h : 0);
             if (state_event || landing) break;
+            copy(ind_before, ind0, NI);
+            len_before = len;
+            have_before = 1;
             copy(ind0, ind1, NI);
         }
     }
