@@ -21,6 +21,10 @@ finishes: "clean" only if no sanitizer fired and each check below held.  The ite
   limit, [brownout], a slip latch with a massless drive), test_supply_lower_limit.py's elevator
   (the lower limit alone), and test_slip_latch.py's drive with and without rotor inertia
   (the latch between two bodies, and against a massless drive side);
+- models/robot.toml with all three automata (robot_modes: [brownout], CTRE's lower supply limit on
+  the elevator, a slip latch on the drive), its two targets through the compiled hybrid loop's run
+  of several targets (simulate/several_compiled.py): at the file's values (the lower limit and the
+  latch switch), and on 0.028 ohm with the supply limits out of reach (it browns out);
 - a few variants of the bundled files through the compiled loop (the limit letting go late, a
   steep arm, sag with a fold).
 
@@ -123,7 +127,7 @@ def items() -> list[str]:
     one, several = _models()
     out = [f"{p.stem} {what}" for p in one for what in ("loop", "fmu3", "fmu2", "sweep")]
     out += [f"{p.stem} {what}" for p in several for what in ("solve", "fmu3", "fmu2")]
-    out += [f"{name} {what}" for name in HYBRID for what in ("hybrid", "fmu3", "fmu2")]
+    out += [f"{name} {what}" for name in HYBRID for what in ("hybrid", "fmu3", "fmu2")] + ["robot_modes several"]
     return out + [f"variant{i} loop" for i in range(len(VARIANTS))]
 
 
@@ -207,6 +211,32 @@ def _hybrid(name: str) -> int:
     return failures
 
 
+def _several(name: str) -> int:
+    """robot_modes: the robot's two targets through the compiled loop, with the automata switching."""
+    from everycalc.mechanism import Mechanism
+    from everycalc.simulate.several import SeveralSimulator
+    from everycalc.toml_file import read_toml
+    d = read_toml(ROOT / "models" / "robot.toml")
+    parts = d["components"]
+    del parts["traction"]["friction_coefficient"]
+    parts["traction"] |= {"type": "SlipLatchClamp", "static_friction_coefficient": 1.1,
+                          "kinetic_friction_coefficient": 0.9}
+    parts["elevator_controller"] |= {"type": "StatorSupplyLimitedController", "supply_current_limit": "25 A",
+                                     "supply_current_lower_limit": "15 A", "supply_current_lower_time": "0.003 s"}
+    sim, failures = SeveralSimulator(Mechanism.from_dict(d | {"brownout": {}})), 0
+    unlimited = {"elevator_controller.supply_current_limit": 1000.0,
+                 "elevator_controller.supply_current_lower_limit": 1000.0, "battery.resistance": 0.028}
+    for label, p, kinds in (("the file's values", sim.dae.parameters(), {"slip", "supply_limit"}),
+                            ("0.028 ohm, supply limits out of reach", sim.dae.parameters(**unlimited), {"slip", "brownout"})):
+        run = sim.run(p)
+        switches = [s for tr in run.transients.values() for s in tr.switches]
+        seen = {sim.mech.automata[s.automaton].name for s in switches}
+        ok = sim.compiled_last and all(tr.reached for tr in run.transients.values()) and kinds <= seen
+        failures += _line(ok, f"{name} {label}: {'compiled hybrid loop' if sim.compiled_last else 'IDAS'}, times "
+                              f"{[tr.time_to_target for tr in run.transients.values()]} ({', '.join(sorted(seen))})")
+    return failures
+
+
 def child(item: str) -> int:
     """Inside a sanitized process: the one item's runs, a line for each."""
     sys.path.insert(0, str(ROOT))
@@ -217,7 +247,7 @@ def child(item: str) -> int:
         return _loop(*VARIANTS[int(name[7:])]) if name.startswith("variant") else _loop(name, {})
     if what.startswith("fmu"):
         return _fmu(name, int(what[3:]))
-    return {"sweep": _sweep, "solve": _solve, "hybrid": _hybrid}[what](name)
+    return {"sweep": _sweep, "solve": _solve, "hybrid": _hybrid, "several": _several}[what](name)
 
 
 def runtime() -> str | None:
