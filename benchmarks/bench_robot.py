@@ -17,8 +17,9 @@ Run:  python benchmarks/bench_robot.py   (from any folder)
 
 Machines are shared and noisy: the medians and the ratio are what count, and each
 timing's CPU time is printed beside its wall time (what waiting for a core leaves out).
-The script prints figures only; it asserts nothing.  Several targets run through IDAS (the compiled
-loop follows one target), so the compiled loop's speed does not enter.
+The script prints figures only; it asserts nothing.  Several targets without modes run through
+IDAS (the plain compiled loop follows one target), so the compiled loop's speed does not enter;
+with modes the compiled loop runs them all (benchmarks/bench_robot_modes.py).
 """
 import statistics
 import sys

@@ -3,9 +3,10 @@ elevator on one battery), each with its own controller, motors and target.
 
 One run goes from rest until every target is reached or cannot be.  Every controller
 keeps its duty through the whole run: reaching one target stops nothing, and a
-target's time is when its variable first reaches its value.  The run is IDAS's, in
-time windows over the whole DAE (the compiled loop and the integration in distance
-follow one target; the compiled loop declines a mechanism with several); each target
+target's time is when its variable first reaches its value.  Without modes the run is
+IDAS's, in time windows over the whole DAE (the plain compiled loop and the integration in
+distance follow one target); with modes switched at events it is the compiled hybrid loop's
+(several_compiled.py), IDAS's interpreter (several_hybrid.py) where that cannot finish.  Each target
 crossed inside a window is then landed on exactly, integrating the last stretch with
 that target's quantity as the independent variable (idas/crossings.py), as a
 one-target run does.

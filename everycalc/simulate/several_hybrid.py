@@ -1,9 +1,10 @@
 """Several targets in one run with modes switched at events: a [brownout] on the shared
 supply, a controller's lower supply limit, a drivetrain's slip latch (hybrid.py's automata).
 
-The run is IDAS's interpreter of the automata (idas/events.py, idas/stretch.py), the one a
-one-target run with modes takes, over the whole DAE: every automaton of the mechanism in
-its mode, the events merged in time order.  What differs is the target: there are several,
+The compiled loop takes such runs (several_compiled.py, whose samples become a SeveralRun by
+``result`` below); here is the run it cannot finish: IDAS's interpreter of the automata
+(idas/events.py, idas/stretch.py), the one a one-target run with modes takes, over the whole
+DAE: every automaton of the mechanism in its mode, the events merged in time order.  What differs is the target: there are several,
 and reaching one ends nothing.  SeveralRunner answers stretch.py's questions about it for
 every target still open: the first sample past any of them, the landing on the earliest
 crossed (its own view's last stretch, in the modes in force), and, landed, the run goes on
