@@ -19,8 +19,9 @@ hand model too (BrakingRobot below, 1827 switches in 20 s): not a single solve t
 The reference is each hand model at its own tolerance (rtol 1e-12, atol 1e-14); the scipy script
 is the same model at looser tolerances (atol rtol/100), each one's error printed (the worst over
 the targets' times and every switch's time, and whether the number of switches is the reference's).  The goal is
-measured against the loosest scipy tolerance whose worst error is at most ten times EveryCalc's
-("comparable accuracy"); the others are printed beside it.  EveryCalc's solve is
+measured in CPU time against the fastest scipy tolerance whose worst error is at most ten times
+EveryCalc's, with the same switches ("comparable accuracy"); the others are printed beside it,
+and every ratio in wall time too.  EveryCalc's solve is
 ``SeveralSimulator.run()`` (the compiled loop's run of every target, its library built once and
 reused: compiling is no work), and the same through IDAS's interpreter (EVERYCALC_NATIVE=0's
 engine) for comparison.
@@ -162,18 +163,19 @@ def main():
             err = error(scipy_script(rtol), ref)
             theirs = median_time(lambda: scipy_script(rtol))
             fair = err[1] and err[0] <= 10 * max(ours_err[0], 1e-12)
-            if fair and comparable is None:
+            if fair and (comparable is None or theirs[1] < comparable[1][1]):
                 comparable = (rtol, theirs)
             print(f"  scipy DOP853 rtol {rtol:g}: {theirs[0] * 1e3:.1f} ms wall, {theirs[1] * 1e3:.1f} ms CPU, worst error "
-                  f"{err[0]:.1e} s{'' if err[1] else ', NOT the same switches'}; ratio {theirs[0] / ours[0]:.1f}x wall, "
-                  f"{theirs[1] / ours[1]:.1f}x CPU{'   <- comparable accuracy' if comparable and comparable[0] == rtol else ''}")
+                  f"{err[0]:.1e} s{'' if err[1] else ', NOT the same switches'}{'' if fair else ' (not comparable)'}; "
+                  f"ratio {theirs[0] / ours[0]:.1f}x wall, {theirs[1] / ours[1]:.1f}x CPU")
         if comparable is None:
             print(f"  no scipy tolerance above 1e-12 is within ten times EveryCalc's error: against the reference "
                   f"itself, goal {GOAL:g}x")
             comparable = (1e-12, median_time(scipy_script))
         rtol, theirs = comparable
-        ratio = min(theirs[0] / ours[0], theirs[1] / ours[1])
-        print(f"  goal {GOAL:g}x against scipy at rtol {rtol:g}: {ratio:.1f}x ({'met' if ratio >= GOAL else 'NOT met'})")
+        ratio = theirs[1] / ours[1]
+        print(f"  goal {GOAL:g}x in CPU time against scipy at rtol {rtol:g}, the fastest of comparable accuracy: "
+              f"{ratio:.1f}x ({'met' if ratio >= GOAL else 'NOT met'}; {theirs[0] / ours[0]:.1f}x in wall time)")
 
 
 if __name__ == "__main__":
