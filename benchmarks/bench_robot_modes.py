@@ -15,7 +15,7 @@ drivetrains on 0.02 ohm with [brownout] (27 brownouts braking, 36 coasting), aga
 brownout_scipy.py's drivetrain on 0.04 ohm, which runs as either of them (the scipy script
 integrates one: half the work of integrating both, in scipy's favour).  (The robot itself with
 neutral = "brake" on 0.024 ohm browns out at every re-enable for as long as it is run, in the
-hand model too (BrakingRobot below, 1827 switches in 20 s): not a single solve to time.)
+hand model too (test_several_hybrid.BrakingRobot, 1827 switches in 20 s): not a single solve to time.)
 The reference is each hand model at its own tolerance (rtol 1e-12, atol 1e-14); the scipy script
 is the same model at looser tolerances (atol rtol/100), each one's error printed (the worst over
 the targets' times and every switch's time, and whether the number of switches is the reference's).  The goal is
@@ -44,29 +44,11 @@ from benchmarks.bench_events import tolerance  # noqa: E402
 from tests.integration import brownout_scipy, robot_hybrid_scipy as hand  # noqa: E402
 from tests.integration.robot_scipy import NEO  # noqa: E402
 from tests.integration.test_brownout import SCIPY  # noqa: E402
-from tests.integration.test_several_hybrid import BROWNOUT_R, LATCH, LOWER, drivetrains, robot_file  # noqa: E402
+from tests.integration.test_several_hybrid import BROWNOUT_R, LATCH, LOWER, drivetrains, robot_file  # noqa: E402,F401
 from tests.robot_builder import ROBOT  # noqa: E402
 
 ROUNDS, GOAL = 5, 5.0
 TOLERANCES = (1e-6, 1e-8, 1e-10)
-
-
-class BrakingRobot(hand.RobotModes):
-    """The hand model with [brownout] neutral = "brake": a disabled output's terminals shorted, so
-    its motors' terminal voltage is 0 (tau = Ts*(0 - w/wf)) and nothing is drawn from the bus;
-    the drive's clamp grips or slips on that torque as on any other (robot_scipy's _drive at 0 V),
-    the elevator's stator limit is the controller's and acts no more."""
-
-    def _drive_in(self, V, v1, on, slipping):
-        if on:
-            return super()._drive_in(V, v1, on, slipping)
-        return self._drive(0.0, v1)[0], 0.0
-
-    def _elevator_in(self, V, v2, on, limit):
-        if on:
-            return super()._elevator_in(V, v2, on, limit)
-        e = self.f["elevator"]
-        return self._motor(0.0, e["ratio"] * v2 / e["radius"])[0], 0.0, 0.0
 
 
 def robot(model):

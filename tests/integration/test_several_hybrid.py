@@ -131,6 +131,53 @@ def test_driving_and_lifting_at_once_brown_out_where_the_hand_model_says(brownin
     assert len(bus.patches) == len(ref)
 
 
+class BrakingRobot(RobotModes):
+    """The hand model with [brownout] neutral = "brake": a disabled output's terminals shorted, so
+    its motors' terminal voltage is 0 (tau = Ts*(0 - w/wf)) and nothing is drawn from the bus;
+    the drive's clamp grips or slips on that torque as on any other (robot_scipy's _drive at 0 V),
+    the elevator's stator limit is the controller's and acts no more."""
+
+    def _drive_in(self, V, v1, on, slipping):
+        if on:
+            return super()._drive_in(V, v1, on, slipping)
+        return self._drive(0.0, v1)[0], 0.0
+
+    def _elevator_in(self, V, v2, on, limit):
+        if on:
+            return super()._elevator_in(V, v2, on, limit)
+        e = self.f["elevator"]
+        return self._motor(0.0, e["ratio"] * v2 / e["radius"])[0], 0.0, 0.0
+
+
+def test_the_compiled_loop_finds_a_brownout_no_step_end_shows():
+    """Braking on 0.024 ohm, each re-enable browns out again 1.9 ms later, at the corner where the
+    elevator's current limit takes hold: the 73rd switch, the bus 3 mV under 6.75 V for 8 us, all
+    inside one step of the compiled loop, whose step ends showed 6.7506 V and 6.7507 V on either
+    side.  It took it for a recovery and reached both targets at 2.27 s and 1.82 s; the hand model
+    (and IDAS's interpreter) browns out at every re-enable for as long as it runs.  Now the loop
+    looks inside the step (hybrid_loop.c hidden_crossing): its switches are the hand model's, and
+    it spends its steps without reaching either target, leaving the run to IDAS."""
+    from everycalc.simulate import several, several_compiled
+    calls, loop = [], several_compiled.SeveralNative.__call__
+
+    def watched(native, *args):
+        calls.append(loop(native, *args))
+        return calls[-1]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("EVERYCALC_NATIVE", "1")   # the compiled loop's test, whichever both_paths runs beside it
+        mp.setattr(several_compiled.SeveralNative, "__call__", watched)
+        mp.setattr(several, "run_hybrid", lambda *args: "IDAS's")   # (its 300,000 steps: 8 s)
+        assert SeveralSimulator(robot_file(BROWNOUT_R, brownout={"neutral": "brake"})).run() == "IDAS's"
+    if not calls:
+        pytest.skip("no C compiler: the compiled loop cannot run here")
+    (code, *_, switches, _, hits), = calls
+    assert code == 1 and np.isnan(hits).all()   # EC_MAX_STEPS, neither target reached
+    _, ref = BrakingRobot(ROBOT | {"resistance": BROWNOUT_R, "brownout": (6.75, 7.5, 0.02)}).run(t_max=0.85)
+    got = [s.t for s in switches if s.t < 0.85]
+    assert len(got) == len(ref) > 73
+    np.testing.assert_allclose(got, [t for t, *_ in ref], rtol=0, atol=1e-6)
+
+
 def test_driving_or_lifting_alone_does_not_brown_out(browning_robot, both_paths):
     """On the same battery either mechanism alone keeps the bus above 6.75 V: the
     brownouts are the two together."""
