@@ -42,12 +42,18 @@ class AllViews:
         self.outputs_fn = ca.Function("outputs", [dae.xs, dae.zs, dae.ps], [ca.vertcat(*(ev.output_exprs for ev in evs))])
 
 
+class SeveralRuns(native.NativeRuns):
+    """NativeRuns of a mechanism with several targets and automata: its library, for the hybrid
+    loop's run of every target (``ev``: AllViews)."""
+    SEVERAL = True
+
+
 class SeveralNative:
     """The compiled run of every target of one mechanism with automata, built once."""
 
     def __init__(self, sim):
         self.mech, self.evs = sim.mech, sim.evs
-        self.runs = native.NativeRuns(sim.mech, AllViews(sim.evs), sim.integrators[0].figure_slopes, several=True)
+        self.runs = SeveralRuns(sim.mech, AllViews(sim.evs), sim.integrators[0].figure_slopes)
         self.available = self.runs.available
         if not self.available:
             return

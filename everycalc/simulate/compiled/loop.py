@@ -109,20 +109,20 @@ class NativeRuns:
     (``studies``, or ``study_library``).  A single solve then compiles about half the code
     (the sweep's start figures and the sensitivities' functions are as large as the run's)."""
 
+    SEVERAL = False   # a mechanism with several targets gets no library (SeveralRuns: for its hybrid run)
+
     def __init__(self, mech: Mechanism, ev: Evaluator, figure_slopes: ca.Function, build: bool = True,
-                 studies: bool = False, several: bool = False):
+                 studies: bool = False):
         """``figure_slopes``: Integrators.figure_slopes, the point solve of the search for
         peaks in speed (extremes/search.py), compiled here beside the run's functions;
-        ``studies``: load the studies' library at once (a sweep); ``several``: a mechanism with
-        several targets, for the hybrid loop's run of them all (simulate/several_compiled.py),
-        ``ev`` one target's."""
+        ``studies``: load the studies' library at once (a sweep)."""
         self.mech, self.ev, dae = mech, ev, mech.dae
         self._slopes = ca.Function("slopes", figure_slopes.sx_in(), figure_slopes.call(figure_slopes.sx_in()))
         self.nx, self.nz, self.ny = len(dae.x), len(dae.z), len(ev.OUTPUTS)
         self._lib, self._studies, self._build, self.stage_size = None, None, build, 0
-        # The loop follows one target; a mechanism with several goes to IDAS (simulate/several.py)
-        # but with modes, which the hybrid loop follows for every target (several_compiled.py).
-        lib = self._library(studies) if len(mech.roles.targets) == 1 or (several and mech.automata) else None
+        # The loop follows one target; a mechanism with several goes to IDAS (simulate/several.py),
+        # but with modes: the hybrid loop follows every target (SEVERAL: several_compiled.py's).
+        lib = self._library(studies) if len(mech.roles.targets) == 1 or (self.SEVERAL and mech.automata) else None
         if lib is not None:
             self._run_model = lib.ec_model(0)  # loop.h EcModel
             self._lib = lib
