@@ -109,8 +109,6 @@ class NativeRuns:
     (``studies``, or ``study_library``).  A single solve then compiles about half the code
     (the sweep's start figures and the sensitivities' functions are as large as the run's)."""
 
-    SEVERAL = False   # a mechanism with several targets gets no library (SeveralRuns: for its hybrid run)
-
     def __init__(self, mech: Mechanism, ev: Evaluator, figure_slopes: ca.Function, build: bool = True,
                  studies: bool = False):
         """``figure_slopes``: Integrators.figure_slopes, the point solve of the search for
@@ -157,6 +155,8 @@ class NativeRuns:
         lib.ec_extremes.argtypes = ([ctypes.c_void_p, _REAL, ctypes.c_int] + [_REAL] * 4
                                     + [ctypes.c_double, _REAL, ctypes.c_int])
         return lib
+
+    SEVERAL = False   # a mechanism with several targets gets no library (SeveralRuns: for its hybrid run)
 
     def study_library(self):
         """The studies' library (the sweep's ec_sweep_run, the sensitivities' ec_solve_sens),
