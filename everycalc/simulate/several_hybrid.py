@@ -1,9 +1,10 @@
 """Several targets in one run with modes switched at events: a [brownout] on the shared
 supply, a controller's lower supply limit, a drivetrain's slip latch (hybrid.py's automata).
 
-The run is IDAS's interpreter of the automata (idas/events.py, idas/stretch.py), the one a
-one-target run with modes takes, over the whole DAE: every automaton of the mechanism in
-its mode, the events merged in time order.  What differs is the target: there are several,
+The compiled loop takes such runs (several_compiled.py, whose samples become a SeveralRun by
+``result`` below); here is the run it cannot finish: IDAS's interpreter of the automata
+(idas/events.py, idas/stretch.py), the one a one-target run with modes takes, over the whole
+DAE: every automaton of the mechanism in its mode, the events merged in time order.  What differs is the target: there are several,
 and reaching one ends nothing.  SeveralRunner answers stretch.py's questions about it for
 every target still open: the first sample past any of them, the landing on the earliest
 crossed (its own view's last stretch, in the modes in force), and, landed, the run goes on
@@ -135,18 +136,24 @@ def latches_of(sim, i) -> list[int]:
     return found
 
 
-def result(sim, runs, runner, out):
+def result(sim, runs, runner, out, span=None, acted=None):
+    """The SeveralRun of the run ``out`` (``runner``: its hits, reasons and each block's
+    parameters), each view's samples up to its time by ``span`` (_span's arguments and answer;
+    _span where None), each brownout automaton's intervals by ``acted`` (brownouts._acted's).
+    What depends on the mechanism alone (its functions) is built once a simulator."""
+    span, acted = span or _span, acted or _acted
     mech = sim.mech
+    built = sim.__dict__.setdefault("_result_parts", {})
     t, X, Z = np.concatenate(out.ts), np.hstack(out.xs), np.hstack(out.zs)
     hits, reasons = runner.hits, runner.reasons
     end = max(hits.values()) if len(hits) == len(sim.views) else float(t[-1])
     # Each brownout automaton's intervals, by the bus it watches.
-    brownouts = {a: _acted(mech, out, a) for a, automaton in enumerate(mech.automata) if automaton.name == "brownout"}
+    brownouts = {a: acted(mech, out, a) for a, automaton in enumerate(mech.automata) if automaton.name == "brownout"}
     by_bus = {_bus_of(mech, mech.automata[a]): a for a in brownouts}
     transients, spans = {}, {}
     for i, (name, run, view, ev) in enumerate(zip(sim.names, runs, sim.views, sim.evs)):
         until = hits.get(i, end)
-        ti, Xi, Zi, Yi, groups = _span(run, out, runner.ps, until, i == 0)
+        ti, Xi, Zi, Yi, groups = span(run, out, runner.ps, until, i == 0)
         spans[i] = (until, Yi)
         traces = {"time": ti, "position": Xi[ev.i_pos], "speed": Xi[ev.i_speed],
                   "motor_current": Yi[MOTOR], "supply_current": Yi[SUPPLY], "bus_voltage": Yi[BUS]}
@@ -154,7 +161,8 @@ def result(sim, runs, runner, out):
         mine = [] if a is None else [Brownout(s, e, b.min_bus_voltage) for (s, e), b in
                                      zip(_clip([[b.start, b.end] for b in brownouts[a]], until), brownouts[a])]
         notes = list(dict.fromkeys(run.notes + runs[0].notes)) + ([acted_note(mech.brownout, mine)] if mine else [])
-        latches = latches_of(sim, i)
+        latches = built["latches", i] if ("latches", i) in built else built.setdefault(("latches", i),
+                                                                                         latches_of(sim, i))
         slip = None if not latches else sorted(
             (iv for a_ in latches for iv in _clip(intervals(out.switches, a_, mech.automata[a_]), until)),
             key=lambda iv: iv[0])
@@ -163,7 +171,7 @@ def result(sim, runs, runner, out):
             hits.get(i), i in hits, None if i in hits else reasons.get(i), float(Xi[ev.i_speed, -1]),
             float(np.max(np.abs(Yi[MOTOR]))), float(np.max(np.abs(Yi[SUPPLY]))), float(np.min(Yi[BUS])),
             traces, notes, None, mine, switches, slip=slip)
-        held = held_function(mech, view)
+        held = built["held", i] if ("held", i) in built else built.setdefault(("held", i), held_function(mech, view))
         if held is not None:
             transients[name].supply_limit = supply_held(run, held, ti, Xi, Zi, groups)
     supplies = {}
@@ -174,7 +182,7 @@ def result(sim, runs, runner, out):
             continue
         # A view whose span is the run's has its supply's rows refined already.
         whole = next((i for i in on if spans[i][0] == end), None)
-        Y = spans[whole][1] if whole is not None else _span(runs[on[0]], out, runner.ps, end, on[0] == 0)[3]
+        Y = spans[whole][1] if whole is not None else span(runs[on[0]], out, runner.ps, end, on[0] == 0)[3]
         a = by_bus.get(s.bus)
         listed = None if mech.brownout is None else [] if a is None else [
             Brownout(b.start, b.end if b.end is None or b.end <= end else None, b.min_bus_voltage)

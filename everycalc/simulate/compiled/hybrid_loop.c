@@ -11,7 +11,12 @@
  * the z the new mode had when it was last left, else from the old mode's), and the new
  * modes' transitions are checked at once, up to HY_CHAIN switches at one instant.  Each
  * switch is recorded (time, automaton, source, target) and the point is sampled on both
- * sides of it.  The target is located as loop.c locates it, in whatever mode it is reached. */
+ * sides of it.  The target is located as loop.c locates it, in whatever mode it is reached.
+ *
+ * Several targets (mechanisms sharing a supply: simulate/several_compiled.py): each state's
+ * crossing of its target is located so, the earliest of those crossed in a step first; the
+ * run goes on from there as from an accepted step's end (a guard crossed later in the step is
+ * found again by the next) until every target is reached.  One target: the same operations. */
 #ifndef EC_INLINE   /* loop.c's (which defines it), unless the including unit has it already */
 #include "loop.c"
 #endif
@@ -71,6 +76,58 @@ static int probe(void *ctx, double len, double *ind) {
     return indicators(h, h->xn, h->c->z, ind);
 }
 
+/* A crossing no step end shows: an active guard under zero at both ends of the accepted step of
+ * length len (ind0, ind1) that heads up at its start fast enough to pass zero within it (its rate
+ * the step before's mean, (ind0 - before) / len_before), as a bus dips under a brownout's level
+ * at the corner where a current limit lets go and rises again, a few microseconds of a step.
+ * The guard's largest value in the step is searched for (golden section: it rises, then falls)
+ * until an active guard is positive: 1, the length there in *h_pos and the indicators there in
+ * ind1; 0 where none is (the step's end in xn, z and y again); -1 where a probe fails. */
+#define HY_HIDDEN_ROUNDS 40   /* golden-section probes at most a guard: the bracket to 5e-9 of the step */
+
+/* hidden_crossing's probe at length hx: the guard r's value there in *f; 1 where an active guard is
+ * positive there (the indicators then in ind1, hx in *h_pos), -1 where the probe fails, else 0. */
+static int probe_guard(HyCtx *h, const int *active, int r, double hx, double *at, double *f, double *ind1,
+                       double *h_pos) {
+    const int NI = h->hy->table->n_indicators;
+    if (probe(h, hx, at)) return -1;
+    *f = at[r];
+    for (int o = 0; o < NI; ++o)
+        if (active[o] && at[o] > 0) {
+            copy(ind1, at, NI);
+            *h_pos = hx;
+            return 1;
+        }
+    return 0;
+}
+
+static int hidden_crossing(HyCtx *h, const int *active, const double *ind0, double *ind1, const double *before,
+                           double len_before, double len, double *h_pos) {
+    const int NI = h->hy->table->n_indicators;
+    const double g = 0.6180339887498949;
+    double at[NI + 1];
+    int probed = 0, got;
+    for (int r = 0; r < NI; ++r) {
+        const double rate = (ind0[r] - before[r]) / len_before;
+        if (!active[r] || !(ind0[r] <= 0 && ind1[r] <= 0 && rate > 0 && ind0[r] + rate * len > 0)) continue;
+        double a = 0, b = len, x1 = b - g * (b - a), x2 = a + g * (b - a), f1, f2;
+        probed = 1;
+        if ((got = probe_guard(h, active, r, x1, at, &f1, ind1, h_pos)) ||
+            (got = probe_guard(h, active, r, x2, at, &f2, ind1, h_pos))) return got;
+        for (int it = 0; it < HY_HIDDEN_ROUNDS; ++it) {
+            if (f1 < f2) {   /* the largest lies in [x1, b] */
+                a = x1; x1 = x2; f1 = f2; x2 = a + g * (b - a);
+                if ((got = probe_guard(h, active, r, x2, at, &f2, ind1, h_pos))) return got;
+            } else {         /* in [a, x2] */
+                b = x2; x2 = x1; f2 = f1; x1 = b - g * (b - a);
+                if ((got = probe_guard(h, active, r, x1, at, &f1, ind1, h_pos))) return got;
+            }
+        }
+    }
+    if (probed && restep(h, len)) return -1;
+    return 0;
+}
+
 /* z at x in the current modes from the guess z (in place), dx/dt into xdot and the outputs
  * into y: Newton's steps until they settle, however far the switch moved z. */
 EC_INLINE int resolve(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot, casadi_real *y) {
@@ -125,22 +182,30 @@ EC_INLINE double pending_dwell(const HyAutomaton *A, const HyMode *s, double t) 
 }
 
 /* From (x0, z0) at t = 0, in the automata's initial modes (p's mode parameters replaced by
- * theirs), until the state i_target reaches target: ec_solve's samples (with the point sampled
- * again after each switch, at the same time) and the switches in sw_t (time) and sw (automaton,
- * transition's source, target: three a switch), *n_sw of them.  Returns ec_solve's codes, and
+ * theirs), until each state i_targets[j] (j < n_targets) has reached targets[j] (hit_t[j] the
+ * time, NAN until then): ec_solve's samples (with the point sampled again after each switch, at
+ * the same time) and the switches in sw_t (time) and sw (automaton, transition's source, target:
+ * three a switch), *n_sw of them, and where sw_k is given, the index of the sample each switch's
+ * new modes begin with (the one before it: the state it left).  Returns ec_solve's codes, and
  * EC_STUCK where the modes and the state after an event are those after the one before (the
  * run would repeat forever), EC_CHATTERS past HY_CHAIN switches at one instant, EC_NO_SWITCH
  * where z cannot be solved after a switch. */
 EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p0, const double *x0,
-                           const double *z0, const double *floor, int i_target, double target, double rtol,
-                           double h0, double t_max, int max_steps, double *ts, double *xs, double *zs, double *ys,
-                           long cap_t, long cap_x, long cap_z, long cap_y, int *n, double *sw_t, int *sw,
-                           long cap_sw, int *n_sw) {
+                           const double *z0, const double *floor, int n_targets, const int *i_targets,
+                           const double *targets, double *hit_t, double rtol, double h0, double t_max,
+                           int max_steps, double *ts, double *xs, double *zs, double *ys, long cap_t, long cap_x,
+                           long cap_z, long cap_y, int *n, double *sw_t, int *sw, int *sw_k, long cap_sw,
+                           int *n_sw) {
     const int N = m->nx, NZ = m->nz, NI = hy->table->n_indicators, NA = hy->table->n;
     const HyTable *T = hy->table;
     const long cap[4] = {cap_t, cap_x, cap_z, cap_y};
     *n = 0; *n_sw = 0;
-    if (!(i_target >= 0 && i_target < N)) return EC_BAD_CALL;
+    if (!(n_targets >= 1)) return EC_BAD_CALL;
+    for (int j = 0; j < n_targets; ++j) {
+        if (!(i_targets[j] >= 0 && i_targets[j] < N)) return EC_BAD_CALL;
+        hit_t[j] = NAN;
+    }
+    int n_open = n_targets, crossed[n_targets];
     double p[hy->n_p];
     copy(p, p0, hy->n_p);
     EC_WORK(c, m, p);
@@ -150,7 +215,8 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     casadi_real *ires[EC_MAX(isz[1], 1)], iw_w[isz[3] + 1];
     casadi_int iw_i[isz[2] + 1];
     casadi_real x[N], z[NZ + 1], k[DP_STAGES * N], xn[N], err[N], z_acc[NZ + 1], y[m->ny], top[N];
-    double ind0[NI + 1], ind1[NI + 1], before_x[N];
+    double ind0[NI + 1], ind1[NI + 1], ind_before[NI + 1], len_before = 0, before_x[N];
+    int have_before = 0;
     int active[NI + 1], modes_before[NA + 1], total_modes = 0;
     double pending_before[NA + 1];
     for (int a = 0; a < NA; ++a) total_modes += T->automata[a].n_modes;
@@ -188,6 +254,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             copy(memory + (size_t)left * (NZ + 1), z, NZ);
             remembered[left] = 1;
             hy_apply(T, s, p);
+            if (sw_k) sw_k[*n_sw - 1] = *n;   /* the sample kept below */
             copy(z_acc, z, NZ);
             if (!(remembered[entered] && (copy(z, memory + (size_t)entered * (NZ + 1), NZ), !resolve(&c, x, z, k, y)))) {
                 copy(z, z_acc, NZ);
@@ -214,6 +281,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
         }
         /* -- a step in the current modes, cut at the next dwell's end -- */
         hy_active(T, s, t, active);
+        have_before = 0;   /* the rates of the guards the hidden crossings' test reads: from a step in these modes */
         const double t_event = hy_next_time(T, s, t);
         for (;; ++steps) {
             if (steps >= max_steps) return EC_MAX_STEPS;
@@ -239,17 +307,50 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             double taken = len;
             int state_event = 0;
             if (indicators(&hc, xn, z, ind1)) return EC_NO_SWITCH;
-            if (hy_crossed(T, active, ind1)) {
-                if (hy_locate(T, active, ind0, ind1, len, probe, &hc, &taken)) return EC_STEP_VANISHED;
+            double h_cross = len;
+            int hidden = !hy_crossed(T, active, ind1) && have_before
+                ? hidden_crossing(&hc, active, ind0, ind1, ind_before, len_before, len, &h_cross) : 0;
+            if (hidden < 0) return EC_STEP_VANISHED;
+            if (hidden || hy_crossed(T, active, ind1)) {
+                if (hy_locate(T, active, ind0, ind1, h_cross, probe, &hc, &taken)) return EC_STEP_VANISHED;
                 if (restep(&hc, taken)) return EC_STEP_VANISHED;
                 state_event = 1;
             }
-            if (xn[i_target] >= target) {
-                /* The target within the step (or before its event): loop.c's secant on the length. */
+            int n_crossed = 0;
+            for (int j = 0; j < n_targets; ++j)
+                if (isnan(hit_t[j]) && xn[i_targets[j]] >= targets[j]) crossed[n_crossed++] = j;
+            if (n_crossed) {
+                /* A target within the step (or before its event): loop.c's secant on the length;
+                 * of several, each located from the step's end, the earliest landed on. */
                 double hx;
-                if (onto_target(&c, x, z_acc, taken, k, xn, err, i_target, target, &hx)) return EC_STEP_VANISHED;
+                int j = crossed[0];
+                if (n_crossed > 1) {
+                    double first = INFINITY;
+                    for (int q = 0; q < n_crossed; ++q) {
+                        if (restep(&hc, taken) || onto_target(&c, x, z_acc, taken, k, xn, err, i_targets[crossed[q]],
+                                                              targets[crossed[q]], &hx)) return EC_STEP_VANISHED;
+                        if (hx < first) first = hx, j = crossed[q];
+                    }
+                    if (restep(&hc, taken)) return EC_STEP_VANISHED;
+                }
+                if (onto_target(&c, x, z_acc, taken, k, xn, err, i_targets[j], targets[j], &hx)) return EC_STEP_VANISHED;
                 if (keep(m, n, t + hx, xn, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
-                return EC_REACHED;
+                /* and those there already, reached at the same instant (two identical drivetrains) */
+                for (int q = 0; q < n_crossed; ++q)
+                    if (crossed[q] == j || xn[i_targets[crossed[q]]] >= targets[crossed[q]]) {
+                        hit_t[crossed[q]] = t + hx;
+                        --n_open;
+                    }
+                if (n_open == 0) return EC_REACHED;
+                /* On from the landing as from a step's end: its indicators (and any guard positive
+                 * there fired) at the events' head. */
+                t += hx;
+                copy(x, xn, N);
+                copy(k, k + (DP_STAGES - 1) * N, N);
+                for (int i = 0; i < N; ++i) top[i] = EC_MAX(top[i], fabs(x[i]));
+                if (t > t_max) return EC_PAST_T_MAX;
+                h = EC_MAX(len * dp_factor(e), h);
+                break;
             }
             t = state_event ? t + taken : landing ? t_event : t + len;
             copy(x, xn, N);
@@ -259,18 +360,32 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             if (t > t_max) return EC_PAST_T_MAX;
             h = EC_MAX(len * dp_factor(e), landing || state_event ? h : 0);
             if (state_event || landing) break;
+            copy(ind_before, ind0, NI);
+            len_before = len;
+            have_before = 1;
             copy(ind0, ind1, NI);
         }
     }
 }
 
 /* The hybrid solve for the model MODEL with its automata HYBRID (constant expressions in the
- * including unit): the entry point NAME, with solve_hybrid's arguments but those two. */
+ * including unit): the entry points NAME (one target) and NAME##_several (n_targets, their hit
+ * times and each switch's sample: solve_hybrid's arguments but those two), one copy of the loop. */
 #define EC_HYBRID_SPECIALISED(NAME, MODEL, HYBRID)                                                           \
+    int NAME##_several(const double *p, const double *x0, const double *z0, const double *floor,             \
+                       int n_targets, const int *i_targets, const double *targets, double *hit_t, double rtol, \
+                       double h0, double t_max, int max_steps, double *ts, double *xs, double *zs, double *ys,  \
+                       long cap_t, long cap_x, long cap_z, long cap_y, int *n, double *sw_t, int *sw,          \
+                       int *sw_k, long cap_sw, int *n_sw) {                                                    \
+        return solve_hybrid(MODEL, HYBRID, p, x0, z0, floor, n_targets, i_targets, targets, hit_t, rtol, h0,   \
+                            t_max, max_steps, ts, xs, zs, ys, cap_t, cap_x, cap_z, cap_y, n, sw_t, sw, sw_k,    \
+                            cap_sw, n_sw);                                                                     \
+    }                                                                                                          \
     int NAME(const double *p, const double *x0, const double *z0, const double *floor, int i_target,         \
              double target, double rtol, double h0, double t_max, int max_steps, double *ts, double *xs,      \
              double *zs, double *ys, long cap_t, long cap_x, long cap_z, long cap_y, int *n, double *sw_t,    \
              int *sw, long cap_sw, int *n_sw) {                                                               \
-        return solve_hybrid(MODEL, HYBRID, p, x0, z0, floor, i_target, target, rtol, h0, t_max, max_steps, ts, \
-                            xs, zs, ys, cap_t, cap_x, cap_z, cap_y, n, sw_t, sw, cap_sw, n_sw);              \
+        double hit_t;                                                                                          \
+        return NAME##_several(p, x0, z0, floor, 1, &i_target, &target, &hit_t, rtol, h0, t_max, max_steps, ts, \
+                              xs, zs, ys, cap_t, cap_x, cap_z, cap_y, n, sw_t, sw, 0, cap_sw, n_sw);           \
     }

@@ -120,8 +120,9 @@ class NativeRuns:
         self._figure_parts = figure_parts
         self.nx, self.nz, self.ny = len(dae.x), len(dae.z), len(ev.OUTPUTS)
         self._lib, self._studies, self._build, self.stage_size = None, None, build, 0
-        # The loop follows one target; a mechanism with several goes to IDAS (simulate/several.py).
-        lib = self._library(studies) if len(mech.roles.targets) == 1 else None
+        # The loop follows one target; a mechanism with several goes to IDAS (simulate/several.py),
+        # but with modes: the hybrid loop follows every target (SEVERAL: several_compiled.py's).
+        lib = self._library(studies) if len(mech.roles.targets) == 1 or (self.SEVERAL and mech.automata) else None
         if lib is not None:
             self._run_model = lib.ec_model(0)  # loop.h EcModel
             self._lib = lib
@@ -156,6 +157,8 @@ class NativeRuns:
         lib.ec_extremes.argtypes = ([ctypes.c_void_p, _REAL, ctypes.c_int] + [_REAL] * 4
                                     + [ctypes.c_double, _REAL, ctypes.c_int])
         return lib
+
+    SEVERAL = False   # a mechanism with several targets gets no library (SeveralRuns: for its hybrid run)
 
     def study_library(self):
         """The studies' library (the sweep's ec_sweep_run, the sensitivities' ec_solve_sens),
