@@ -53,7 +53,7 @@ class SeveralNative:
 
     def __init__(self, sim):
         self.mech, self.evs = sim.mech, sim.evs
-        self.runs = SeveralRuns(sim.mech, AllViews(sim.evs), sim.integrators[0].figure_slopes)
+        self.runs = SeveralRuns(sim.mech, AllViews(sim.evs), sim.integrators[0].figure_parts)
         self.available = self.runs.available
         if not self.available:
             return
