@@ -9,7 +9,12 @@ modes.  Between modes the automaton moves at events:
   - a transition leaves ``source`` for ``target`` when its ``guard`` indicator is
     positive (a state event: the indicator's zero crossing, located exactly), but not
     before ``dwell`` seconds have passed in ``source`` (a time event); with no guard
-    it fires when the dwell ends, with a guard positive already then it fires then;
+    it fires when the dwell ends, with a guard positive already then it fires then.
+    A dwell that is a parameter of the DAE (``dwell_parameter``: a supply limit's
+    supply_current_lower_time, a brownout's off_time) is that parameter's value in the
+    run's parameter vector, read when the run starts (``at_parameters``, and in C the
+    table's parameter row), so an override, a study's point or an FMU's start value moves
+    it; ``dwell`` is then the file's value, for a reader of the automaton alone;
   - the first transition listed that may fire, fires; at a switch the state x is
     kept, the algebraic unknowns z are solved again with the new mode's parameters,
     and the transitions of the new mode are checked at once (a chain of instantaneous
@@ -31,7 +36,7 @@ meet (a switch out of the mode and straight back at one time) are one.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import casadi as ca
@@ -45,6 +50,7 @@ class Transition:
     target: str                 # the mode it enters
     guard: str | None = None    # an indicator of the automaton: fires when it is > 0; None: the dwell alone
     dwell: float = 0.0          # s: the least time spent in ``source`` before it may fire
+    dwell_parameter: str | None = None  # the DAE parameter whose value is the dwell; None: ``dwell``
 
 
 @dataclass(frozen=True)
@@ -71,6 +77,17 @@ class Automaton:
                 raise ValueError(f"automaton {self.name}: transition {t.source} -> {t.target} has no indicator {t.guard}")
         if self.initial not in names:
             raise ValueError(f"automaton {self.name}: initial mode {self.initial} is not one of its modes")
+
+
+def at_parameters(automata: tuple[Automaton, ...], p_names: list[str], p) -> tuple[Automaton, ...]:
+    """``automata`` with each dwell that is a parameter set to its value in ``p`` (the run's
+    parameter vector, named by ``p_names``): what the Python engines step by."""
+    def resolved(t: Transition) -> Transition:
+        if t.dwell_parameter is None:
+            return t
+        return replace(t, dwell=float(p[p_names.index(t.dwell_parameter)]))
+    return tuple(a if all(t.dwell_parameter is None for t in a.transitions)
+                 else replace(a, transitions=tuple(resolved(t) for t in a.transitions)) for a in automata)
 
 
 def indicator_function(dae, automata: tuple[Automaton, ...]) -> tuple[ca.Function, list[tuple[int, str]]]:

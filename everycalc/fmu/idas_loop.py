@@ -146,7 +146,7 @@ class IdasLoop:
         """The same at any increasing sample times from 0."""
         p, x = self.split(start_values)
         # the automata's modes (idas_modes.py), as the FMU switches them; none: the run as ever
-        self.modes = Modes(self.mech, self) if self.mech.automata else None
+        self.modes = Modes(self.mech, self, p) if self.mech.automata else None
         if self.modes:
             p = self.modes.apply(p)
         z = self._solved(x, self.ev.z_continued(x, p), p, 0.0)

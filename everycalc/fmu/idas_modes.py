@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from ..errors import EveryCalcError
-from ..hybrid import CHAIN, indicator_function
+from ..hybrid import CHAIN, at_parameters, indicator_function
 
 LOCATE = 1e-12          # of the time: an event's location
 ROUNDS = 200
@@ -28,10 +28,12 @@ EVENT_WINDOW = 1e-9     # of the time: an event this close after a sample is tha
 
 
 class Modes:
-    """The automata's discrete state along one reference run."""
+    """The automata's discrete state along one reference run, its dwells those of the run's
+    parameters ``p`` (the start values: a dwell that is a parameter, hybrid.at_parameters)."""
 
-    def __init__(self, mech, loop):
-        self.loop, self.automata, dae = loop, mech.automata, mech.dae
+    def __init__(self, mech, loop, p):
+        dae = mech.dae
+        self.loop, self.automata = loop, at_parameters(mech.automata, dae.p_names, p)
         self.fn, rows = indicator_function(dae, self.automata)
         self.rows = {(a, name): r for r, (a, name) in enumerate(rows)}
         self.index = [[dae.p_names.index(q) for q in a.parameters] for a in self.automata]

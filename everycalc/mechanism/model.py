@@ -46,6 +46,8 @@ class Mechanism:
             self.automata = (brownout.automata(self.brownout, self.roles)
                              + supply_limit.automata(self.system, self.roles) + slip.automata(self.system)
                              + back_drive.automata(self.system))
+        # the values a study may give a dwell that is a parameter (supply_limit.guards)
+        self.guards = supply_limit.guards(self.system, self.roles) | self.guards
 
     @classmethod
     def of_system(cls, system: System, targets: list[Target], **fields) -> "Mechanism":

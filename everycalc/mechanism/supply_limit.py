@@ -16,8 +16,18 @@ commanded terminal voltage (duty x bus, within the stator limit) would draw at t
 as it is, above the limit in force.  For a controller alone on its battery that is the
 supply current it would draw with no supply limit at all, the bus solved anew (the bus
 only rises as the limit holds, and the commanded current with it), so the rule's two
-readings agree.  The dwell is the file's supply_current_lower_time: a study that varies
-that parameter does not move it.
+readings agree.  The dwell is the parameter supply_current_lower_time, read from the
+run's parameters by every engine (hybrid.Transition.dwell_parameter): an override, a
+study's point (sweep, optimize, sensitivity, min_time) or an FMU's start value moves it.
+
+Whether the automaton exists is the file's: a time of 0 there is no lower limit, and the
+mechanism is built without one.  So a study may not give the time the meaning the file's
+0 has (``guards``): where the file has the lower limit, a study's time must be above 0 (a
+0 there would be the rule's "no lower limit", which this automaton cannot be: it would
+take the lower limit at once); where the file's time is 0, the time stays 0.  Either is
+one line naming the key and the fix (dae.parameters' guards), not a run that silently
+means something else.  A lower limit above the upper one needs no such check: the limit
+in force is the lesser of the two, so the rule's "no effect" holds whatever a study sets.
 
 While a [brownout] has the controller's outputs off (mechanism/brownout.py, its mode
 parameter ``enabled`` 0) the controller draws no supply current, and the current its
@@ -62,12 +72,35 @@ def automata(system, roles) -> tuple:
             name="supply_limit", parameters=(f"{n}.lower_limit_in_force",),
             modes={"free": (0.0,), "holding": (0.0,), "lower": (1.0,)}, initial="free",
             transitions=(Transition("free", "holding", "holds"), Transition("holding", "free", "lets_go"),
-                         Transition("holding", "lower", None, time), Transition("lower", "free", "under_lower")),
+                         Transition("holding", "lower", None, time, f"{n}.supply_current_lower_time"), Transition("lower", "free", "under_lower")),
             indicators={"holds": lambda dae, d=drawn, lim=limit: d(dae) - lim(dae, "supply_current_limit"),
                         "lets_go": lambda dae, d=drawn, lim=limit: lim(dae, "supply_current_limit") - d(dae),
                         "under_lower": lambda dae, d=drawn, lo=lower_in_force: lo(dae) - d(dae)},
             report=("holding", "lower")))
     return tuple(out)
+
+
+def guards(system, roles) -> dict:
+    """supply_current_lower_time -> (the range a study may set, why) for each controller with
+    the lower limit's keys: above 0 where the file has the automaton, 0 where its time is 0
+    (the module's note)."""
+    from ..components.base import Bounds
+    out = {}
+    for ctl in roles.controllers:
+        values = system.components[ctl.component].param_values
+        if "supply_current_lower_time" not in values or values.get("supply_current_lower_limit") is None:
+            continue
+        key = f"{ctl.component}.supply_current_lower_time"
+        if values["supply_current_lower_time"]:
+            out[key] = (Bounds(0, 1e3, lo_open=True), (
+                "a time of 0 means no lower limit, and this mechanism is built with its lower limit: give a time "
+                "above 0, or leave supply_current_lower_limit and supply_current_lower_time out of the file to "
+                "run without it"))
+        else:
+            out[key] = (Bounds(0, 0), (
+                "the file's time is 0 s, no lower limit, so the mechanism is built without one: give the time "
+                "in the file to study it"))
+    return out
 
 
 def _count(dae, ctl, motor):

@@ -6,6 +6,9 @@
  *
  *   - a transition of the current mode may fire once `dwell` has passed in it (a time event,
  *     hy_next_time) and its guard indicator is > 0 (a state event) or it has no guard;
+ *     a dwell that is a parameter (a supply limit's lower time, a brownout's off_time) is read
+ *     from the run's p by hy_apply into each automaton's HyMode, so an FMU's start value or a
+ *     study's point moves it;
  *   - the first transition listed that may fire, fires (hy_fire); the engine then solves z
  *     in the new modes and asks again, at most HY_CHAIN times at one instant;
  *   - within a step, the first active guard to turn positive is located by re-stepping
@@ -23,11 +26,14 @@
 #define HY_CHAIN 8          /* hybrid.CHAIN: switches at one instant before the run chatters */
 #define HY_LOCATE 1e-12     /* an event is located to this fraction of its step */
 #define HY_LOCATE_ROUNDS 200
+#define HY_TRANSITIONS 8    /* the most transitions an automaton has (the table asserts it) */
 
 typedef struct {
     int source, target;     /* modes of the automaton, by index */
     int guard;              /* the indicator function's row, or -1: the dwell alone */
-    double dwell;           /* s in `source` before it may fire */
+    double dwell;           /* s in `source` before it may fire, where dwell_param is -1 */
+    int dwell_param;        /* the dwell's index in p (its value the dwell), or -1: `dwell` */
+    int slot;               /* its index among the automaton's transitions: HyMode.dwell's */
 } HyTransition;
 
 typedef struct {
@@ -46,15 +52,17 @@ typedef struct {
     int n_indicators;               /* rows of the indicator function */
 } HyTable;
 
-/* One automaton's discrete state: its mode and when it entered it. */
+/* One automaton's discrete state: its mode, when it entered it, and its transitions' dwells at
+ * the run's parameters (hy_apply; plain data, so an FMU state copied or serialized keeps them). */
 typedef struct {
     int mode;
     double entered;
+    double dwell[HY_TRANSITIONS];
 } HyMode;
 
 /* When a transition's dwell ends: the one expression both the firing test and the time
  * events use, so an engine that lands on the time it was given finds the dwell over. */
-static inline double hy_dwell_end(const HyMode *s, const HyTransition *tr) { return s->entered + tr->dwell; }
+static inline double hy_dwell_end(const HyMode *s, const HyTransition *tr) { return s->entered + s->dwell[tr->slot]; }
 
 static inline void hy_start(const HyTable *T, HyMode *s, double t) {
     for (int a = 0; a < T->n; ++a) {
@@ -63,11 +71,17 @@ static inline void hy_start(const HyTable *T, HyMode *s, double t) {
     }
 }
 
-/* The mode parameters of the current modes, written into p: the one place a mode changes p. */
-static inline void hy_apply(const HyTable *T, const HyMode *s, double *p) {
+/* The mode parameters of the current modes, written into p: the one place a mode changes p;
+ * and the dwells read from p (a dwell parameter is no mode parameter: the run's value stays).
+ * Every engine calls it after hy_start and after each switch. */
+static inline void hy_apply(const HyTable *T, HyMode *s, double *p) {
     for (int a = 0; a < T->n; ++a) {
         const HyAutomaton *A = &T->automata[a];
         for (int j = 0; j < A->n_params; ++j) p[A->params[j]] = A->values[s[a].mode * A->n_params + j];
+        for (int k = 0; k < A->n_transitions; ++k) {
+            const HyTransition *tr = &A->transitions[k];
+            s[a].dwell[tr->slot] = tr->dwell_param >= 0 ? p[tr->dwell_param] : tr->dwell;
+        }
     }
 }
 

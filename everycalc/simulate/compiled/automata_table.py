@@ -24,10 +24,13 @@ def _number(x: float) -> str:
 def table_c(dae, automata, name: str) -> str:
     """The C definition of the HyTable ``name`` (with its arrays, static): per automaton the
     mode parameters' indices in p, each mode's values, the initial mode, and the transitions
-    (source, target, guard row or -1, dwell), the rows those of hybrid.indicator_function."""
+    (source, target, guard row or -1, the file's dwell, the dwell parameter's index in p or -1
+    for a constant dwell, the transition's slot), the rows those of hybrid.indicator_function."""
     _, rows = indicator_function(dae, automata)
     names = dae.p_names
-    out = [f'_Static_assert({CHAIN} == HY_CHAIN, "switches at one instant: hybrid.CHAIN");\n']
+    most = max((len(a.transitions) for a in automata), default=0)
+    out = [f'_Static_assert({CHAIN} == HY_CHAIN, "switches at one instant: hybrid.CHAIN");\n'
+           f'_Static_assert({most} <= HY_TRANSITIONS, "an automaton\'s transitions: HyMode.dwell");\n']
     parts = []
     for a, automaton in enumerate(automata):
         missing = [q for q in automaton.parameters if q not in names]
@@ -38,8 +41,9 @@ def table_c(dae, automata, name: str) -> str:
         values = ", ".join(_number(v) for m in modes for v in automaton.modes[m]) or "0"
         transitions = ", ".join(
             f"{{{modes.index(t.source)}, {modes.index(t.target)}, "
-            f"{rows.index((a, t.guard)) if t.guard is not None else -1}, {_number(t.dwell)}}}"
-            for t in automaton.transitions) or "{0, 0, -1, 0.0}"
+            f"{rows.index((a, t.guard)) if t.guard is not None else -1}, {_number(t.dwell)}, "
+            f"{_dwell_index(automaton, t, names)}, {k}}}"
+            for k, t in enumerate(automaton.transitions)) or "{0, 0, -1, 0.0, -1, 0}"
         out.append(f"static const int {name}_params_{a}[] = {{{params}}};\n"
                    f"static const double {name}_values_{a}[] = {{{values}}};\n"
                    f"static const HyTransition {name}_transitions_{a}[] = {{{transitions}}};\n")
@@ -49,6 +53,15 @@ def table_c(dae, automata, name: str) -> str:
     out.append(f"static const HyAutomaton {name}_automata[] = {{{listed}}};\n"
                f"static const HyTable {name} = {{{len(automata)}, {name}_automata, {len(rows)}}};\n")
     return "".join(out)
+
+
+def _dwell_index(automaton, t, names) -> int:
+    """The index in p of the parameter the transition's dwell reads, -1 where it is constant."""
+    if t.dwell_parameter is None:
+        return -1
+    if t.dwell_parameter not in names:
+        raise ValueError(f"automaton {automaton.name}: the flat DAE has no parameter {t.dwell_parameter}")
+    return names.index(t.dwell_parameter)
 
 
 def mode_names(automata) -> list[list[str]]:

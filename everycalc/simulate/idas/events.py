@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ...hybrid import CHAIN, Automaton, Switch, Transition
+from ...hybrid import CHAIN, Automaton, Switch, Transition, at_parameters
 from ..algebra import along_the_loop
 from ..brownouts import TIME_RTOL
 from ..evaluate import NoOperatingPoint
@@ -58,10 +58,11 @@ class Hybrid:
 
 class Modes:
     """The automata's current modes, the time each was entered, and the parameter vector
-    of the current modes."""
+    of the current modes.  The dwells are those of the run's parameters ``base`` (a dwell
+    that is a parameter, hybrid.at_parameters: an override or a study's point moves it)."""
 
-    def __init__(self, automata: tuple[Automaton, ...], p_names: list[str]):
-        self.automata = automata
+    def __init__(self, automata: tuple[Automaton, ...], p_names: list[str], base):
+        self.automata = at_parameters(automata, p_names, base)
         self.index = [[p_names.index(n) for n in a.parameters] for a in automata]
         self.current = [a.initial for a in automata]
         self.since = [0.0] * len(automata)
@@ -122,7 +123,7 @@ class Runner:
         self.run, self.ev, self.t_char, self.free, self.horizon = run, run.ev, t_char, free, horizon
         self.mech = run.mech    # whose automata, roles and [brownout] the reasons read (several_hybrid.py: the whole)
         self.base = np.array(run.p, dtype=float)
-        self.modes = Modes(automata, run.mech.dae.p_names)
+        self.modes = Modes(automata, run.mech.dae.p_names, self.base)
         self.guards, self.rows = guards_fn(self.ev, automata)
         self.k, self.goal = run.integrators.target_index, run.mech.target.value
         self.out, self.fastest = Hybrid(), 0.0
