@@ -52,6 +52,8 @@ def parameter_of(key: str, kind: str) -> tuple[str, float] | None:
     """The parameter a mechanism file's ``section.key`` becomes, and its scale (the
     parameter is scale times the key's value); None for a key that is no parameter."""
     section, _, name = key.partition(".")
+    if key == "brownout.off_time":      # the battery's parameter (components/modes.brownout_timed)
+        return ("battery.brownout_off_time", 1.0)
     if not name or section not in COMPONENT_SECTIONS or key in NO_PARAMETER:
         return None
     if kind == "rotary" and key in ("load.mass", "load.gravity"):

@@ -13,6 +13,25 @@ from .base import Bounds, Param
 
 NEUTRALS = ("coast", "brake")   # what a disabled controller's outputs do
 _CLASSES: dict[tuple[type, str], type] = {}
+_TIMED: dict[tuple[type, float], type] = {}
+OFF_TIME_PARAMETER = "brownout_off_time"   # the supply's parameter a [brownout]'s off_time is
+
+
+def brownout_timed(supply_class: type, off_time: float) -> type:
+    """``supply_class`` (a Battery) with a parameter ``brownout_off_time``, ``off_time`` (s) unless
+    set: how long a [brownout] keeps the outputs on this supply off at the least, the dwell
+    of its automaton (mechanism/brownout.py), a parameter so that a study or an FMU can vary it.
+    No equation reads it: the engines read it from the run's parameters as the dwell."""
+    key = (supply_class, float(off_time))
+    if key not in _TIMED:
+        class Timed(supply_class):
+            brownout_off_time = Param("s", "[brownout] off_time: the least time a brownout keeps this supply's "
+                                      "outputs off", float(off_time), Bounds(0, 1e3))
+
+        Timed.__name__ = Timed.__qualname__ = supply_class.__name__
+        Timed.__doc__ = supply_class.__doc__
+        _TIMED[key] = Timed
+    return _TIMED[key]
 
 
 def switchable(controller_class: type, neutral: str) -> type:

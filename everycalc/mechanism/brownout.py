@@ -6,13 +6,20 @@ is disabled when the bus falls below ``voltage`` and enabled again once the bus 
 above ``recovery`` and ``off_time`` has passed since it went off.  ``off_time``
 defaults to one 20 ms robot loop: an assumption of EveryCalc's, not a documented
 roboRIO figure.
+
+``off_time`` is a parameter of each supply the section acts on, ``NAME.brownout_off_time``
+(components/modes.brownout_timed; a template file's ``brownout.off_time`` names its
+battery's), the automaton's dwell read from the run's parameters by every engine: an
+override, a study's point or an FMU's start value moves it.  Any value in [0, 1000] s
+means what it means in the file (0: back on as soon as the bus is above ``recovery``).
+``voltage`` and ``recovery`` stay the file's: they are constants of the indicators.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from ..components.base import Bounds
-from ..components.modes import NEUTRALS
+from ..components.modes import NEUTRALS, OFF_TIME_PARAMETER
 from ..errors import EveryCalcError, shown
 
 ROBORIO_2 = 6.75        # V: the roboRIO 2's default brownout level (the roboRIO 1's is fixed at 6.3 V)
@@ -80,7 +87,8 @@ def automata(s: BrownoutSettings | None, roles) -> tuple:
         out.append(Automaton(
             name="brownout", parameters=modes, modes={"on": (1.0,) * len(modes), "off": (0.0,) * len(modes)},
             initial="on",
-            transitions=(Transition("on", "off", "under"), Transition("off", "on", "recovered", s.off_time)),
+            transitions=(Transition("on", "off", "under"),
+                         Transition("off", "on", "recovered", s.off_time, f"{supply.component}.{OFF_TIME_PARAMETER}")),
             indicators={"under": lambda dae, bus=bus: s.voltage - dae.expr(bus),
                         "recovered": lambda dae, bus=bus: dae.expr(bus) - s.recovery},
             report=("off",)))

@@ -78,7 +78,8 @@ def build(data: dict, si: bool = False, components=None):
     rule = brownout.read(data.get("brownout"), lambda key, v, kind, bounds: templates._value(
         key, v, kind, bounds, written, si))
     if rule is not None:
-        tables = {n: (modes.switchable(cls, rule.neutral) if issubclass(cls, c.MotorController) else cls, body)
+        tables = {n: (modes.switchable(cls, rule.neutral) if issubclass(cls, c.MotorController)
+                      else modes.brownout_timed(cls, rule.off_time) if issubclass(cls, c.Battery) else cls, body)
                   for n, (cls, body) in tables.items()}
     built = _construct(tables, joins, si, written)
     system = System(label)

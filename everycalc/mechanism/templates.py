@@ -184,7 +184,9 @@ def _drive_train(spec: dict, s: System):
 
     # With [brownout] the controller has a mode, enabled or disabled (components/modes.py).
     neutral = spec["brownout"].get("neutral", "coast") if spec["brownout"] else None
-    bat = s.add(c.Battery("battery", **{k: b[k] for k in ("voltage", "resistance") if k in b}))
+    battery = (modes.brownout_timed(c.Battery, spec["brownout"].get("off_time", brownout.OFF_TIME))
+               if spec["brownout"] else c.Battery)   # its off_time a parameter (brownout.py)
+    bat = s.add(battery("battery", **{k: b[k] for k in ("voltage", "resistance") if k in b}))
     gnd = s.add(c.Ground("ground"))
     rotor = m.get("rotor_inertia", figures.pop("rotor_inertia", 0.0))  # the file's, else a library figure
     mot = s.add(c.DCMotor("motor", count=count, rotor_inertia=rotor, **figures))

@@ -225,12 +225,24 @@ def note(intervals: list[Brownout], level: float = ROBORIO_2) -> str | None:
             "(add a [brownout] section to simulate that)")
 
 
-def acted_note(settings, brownouts: list[Brownout]) -> str:
-    """What the brownouts did: how many, the first, and how long the outputs were off in all."""
+def acted_note(settings, brownouts: list[Brownout], off_time: float | None = None) -> str:
+    """What the brownouts did: how many, the first, and how long the outputs were off in all;
+    ``off_time`` the run's (a parameter: run_off_time), else the file's."""
+    off_time = settings.off_time if off_time is None else off_time
     off = sum((b.end if b.end is not None else math.nan) - b.start for b in brownouts)
     first = brownouts[0]
     return (f"{len(brownouts)} brownout{'s' if len(brownouts) > 1 else ''} (bus under {settings.voltage:g} V): every "
             f"controller's outputs off ({settings.neutral}), the first from t = {first.start:.6g} s"
             + (f", {off:.4g} s off in all" if math.isfinite(off) else ", the last not over when the run ended")
-            + f"; re-enabled once the bus is above {settings.recovery:g} V and {settings.off_time:g} s have passed "
+            + f"; re-enabled once the bus is above {settings.recovery:g} V and {off_time:g} s have passed "
             "(this model has no motor inductance: a re-enabled output draws its full current at once)")
+
+
+def run_off_time(mech, p) -> float | None:
+    """The off_time of a run's parameters ``p``: its first brownout automaton's dwell parameter."""
+    for automaton in mech.automata:
+        if automaton.name == "brownout":
+            for tr in automaton.transitions:
+                if tr.dwell_parameter is not None:
+                    return float(p[mech.dae.p_names.index(tr.dwell_parameter)])
+    return None

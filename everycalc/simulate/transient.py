@@ -29,7 +29,7 @@ import numpy as np
 
 from ..mechanism import Mechanism
 from ..mechanism.slip import slip_intervals
-from .brownouts import Brownout, acted, acted_note, note as brownout_note, under
+from .brownouts import Brownout, acted, acted_note, note as brownout_note, run_off_time, under
 from .compiled import loop as native
 from .compiled.hybrid_run import hybrid_transient
 from .dense import dense_traces
@@ -354,7 +354,7 @@ class Simulator:
         reached = out.t_hit is not None
         notes, brownouts = list(run.notes), acted(self.mech, out)
         if brownouts:
-            notes.append(acted_note(self.mech.brownout, brownouts))
+            notes.append(acted_note(self.mech.brownout, brownouts, run_off_time(self.mech, run.p)))
         return Transient(out.t_hit, reached, out.reason, float(X[ev.i_speed, -1]),
                          float(np.max(np.abs(Y[MOTOR]))), float(np.max(np.abs(Y[SUPPLY]))), float(np.min(Y[BUS])),
                          traces, notes, None, brownouts, out.switches,

@@ -16,7 +16,7 @@ import ctypes
 import numpy as np
 
 from ...hybrid import Switch, intervals
-from ..brownouts import Brownout, acted_note
+from ..brownouts import Brownout, acted_note, run_off_time
 from ..evaluate import BUS, MOTOR, SUPPLY
 from . import loop as native
 
@@ -110,7 +110,7 @@ def hybrid_transient(sim, run, x, start, t_char) -> dict | None:
     reached = code == REACHED
     notes = list(run.notes)
     if brownouts and mech.brownout is not None:
-        notes.append(acted_note(mech.brownout, brownouts))
+        notes.append(acted_note(mech.brownout, brownouts, run_off_time(mech, run.p)))
     traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
               "motor_current": Y[MOTOR], "supply_current": Y[SUPPLY], "bus_voltage": Y[BUS]}
     return {"time_to_target": float(t[-1]) if reached else None, "reached": reached,
