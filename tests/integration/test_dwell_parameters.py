@@ -5,6 +5,7 @@ or an FMU's start value, against the hand-written hybrid scipy models of their o
 both engines; a study's value the file's rule reads otherwise is refused in one line."""
 from __future__ import annotations
 
+import copy
 import shutil
 import tempfile
 from pathlib import Path
@@ -18,7 +19,7 @@ from everycalc.errors import EveryCalcError
 from everycalc.mechanism import Mechanism
 
 from .test_brownout import DRIVETRAIN, SCIPY, with_
-from .test_supply_lower_limit import hand_run, lower_elevator
+from .test_supply_lower_limit import GRAPH, hand_run, lower_elevator
 
 LOWER_TIME = "controller.supply_current_lower_time"
 OTHER = 0.05        # s: the file's is 0.1; the lower limit takes over 0.05 s sooner
@@ -76,6 +77,13 @@ def test_a_lower_time_of_0_against_the_files_rule_is_one_line(elevator):
     assert str(e.value).startswith(f"{LOWER_TIME} = 0 s") and "leave supply_current_lower_limit" in str(e.value)
     with pytest.raises(EveryCalcError, match=LOWER_TIME):
         everycalc.sweep(elevator, [everycalc.Axis(LOWER_TIME, np.array([0.0, 0.1]))], jobs=1)
+    # a graph file whose time is 0 has no lower limit (its parameter is there): a study's time is refused
+    graph = copy.deepcopy(GRAPH)
+    graph["components"]["controller"]["supply_current_lower_time"] = "0 s"
+    plain = Mechanism.from_dict(graph)
+    assert not plain.automata
+    with pytest.raises(EveryCalcError, match="the file's time is 0 s"):
+        plain.dae.parameters(**{LOWER_TIME: 0.3})
 
 
 @pytest.fixture(scope="module")
