@@ -20,14 +20,17 @@ readings agree.  The dwell is the parameter supply_current_lower_time, read from
 run's parameters by every engine (hybrid.Transition.dwell_parameter): an override, a
 study's point (sweep, optimize, sensitivity, min_time) or an FMU's start value moves it.
 
-Whether the automaton exists is the file's: a time of 0 there is no lower limit, and the
-mechanism is built without one.  So a study may not give the time the meaning the file's
-0 has (``guards``): where the file has the lower limit, a study's time must be above 0 (a
-0 there would be the rule's "no lower limit", which this automaton cannot be: it would
-take the lower limit at once); where the file's time is 0, the time stays 0.  Either is
-one line naming the key and the fix (dae.parameters' guards), not a run that silently
-means something else.  A lower limit above the upper one needs no such check: the limit
-in force is the lesser of the two, so the rule's "no effect" holds whatever a study sets.
+Whether the automaton exists is the file's: a time of 0 there is no lower limit, and a
+lower limit above the upper one has no effect; the mechanism is then built without one.
+So a study may not cross that line (``guards``, one line naming the key and the fix, not
+a run that silently means something else): where the file has the lower limit, a study's
+time must be above 0 (a 0 there would be the rule's "no lower limit", which this automaton
+cannot be: it would take the lower limit at once); where the file's time is 0 it stays 0;
+where the file's lower limit is above its upper one, a study keeps it at or above.  Where the
+automaton exists, a study's lower limit above the upper one is the rule's "no effect":
+the timer's transition is guarded by ``lower_applies`` (1 while the lower limit is not
+above the upper, -1 else, constant along a run), so "lower" is never entered and the
+result has no lower_limit_from, as for a file with those values.
 
 While a [brownout] has the controller's outputs off (mechanism/brownout.py, its mode
 parameter ``enabled`` 0) the controller draws no supply current, and the current its
@@ -72,8 +75,14 @@ def automata(system, roles) -> tuple:
             name="supply_limit", parameters=(f"{n}.lower_limit_in_force",),
             modes={"free": (0.0,), "holding": (0.0,), "lower": (1.0,)}, initial="free",
             transitions=(Transition("free", "holding", "holds"), Transition("holding", "free", "lets_go"),
-                         Transition("holding", "lower", None, time, f"{n}.supply_current_lower_time"), Transition("lower", "free", "under_lower")),
+                         Transition("holding", "lower", "lower_applies", time, f"{n}.supply_current_lower_time"),
+                         Transition("lower", "free", "under_lower")),
             indicators={"holds": lambda dae, d=drawn, lim=limit: d(dae) - lim(dae, "supply_current_limit"),
+                        # constant along a run: 1 where the lower limit is not above the upper (a
+                        # study's values may put it above, where the rule gives it no effect)
+                        "lower_applies": lambda dae, n=n: ca.if_else(
+                            dae.expr(f"{n}.supply_current_lower_limit") <= dae.expr(f"{n}.supply_current_limit"),
+                            1.0, -1.0),
                         "lets_go": lambda dae, d=drawn, lim=limit: lim(dae, "supply_current_limit") - d(dae),
                         "under_lower": lambda dae, d=drawn, lo=lower_in_force: lo(dae) - d(dae)},
             report=("holding", "lower")))
@@ -81,9 +90,10 @@ def automata(system, roles) -> tuple:
 
 
 def guards(system, roles) -> dict:
-    """supply_current_lower_time -> (the range a study may set, why) for each controller with
-    the lower limit's keys: above 0 where the file has the automaton, 0 where its time is 0
-    (the module's note)."""
+    """parameter -> (the range a study may set, why) for each controller with the lower
+    limit's keys (the module's note): its time above 0 where the file has the automaton, 0
+    where the file's time is 0; where the file's lower limit is above its upper one, the
+    lower limit kept above the file's upper one and the upper under the file's lower."""
     from ..components.base import Bounds
     out = {}
     for ctl in roles.controllers:
@@ -91,7 +101,15 @@ def guards(system, roles) -> dict:
         if "supply_current_lower_time" not in values or values.get("supply_current_lower_limit") is None:
             continue
         key = f"{ctl.component}.supply_current_lower_time"
-        if values["supply_current_lower_time"]:
+        lower, upper = values["supply_current_lower_limit"], values.get("supply_current_limit")
+        if values["supply_current_lower_time"] and upper is not None and lower > upper:
+            why = (f"the file's supply_current_lower_limit ({lower:g} A) is above its supply_current_limit "
+                   f"({upper:g} A), where it has no effect, so the mechanism is built without it: give a lower "
+                   "limit under the upper one in the file to study it")
+            # (the two equal: the lower limit in force is the upper one, the run the same either way)
+            out[f"{ctl.component}.supply_current_lower_limit"] = (Bounds(upper, 1e5), why)
+            out[f"{ctl.component}.supply_current_limit"] = (Bounds(0.01, lower), why)
+        elif values["supply_current_lower_time"]:
             out[key] = (Bounds(0, 1e3, lo_open=True), (
                 "a time of 0 means no lower limit, and this mechanism is built with its lower limit: give a time "
                 "above 0, or leave supply_current_lower_limit and supply_current_lower_time out of the file to "

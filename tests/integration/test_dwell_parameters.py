@@ -120,3 +120,23 @@ def test_the_fmu_takes_the_lower_time_as_a_start_value(fmu, elevator, reference,
     else:
         for shown, ts in zip(changes, (from_ref, until_ref)):
             assert ts - 1e-9 <= shown <= ts + interval + 1e-9
+
+
+def test_a_studys_lower_limit_above_the_upper_has_no_effect(elevator, both_paths):
+    """The rule's "no effect": the lower limit never in force, the run the hand model's with no
+    lower limit taking over (its timer longer than the run)."""
+    t_ref, held_ref, _, _ = hand_run(time=1e3)
+    res = everycalc.solve(elevator, **{"controller.supply_current_lower_limit": 35.0})
+    got = everycalc.report.to_json(res)["transient"]["supply_limit"]
+    assert got["lower_limit_from"] is None and got["lower_limit_until"] is None
+    np.testing.assert_allclose(got["held"], held_ref, rtol=0, atol=1e-6)
+    assert res.transient.time_to_target == pytest.approx(t_ref, abs=1e-6)
+
+
+@pytest.mark.engine_free
+def test_a_file_whose_lower_limit_is_above_the_upper_keeps_it_so_in_a_study():
+    above = Mechanism.from_dict(lower_elevator(lower=35.0), si=True)
+    assert not above.automata
+    for key, value in (("controller.supply_current_lower_limit", 25.0), ("controller.supply_current_limit", 36.0)):
+        with pytest.raises(EveryCalcError, match=f"{key} = .*in the file to study it"):
+            above.dae.parameters(**{key: value})
