@@ -18,7 +18,8 @@ supply current it would draw with no supply limit at all, the bus solved anew (t
 only rises as the limit holds, and the commanded current with it), so the rule's two
 readings agree.  The dwell is the parameter supply_current_lower_time, read from the
 run's parameters by every engine (hybrid.Transition.dwell_parameter): an override, a
-study's point (sweep, optimize, sensitivity, min_time) or an FMU's start value moves it.
+study's point (a sweep's, optimize's grid, min_time's full-duty run) or an FMU's start
+value moves it.  (A sensitivity across a switch is not computed: simulate/derivatives.py.)
 
 Whether the automaton exists is the file's: a time of 0 there is no lower limit, and a
 lower limit above the upper one has no effect; the mechanism is then built without one.
