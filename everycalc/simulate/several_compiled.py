@@ -161,7 +161,7 @@ def _blocks(mech, base, t, X, Z, Y, switches, firsts):
     """The compiled run's samples as events.Hybrid's (one block: its readers concatenate them),
     each switch with the state it left (the sample before it, in its source modes), and the
     blocks of one set of modes: (first sample, parameters), a new one at each switch's first."""
-    modes = Modes(mech.automata, mech.dae.p_names)
+    modes = Modes(mech.automata, mech.dae.p_names, base)
     p = modes.p(base)
     ny = len(Evaluator.OUTPUTS)   # the first view's outputs: the run's own (SeveralSimulator's runs[0])
     out, blocks = Hybrid(ts=[t], xs=[X], zs=[Z], ys=[Y[:ny]], switches=list(switches)), [(0, p)]
