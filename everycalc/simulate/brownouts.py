@@ -238,10 +238,13 @@ def acted_note(settings, brownouts: list[Brownout], off_time: float | None = Non
             "(this model has no motor inductance: a re-enabled output draws its full current at once)")
 
 
-def run_off_time(mech, p) -> float | None:
-    """The off_time of a run's parameters ``p``: its first brownout automaton's dwell parameter."""
-    for automaton in mech.automata:
-        if automaton.name == "brownout":
+def run_off_time(mech, p, a: int | None = None) -> float | None:
+    """The off_time of a run's parameters ``p``: brownout automaton ``a``'s dwell parameter (its
+    first brownout automaton's where None); None without p or such a parameter."""
+    if p is None:
+        return None
+    for i, automaton in enumerate(mech.automata):
+        if automaton.name == "brownout" and a in (None, i):
             for tr in automaton.transitions:
                 if tr.dwell_parameter is not None:
                     return float(p[mech.dae.p_names.index(tr.dwell_parameter)])

@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 
 from ..hybrid import intervals
-from .brownouts import Brownout, _acted, _bus_of, acted_note
+from .brownouts import Brownout, _acted, _bus_of, acted_note, run_off_time
 from .evaluate import BUS, MOTOR, SUPPLY
 from .extremes.peaks import refine_extremes
 from .idas.crossings import last_stretch
@@ -160,7 +160,9 @@ def result(sim, runs, runner, out, span=None, acted=None):
         a = by_bus.get(view.supply.bus)
         mine = [] if a is None else [Brownout(s, e, b.min_bus_voltage) for (s, e), b in
                                      zip(_clip([[b.start, b.end] for b in brownouts[a]], until), brownouts[a])]
-        notes = list(dict.fromkeys(run.notes + runs[0].notes)) + ([acted_note(mech.brownout, mine)] if mine else [])
+        off_time = run_off_time(mech, runner.ps[0] if runner.ps else None, a)   # the run's: a parameter
+        notes = list(dict.fromkeys(run.notes + runs[0].notes)) + (
+            [acted_note(mech.brownout, mine, off_time)] if mine else [])
         latches = built["latches", i] if ("latches", i) in built else built.setdefault(("latches", i),
                                                                                          latches_of(sim, i))
         slip = None if not latches else sorted(
