@@ -43,11 +43,11 @@ ROUNDS, GOAL = 7, 5.0
 REFERENCE = None    # a scipy model at its own tolerance
 
 
-def median_time(fn) -> tuple[float, float]:
-    """(wall, CPU) medians of ROUNDS calls: CPU time (time.process_time) is the figure that a
+def median_time(fn, rounds: int = ROUNDS) -> tuple[float, float]:
+    """(wall, CPU) medians of ``rounds`` calls: CPU time (time.process_time) is the figure that a
     shared machine's other work disturbs least."""
     wall, cpu = [], []
-    for _ in range(ROUNDS):
+    for _ in range(rounds):
         t, c = time.perf_counter(), time.process_time()
         fn()
         wall.append(time.perf_counter() - t)

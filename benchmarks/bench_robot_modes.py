@@ -31,7 +31,6 @@ Run:  python benchmarks/bench_robot_modes.py   (from any folder)
 Machines are shared and noisy: medians of ROUNDS runs, CPU time (time.process_time) beside wall.
 The script prints figures only; it asserts nothing.
 """
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -40,7 +39,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from everycalc.simulate.several import SeveralSimulator  # noqa: E402
-from benchmarks.bench_events import tolerance  # noqa: E402
+from benchmarks.bench_events import median_time as events_median_time, tolerance  # noqa: E402
 from tests.integration import brownout_scipy, robot_hybrid_scipy as hand  # noqa: E402
 from tests.integration.robot_scipy import NEO  # noqa: E402
 from tests.integration.test_brownout import SCIPY  # noqa: E402
@@ -111,13 +110,7 @@ def error(got, ref) -> tuple[float, bool]:
 
 
 def median_time(fn):
-    wall, cpu = [], []
-    for _ in range(ROUNDS):
-        t, c = time.perf_counter(), time.process_time()
-        fn()
-        wall.append(time.perf_counter() - t)
-        cpu.append(time.process_time() - c)
-    return statistics.median(wall), statistics.median(cpu)
+    return events_median_time(fn, ROUNDS)
 
 
 def main():

@@ -18,28 +18,13 @@ from everycalc.mechanism import Mechanism
 from everycalc.simulate.several import SeveralSimulator
 
 from .brownout_scipy import Drivetrain
-
-CIM = {"free_speed": "5330 rpm", "stall_torque": "2.41 N*m", "stall_current": "131 A", "free_current": "2.7 A"}
-
+from .drive_pairs import drives
 
 def pair(voltage: float, resistance: float) -> Mechanism:
     """Two drivetrains, each a plain controller on four CIMs through 10.71:1 to 3 in wheels and
     60 kg, on one battery, with [brownout] at its defaults."""
-    comps = {"battery": {"type": "Battery", "voltage": f"{voltage} V", "resistance": f"{resistance} ohm"},
-             "ground": {"type": "Ground"}}
-    connections, targets = [["battery.p"], ["battery.n", "ground.g"]], {}
-    for k in ("left", "right"):
-        comps |= {f"{k}_controller": {"type": "MotorController", "count": 4},
-                  f"{k}_motors": {"type": "DCMotor", "count": 4, **CIM},
-                  f"{k}_gearbox": {"type": "Gearbox", "ratio": 10.71, "efficiency": 0.95},
-                  f"{k}_wheels": {"type": "Wheel", "radius": "3 in"}, f"{k}_chassis": {"type": "Mass", "mass": "60 kg"}}
-        connections[0].append(f"{k}_controller.bus_p"), connections[1].append(f"{k}_controller.bus_n")
-        connections += [[f"{k}_controller.out_p", f"{k}_motors.p"], [f"{k}_controller.out_n", f"{k}_motors.n"],
-                        [f"{k}_motors.flange", f"{k}_gearbox.flange_a"], [f"{k}_gearbox.flange_b", f"{k}_wheels.flange_a"],
-                        [f"{k}_wheels.flange_b", f"{k}_chassis.flange"]]
-        targets[k] = {"variable": f"{k}_chassis.s", "value": "0.5 m"}
-    return Mechanism.from_dict({"name": "a pair of 4-CIM drives", "connections": connections, "components": comps,
-                                "targets": targets, "brownout": {}})
+    return drives("a pair of 4-CIM drives", {"voltage": f"{voltage} V", "resistance": f"{resistance} ohm"},
+                  {k: {"type": "MotorController", "count": 4} for k in ("left", "right")}, 0.5)
 
 
 def bus_at_rest(voltage, resistance, motors=8, stall_current=131.0, nominal=12.0):

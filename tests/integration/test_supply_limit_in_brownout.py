@@ -23,32 +23,19 @@ from everycalc.mechanism import Mechanism
 from everycalc.report import to_json
 from everycalc.simulate.several import SeveralSimulator
 
+from .drive_pairs import drives
 from .pair_hybrid_scipy import Pair
 
-pytestmark = pytest.mark.engine_free   # several targets: IDAS's interpreter
+pytestmark = pytest.mark.engine_free   # one engine: the one a run takes (the compiled loop, IDAS where it cannot finish)
 R, UPPER, LOWER = 0.035, 12.0, 6.0
-CIM = {"free_speed": "5330 rpm", "stall_torque": "2.41 N*m", "stall_current": "131 A", "free_current": "2.7 A",
-       "count": 4}
 
 
 def pair(time: float, target: float) -> Mechanism:
-    comps = {"battery": {"type": "Battery", "voltage": "12 V", "resistance": f"{R} ohm"}, "ground": {"type": "Ground"}}
-    connections, targets = [["battery.p"], ["battery.n", "ground.g"]], {}
-    for k in ("a", "b"):
-        ctl = {"type": "CurrentLimitedController", "current_limit": "40 A", "count": 4}
-        if k == "a":
-            ctl |= {"type": "StatorSupplyLimitedController", "supply_current_limit": f"{UPPER} A",
-                    "supply_current_lower_limit": f"{LOWER} A", "supply_current_lower_time": f"{time} s"}
-        comps |= {f"{k}_controller": ctl, f"{k}_motors": {"type": "DCMotor", **CIM},
-                  f"{k}_gearbox": {"type": "Gearbox", "ratio": 10.71, "efficiency": 0.95},
-                  f"{k}_wheels": {"type": "Wheel", "radius": "3 in"}, f"{k}_chassis": {"type": "Mass", "mass": "60 kg"}}
-        connections[0].append(f"{k}_controller.bus_p"), connections[1].append(f"{k}_controller.bus_n")
-        connections += [[f"{k}_controller.out_p", f"{k}_motors.p"], [f"{k}_controller.out_n", f"{k}_motors.n"],
-                        [f"{k}_motors.flange", f"{k}_gearbox.flange_a"], [f"{k}_gearbox.flange_b", f"{k}_wheels.flange_a"],
-                        [f"{k}_wheels.flange_b", f"{k}_chassis.flange"]]
-        targets[k] = {"variable": f"{k}_chassis.s", "value": f"{target} m"}
-    return Mechanism.from_dict({"name": "a supply-limited drive beside a stator-limited one", "connections": connections,
-                                "components": comps, "targets": targets, "brownout": {}})
+    controllers = {k: {"type": "CurrentLimitedController", "current_limit": "40 A", "count": 4} for k in ("a", "b")}
+    controllers["a"] |= {"type": "StatorSupplyLimitedController", "supply_current_limit": f"{UPPER} A",
+                         "supply_current_lower_limit": f"{LOWER} A", "supply_current_lower_time": f"{time} s"}
+    return drives("a supply-limited drive beside a stator-limited one", {"voltage": "12 V", "resistance": f"{R} ohm"},
+                  controllers, target)
 
 
 def compare(time, target):
