@@ -38,7 +38,8 @@ class LossyGearbox(Gearbox):
     gearbox holds: L anywhere in the band between the two, [lo, hi], as LossyGear sticks.
     That is Coulomb's law with a band that moves with tau_in, so it is written as
     friction.py's stick law: L = clamp(L + M*(w/T + der(w)), lo, hi) (turning, L is at
-    the band's end the motion picks, exactly; held, der(w) = -w/T).  The band's ends are
+    the band's end the motion picks, exactly; held, der(w) = -w/T), the clamp's corners rounded
+    within 1e-6 of the band's width.  The band's ends are
     the two losses joined at tau_in = 0, where both are zero, with a corner rounded within
     SOFTNESS of ``torque_scale``.  Driven from the input the law is Gearbox's; ``back_efficiency``
     defaults to ``efficiency`` (bound to its symbol, so a sweep of one moves both).
@@ -59,13 +60,25 @@ class LossyGearbox(Gearbox):
             del self.param_values["back_efficiency"]
             self._param_syms["back_efficiency"] = self._param_syms["efficiency"]
         self.loss = self.var("loss", "N*m", "torque lost at the output, opposing the motion")
+        self._held_with = None   # the speed whose rate the holding law reads: flange_b's (held_with)
+        self._scaled = False
 
     def scaled_by(self, inertia):
         """Bind hold_scale to the output's inertia (an expression of the body's parameters), so
         the holding law stays linear for any value a study gives them, and no bare scale is
         left for it to set."""
-        self.param_values.pop("hold_scale", None)
-        self._param_syms["hold_scale"] = inertia
+        if not self._scaled:   # the first binding stands (traction.py's, by the rotors)
+            self.param_values.pop("hold_scale", None)
+            self._param_syms["hold_scale"] = inertia
+            self._scaled = True
+
+    def held_with(self, speed):
+        """Read the holding law's rate on ``speed``, the speed beyond a friction clamp after the
+        gearbox, where the drive side between them has no inertia (its speed is no state, and has
+        no rate): while the clamp grips the two speeds are one, and the law is the same; while it
+        slips, the trial w/T + der(speed) still picks the band's end by the sign of w, the
+        gearbox's own speed, but within T*|der(speed)| of rest (docs/architecture.md)."""
+        self._held_with = speed
 
     def band(self):
         """(lo, hi): the loss at the output turning backwards and forwards, for tau_in."""
@@ -79,9 +92,13 @@ class LossyGearbox(Gearbox):
     def equations(self):
         a, b = self.flange_a, self.flange_b
         lo, hi = self.band()
-        trial = self.loss + self.hold_scale * (b.w / self.hold_time + self.rate(b.w))
+        rate = self.rate(b.w if self._held_with is None else self._held_with)
+        trial = self.loss + self.hold_scale * (b.w / self.hold_time + rate)
         return [a.w - self.ratio * b.w, b.tau + self.ratio * a.tau - self.loss,
-                self.loss - smooth_clamp(trial, lo, hi, self.ratio * self.torque_scale)]
+                # rounded within 1e-6 of the band's own width, never wider than the band: at tau_in = 0 the
+                # band is only its rounded corner's width, and a clamp rounded wider than that has no inside
+                # there (it leaked 2e-7 of the torque scale into a body at rest with no torque on it)
+                self.loss - smooth_clamp(trial, lo, hi, hi - lo + 1e-12 * self.ratio * self.torque_scale)]
 
 
 class FrictionClamp(TwoFlange):

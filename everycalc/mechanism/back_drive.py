@@ -1,10 +1,12 @@
 """Whether a template mechanism's gearbox can be back-driven: the one rule that picks its law.
 
 [gearbox] back_efficiency defaults to the efficiency (issue 17 item 5): the gearbox is a
-LossyGearbox, whose law knows which way power flows.  But a mechanism whose output side can
-never give the gearbox power gets the seed's Gearbox, because there the two laws are one: a
-LossyGearbox driven from its input (tau_in*w > 0) is G*eta*tau_in, the seed's.  That keeps every
-such mechanism's DAE, and so its figures, its compiled loop and its sweeps, exactly as before.
+LossyGearbox, whose law knows which way power flows (Modelica's LossyGear: forward G*eta*tau_in,
+back-driven G*tau_in/eta_back, held within the band between them at rest).  But a mechanism whose
+output side can never give the gearbox power gets the seed's Gearbox, because there the two laws
+are one: a LossyGearbox driven from its input (tau_in*w > 0) is G*eta*tau_in, the seed's.  That
+keeps every such mechanism's DAE, and so its figures, its compiled loop and its sweeps, exactly
+as before.
 
 Never back-driven, exactly: a run starts from rest and moves only where the drive beats the load
 at rest (transient.py: "cannot start" otherwise).  With the drive's output a function of the speed
@@ -15,20 +17,46 @@ and is positive at rest, so the speed rises monotonically towards the loaded spe
 reaches it: der(w) > 0 all the way, and the gearbox's input torque,
 tau_in = (J*der(w) + F)/(G*eta), stays positive.  Rotor inertia changes nothing.
 
-A load that assists (a negative force or torque) back-drives it: the LossyGearbox.  So can an
-arm (past vertical gravity assists; one the drive cannot hold falls back), a spring, a [brownout]
-(brake shorts the motors; coast leaves them their free current's torque, which the body drives)
-and a lower supply limit (a drive that weakens with time lets the load pull the body back); those
-keep the seed's gearbox unless back_efficiency is given: not yet the default there (``kept``).
+An arm under gravity whose travel to a position target stays within 90 degrees of horizontal
+either way only resists too, though by an amount that changes on the way: while it moves up,
+below the free speed (a resisting load never pushes it past), the motor's torque is positive,
+and with rotors the gearbox's input torque is more than the motor's where the arm slows down
+and positive where it speeds up, so the drive is never back-driven.  A run that reaches its
+target never stopped on the way, so it is the same run under either law; one that comes to
+rest short of it is not reached under either, but from there the laws part (the seed's lets it
+fall back generating power, the direction-aware one holds it within its band or lets it fall at
+eta_back), so that run is made again by the LossyGearbox (simulate/back_driven.py), and so is
+such a point of a sweep (batch/runs.py).
+
+Behind a [traction] clamp the rule is the same: the clamp transmits what the drive gives it, up
+to its cap, and changes nothing in the argument above (a gripping clamp makes drive and body one;
+a slipping one transmits the cap, positive, forward).  Where the gearbox can be back-driven
+there, see ``gearbox`` for its holding law.
+
+Otherwise the gearbox can be back-driven: a load that assists (a negative force or torque; an arm
+past vertical, or to a speed target, which has no end to its travel), a spring (it gives back
+what it stores, after the body's first rest), a [brownout] (brake shorts the motors; coast
+leaves them their free current's torque, which the body drives) or a lower supply limit (a drive
+that weakens with time lets the load pull the body back).  Those get the LossyGearbox.  A
+lossless gearbox (efficiency 1, no back_efficiency) is the seed's everywhere: both laws are
+G*tau_in, the band at rest [0, 0].
 
 The decision reads the file's values; ``guards`` keeps it true for the values a study may set
-(an override or a sweep of the force past zero is refused with the fix, not run with the seed's
-law).
+(an override or a sweep of the force past zero, or of an arm's start past vertical, is refused
+with the fix, not run with the seed's law).
 """
 from __future__ import annotations
 
+import copy
+import math
+
 from .. import components as c
 from ..components.base import Bounds
+
+# 90 degrees, and 1e-12 of it: an angle written in degrees comes to pi/2 give or take its last
+# bit, and past vertical by that much gravity assists by 1e-12 of its torque, which back-drives
+# no motor short of its free speed.
+VERTICAL = math.pi / 2 * (1 + 1e-12)
 
 
 def reason(spec: dict) -> str | None:
@@ -42,58 +70,57 @@ def reason(spec: dict) -> str | None:
         return "the load assists the motion"
     if "spring_rate" in ld or "spring_preload" in ld:
         return "a spring gives back what it stores"
-    if spec["arm"] or (spec[""]["kind"] == "rotary" and ld.get("gravity")):
-        return "gravity on an arm assists past vertical, and pulls back an arm the drive cannot hold"
+    arm = arm_travel(spec)
+    if arm is not None and not (-VERTICAL <= arm[0] and arm[1] <= VERTICAL):
+        return "the arm's travel passes 90 degrees from horizontal, where gravity assists"
     return None
 
 
-def kept(spec: dict) -> bool:
-    """Where the gearbox stays the seed's without back_efficiency, back-drivable or not (not yet the
-    default there, docs/architecture.md): behind [traction] (the holding band needs the output's
-    acceleration, which a slipping clamp leaves free), with an arm, a spring, a [brownout] or a
-    lower supply limit (their tests' independent models, swings, springs and brownouts, are of the
-    seed's law, and under the direction-aware one their figures move: a coasting drivetrain's
-    brownouts by 9e-5 s), or with an efficiency of 1 (lossless both ways: the two laws are one,
-    the band at rest [0, 0])."""
-    return _kept_as_written(spec) or _lossless(spec)
+def arm_travel(spec: dict) -> tuple[float, float] | None:
+    """(start angle, end angle) of an arm's travel, +inf to a speed target; None: no arm."""
+    arm = spec["arm"] or (spec["load"] if spec["load"].get("gravity") and spec[""]["kind"] == "rotary" else {})
+    if not arm:
+        return None
+    start = arm.get("start_angle", 0.0)
+    angle = spec["target"].get("angle")
+    return (start, start + angle) if angle is not None else (start, math.inf)
 
 
 def _lossless(spec: dict) -> bool:
-    return spec["gearbox"].get("efficiency", 1.0) == 1.0
-
-
-def _kept_as_written(spec: dict) -> bool:
-    ld, ctl = spec["load"], spec["controller"]
-    arm = spec["arm"] or (ld.get("gravity") and spec[""]["kind"] == "rotary")
-    return bool(spec["traction"] or spec["brownout"] or arm or "spring_rate" in ld or "spring_preload" in ld
-                or (ctl.get("supply_current_lower_limit") is not None and ctl.get("supply_current_lower_time")))
+    return spec["gearbox"].get("efficiency", 1.0) == 1.0 and "back_efficiency" not in spec["gearbox"]
 
 
 def guards(spec: dict, system) -> dict[str, tuple[Bounds, str]]:
     """parameter -> (the range that keeps it so, why), where the seed's gearbox stands for the
     direction-aware one: never back-driven (``reason`` None), or lossless; else none."""
-    if type(system.components["gearbox"]) is not c.Gearbox or _kept_as_written(spec):
-        return {}   # the lossy one, or the seed's whatever the values (an arm, traction, ...)
+    if type(system.components["gearbox"]) is not c.Gearbox:
+        return {}   # the direction-aware one
     fix = "give [gearbox] back_efficiency (the efficiency, for the default) so that it knows which way power flows"
+    why = "back-drives the gearbox, and this mechanism's (its file's load only resisting) has the seed's law, " \
+          f"which passes power back at 1/eta; {fix}"
     if reason(spec) is None:
-        return {"resist.force" if spec[""]["kind"] == "linear" else "resist.torque": (Bounds(0, 1e6), (
-            f"a load that assists the motion back-drives the gearbox, and this mechanism's (its file's load only "
-            f"resisting) has the seed's law, which passes power back at 1/eta; {fix}"))}
-    if _lossless(spec):   # a load that assists, the seed's kept only for being lossless: it stays so
-        return {"gearbox.efficiency": (Bounds(1, 1), (
-            f"a gearbox that loses power can be back-driven here, and this mechanism's (its file's lossless) has "
-            f"the seed's law, which passes power back at 1/eta; {fix}"))}
-    return {}
+        out = {"resist.force" if spec[""]["kind"] == "linear" else "resist.torque":
+               (Bounds(0, 1e6), f"a load that assists the motion {why}")}
+        travel = arm_travel(spec)
+        if travel is not None:
+            out["arm.start_angle"] = (Bounds(-VERTICAL, VERTICAL - (travel[1] - travel[0])),
+                                      f"an arm whose travel passes 90 degrees from horizontal {why}")
+        return out
+    if not _lossless(spec):   # rotors behind a clamp: the seed's whatever the values (traction.ROTORS_KEEP_THE_SEEDS)
+        return {}
+    # a gearbox that can be back-driven, the seed's kept only for being lossless: it stays so
+    return {"gearbox.efficiency": (Bounds(1, 1), (
+        f"a gearbox that loses power can be back-driven here, and this mechanism's (its file's lossless) has "
+        f"the seed's law, which passes power back at 1/eta; {fix}"))}
 
 
 def gearbox(spec: dict, ratio, efficiency, motor) -> c.Gearbox:
     """[gearbox]'s component: by direction of power (back_efficiency, by default the efficiency)
-    where it can be back-driven, else the seed's, which is that law there.  The law's holding band
-    at zero speed needs the output's acceleration, which a [traction] clamp leaves free (traction.py
-    refuses the key there), so behind one the gearbox stays the seed's (docs/architecture.md).
-    The holding law's scale is bound to the body's inertia once it exists (LossyGearbox.scaled_by)."""
+    where it can be back-driven, else the seed's, which is that law there.  The holding law's scale
+    is bound to the body's inertia once it exists (LossyGearbox.scaled_by)."""
     g = spec["gearbox"]
-    if "back_efficiency" not in g and (reason(spec) is None or kept(spec)):
+    if "back_efficiency" not in g and (reason(spec) is None or _lossless(spec)
+                                       or (spec["traction"] and motor.has_rotor)):   # traction.ROTORS_KEEP_THE_SEEDS
         return c.Gearbox("gearbox", ratio=ratio, efficiency=efficiency)
     back = {"back_efficiency": g["back_efficiency"]} if "back_efficiency" in g else {}
     return c.LossyGearbox("gearbox", ratio=ratio, efficiency=efficiency, **back,
@@ -117,3 +144,102 @@ def automata(system) -> tuple:
                 transitions=(Transition("pushing", "pulling", "pulls"), Transition("pulling", "pushing", "pushes")),
                 indicators={"pulls": lambda dae, t=tau_in: -dae.expr(t), "pushes": lambda dae, t=tau_in: dae.expr(t)}))
     return tuple(out)
+
+
+def graph_reason(tables: dict, rule, value) -> str | None:
+    """A graph file's ``reason``: why one of its gearboxes can be back-driven, or None, read on
+    its components as the template's rule reads its sections (a [brownout], a lower supply limit,
+    a force or torque that assists, a spring, an arm under gravity: a graph file's arm has no
+    travel to its target that this could bound, so any arm counts).  ``value(name, key)`` is a
+    parameter's value in SI as the file gives it, None where it gives none."""
+    if rule is not None:
+        return "a [brownout] disables the motors mid-run"
+    for n, (cls, body) in tables.items():
+        if issubclass(cls, c.SupplyLimitedController) and value(n, "supply_current_lower_time"):
+            return "a lower supply limit weakens the drive mid-run"
+        if issubclass(cls, (c.ConstantForce, c.ConstantTorque)):
+            given = value(n, "force" if issubclass(cls, c.ConstantForce) else "torque")
+            if given is not None and given < 0:
+                return "the load assists the motion"
+        if issubclass(cls, c.Spring):
+            return "a spring gives back what it stores"
+        if issubclass(cls, c.ArmGravity):
+            return "gravity on an arm assists past vertical, and pulls back an arm the drive cannot hold"
+    return None
+
+
+def graph_gearbox(cname: str, cls: type, body: dict, why: str | None, value) -> type:
+    """A graph file's gearbox class: the direction-aware LossyGearbox where the file gives
+    back_efficiency, or where a gearbox can be back-driven (``graph_reason``) and loses power;
+    else the seed's Gearbox, which is that law there (the module's doc)."""
+    if cls is not c.Gearbox:
+        return cls
+    if "back_efficiency" in body or (why is not None and value(cname, "efficiency") not in (None, 1.0)):
+        return c.LossyGearbox
+    return cls
+
+
+def graph_rotors_behind_a_clamp(tables: dict) -> bool:
+    """Whether a graph file has motors with rotors and a friction clamp: its gearboxes stay the
+    seed's (traction.ROTORS_KEEP_THE_SEEDS), and back_efficiency is refused there."""
+    rotors = any(issubclass(cls, c.DCMotor) and body.get("rotor_inertia") not in (None, 0, 0.0)
+                 for cls, body in tables.values())
+    return rotors and any(issubclass(cls, c.FrictionClamp) for cls, _ in tables.values())
+
+
+def scale_graph_gearboxes(built: dict, joins: list, tables: dict) -> None:
+    """A graph file's LossyGearboxes' numerical scales, as a template's: the torque scale its
+    motors' stall torque, the holding law's the inertia at its output (so that law is linear),
+    and, behind a friction clamp whose drive side has no inertia, its rate read beyond it."""
+    def others(cname, port):
+        return [q for j in joins if (cname, port) in j for q in j if q != (cname, port)]
+
+    def output_inertia(cname, port):
+        for o, p in others(cname, port):
+            comp = built[o]
+            if isinstance(comp, c.Inertia):
+                return comp.inertia
+            if isinstance(comp, c.Wheel) and p == "flange_a":
+                masses = [built[m] for m, _ in others(o, "flange_b") if isinstance(built[m], c.Mass)]
+                if masses:
+                    return masses[0].mass * comp.radius ** 2
+            if isinstance(comp, c.FrictionClamp) and p == "flange_a":
+                return output_inertia(o, "flange_b")
+        return None
+
+    for n, gb in built.items():
+        if not isinstance(gb, c.LossyGearbox):
+            continue
+        given = tables[n][1]
+        motors = [built[o] for o, _ in others(n, "flange_a") if isinstance(built[o], c.DCMotor)]
+        if motors and "torque_scale" not in given:
+            gb.param_values.pop("torque_scale", None)
+            gb._param_syms["torque_scale"] = motors[0].count * motors[0].stall_torque
+        inertia = output_inertia(n, "flange_b")
+        if inertia is not None and "hold_scale" not in given:
+            gb.scaled_by(inertia)
+        clamps = [built[o] for o, p in others(n, "flange_b") if isinstance(built[o], c.FrictionClamp) and p == "flange_a"]
+        if clamps and motors and not motors[0].has_rotor:
+            gb.held_with(clamps[0].flange_b.w)
+
+
+def has_lossy_twin(mech) -> bool:
+    """Whether ``mech`` is an arm on the seed's gearbox because its travel stays within 90 degrees
+    of horizontal (the module's doc), with the data to build its direction-aware twin from: its
+    run that comes to rest short of the target is the twin's (simulate/back_driven.py)."""
+    return "arm.start_angle" in mech.guards and mech.source is not None
+
+
+def lossy_twin(mech):
+    """(data, si, components) of ``mech``'s twin: its file with [gearbox] back_efficiency given,
+    the efficiency (the default's value; ``twin_values`` keeps it so at a study's values)."""
+    data, si, components = mech.source
+    data = copy.deepcopy(data)
+    gearbox = data.setdefault("gearbox", {})
+    gearbox["back_efficiency"] = gearbox.get("efficiency", 1.0)
+    return data, si, components
+
+
+def twin_values(values: dict) -> dict:
+    """The twin's parameter values from its seed's (name -> value): the back efficiency the efficiency."""
+    return values | {"gearbox.back_efficiency": values["gearbox.efficiency"]}

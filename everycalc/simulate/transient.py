@@ -29,6 +29,7 @@ import numpy as np
 
 from ..mechanism import Mechanism
 from ..mechanism.slip import slip_intervals
+from . import back_driven
 from .brownouts import Brownout, acted, acted_note, note as brownout_note, under
 from .compiled import loop as native
 from .compiled.hybrid_run import hybrid_transient
@@ -169,6 +170,10 @@ class Simulator:
         A vector given whole gets the file's range checks unless ``check`` is False: a
         study that differentiates numerically steps just outside them (a resistance
         of -1e-6 ohm, 2.0001 motors) on purpose."""
+        out = self._run(p, check)   # an arm on the seed's gearbox stopping short: by the lossy one
+        return back_driven.rerun(self, p, check) if back_driven.stops_short(self, out) else out
+
+    def _run(self, p, check) -> Transient:
         mech, ev, target = self.mech, self.ev, self.mech.target
         self.compiled_last = False
         run = Run(self.integrators, self.dae.parameters() if p is None else

@@ -9,6 +9,11 @@ with a = motor speed / free speed,
     supply current = n*i*V/bus (the upper root on the limited branch);
   - disabled, coast: no motor current, so tau = -Ts*(If/Is)*a (the free-current term);
     disabled, brake: V = 0, tau = -Ts*a; either way no supply current: the bus is E.
+  - the gearbox by the direction of power (issue 17 item 5, Modelica's LossyGear): where the
+    motors drive (tau*v > 0) the wheel gets G*eta*tau, where the body drives them (tau*v < 0:
+    disabled, coasting on its free-current term or braking) G*tau/eta_back, eta_back = eta by
+    default.  At rest the band is [0, 0] wherever it is met here: disabled the torque is zero
+    there, enabled the drive starts the body.
 Events: enabled, the bus falling through the level; disabled, the time off_time after
 going off (the bus is then E, above recovery); a re-enable whose bus is at once under the
 level stays off (the brownout goes on).
@@ -24,9 +29,10 @@ RPM = 2 * math.pi / 60
 
 
 class Drivetrain:
-    def __init__(self, free_rpm, Ts, Is, If, n, G, eta, r, m, E, R, limit, duty=1.0, Vn=12.0):
+    def __init__(self, free_rpm, Ts, Is, If, n, G, eta, r, m, E, R, limit, duty=1.0, Vn=12.0, eta_back=None):
         self.wf, self.Ts, self.Is, self.If, self.n = free_rpm * RPM, Ts, Is, If, n
         self.G, self.eta, self.r, self.m, self.E, self.R, self.I, self.d, self.Vn = G, eta, r, m, E, R, limit, duty, Vn
+        self.eta_back = eta if eta_back is None else eta_back
 
     def a(self, v):
         return self.G * v / self.r / self.wf
@@ -48,7 +54,8 @@ class Drivetrain:
             tau = self.Ts * (self.enabled(v)[0] / self.Vn - a)
         else:
             tau = -self.Ts * (self.If / self.Is if neutral == "coast" else 1.0) * a
-        return self.n * self.G * self.eta * tau / self.r
+        passed = self.eta if tau * v >= 0 else 1 / self.eta_back   # the motors drive, or the body drives them
+        return self.n * self.G * passed * tau / self.r
 
     def run(self, target, level=6.75, off_time=0.02, neutral="coast", t_max=30.0):
         """(time to target or None, [(start, end or None), ...])."""

@@ -99,3 +99,23 @@ def turntable_pushed(push: float = 0.0) -> Mechanism:
     ext = s.add(c.ExternalTorque("push", torque=push))
     s.connect(out, body.flange, ext.flange)
     return Mechanism.of_system(s, [Target("position", 3.0, "value", variable="table.phi")])
+
+
+def seed_flywheel(*, motor: dict, ratio: float, eff: float, inertia: float, push: float, target: float) -> Mechanism:
+    """A flywheel pushed by an assisting torque ``push`` through the seed's Gearbox (eta whichever
+    way power flows), built in code: a template or graph file gives it the direction-aware
+    gearbox (mechanism/back_drive.py), so only a System built in code still has the seed's law
+    there, for the tests that tell the two laws apart.  ``motor``: DCMotor's values."""
+    s = System("seed's flywheel")
+    bat, gnd = s.add(c.Battery("battery", voltage=12.0)), s.add(c.Ground("ground"))
+    mot = s.add(c.DCMotor("motor", **motor))
+    ctl = s.add(c.MotorController("controller", count=mot.count))
+    gb = s.add(c.Gearbox("gearbox", ratio=ratio, efficiency=eff))
+    load = s.add(c.Inertia("load", inertia=inertia))
+    resist = s.add(c.ConstantTorque("resist", torque=-push))
+    s.connect(ctl.out_p, mot.p)
+    s.connect(ctl.out_n, mot.n)
+    s.connect(mot.flange, gb.flange_a)
+    s.connect(gb.flange_b, load.flange, resist.flange)
+    bus(s, bat, gnd, [ctl])
+    return Mechanism.of_system(s, [Target("speed", target, "value", variable="load.w")])

@@ -55,16 +55,19 @@ def test_a_pushed_flywheel_settles_at_the_back_driven_speed(back, eta_back):
 
 
 def test_the_seeds_gearbox_settles_faster_than_the_default():
-    # The seed's gearbox (a graph file's Gearbox) passes the braking torque times eta, not over
-    # eta_back = eta: past the free speed it settles 1/eta^2 as far as the default does.
+    # The seed's gearbox (one built in code: files give the direction-aware one here) passes the
+    # braking torque times eta, not over eta_back = eta: past the free speed it settles 1/eta^2 as
+    # far as the default does.
+    from tests.integration.graphs_in_code import seed_flywheel
     w_seed = W_FREE * (1 + T / (G * ETA * T_S))
-    seed = everycalc.solve(everycalc.Mechanism.from_dict(seed_flywheel({"speed": 100.0}), si=True))
+    seed = everycalc.solve(seed_flywheel(motor=dict(MOTOR, count=1), ratio=G, eff=ETA, inertia=J, push=T, target=100.0))
     assert seed.steady_state.loaded_speed == pytest.approx(w_seed, rel=1e-8)
     assert w_seed - W_FREE == pytest.approx((back_speed(ETA) - W_FREE) / ETA**2, rel=1e-12)
 
 
-def seed_flywheel(target) -> dict:
-    """The pushed flywheel as a graph file with the seed's Gearbox (eta whichever way)."""
+def graph_flywheel(target) -> dict:
+    """The pushed flywheel as a graph file: its Gearbox can be back-driven (an assisting torque),
+    so it is the direction-aware one, back_efficiency by default its efficiency, as a template's."""
     comps = {"battery": {"type": "Battery"}, "ground": {"type": "Ground"}, "controller": {"type": "MotorController"},
              "motor": {"type": "DCMotor", **MOTOR, "count": 1},
              "gearbox": {"type": "Gearbox", "ratio": G, "efficiency": ETA},
@@ -73,8 +76,18 @@ def seed_flywheel(target) -> dict:
              ["controller.out_p", "motor.p"], ["controller.out_n", "motor.n"], ["motor.flange", "gearbox.flange_a"],
              ["gearbox.flange_b", "load.flange", "resist.flange"]]
     kind, value = next(iter(target.items()))
-    return {"name": "seed flywheel", "components": comps, "connections": links,
+    return {"name": "graph flywheel", "components": comps, "connections": links,
             "target": {"variable": "load.w" if kind == "speed" else "load.phi", "value": value}}
+
+
+def test_a_graph_files_gearbox_is_direction_aware_where_it_can_be_back_driven():
+    target = W_FREE + 0.5 * (back_speed(ETA) - W_FREE)
+    mech = everycalc.Mechanism.from_dict(graph_flywheel({"speed": target}), si=True)
+    assert type(mech.system.components["gearbox"]) is everycalc.components.LossyGearbox
+    assert times(graph_flywheel({"speed": target})) == pytest.approx([two_phase_time(target, ETA)] * 2, rel=1e-8)
+    # Case B as a graph (a load that only resists) keeps the seed's, the same law there.
+    case_b = everycalc.load(Path(__file__).parents[2] / "models" / "case_b_graph.toml")
+    assert type(case_b.system.components["gearbox"]) is everycalc.components.Gearbox
 
 
 @pytest.mark.parametrize("back, eta_back", GIVEN_AND_DEFAULT)
@@ -154,18 +167,23 @@ def model(name: str, **sections) -> dict:
     # a load that assists: the lossy gearbox
     (model("case_b_elevator", load={"mass": "154 lb", "force": "-10 lbf"}), True),
     (model("elevator_kraken", load={"mass": "25 lb", "force": "-100 N"}), True),
-    # back-drivable, but the seed's until back_efficiency is given (not yet the default there)
-    (model("arm_neo"), False), (model("arm_neo", target={"angle": "150 deg"}), False),
-    (model("case_b_elevator", load={"mass": "154 lb", "spring_rate": "100 N/m"}), False),
-    (model("case_b_elevator", load={"mass": "154 lb", "force": "-10 lbf"}, brownout={}), False),
-    (model("elevator_kraken", load={"mass": "25 lb", "force": "-100 N"},
-           controller={"supply_current_limit": "60 A", "supply_current_lower_limit": "40 A",
-                       "supply_current_lower_time": "1 s"}), False),
-    (model("case_a_drivetrain", load={"mass": "154 lb", "force": "-10 lbf"}), False),   # [traction]
+    # an arm whose travel stays within 90 degrees of horizontal: never back-driven on its way up
+    # (one that comes to rest short is run again by the lossy twin: simulate/back_driven.py)
+    (model("arm_neo"), False),
+    # back-drivable: the lossy gearbox
+    (model("arm_neo", target={"angle": "150 deg"}), True), (model("arm_neo", target={"speed": "5 rad/s"}), True),
+    (model("case_b_elevator", load={"mass": "154 lb", "spring_rate": "100 N/m"}), True),
+    (model("case_b_elevator", brownout={}), True),
+    (model("elevator_kraken", controller={"supply_current_limit": "60 A", "supply_current_lower_limit": "40 A",
+                                          "supply_current_lower_time": "1 s"}), True),
+    (model("case_a_drivetrain", load={"mass": "154 lb", "force": "-10 lbf"}), True),   # [traction], massless drive
+    # behind [traction] with rotors: the seed's (traction.ROTORS_KEEP_THE_SEEDS)
+    (model("case_a_drivetrain", load={"mass": "154 lb", "force": "-10 lbf"},
+           motor={"name": "CIM", "count": 2, "rotor_inertia": "1e-4 kg*m^2"}), False),
     # lossless both ways: the two laws are one
     (model("case_b_elevator", load={"mass": "154 lb", "force": "-10 lbf"}, gearbox={"ratio": 100}), False),
 ], ids=["case B", "case C", "kraken", "case A", "assisting force", "assisting force, limited", "arm", "arm past vertical",
-        "spring", "brownout", "lower supply limit", "traction", "lossless"])
+        "arm to a speed", "spring", "brownout", "lower supply limit", "traction", "traction with rotors", "lossless"])
 def test_a_template_gets_the_lossy_gearbox_where_it_can_be_back_driven(data, lossy):
     mech = everycalc.Mechanism.from_dict(data)
     assert isinstance(mech.system.components["gearbox"], everycalc.components.LossyGearbox) == lossy

@@ -1,3 +1,4 @@
+import math
 """Plots as a person reads them, checked on the figures' matplotlib objects: traces dense
 enough to be smooth, log axes for log grids, contour labels inside the frame, any
 format matplotlib writes, an arm's angle on its axis."""
@@ -235,13 +236,15 @@ def test_an_arms_plot_gives_its_angle_with_the_travel_beside_it(tmp_path, text, 
 
 def test_an_arms_plot_starts_where_the_run_started_when_overridden():
     # A review's case: with the start angle overridden from Python the table said 0 deg while the
-    # figure drew the file's -30 deg.  The figure is the run's: from 0 deg through the 120 deg travel.
+    # figure drew the file's -30 deg.  The figure is the run's: from -90 deg through the 120 deg travel.
+    # (From 0 deg the travel would pass vertical, where the file's seed gearbox would be back-driven:
+    # that override is refused, mechanism/back_drive.py.)
     from everycalc.report import figure
-    res = everycalc.solve(everycalc.load(MODELS / "arm_neo.toml"), **{"arm.start_angle": 0.0})
+    res = everycalc.solve(everycalc.load(MODELS / "arm_neo.toml"), **{"arm.start_angle": -math.pi / 2})
     line = next(li for li in figure(res).axes[0].get_lines() if li.get_label().startswith("arm angle"))
-    assert line.get_ydata()[0] == pytest.approx(0.0, abs=1e-9)
-    assert line.get_ydata()[-1] == pytest.approx(120.0, rel=1e-9)
-    assert line.get_label() == "arm angle: 0 to 120 deg"
+    assert line.get_ydata()[0] == pytest.approx(-90.0, rel=1e-9)
+    assert line.get_ydata()[-1] == pytest.approx(30.0, rel=1e-9)
+    assert line.get_label() == "arm angle: -90 to 30 deg"
 
 
 def test_a_log_axis_under_1_has_plain_ticks():

@@ -8,8 +8,9 @@ E_motor = -integral of N*tau_each*G*w dt, their torque read from their current b
 eq 16 (tau = T_s*(i - I_f*V/V_nom)/(I_s - I_f), at V = duty*bus: no limit is set).  The
 gearbox passes eta_back of what it is given: E_motor = eta_back*E_load, so E_motor <= E_load.
 Without back_efficiency, eta_back is the efficiency (issue 17's default).  The seed's gearbox (a
-graph file's Gearbox) passes 1/eta of it, more than it is given; the test checks that it fails
-there, so the check can tell the two apart.
+Gearbox in a System built in code: files give the direction-aware one wherever it can be
+back-driven) passes 1/eta of it, more than it is given; the test checks that it fails there, so
+the check can tell the two apart.
 """
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ from hypothesis import strategies as st
 
 import everycalc
 from everycalc.motors import motor_figures
+from tests.integration.graphs_in_code import seed_flywheel
 from tests.property.conftest import examples
 
 QUADRATURE = 2e-3   # relative: the trapezoidal rule over the output grid
@@ -36,13 +38,15 @@ def back_driven_energies(motor: str, count: int, ratio: float, eff: float, back:
     w_free = wf / ratio
     w_back = w_free * (1 + push * (back or eff) / (count * ratio * ts))
     target = w_free + between * (w_back - w_free)
-    if seed:   # a graph file's Gearbox: the seed's law, eta whichever way
-        spec = seed_flywheel(target, motor=motor, count=count, ratio=ratio, eff=eff, inertia=inertia, push=push)
+    if seed:   # a Gearbox built in code: the seed's law, eta whichever way
+        mech = seed_flywheel(motor=dict(fig, count=count), ratio=ratio, eff=eff, inertia=inertia, push=push,
+                             target=target)
     else:      # back None: the default, the efficiency
         gearbox = {"ratio": ratio, "efficiency": eff} | ({"back_efficiency": back} if back else {})
         spec = {"name": "pushed", "kind": "rotary", "motor": {"name": motor, "count": count}, "gearbox": gearbox,
                 "load": {"inertia": inertia, "torque": -push}, "target": {"speed": target}}
-    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
+        mech = everycalc.Mechanism.from_dict(spec, si=True)
+    res = everycalc.solve(mech).transient
     assert res.reached, res.reason
     tr = res.traces
     i = np.flatnonzero(tr["speed"] >= w_free)[0]
@@ -53,19 +57,6 @@ def back_driven_energies(motor: str, count: int, ratio: float, eff: float, back:
     e_motor = float(np.sum(np.diff(t) * (into_motors[1:] + into_motors[:-1]) / 2))
     e_load = push * (angle[-1] - angle[0]) - 0.5 * inertia * (w[-1] ** 2 - w[0] ** 2)
     return e_motor, e_load
-
-
-def seed_flywheel(target, *, motor, count, ratio, eff, inertia, push) -> dict:
-    comps = {"battery": {"type": "Battery"}, "ground": {"type": "Ground"}, "controller": {"type": "MotorController",
-                                                                                     "count": count},
-             "motor": {"type": "DCMotor", "motor": motor, "count": count},
-             "gearbox": {"type": "Gearbox", "ratio": ratio, "efficiency": eff},
-             "load": {"type": "Inertia", "inertia": inertia}, "resist": {"type": "ConstantTorque", "torque": -push}}
-    links = [["battery.p", "controller.bus_p"], ["battery.n", "controller.bus_n", "ground.g"],
-             ["controller.out_p", "motor.p"], ["controller.out_n", "motor.n"], ["motor.flange", "gearbox.flange_a"],
-             ["gearbox.flange_b", "load.flange", "resist.flange"]]
-    return {"name": "seed's", "components": comps, "connections": links,
-            "target": {"variable": "load.w", "value": target}}
 
 
 @st.composite

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..compiled import loop
 from ..evaluate import ROOT_OPTS
-from .. import transient
+from .. import back_driven, transient
 
 _REAL = ctypes.POINTER(ctypes.c_double)
 
@@ -126,4 +126,6 @@ class BatchRuns:
                            *self._buffers[1])
         if code:
             raise RuntimeError(f"the compiled sweep refused its call (code {code})")   # a bug here, not the user's
+        if back_driven.arm_kept(self.mech):   # a point that stops short is the lossy gearbox's: a single solve
+            vouched[~np.isfinite(out[:, 0])] = 0
         return Batch(vouched.astype(bool), *(out[:, k].copy() for k in range(len(FIGURES))))
