@@ -39,7 +39,7 @@ class LossyGearbox(Gearbox):
     That is Coulomb's law with a band that moves with tau_in, so it is written as
     friction.py's stick law: L = clamp(L + M*(w/T + der(w)), lo, hi) (turning, L is at
     the band's end the motion picks, exactly; held, der(w) = -w/T), the clamp's corners rounded
-    within 1e-6 of the band's width.  The band's ends are
+    as ``clamp_size`` says.  The band's ends are
     the two losses joined at tau_in = 0, where both are zero, with a corner rounded within
     SOFTNESS of ``torque_scale``.  Driven from the input the law is Gearbox's; ``back_efficiency``
     defaults to ``efficiency`` (bound to its symbol, so a sweep of one moves both).
@@ -95,10 +95,17 @@ class LossyGearbox(Gearbox):
         rate = self.rate(b.w if self._held_with is None else self._held_with)
         trial = self.loss + self.hold_scale * (b.w / self.hold_time + rate)
         return [a.w - self.ratio * b.w, b.tau + self.ratio * a.tau - self.loss,
-                # rounded within 1e-6 of the band's own width, never wider than the band: at tau_in = 0 the
-                # band is only its rounded corner's width, and a clamp rounded wider than that has no inside
-                # there (it leaked 2e-7 of the torque scale into a body at rest with no torque on it)
-                self.loss - smooth_clamp(trial, lo, hi, hi - lo + 1e-12 * self.ratio * self.torque_scale)]
+                self.loss - smooth_clamp(trial, lo, hi, self.clamp_size(lo, hi))]
+
+    def clamp_size(self, lo, hi):
+        """The holding clamp's rounding scale: the output's stall-torque scale, G*torque_scale, but
+        never more than 1e5 times the band's width (a harmonic mean of the two, smooth), so that
+        its corners, within 1e-6 of it, leave the band an inside.  At tau_in = 0 the band is only
+        its rounded corner's width, and a clamp rounded by the torque scale had no inside there:
+        it leaked 2e-7 of that scale into a body at rest with no torque on it.  (Rounded within
+        1e-6 of the band's width everywhere, Newton lost its way at a brownout's switch.)"""
+        scale = self.ratio * self.torque_scale
+        return 1 / (1 / scale + 1e-5 / (hi - lo + 1e-12 * scale))
 
 
 class FrictionClamp(TwoFlange):

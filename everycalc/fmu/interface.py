@@ -224,7 +224,7 @@ def describe(mech: Mechanism) -> Interface:
         if name in taken:
             continue
         param = dae.p_checks.get(name)
-        lo, hi = (param.bounds.lo, param.bounds.hi) if param else (-math.inf, math.inf)
+        lo, hi = _bounds(dae, name)[:2] if param else (-math.inf, math.inf)
         # The file's keys for it that name it as it is (controller.stator_current_limit), so they
         # are start values too; one that scales it (drive.diameter, twice the radius) cannot be
         # an alias of the same value, and the FMU takes the parameter's own name for it.
@@ -260,12 +260,21 @@ def describe(mech: Mechanism) -> Interface:
 
 
 def _bounds(dae, name: str) -> tuple:
+    """(lo, hi, lo_open, whole, the index of the parameter it must stay below or -1): the
+    parameter's range, narrowed by the mechanism's guard on it where it has one (a value that
+    would back-drive the seed's gearbox kept where nothing else does: mechanism/back_drive.py),
+    so the FMU refuses such a value as out of range."""
     param = dae.p_checks.get(name)
     if param is None:
         return NO_BOUNDS
     b = param.bounds
+    lo, hi, lo_open = b.lo, b.hi, b.lo_open
+    if name in dae.guards:
+        g = dae.guards[name][0]
+        lo, lo_open = (g.lo, g.lo_open) if g.lo > lo or (g.lo == lo and g.lo_open) else (lo, lo_open)
+        hi = min(hi, g.hi)
     other = f"{name.rsplit('.', 1)[0]}.{b.below}" if b.below else None
-    return (b.lo, b.hi, b.lo_open, b.whole, dae.p_names.index(other) if other in dae.p_names else -1)
+    return (lo, hi, lo_open, b.whole, dae.p_names.index(other) if other in dae.p_names else -1)
 
 
 def _per_second(unit: str) -> str:
@@ -292,6 +301,8 @@ def model_hash(mech: Mechanism) -> str:
         "algebraic": [(z["name"], z["unit"]) for z in d["algebraic"]],
         "parameters": [(n, dae.units.get(n, "1")) for n in dae.p_names],
         "outputs": [source for _, source, _ in output_sources(mech)],
+        # the guards' ranges are compiled in (_bounds): an arm's depends on its travel
+        "guards": {n: [repr(g.lo), repr(g.hi), g.lo_open] for n, (g, _) in sorted(dae.guards.items())},
         **{key: d[key] for key in ("equations", "assignments", "bound_parameters")},
     }
     return hashlib.sha256(json.dumps(structure, sort_keys=True).encode()).hexdigest()

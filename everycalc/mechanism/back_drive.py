@@ -64,7 +64,7 @@ def reason(spec: dict) -> str | None:
     ld, ctl = spec["load"], spec["controller"]
     if spec["brownout"]:
         return "a [brownout] disables the motors mid-run"
-    if ctl.get("supply_current_lower_limit") is not None and ctl.get("supply_current_lower_time"):
+    if lower_limit_acts(ctl):
         return "a lower supply limit weakens the drive mid-run"
     if ld.get("force", 0.0) < 0 or ld.get("torque", 0.0) < 0:
         return "the load assists the motion"
@@ -74,6 +74,14 @@ def reason(spec: dict) -> str | None:
     if arm is not None and not (-VERTICAL <= arm[0] and arm[1] <= VERTICAL):
         return "the arm's travel passes 90 degrees from horizontal, where gravity assists"
     return None
+
+
+def lower_limit_acts(ctl: dict) -> bool:
+    """A lower supply limit that can take over: a time of 0 is none, and one not under the upper
+    limit has no effect (issue 17 item 1)."""
+    lower, upper = ctl.get("supply_current_lower_limit"), ctl.get("supply_current_limit")
+    return bool(lower is not None and ctl.get("supply_current_lower_time")
+                and (upper is None or lower < upper))
 
 
 def arm_travel(spec: dict) -> tuple[float, float] | None:
@@ -139,10 +147,15 @@ def automata(system) -> tuple:
     for n, comp in system.components.items():
         if isinstance(comp, c.LossyGearbox):
             tau_in = f"{n}.flange_a.tau"
+            # Each fires 1e-9 of the torque scale past 0, inside the kink's rounding (1e-6 of it): a
+            # torque of exactly 0 (a coasting motor at rest) left both at the rounding's noise, and
+            # IDAS's events switched back and forth at one instant (chatter).
+            h = 1e-9 * comp.torque_scale
             out.append(Automaton(
                 name="gearbox", parameters=(), modes={"pushing": (), "pulling": ()}, initial="pushing",
                 transitions=(Transition("pushing", "pulling", "pulls"), Transition("pulling", "pushing", "pushes")),
-                indicators={"pulls": lambda dae, t=tau_in: -dae.expr(t), "pushes": lambda dae, t=tau_in: dae.expr(t)}))
+                indicators={"pulls": lambda dae, t=tau_in, h=h: -dae.expr(t) - h,
+                            "pushes": lambda dae, t=tau_in, h=h: dae.expr(t) - h}))
     return tuple(out)
 
 
@@ -155,7 +168,9 @@ def graph_reason(tables: dict, rule, value) -> str | None:
     if rule is not None:
         return "a [brownout] disables the motors mid-run"
     for n, (cls, body) in tables.items():
-        if issubclass(cls, c.SupplyLimitedController) and value(n, "supply_current_lower_time"):
+        if issubclass(cls, c.SupplyLimitedController) and lower_limit_acts(
+                {k: value(n, k) for k in ("supply_current_limit", "supply_current_lower_limit",
+                                          "supply_current_lower_time") if k in body}):
             return "a lower supply limit weakens the drive mid-run"
         if issubclass(cls, (c.ConstantForce, c.ConstantTorque)):
             given = value(n, "force" if issubclass(cls, c.ConstantForce) else "torque")

@@ -29,7 +29,8 @@ def stops_short(sim, out) -> bool:
 
 
 def rerun(sim, p, check: bool):
-    """The run of ``sim`` at ``p`` by the lossy twin of its mechanism (built once per Simulator)."""
+    """The run of ``sim`` at ``p`` by the lossy twin of its mechanism (built once per Simulator), or
+    None where the seed's run stands."""
     from ..mechanism import Mechanism
     Simulator = type(sim)   # transient.Simulator, which calls this (no import back)
     twin = getattr(sim, "_lossy_twin", None)
@@ -41,5 +42,10 @@ def rerun(sim, p, check: bool):
                                              else np.asarray(p, dtype=float))))
     q = np.array([values.get(n, v) for n, v in zip(twin.dae.p_names, twin.dae.p_values)])
     out = twin.run(q, check)
+    if out.reached:
+        # Both laws are one up to the first rest, which ends the question of the target: a twin
+        # that gets there crept past that rest by its holding law's O(a*T^2) (components/
+        # rotational.py), which LossyGear does not; the seed's run stands.
+        return None
     sim.compiled_last = twin.compiled_last
     return out

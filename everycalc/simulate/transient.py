@@ -128,6 +128,11 @@ class Transient:
         return self
 
 
+def _rises_throughout(v: np.ndarray) -> bool:
+    """Whether the target's variable never falls on the way, but for the steps' own error."""
+    return bool(np.all(np.diff(v) >= -1e-9 * max(float(np.max(np.abs(v))), 1e-300)))
+
+
 class Simulator:
     """IDAS integrators for one mechanism, built on first use and reused across runs."""
 
@@ -171,7 +176,10 @@ class Simulator:
         study that differentiates numerically steps just outside them (a resistance
         of -1e-6 ohm, 2.0001 motors) on purpose."""
         out = self._run(p, check)   # an arm on the seed's gearbox stopping short: by the lossy one
-        return back_driven.rerun(self, p, check) if back_driven.stops_short(self, out) else out
+        if back_driven.stops_short(self, out):
+            again = back_driven.rerun(self, p, check)
+            return out if again is None else again
+        return out
 
     def _run(self, p, check) -> Transient:
         mech, ev, target = self.mech, self.ev, self.mech.target
@@ -213,6 +221,11 @@ class Simulator:
                 return self._result(run, ts, xs, zs, None, creeping)
         if mech.automata and self._compiled and not run.notes:  # modes switched at events: the compiled
             done = hybrid_transient(self, run, x, start, t_char)  # loop's (compiled/hybrid_run.py), else IDAS's
+            if done is not None and not _rises_throughout(done["states"][ev.i_pos if target.kind == "position"
+                                                                           else ev.i_speed]):
+                # the loop looks for the target at its steps' ends: one passed and left within a step
+                # (a swinging arm's speed) it would miss; IDAS's crossings find it (idas/crossings.py)
+                done = None
             if done is not None:
                 self.compiled_last = True
                 states = done.pop("states")

@@ -14,6 +14,16 @@ Modes, each rule as issue 17 writes it:
     mu_k*N*r exactly and the massless drive side turns where the motors' torque meets it;
     it grips again where that speed meets the ground's (the drive's torque at the ground
     speed down to mu_k*N*r); gripping, robot_scipy's clamp at mu_s*N*r.
+  - each gearbox by the direction of power (issue 17 item 5, Modelica's LossyGear, eta_back =
+    eta: the files give neither gearbox back_efficiency): G*eta*tau where the motors drive
+    (tau*v >= 0), G*tau/eta where the body drives them (tau*v < 0: off, a moving drivetrain or
+    carriage turns its motors against their free-current term; on, a carriage still falling
+    from a brownout turns its motors backwards against their torque).  Where the carriage turns
+    round (falling, re-enabled) it passes the band at rest as EveryCalc's holding law writes it
+    (components/rotational.py LossyGearbox, hold_time T = 1 ms): the band's end by the sign of
+    w/T + dw/dt, w the drum's speed, and inside the band dw/dt = -w/T, where LossyGear would turn
+    round at once: that costs the brownouts up to 1.9e-5 s here (with the exact turn, LossyGear's).
+    (The drivetrain never turns round: its motors' speed is far from T*dw/dt of zero.)
   - the elevator's lower supply limit (CTRE): its controller gives the terminal voltage
     nearest duty x bus among the candidates its stator and supply limits allow (the supply
     limit's root of a*V^2 - k*V - S*V_bus = 0, test_supply_and_smart_limits.terminal's);
@@ -30,6 +40,13 @@ from scipy.integrate import solve_ivp
 from .robot_scipy import NEO, Robot, _root
 
 TOL = dict(method="DOP853", rtol=1e-12, atol=1e-14)
+HOLD_TIME = 1e-3   # s: LossyGearbox.hold_time's default
+
+
+def passed(tau: float, speed: float, eta: float) -> float:
+    """The share of a motor torque ``tau`` a gearbox of efficiency eta passes at ``speed``: eta
+    where the motor drives, 1/eta_back (eta_back = eta) where the load drives it."""
+    return eta if tau * speed >= 0 else 1 / eta
 
 
 class RobotModes(Robot):
@@ -50,8 +67,10 @@ class RobotModes(Robot):
         d = self.f["drive"]
         G, n, wb = d["ratio"], d["count"], v1 / d["radius"]
         gain = G * d["efficiency"] * n
-        if not on:   # no current: the free-current term's torque, far inside the cap: it grips
-            return gain * -NEO["Ts"] * NEO["If"] / NEO["Is"] * G * wb / NEO["wf"], 0.0
+        if not on:   # no current: the free-current term's torque, far inside the cap: it grips;
+            # it brakes the wheels turning forwards: the body drives the motors, G*tau/eta
+            tau = -NEO["Ts"] * NEO["If"] / NEO["Is"] * G * wb / NEO["wf"]
+            return gain * tau * passed(tau, wb, d["efficiency"]) / d["efficiency"], 0.0
         if self.latch is None or not slipping:
             if self.latch is not None:
                 self.cap = self.latch[0] * d["normal_force"] * d["radius"]
@@ -119,9 +138,24 @@ class RobotModes(Robot):
 
         def f(_t, x):
             out = self.state(x[1], x[3], modes)
-            return [x[1], out["T"] / d["radius"] / d["mass"], x[3],
-                    e["ratio"] * e["efficiency"] * e["count"] * out["tau2"] / e["radius"] / e["mass"] - e["gravity"]]
+            return [x[1], out["T"] / d["radius"] / d["mass"], x[3], self.lift(out["tau2"], x[3])]
         return f
+
+    def lift(self, tau2, v2):
+        """The carriage's acceleration: the gearbox's output at the band's end the motion picks,
+        or held inside it (the class doc's holding law)."""
+        e = self.f["elevator"]
+        w, gear = v2 / e["radius"], e["ratio"] * e["count"] * tau2
+
+        def accel(end_up: bool) -> float:   # the end turning forwards (w > 0) or backwards
+            eff = passed(tau2, 1.0 if end_up else -1.0, e["efficiency"])
+            return gear * eff / e["radius"] / e["mass"] - e["gravity"]
+        up, down = accel(True), accel(False)
+        if w / HOLD_TIME + up / e["radius"] >= 0:
+            return up
+        if w / HOLD_TIME + down / e["radius"] <= 0:
+            return down
+        return -v2 / HOLD_TIME
 
     def bus(self, x, modes):
         return self.state(x[1], x[3], modes)["bus"]

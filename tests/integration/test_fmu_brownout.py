@@ -61,7 +61,9 @@ def test_the_brownout_fmu_validates_and_declares_its_indicators(version):
     path = fmu("coast", version)
     assert validate_fmu(str(path)) == []
     md = read_model_description(str(path))
-    assert md.numberOfEventIndicators == 2  # the automaton's "under" and "recovered"
+    # the brownout automaton's "under" and "recovered", and the gearbox's direction of power
+    # (a [brownout] can back-drive it: the direction-aware gearbox, mechanism/back_drive.py)
+    assert md.numberOfEventIndicators == 4
     enabled = next(v for v in md.modelVariables if v.name == "controller.enabled")
     assert enabled.causality == "local" and enabled.variability == "discrete"
 

@@ -129,8 +129,9 @@ def test_the_fmu_validates_and_exposes_its_modes(fmus, mech, version):
     path = fmus[version]
     assert validate_fmu(str(path)) == []
     md = read_model_description(str(path))
-    # every guard of every automaton: brownout 2, supply limit 3, slip 4
-    assert md.numberOfEventIndicators == sum(len(a.indicators) for a in mech.automata) == 9
+    # every guard of every automaton: brownout 2, supply limit 3, slip 4, the gearbox's direction
+    # of power 2 (a [brownout] can back-drive it: mechanism/back_drive.py)
+    assert md.numberOfEventIndicators == sum(len(a.indicators) for a in mech.automata) == 11
     variables = {v.name: v for v in md.modelVariables}
     for name in MODES:
         assert variables[name].causality == "local" and variables[name].variability == "discrete"

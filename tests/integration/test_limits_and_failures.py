@@ -148,8 +148,10 @@ def test_reversing_motion_with_traction_springs_and_limits_obeys_force_and_energ
     # were rounded and the Newton scales matched.  The drive force never exceeds
     # F = min(stall force under the limit, mu*m*g); at stall under a limit the terminal
     # voltage is I*V_nom/I_s, so the stall force is N*ratio*eff*tau_s*min(1, I/I_s)/r
-    # (seed eq 15 at w = 0).  From rest against a spring k: rest at F/k, and by energy
-    # s <= 2F/k and v <= F/sqrt(k*m) on the way.
+    # (seed eq 15 at w = 0).  From rest against a spring k: by energy s <= 2F/k and
+    # v <= F/sqrt(k*m) on the way.  At rest the gearbox holds (issue 17 item 5): the spring's
+    # force at least F (else the drive moves it on) and at most what holds it, the stall force
+    # through the gearbox backwards (over eta*eta_back, eta_back = eta) or the traction cap.
     ratio, r, m = (40 / 12) * (40 / 14) * (22 / 15), 0.0508, 154 * 0.45359237
     target = {"distance": 3.0} if target == "distance" else {"speed": 1.0}
     spec = {"name": "a", "kind": "linear", "motor": {"free_speed": "5330 rpm", "stall_torque": 2.41,
@@ -165,6 +167,7 @@ def test_reversing_motion_with_traction_springs_and_limits_obeys_force_and_energ
     if sim.compiled_last:
         runs.append(Simulator(mech, compiled=False).run())
     force = min(2 * ratio * 0.9 * 2.41 * min(1.0, (limit or 131) / 131) / r, mu * m * 9.80665)
+    holds = min(2 * ratio * 2.41 * min(1.0, (limit or 131) / 131) / (0.9 * r), mu * m * 9.80665)
     for res in runs:
         s, v = res.traces["position"], res.traces["speed"]
         assert np.all(np.isfinite(v)), spec
@@ -172,7 +175,7 @@ def test_reversing_motion_with_traction_springs_and_limits_obeys_force_and_energ
         if res.reached:
             assert "speed" in target and res.final_speed == pytest.approx(1.0, rel=1e-9)
         elif "comes to rest" in res.reason or "settles" in res.reason:
-            assert s[-1] == pytest.approx(force / rate, rel=1e-6), spec
+            assert force * (1 - 1e-6) <= rate * s[-1] <= holds * (1 + 1e-6), spec
         else:
             assert "oscillating" in res.reason, (spec, res.reason)
 

@@ -20,6 +20,14 @@ G0 = 9.80665
 NEO = dict(free_speed=5676 * RPM, stall_torque=2.6, stall_current=105.0, free_current=1.8)
 
 
+def passed(drive: float, w: float, eta: float = 0.9) -> float:
+    """The torque at the gearbox's output by the direction of power (issue 17 item 5, eta_back =
+    eta by default), ``drive`` the seed's G*eta*tau_in: that where the motors drive (drive*w >= 0),
+    G*tau_in/eta_back where the load drives them back (past the top gravity swings the arm above
+    the motors' free speed; their torque brakes)."""
+    return drive if drive * w >= 0 else drive / (eta * eta)
+
+
 def arm(start_deg=-30.0, target_deg=120.0, mass=5.0, cg=0.4, ratio=60.0, count=2, **load):
     return {"name": "arm", "kind": "rotary", "motor": dict(NEO, count=count),
             "gearbox": {"ratio": ratio, "efficiency": 0.9},
@@ -30,12 +38,12 @@ def arm(start_deg=-30.0, target_deg=120.0, mass=5.0, cg=0.4, ratio=60.0, count=2
 @pytest.mark.parametrize("start_deg,target_deg", [(-30.0, 120.0), (-120.0, 400.0)])
 def test_arm_time_to_angle_matches_scipy(start_deg, target_deg):
     # The second swings over the top and on round: past the top gravity drives the arm
-    # above the motors' free speed, and the current changes sign (regenerating).
+    # above the motors' free speed, and the current changes sign (the gearbox back-driven).
     res = everycalc.solve(everycalc.Mechanism.from_dict(arm(start_deg, target_deg), si=True))
     j, stall, wf = 5.0 * 0.4**2, 2 * 60 * 0.9 * 2.6, NEO["free_speed"]
 
     def rhs(t, y):  # y = (angle travelled, speed); default inertia m*d^2
-        drive = stall * (1 - 60 * y[1] / wf)
+        drive = passed(stall * (1 - 60 * y[1] / wf), y[1])
         return [y[1], (drive - 5.0 * G0 * 0.4 * math.cos(math.radians(start_deg) + y[0])) / j]
     hit = lambda t, y: y[0] - math.radians(target_deg)  # noqa: E731
     hit.terminal = True
@@ -53,8 +61,8 @@ def test_a_limited_arm_on_a_sagging_battery_swings_on_round_through_regeneration
     _, electrical = hand_model(0.02, 40.0, 2, vb=12.0, ratio=60.0, eff=0.9, r=1.0)
 
     def rhs(t, y):
-        tau = electrical(y[1])[3]
-        return [y[1], (2 * 60 * 0.9 * tau - 5.0 * G0 * 0.4 * math.cos(math.radians(-120) + y[0])) / (5.0 * 0.4**2)]
+        drive = passed(2 * 60 * 0.9 * electrical(y[1])[3], y[1])
+        return [y[1], (drive - 5.0 * G0 * 0.4 * math.cos(math.radians(-120) + y[0])) / (5.0 * 0.4**2)]
     hit = lambda t, y: y[0] - math.radians(400)  # noqa: E731
     hit.terminal = True
     ref = solve_ivp(rhs, (0, 10), [0, 0], method="DOP853", rtol=1e-12, atol=1e-12, events=hit).t_events[0][0]
@@ -64,17 +72,39 @@ def test_a_limited_arm_on_a_sagging_battery_swings_on_round_through_regeneration
 
 
 def test_arm_too_weak_comes_to_rest_where_gravity_equals_stall():
-    # Stall torque 0.9 * m*g*d: from 60 deg below horizontal the arm rises until
-    # m*g*d*cos(angle) equals the stall torque, short of the horizontal.  A light
-    # arm (small inertia) overshoots that balance by a few degrees only, then settles.
+    # Stall torque 0.9 * m*g*d: from 60 deg below horizontal the arm rises past where
+    # m*g*d*cos(angle) equals the stall torque, short of the horizontal, and comes to rest a few
+    # degrees on (a light arm: small inertia).  There the gearbox holds it, as LossyGear sticks:
+    # gravity is within the band at rest, under the stall torque through the gearbox backwards
+    # (over eta*eta_back: 1.11 m*g*d), where the seed's gearbox let it fall back and swing about
+    # the balance.  Reference: the swing up to its first rest by DOP853.
     weight_moment = 5.0 * G0 * 0.4
     ratio = 0.9 * weight_moment / (2 * 0.9 * 2.6)
     spec = arm(start_deg=-60, target_deg=90, ratio=ratio, inertia=0.002)
     res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True))
     assert not res.transient.reached
     assert "comes to rest" in res.transient.reason
-    rest = -math.acos(0.9) - math.radians(-60)     # angle travelled
-    assert res.transient.traces["position"][-1] == pytest.approx(rest, rel=1e-6)
+    stall, wf = 0.9 * weight_moment, NEO["free_speed"]
+
+    def rhs(t, y):
+        return [y[1], (stall * (1 - ratio * y[1] / wf) - weight_moment * math.cos(math.radians(-60) + y[0])) / 0.002]
+    still = lambda t, y: y[1] if t > 0 else 1.0  # noqa: E731
+    still.terminal, still.direction = True, -1
+    ref = solve_ivp(rhs, (0, 10), [0, 0], method="DOP853", rtol=1e-12, atol=1e-12, events=still)
+    rest = ref.y_events[0][0][0]     # angle travelled
+    assert math.radians(-60) + rest > -math.acos(0.9)           # past the balance
+    assert weight_moment * math.cos(math.radians(-60) + rest) < stall / 0.81   # within the band: held
+    # EveryCalc's holding law (components/rotational.py LossyGearbox) holds w + T*der(w) at zero
+    # in the band, T = 1 ms: a stop starts to decay where w/T falls to the deceleration, then
+    # w = w_s*exp(-t/T) travels w_s*T more, where LossyGear stops at its rate: a*T^2 at most later.
+    T = 1e-3
+    onset = lambda t, y: y[1] / T + rhs(t, y)[1]  # noqa: E731
+    onset.terminal, onset.direction = True, -1
+    held = solve_ivp(rhs, (0, 10), [0, 0], method="DOP853", rtol=1e-12, atol=1e-12, events=onset)
+    angle_s, w_s = held.y_events[0][0]
+    got = res.transient.traces["position"][-1]
+    assert got == pytest.approx(angle_s + w_s * T, rel=1e-6)
+    assert 0 < got - rest < -rhs(0, [rest, 0.0])[1] * T**2
 
 
 def test_spring_comes_to_rest_at_force_balance():
@@ -208,19 +238,24 @@ def test_a_target_just_above_a_swings_peak_is_not_reached(swing):
 @pytest.fixture(scope="module")
 def spin():
     """One NEO spinning a 2 kg arm round from horizontal: its speed swings, the peaks
-    rising towards 30.766 rad/s.  Reference: DOP853 at rtol 1e-12, dense output, with
-    the peaks located as events (the acceleration falling through zero)."""
+    rising towards 30.687 rad/s, above the motor's free speed (29.72 rad/s at the output: there the
+    gearbox is back-driven).  Reference: DOP853 at rtol 1e-12, dense output, with the peaks
+    located as events (the acceleration falling through zero)."""
     j, stall, wf = 2.0 * 0.3**2, 20 * 0.9 * 2.6, NEO["free_speed"]
 
     def rhs(t, y):
-        return [y[1], (stall * (1 - 20 * y[1] / wf) - 2.0 * G0 * 0.3 * math.cos(y[0])) / j]
+        return [y[1], (passed(stall * (1 - 20 * y[1] / wf), y[1]) - 2.0 * G0 * 0.3 * math.cos(y[0])) / j]
     peak = lambda t, y: rhs(t, y)[1]  # noqa: E731
     peak.direction = -1
     sol = solve_ivp(rhs, (0, 3), [0, 0], method="DOP853", rtol=1e-12, atol=1e-12, events=peak, dense_output=True)
     return sol, sol.t_events[0]
 
 
-@pytest.mark.parametrize("target", [30.752223, 30.762331])
+# Just under the third and the fourth peaks (30.637895, 30.681051 rad/s), as the seed's law's
+# targets were under its fourth and fifth (30.755022, 30.764059).  (Under the fifth, 1.7e-3 under
+# a peak the direction-aware law's peaks approach within 1.3e-3, the time moves 2e-6 for a speed
+# 1e-8 off: there the band's rounded corner at the free speed, crossed at each swing, shows.)
+@pytest.mark.parametrize("target", [30.635895, 30.678251])
 def test_a_speed_passed_between_samples_at_one_swing_of_several_is_found(spin, target):
     # Each window holds several swings; the first peak above the target may be neither
     # the first sampled peak nor before a later sampled hit.

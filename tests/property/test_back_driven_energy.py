@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hypothesis import given, settings
+from scipy.integrate import simpson
 from hypothesis import strategies as st
 
 import everycalc
@@ -89,3 +90,77 @@ def test_the_seeds_gearbox_generates_power_back_driven():
     e_motor, e_load = back_driven_energies("NEO", 1, 10.0, 0.8, None, 0.01, 3.0, 0.8, seed=True)
     assert e_motor == pytest.approx(e_load / 0.8, rel=QUADRATURE)
     assert e_motor > 1.2 * e_load
+
+
+def interval_energies(t, w, tau_each, count, ratio, load_energy):
+    """(E_motor, E_load) over the samples where the load drives the motors (tau_each*w < 0):
+    E_motor = -integral of N*tau_each*G*w dt, E_load = the load side's energy given up,
+    -(load_energy[last] - load_energy[first]), over the longest such run of samples."""
+    back = tau_each * w < 0
+    runs, start = [], None
+    for k, b in enumerate(back):
+        if b and start is None:
+            start = k
+        if (not b or k == len(back) - 1) and start is not None:
+            runs.append((start, k if b else k - 1))
+            start = None
+    i, j = max(runs, key=lambda r: r[1] - r[0])
+    into = -count * tau_each[i:j + 1] * ratio * w[i:j + 1]
+    # Simpson's rule on the samples (the trapezoid's error on a swing's 50 samples was 2.4e-3)
+    return float(simpson(into, x=t[i:j + 1])), -(load_energy[j] - load_energy[i]), j - i
+
+
+@pytest.mark.parametrize("back", [0.6, None])
+def test_an_arm_swinging_over_the_top_gives_its_motors_back_efficiency_of_what_gravity_gives(back):
+    # One NEO spinning a 2 kg arm round at 20:1: past the top gravity drives it above the motors'
+    # free speed, and the load drives the motors.  Over those samples the arm gives up kinetic and
+    # potential energy, m*g*d*sin(angle) + J*w^2/2, and the motors take eta_back of it.
+    fig = motor_figures("NEO")
+    gearbox = {"ratio": 20.0, "efficiency": 0.9} | ({"back_efficiency": back} if back else {})
+    spec = {"name": "spin", "kind": "rotary", "motor": {"name": "NEO"}, "gearbox": gearbox,
+            "load": {"mass": 2.0, "cg_distance": 0.3, "gravity": True}, "target": {"angle": 3 * 2 * np.pi}}
+    res = everycalc.solve(everycalc.Mechanism.from_dict(spec, si=True)).transient
+    assert res.reached, res.reason
+    tr = res.traces
+    t, w, angle = tr["time"], tr["speed"], tr["position"]
+    tau_each = fig["stall_torque"] * (tr["motor_current"] - fig["free_current"] * tr["bus_voltage"]
+                                      / fig["nominal_voltage"]) / (fig["stall_current"] - fig["free_current"])
+    j = 2.0 * 0.3**2
+    energy = 2.0 * 9.80665 * 0.3 * np.sin(angle) + 0.5 * j * w**2
+    e_motor, e_load, samples = interval_energies(t, w, tau_each, 1, 20.0, energy)
+    assert samples >= 20 and e_load > 0
+    assert e_motor == pytest.approx((back or 0.9) * e_load, rel=QUADRATURE)
+
+
+@pytest.mark.parametrize("neutral", ["coast", "brake"])
+def test_a_browned_out_drivetrain_gives_its_motors_back_efficiency_of_what_it_loses(neutral):
+    # tests/integration/test_brownout.py's drivetrain (4 CIMs, 10.71:1 at 0.95, 60 kg) browns out
+    # mid-run: off, the body drives the motors, through the gearbox backwards.  Coasting a motor
+    # draws no current, its torque the free-current term -T_s*(I_f/I_s)*a; braked its terminals
+    # are shorted, -T_s*a (brownout_scipy.py): either way k*v, a = G*v/(r*w_f), so the power into
+    # the motors is N*k*G*v^2/r and, the motors' pull on the body linear in v, v decays
+    # exponentially between any two samples: the integral of v^2 over one is (v0^2 - v1^2)/(2*L),
+    # L = ln(v0/v1)/dt, exact.  Over each brownout the body gives up m*v^2/2, and the motors take
+    # eta_back of it.
+    from tests.integration.test_brownout import DRIVETRAIN, with_
+    d = with_(DRIVETRAIN, brownout={"neutral": neutral}, target={"distance": "3 m"})
+    res = everycalc.solve(everycalc.Mechanism.from_dict(d)).transient
+    assert res.brownouts and res.brownouts[0].end is not None
+    t, v = res.traces["time"], res.traces["speed"]
+    wf, ts, i_s, i_f, ratio, r, n, m = 5330 * 2 * np.pi / 60, 2.41, 131.0, 2.7, 10.71, 0.0762, 4, 60.0
+    k = ts * (i_f / i_s if neutral == "coast" else 1.0) * ratio / (r * wf)   # motor torque per m/s
+    checked = 0
+    for b in res.brownouts:
+        if b.end is None:
+            continue
+        idx = np.flatnonzero((t >= b.start) & (t <= b.end))
+        e_motor = 0.0
+        for i0, i1 in zip(idx[:-1], idx[1:]):
+            dt, v0, v1 = t[i1] - t[i0], v[i0], v[i1]
+            if dt > 0:
+                e_motor += n * k * ratio / r * (v0**2 - v1**2) / (2 * np.log(v0 / v1) / dt)
+        e_load = 0.5 * m * (v[idx[0]] ** 2 - v[idx[-1]] ** 2)
+        assert e_load > 0
+        assert e_motor == pytest.approx(0.95 * e_load, rel=1e-6)
+        checked += 1
+    assert checked >= 10
