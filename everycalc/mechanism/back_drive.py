@@ -52,6 +52,7 @@ import math
 
 from .. import components as c
 from ..components.base import Bounds
+from ..errors import EveryCalcError
 
 # 90 degrees, and 1e-12 of it: an angle written in degrees comes to pi/2 give or take its last
 # bit, and past vertical by that much gravity assists by 1e-12 of its torque, which back-drives
@@ -159,12 +160,43 @@ def automata(system) -> tuple:
     return tuple(out)
 
 
-def graph_reason(tables: dict, rule, value) -> str | None:
+def graph_values(tables: dict, target, si: bool, quantity):
+    """(value, angle) for the graph rules below: ``value(name, key)`` a component's parameter in
+    SI as the file gives it (None where it does not, or where it is bad: the components' own
+    checks say so, in the file's order; ``quantity`` graph_file's reading of one), and the
+    [target]'s (variable, angle in rad), or None."""
+    from ..units import to_si
+
+    def value(n, key):
+        cls, body = tables[n]
+        try:
+            return quantity(f"{n}.{key}", body[key], cls.params()[key], si, {}) if key in body else None
+        except EveryCalcError:
+            return None
+    try:
+        angle = (target["variable"], to_si(target["value"], "angle", "target.value")[0]) \
+            if isinstance(target, dict) and isinstance(target.get("variable"), str) else None
+    except (EveryCalcError, KeyError):
+        angle = None   # graph_file._targets says what is wrong with it
+    return value, angle
+
+
+def graph_arm_travel(tables: dict, value, target) -> tuple[str, float, float] | None:
+    """(the arm's name, start angle, end angle) of a graph file with one ArmGravity and one angle
+    target (``target``: (variable, angle in rad) or None), as ``arm_travel``; None otherwise."""
+    arms = [n for n, (cls, _) in tables.items() if issubclass(cls, c.ArmGravity)]
+    if len(arms) != 1 or target is None or not target[0].endswith(".phi"):
+        return None
+    start = value(arms[0], "start_angle") or 0.0
+    return arms[0], start, start + target[1]
+
+
+def graph_reason(tables: dict, rule, value, target=None) -> str | None:
     """A graph file's ``reason``: why one of its gearboxes can be back-driven, or None, read on
     its components as the template's rule reads its sections (a [brownout], a lower supply limit,
-    a force or torque that assists, a spring, an arm under gravity: a graph file's arm has no
-    travel to its target that this could bound, so any arm counts).  ``value(name, key)`` is a
-    parameter's value in SI as the file gives it, None where it gives none."""
+    a force or torque that assists, a spring, an arm under gravity whose travel to its angle
+    target ``target`` passes vertical, or any other arm).  ``value(name, key)`` is a parameter's
+    value in SI as the file gives it, None where it gives none."""
     if rule is not None:
         return "a [brownout] disables the motors mid-run"
     for n, (cls, body) in tables.items():
@@ -179,8 +211,30 @@ def graph_reason(tables: dict, rule, value) -> str | None:
         if issubclass(cls, c.Spring):
             return "a spring gives back what it stores"
         if issubclass(cls, c.ArmGravity):
-            return "gravity on an arm assists past vertical, and pulls back an arm the drive cannot hold"
+            travel = graph_arm_travel(tables, value, target)
+            if travel is None or not (-VERTICAL <= travel[1] and travel[2] <= VERTICAL):
+                return "gravity on an arm assists past vertical, and pulls back an arm the drive cannot hold"
     return None
+
+
+def graph_guards(tables: dict, built: dict, value, target) -> dict[str, tuple[Bounds, str]]:
+    """A graph file's ``guards``: where its gearboxes are the seed's and lose power (nothing
+    back-drives them), a force or torque held at >= 0 and an arm's start angle within its
+    travel's reach of vertical, as a template's."""
+    seeds = [gb for gb in built.values() if type(gb) is c.Gearbox and gb.param_values.get("efficiency", 1.0) != 1.0]
+    if not seeds:
+        return {}
+    why = ("back-drives the gearbox, and this mechanism's (its file's load only resisting) has the seed's law, "
+           "which passes power back at 1/eta; give the Gearbox back_efficiency (its efficiency, for the default) "
+           "so that it knows which way power flows")
+    out = {f"{n}.{'force' if issubclass(cls, c.ConstantForce) else 'torque'}":
+           (Bounds(0, 1e6), f"a load that assists the motion {why}")
+           for n, (cls, _) in tables.items() if issubclass(cls, (c.ConstantForce, c.ConstantTorque))}
+    travel = graph_arm_travel(tables, value, target)
+    if travel is not None:
+        out[f"{travel[0]}.start_angle"] = (Bounds(-VERTICAL, VERTICAL - (travel[2] - travel[1])),
+                                           f"an arm whose travel passes 90 degrees from horizontal {why}")
+    return out
 
 
 def graph_gearbox(cname: str, cls: type, body: dict, why: str | None, value) -> type:
@@ -242,19 +296,23 @@ def has_lossy_twin(mech) -> bool:
     """Whether ``mech`` is an arm on the seed's gearbox because its travel stays within 90 degrees
     of horizontal (the module's doc), with the data to build its direction-aware twin from: its
     run that comes to rest short of the target is the twin's (simulate/back_driven.py)."""
-    return "arm.start_angle" in mech.guards and mech.source is not None
+    return any(k.endswith(".start_angle") for k in mech.guards) and mech.source is not None
 
 
 def lossy_twin(mech):
-    """(data, si, components) of ``mech``'s twin: its file with [gearbox] back_efficiency given,
-    the efficiency (the default's value; ``twin_values`` keeps it so at a study's values)."""
+    """(data, si, components) of ``mech``'s twin: its file with back_efficiency given to its
+    gearbox ([gearbox], or a graph file's every Gearbox), the efficiency (the default's value;
+    ``twin_values`` keeps it so at a study's values)."""
     data, si, components = mech.source
     data = copy.deepcopy(data)
-    gearbox = data.setdefault("gearbox", {})
-    gearbox["back_efficiency"] = gearbox.get("efficiency", 1.0)
+    tables = [t for t in data.get("components", {}).values() if isinstance(t, dict) and t.get("type") == "Gearbox"]
+    for gearbox in tables or [data.setdefault("gearbox", {})]:
+        gearbox["back_efficiency"] = gearbox.get("efficiency", 1.0)
     return data, si, components
 
 
 def twin_values(values: dict) -> dict:
-    """The twin's parameter values from its seed's (name -> value): the back efficiency the efficiency."""
-    return values | {"gearbox.back_efficiency": values["gearbox.efficiency"]}
+    """The twin's parameter values from its seed's (name -> value): each gearbox's back efficiency
+    its efficiency."""
+    return values | {n[:-len("efficiency")] + "back_efficiency": v for n, v in values.items()
+                     if n.endswith(".efficiency")}

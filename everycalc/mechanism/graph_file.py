@@ -82,10 +82,8 @@ def build(data: dict, si: bool = False, components=None):
         tables = {n: (modes.switchable(cls, rule.neutral) if issubclass(cls, c.MotorController) else cls, body)
                   for n, (cls, body) in tables.items()}
     # The gearbox's law by direction of power where it can be back-driven (back_drive.py).
-    def given(n, key):
-        cls, body = tables[n]
-        return quantity(f"{n}.{key}", body[key], cls.params()[key], si, {}) if key in body else None
-    why = back_drive.graph_reason(tables, rule, given)
+    given, angle = back_drive.graph_values(tables, data.get("target"), si, quantity)
+    why = back_drive.graph_reason(tables, rule, given, angle)
     if back_drive.graph_rotors_behind_a_clamp(tables):
         given_back = [n for n, (cls, body) in tables.items() if issubclass(cls, c.Gearbox) and "back_efficiency" in body]
         if given_back:
@@ -96,6 +94,7 @@ def build(data: dict, si: bool = False, components=None):
     tables = {n: (back_drive.graph_gearbox(n, cls, body, why, given), body) for n, (cls, body) in tables.items()}
     built = _construct(tables, joins, si, written)
     back_drive.scale_graph_gearboxes(built, joins, tables)
+    guards = back_drive.graph_guards(tables, built, given, angle)
     system = System(label)
     for comp in built.values():
         system.add(comp)
@@ -111,6 +110,7 @@ def build(data: dict, si: bool = False, components=None):
            if "speed_loss_constant" in analysis else 0.81)
     return system, targets, dict(
         name=label, speed_loss_constant=slc, brownout=rule, display_units=_display_units(system, targets, written),
+        guards=guards,
         name_tables=lambda dae: ({}, {}),
         keys_given=tuple(f"{n}.{k}" for n, (_, body) in tables.items() for k in body if k not in ("type", "motor")))
 

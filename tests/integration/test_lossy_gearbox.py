@@ -217,3 +217,12 @@ def test_an_fmu_refuses_a_value_that_would_back_drive_the_seeds_gearbox(version)
         fmu.fmu.setFloat64([fmu.vr["resist.force"]], [100.0])   # a resisting one is taken
     finally:
         fmu.close()
+
+
+@pytest.mark.parametrize("value", ["0", "1.5"])
+def test_a_graph_files_bad_back_efficiency_is_one_line_and_exit_2(value, tmp_path):
+    from tests.integration.test_cli import assert_one_line_error, run
+    text = (Path(__file__).parents[2] / "models" / "case_b_graph.toml").read_text()
+    path = tmp_path / "graph.toml"
+    path.write_text(text.replace("efficiency = 0.8", f"efficiency = 0.8\nback_efficiency = {value}"))
+    assert_one_line_error(run("solve", str(path)), "gearbox.back_efficiency", "(0, 1]")
