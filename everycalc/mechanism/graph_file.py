@@ -33,10 +33,11 @@ from ..motors import motor_figures
 from ..system import System
 from ..units import DIMENSIONS, MAX_LENGTH, READINGS, describe, no_unit, parse, to_si
 from ..components import modes
-from . import brownout, templates
+from . import back_drive, brownout, templates
 from .graph_checks import check_whole
 from .parts import library_types, user_types
 from .roles import Target
+from .traction import ROTORS_KEEP_THE_SEEDS
 
 TOP = ("name", "connections", "components", "target", "targets", "analysis", "brownout")
 # A body's states: its class -> state -> (target kind, the value's dimension, what a
@@ -81,7 +82,20 @@ def build(data: dict, si: bool = False, components=None):
         tables = {n: (modes.switchable(cls, rule.neutral) if issubclass(cls, c.MotorController)
                       else modes.brownout_timed(cls, rule.off_time) if issubclass(cls, c.Battery) else cls, body)
                   for n, (cls, body) in tables.items()}
+    # The gearbox's law by direction of power where it can be back-driven (back_drive.py).
+    given, angle = back_drive.graph_values(tables, data.get("target"), si, quantity)
+    why = back_drive.graph_reason(tables, rule, given, angle)
+    if back_drive.graph_rotors_behind_a_clamp(tables):
+        given_back = [n for n, (cls, body) in tables.items() if issubclass(cls, c.Gearbox) and "back_efficiency" in body]
+        if given_back:
+            raise EveryCalcError(f"{given_back[0]}.back_efficiency with motors that have a rotor_inertia and a friction "
+                                 f"clamp: {ROTORS_KEEP_THE_SEEDS}; leave out back_efficiency (the seed's gearbox) or "
+                                 "rotor_inertia.")
+        why = None
+    tables = {n: (back_drive.graph_gearbox(n, cls, body, why, given), body) for n, (cls, body) in tables.items()}
     built = _construct(tables, joins, si, written)
+    back_drive.scale_graph_gearboxes(built, joins, tables)
+    guards = back_drive.graph_guards(tables, built, given, angle)
     system = System(label)
     for comp in built.values():
         system.add(comp)
@@ -97,6 +111,7 @@ def build(data: dict, si: bool = False, components=None):
            if "speed_loss_constant" in analysis else 0.81)
     return system, targets, dict(
         name=label, speed_loss_constant=slc, brownout=rule, display_units=_display_units(system, targets, written),
+        guards=guards,
         name_tables=lambda dae: ({}, {}),
         keys_given=tuple(f"{n}.{k}" for n, (_, body) in tables.items() for k in body if k not in ("type", "motor")))
 
