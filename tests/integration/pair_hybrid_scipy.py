@@ -12,7 +12,9 @@ supply limit S in force per controller, the root of (Is/Vn)*V^2 - (Is - If)*a*V 
 drive draws 4*V*i/bus; the bus is E - R times the two, its upper root (the one a current
 building up from zero reaches).  Off (coast) a motor draws nothing: torque -Ts*(If/Is)*a, the
 bus the EMF; braked (terminals shorted, V = 0) torque -Ts*a, no supply current either.  The
-neutral's torque goes through the gearbox as brownout_scipy's does.
+gearbox knows which way power flows (issue 17 item 5, as brownout_scipy's): the wheel gets
+G*eta*tau where the motors drive (tau*v >= 0), G*tau/eta where the body drives them (a
+neutral output's torque on a moving drivetrain).
 
 The rules, as issue 17 writes them and the automata run them (the first transition that may
 fire fires, the brownout's before the supply limit's, and the chain goes on at that instant):
@@ -97,7 +99,8 @@ class Pair:
             else:
                 drag = CIM["If"] / CIM["Is"] if self.neutral == "coast" else 1.0   # brake: terminals shorted, V = 0
                 tau = [-CIM["Ts"] * drag * self._a(v) for v in (s[1], s[3])]
-            return [s[1], N * G * ETA * tau[0] / RADIUS / MASS, s[3], N * G * ETA * tau[1] / RADIUS / MASS]
+            eta = [ETA if t * v >= 0 else 1 / ETA for t, v in zip(tau, (s[1], s[3]))]   # who drives: see above
+            return [s[1], N * G * eta[0] * tau[0] / RADIUS / MASS, s[3], N * G * eta[1] * tau[1] / RADIUS / MASS]
         return f
 
     def guards(self, s, on, mode):

@@ -57,6 +57,9 @@ def test_an_override_of_off_time_moves_the_re_enables(both_paths):
     assert len(got.brownouts) == len(ref) > 10
     for b, (start, end) in zip(got.brownouts, ref):
         assert b.start == pytest.approx(start, abs=1e-6)
+        if end is None:   # the last: the drivetrain coasts onto its target with its outputs off
+            assert b.end is None and b is got.brownouts[-1]
+            continue
         assert b.end == pytest.approx(end, abs=1e-6)
         assert b.end - b.start == pytest.approx(OFF, abs=1e-6)  # the bus recovers at once: the dwell decides
     assert f"{OFF:g} s have passed" in got.notes[-1]

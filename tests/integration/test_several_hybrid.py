@@ -173,7 +173,9 @@ def test_the_compiled_loop_finds_a_brownout_no_step_end_shows():
     (code, *_, switches, _, hits), = calls
     assert code == 1 and np.isnan(hits).all()   # EC_MAX_STEPS, neither target reached
     _, ref = BrakingRobot(ROBOT | {"resistance": BROWNOUT_R, "brownout": (6.75, 7.5, 0.02)}).run(t_max=0.85)
-    got = [s.t for s in switches if s.t < 0.85]
+    automata = robot_file(BROWNOUT_R, brownout={"neutral": "brake"}).automata
+    # the brownout's switches (the gearboxes' direction of power switches too: not the hand model's list)
+    got = [s.t for s in switches if s.t < 0.85 and automata[s.automaton].name == "brownout"]
     assert len(got) == len(ref) > 73
     np.testing.assert_allclose(got, [t for t, *_ in ref], rtol=0, atol=1e-6)
 

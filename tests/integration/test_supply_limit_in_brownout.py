@@ -46,7 +46,10 @@ def compare(time, target):
     t_ref, ref = Pair(12.0, R, UPPER, LOWER, time).run(target=target)
     names = {"brownout": "brownout", "supply_limit": "supply"}
     last = max((r.transient for r in run.values()), key=lambda tr: tr.time_to_target)   # its switches: the whole run's
-    got = [(s.t, names[mech.automata[s.automaton].name], s.source, s.target) for s in last.switches]
+    # The gearboxes' direction of power switches too (a neutral output's drivetrain drives its
+    # motors): the hand model has the law, not its switches, so they are not compared here.
+    got = [(s.t, names[mech.automata[s.automaton].name], s.source, s.target) for s in last.switches
+           if mech.automata[s.automaton].name in names]
     assert [g[1:] for g in got] == [r[1:] for r in ref]
     np.testing.assert_allclose([g[0] for g in got], [r[0] for r in ref], rtol=0, atol=1e-6)
     for name, t in zip(("a", "b"), t_ref):
