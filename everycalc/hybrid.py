@@ -103,6 +103,15 @@ def indicator_function(dae, automata: tuple[Automaton, ...]) -> tuple[ca.Functio
     return ca.Function("indicators", [dae.xs, dae.zs, dae.ps], [out]), rows
 
 
+def indicator_rate(dae, g, xdot):
+    """The rate of the indicators g (expressions of the flat DAE) along the DAE where the
+    states move at xdot, z following x through the loop: the one definition the engines'
+    searches for a crossing hidden inside a step read (IDAS's with xdot the odes,
+    idas/events.guards_fn; the C's with its steps' end stages, automata_table.indicator_rates)."""
+    from .simulate.algebra import along_the_loop   # here: simulate imports this module
+    return along_the_loop(dae, g, dae.xs, xdot)
+
+
 @dataclass(frozen=True)
 class Switch:
     """One event of a run: automaton ``automaton`` (its index in mech.automata) left

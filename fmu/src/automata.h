@@ -183,4 +183,62 @@ static inline int hy_locate(const HyTable *T, const int *active, const double *i
     return 0;
 }
 
+/* A crossing no step end shows: an active guard under zero at both ends of a step of length h
+ * (ind0, ind1) that may pass zero and come back inside it, as a bus dips under a brownout's
+ * level at the corner where a current limit lets go, a few microseconds of a step.  The test is
+ * IDAS's (everycalc/simulate/idas/stretch.py may_cross) on the guard's tangents at the step's
+ * ends, its rates along the DAE there (rate0, rate1: hybrid.indicator_rate at the step's first
+ * and last stages): "ahead", the start's tangent reaching zero within the step, or "behind",
+ * the end's reaching zero going back.  Such a guard's largest value in the step is searched
+ * for by golden section (it rises, then falls) until an active guard is positive there: 1,
+ * with the length in *h_pos and the indicators there in ind1; 0 where none is (*probed set
+ * where the probe has run: the engine's step state is the last probe's, to be stepped again);
+ * 2 where a probe fails.  hy_locate then finds the first crossing in
+ * [0, *h_pos]. */
+#define HY_HIDDEN_ROUNDS 40   /* golden-section probes at most a guard: the bracket to 5e-9 of the step */
+
+static inline int hy_may_cross(double g0, double g1, double rate0, double rate1, double h) {
+    return g0 <= 0 && g1 <= 0 && ((rate0 > 0 && g0 + rate0 * h >= 0) || (rate1 < 0 && g1 - rate1 * h >= 0));
+}
+
+/* hy_hidden's probe at length hx: the guard r's value there in *f; 1 where an active guard is
+ * positive there (the indicators then in ind1, hx in *h_pos), 2 where the probe fails, else 0. */
+static inline int hy_probe_guard(const HyTable *T, const int *active, int r, double hx, HyProbe probe, void *ctx,
+                                 double *at, double *f, double *ind1, double *h_pos) {
+    const int n = T->n_indicators;
+    if (probe(ctx, hx, at)) return 2;
+    *f = at[r];
+    if (!hy_crossed(T, active, at)) return 0;
+    for (int o = 0; o < n; ++o) ind1[o] = at[o];
+    *h_pos = hx;
+    return 1;
+}
+
+static inline int hy_hidden(const HyTable *T, const int *active, const double *ind0, double *ind1,
+                            const double *rate0, const double *rate1, double h, HyProbe probe, void *ctx,
+                            double *h_pos, int *probed) {
+    const int n = T->n_indicators;
+    const double g = 0.6180339887498949;
+    double at[n > 0 ? n : 1];
+    int got;
+    *probed = 0;
+    for (int r = 0; r < n; ++r) {
+        if (!active[r] || !hy_may_cross(ind0[r], ind1[r], rate0[r], rate1[r], h)) continue;
+        double a = 0, b = h, x1 = b - g * (b - a), x2 = a + g * (b - a), f1, f2;
+        *probed = 1;
+        if ((got = hy_probe_guard(T, active, r, x1, probe, ctx, at, &f1, ind1, h_pos)) ||
+            (got = hy_probe_guard(T, active, r, x2, probe, ctx, at, &f2, ind1, h_pos))) return got;
+        for (int it = 0; it < HY_HIDDEN_ROUNDS; ++it) {
+            if (f1 < f2) {   /* the largest lies in [x1, b] */
+                a = x1; x1 = x2; f1 = f2; x2 = a + g * (b - a);
+                if ((got = hy_probe_guard(T, active, r, x2, probe, ctx, at, &f2, ind1, h_pos))) return got;
+            } else {         /* in [a, x2] */
+                b = x2; x2 = x1; f2 = f1; x1 = b - g * (b - a);
+                if ((got = hy_probe_guard(T, active, r, x1, probe, ctx, at, &f1, ind1, h_pos))) return got;
+            }
+        }
+    }
+    return 0;
+}
+
 #endif

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from ...hybrid import CHAIN, indicator_function
+from ...hybrid import CHAIN, indicator_function, indicator_rate
 
 
 def indicators(dae, automata, name: str) -> ca.Function:
@@ -15,6 +15,18 @@ def indicators(dae, automata, name: str) -> ca.Function:
     f, _ = indicator_function(dae, automata)
     args = [ca.SX.sym(f.name_in(i), f.size1_in(i), f.size2_in(i)) for i in range(f.n_in())]
     return ca.Function(name, args, [ca.densify(o) for o in f.call(args)])
+
+
+def indicator_rates(dae, automata, name: str) -> ca.Function:
+    """(x, z, p, xdot) -> every indicator's rate along the DAE where the states move at xdot
+    (hybrid.indicator_rate, IDAS's rate with xdot the odes), one dense column in the
+    indicators' rows: automata.h's hy_hidden reads it at a step's ends, xdot the step's
+    first and last stages."""
+    f, _ = indicator_function(dae, automata)
+    xdot = ca.SX.sym("xdot", dae.xs.numel())
+    g = f(dae.xs, dae.zs, dae.ps)
+    rate = indicator_rate(dae, g, xdot) if g.numel() else ca.SX(0, 1)
+    return ca.Function(name, [dae.xs, dae.zs, dae.ps, xdot], [ca.densify(rate)])
 
 
 def _number(x: float) -> str:

@@ -27,12 +27,15 @@ enum { EC_STUCK = 8, EC_CHATTERS = 9, EC_NO_SWITCH = 10 };
 #define EC_SWITCH_ROUNDS 64     /* Newton calls at most for z after a switch (no jump limit: the mode moved it) */
 #define EC_NO_PROGRESS 1e-12    /* a state that moved less than this of its size between two events has not */
 
-/* A model's automata, with its indicator function (x, z, p) -> the table's rows. */
+/* A model's automata, with its indicator function (x, z, p) -> the table's rows and their rates
+ * (x, z, p, xdot) -> the rows' rates along the DAE (automata_table.indicator_rates). */
 typedef struct {
     const HyTable *table;
     int n_p;
     EcFunction indicators;
     EcWork indicators_work;
+    EcFunction rates;
+    EcWork rates_work;
 } EcHybrid;
 
 typedef struct {
@@ -56,6 +59,18 @@ EC_INLINE int indicators(HyCtx *h, const casadi_real *x, const casadi_real *z, d
     return 0;
 }
 
+/* The indicators' rates at (x, z) where the states move at xdot: hy_hidden's tangents. */
+EC_INLINE int indicator_rates(HyCtx *h, const casadi_real *x, const casadi_real *z, const casadi_real *xdot,
+                              double *rate) {
+    if (h->hy->table->n_indicators == 0) return 0;
+    h->arg[0] = x; h->arg[1] = z; h->arg[2] = h->c->p; h->arg[3] = xdot;
+    h->res[0] = rate;
+    if (h->hy->rates(h->arg, h->res, h->iw, h->w, 0)) return 1;
+    for (int r = 0; r < h->hy->table->n_indicators; ++r)
+        if (!isfinite(rate[r])) return 1;
+    return 0;
+}
+
 /* The step of length len from the step's start (x, z_acc) into xn, z and the outputs: the
  * re-steps of an event's and the target's location.  Not inlined: the loop's own step is, and
  * one more copy of the stages for each caller made the unit's build under the sanitizers
@@ -74,58 +89,6 @@ static int probe(void *ctx, double len, double *ind) {
     HyCtx *h = ctx;
     if (restep(h, len)) return 1;
     return indicators(h, h->xn, h->c->z, ind);
-}
-
-/* A crossing no step end shows: an active guard under zero at both ends of the accepted step of
- * length len (ind0, ind1) that heads up at its start fast enough to pass zero within it (its rate
- * the step before's mean, (ind0 - before) / len_before), as a bus dips under a brownout's level
- * at the corner where a current limit lets go and rises again, a few microseconds of a step.
- * The guard's largest value in the step is searched for (golden section: it rises, then falls)
- * until an active guard is positive: 1, the length there in *h_pos and the indicators there in
- * ind1; 0 where none is (the step's end in xn, z and y again); -1 where a probe fails. */
-#define HY_HIDDEN_ROUNDS 40   /* golden-section probes at most a guard: the bracket to 5e-9 of the step */
-
-/* hidden_crossing's probe at length hx: the guard r's value there in *f; 1 where an active guard is
- * positive there (the indicators then in ind1, hx in *h_pos), -1 where the probe fails, else 0. */
-static int probe_guard(HyCtx *h, const int *active, int r, double hx, double *at, double *f, double *ind1,
-                       double *h_pos) {
-    const int NI = h->hy->table->n_indicators;
-    if (probe(h, hx, at)) return -1;
-    *f = at[r];
-    for (int o = 0; o < NI; ++o)
-        if (active[o] && at[o] > 0) {
-            copy(ind1, at, NI);
-            *h_pos = hx;
-            return 1;
-        }
-    return 0;
-}
-
-static int hidden_crossing(HyCtx *h, const int *active, const double *ind0, double *ind1, const double *before,
-                           double len_before, double len, double *h_pos) {
-    const int NI = h->hy->table->n_indicators;
-    const double g = 0.6180339887498949;
-    double at[NI + 1];
-    int probed = 0, got;
-    for (int r = 0; r < NI; ++r) {
-        const double rate = (ind0[r] - before[r]) / len_before;
-        if (!active[r] || !(ind0[r] <= 0 && ind1[r] <= 0 && rate > 0 && ind0[r] + rate * len > 0)) continue;
-        double a = 0, b = len, x1 = b - g * (b - a), x2 = a + g * (b - a), f1, f2;
-        probed = 1;
-        if ((got = probe_guard(h, active, r, x1, at, &f1, ind1, h_pos)) ||
-            (got = probe_guard(h, active, r, x2, at, &f2, ind1, h_pos))) return got;
-        for (int it = 0; it < HY_HIDDEN_ROUNDS; ++it) {
-            if (f1 < f2) {   /* the largest lies in [x1, b] */
-                a = x1; x1 = x2; f1 = f2; x2 = a + g * (b - a);
-                if ((got = probe_guard(h, active, r, x2, at, &f2, ind1, h_pos))) return got;
-            } else {         /* in [a, x2] */
-                b = x2; x2 = x1; f2 = f1; x1 = b - g * (b - a);
-                if ((got = probe_guard(h, active, r, x1, at, &f1, ind1, h_pos))) return got;
-            }
-        }
-    }
-    if (probed && restep(h, len)) return -1;
-    return 0;
 }
 
 /* z at x in the current modes from the guess z (in place), dx/dt into xdot and the outputs
@@ -209,14 +172,16 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     double p[hy->n_p];
     copy(p, p0, hy->n_p);
     EC_WORK(c, m, p);
-    casadi_int isz[4] = {3, 1, 0, 0};
+    casadi_int isz[4] = {4, 1, 0, 0}, rsz[4] = {4, 1, 0, 0};   /* the work of both functions: the larger */
     hy->indicators_work(&isz[0], &isz[1], &isz[2], &isz[3]);
-    const casadi_real *iarg[EC_MAX(isz[0], 3)];
+    hy->rates_work(&rsz[0], &rsz[1], &rsz[2], &rsz[3]);
+    for (int q = 0; q < 4; ++q) isz[q] = EC_MAX(EC_MAX(isz[q], rsz[q]), q == 0 ? 4 : 0);
+    const casadi_real *iarg[EC_MAX(isz[0], 4)];
     casadi_real *ires[EC_MAX(isz[1], 1)], iw_w[isz[3] + 1];
     casadi_int iw_i[isz[2] + 1];
     casadi_real x[N], z[NZ + 1], k[DP_STAGES * N], xn[N], err[N], z_acc[NZ + 1], y[m->ny], top[N];
-    double ind0[NI + 1], ind1[NI + 1], ind_before[NI + 1], len_before = 0, before_x[N];
-    int have_before = 0;
+    double ind0[NI + 1], ind1[NI + 1], rate0[NI + 1], rate1[NI + 1], before_x[N];
+    int have_rate0 = 0;   /* rate0 is the rates at the step's start (the step before's end's) */
     int active[NI + 1], modes_before[NA + 1], total_modes = 0;
     double pending_before[NA + 1];
     for (int a = 0; a < NA; ++a) total_modes += T->automata[a].n_modes;
@@ -281,7 +246,9 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
         }
         /* -- a step in the current modes, cut at the next dwell's end -- */
         hy_active(T, s, t, active);
-        have_before = 0;   /* the rates of the guards the hidden crossings' test reads: from a step in these modes */
+        have_rate0 = 0;
+        int watched = 0;   /* an active guard: hy_hidden's tangents to compute */
+        for (int r = 0; r < NI; ++r) watched |= active[r];
         const double t_event = hy_next_time(T, s, t);
         for (;; ++steps) {
             if (steps >= max_steps) return EC_MAX_STEPS;
@@ -308,9 +275,15 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             int state_event = 0;
             if (indicators(&hc, xn, z, ind1)) return EC_NO_SWITCH;
             double h_cross = len;
-            int hidden = !hy_crossed(T, active, ind1) && have_before
-                ? hidden_crossing(&hc, active, ind0, ind1, ind_before, len_before, len, &h_cross) : 0;
-            if (hidden < 0) return EC_STEP_VANISHED;
+            int hidden = 0, probed = 0;
+            if (watched && !hy_crossed(T, active, ind1)) {
+                /* the tangents at the step's ends: its first stage (x's rates) and its last (xn's) */
+                if ((!have_rate0 && indicator_rates(&hc, x, z_acc, k, rate0))
+                    || indicator_rates(&hc, xn, z, k + (DP_STAGES - 1) * N, rate1)) return EC_NO_SWITCH;
+                have_rate0 = 1;
+                hidden = hy_hidden(T, active, ind0, ind1, rate0, rate1, len, probe, &hc, &h_cross, &probed);
+                if (hidden == 2 || (!hidden && probed && restep(&hc, len))) return EC_STEP_VANISHED;
+            }
             if (hidden || hy_crossed(T, active, ind1)) {
                 if (hy_locate(T, active, ind0, ind1, h_cross, probe, &hc, &taken)) return EC_STEP_VANISHED;
                 if (restep(&hc, taken)) return EC_STEP_VANISHED;
@@ -360,10 +333,8 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             if (t > t_max) return EC_PAST_T_MAX;
             h = EC_MAX(len * dp_factor(e), landing || state_event ? h : 0);
             if (state_event || landing) break;
-            copy(ind_before, ind0, NI);
-            len_before = len;
-            have_before = 1;
             copy(ind0, ind1, NI);
+            copy(rate0, rate1, NI);   /* this step's end's tangents: the next one's start's */
         }
     }
 }

@@ -274,7 +274,8 @@ class NativeRuns:
         functions = [newton_c] + [_dense(f, cse=True) for f in [ode, self._outputs()] + extra] + [slopes, stage]
         gen = ca.CodeGenerator("stage.c", {"with_header": False})
         if self.mech.automata:  # hybrid_loop.c's indicators, beside the model's other functions
-            functions.append(automata_table.indicators(self.mech.dae, self.mech.automata, "hybrid_indicators"))
+            functions += [automata_table.indicators(self.mech.dae, self.mech.automata, "hybrid_indicators"),
+                          automata_table.indicator_rates(self.mech.dae, self.mech.automata, "hybrid_rates")]
         for f in functions:
             gen.add(f)
         rows = [Evaluator.OUTPUTS.index(name) for name in FIGURES]
@@ -321,7 +322,7 @@ class NativeRuns:
                 '#include "hybrid_loop.c"\n'
                 + automata_table.table_c(dae, self.mech.automata, "AUTOMATA")
                 + f"static const EcHybrid HYBRID = {{&AUTOMATA, {len(dae.p)}, hybrid_indicators, "
-                  "hybrid_indicators_work};\n"
+                  "hybrid_indicators_work, hybrid_rates, hybrid_rates_work};\n"
                 "EC_HYBRID_SPECIALISED(ec_solve_hybrid, &MODELS[0], &HYBRID)\n")
 
     def __call__(self, p, x0, z0, scale, i_target: int, target: float, t_char: float):

@@ -31,8 +31,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ...hybrid import CHAIN, Automaton, Switch, Transition, at_parameters
-from ..algebra import along_the_loop
+from ...hybrid import CHAIN, Automaton, Switch, Transition, at_parameters, indicator_rate
 from ..brownouts import TIME_RTOL
 from ..evaluate import NoOperatingPoint
 from .integrators import OutOfWork, Run, Stopped
@@ -109,7 +108,7 @@ def guards_fn(ev, automata) -> tuple[ca.Function, dict[tuple[int, str], int]]:
                 rows[a, name] = len(exprs)
                 exprs.append(build(dae))
         g = ca.vertcat(*exprs) if exprs else ca.SX(0, 1)
-        rate = along_the_loop(dae, g, dae.xs, dae.odes) if exprs else ca.SX(0, 1)
+        rate = indicator_rate(dae, g, dae.odes) if exprs else ca.SX(0, 1)
         cache[key] = (ca.Function("guards", [dae.xs, dae.zs, dae.ps], [g, rate]), rows, automata)
     return cache[key][:2]
 
