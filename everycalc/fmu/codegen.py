@@ -42,6 +42,8 @@ def casadi_functions(iface: Interface) -> list[ca.Function]:
                                          ca.vertcat(*iface.calculated) if iface.calculated else empty]),
         # the automata's indicators (hybrid.indicator_function), as the compiled loop's
         automata_table.indicators(dae, iface.mech.automata, "ec_indicators"),
+        # and their rates along the DAE (hybrid.indicator_rate): Co-Simulation's steps' tangents
+        automata_table.indicator_rates(dae, iface.mech.automata, "ec_indicator_rates"),
     ]
 
 

@@ -74,3 +74,8 @@ int model_locate(const int *active, const double *ind0, double *ind1, double h, 
                  double *h_event) {
     return hy_locate(MODEL_AUTOMATA, active, ind0, ind1, h, probe, ctx, h_event);
 }
+
+int model_hidden(const int *active, const double *ind0, double *ind1, const double *rate0, const double *rate1,
+                 double h, HyProbe probe, void *ctx, double *h_pos, int *probed) {
+    return hy_hidden(MODEL_AUTOMATA, active, ind0, ind1, rate0, rate1, h, probe, ctx, h_pos, probed);
+}

@@ -20,10 +20,14 @@
 #define DEFAULT_RTOL 1e-8
 
 #define MAX2(a, b) ((a) > (b) ? (a) : (b))
-#define SZ_ARG MAX2(MAX2(MAX2(ec_residual_SZ_ARG, ec_derivatives_SZ_ARG), ec_outputs_SZ_ARG), ec_indicators_SZ_ARG)
-#define SZ_RES MAX2(MAX2(MAX2(ec_residual_SZ_RES, ec_derivatives_SZ_RES), ec_outputs_SZ_RES), ec_indicators_SZ_RES)
-#define SZ_IW MAX2(MAX2(MAX2(ec_residual_SZ_IW, ec_derivatives_SZ_IW), ec_outputs_SZ_IW), ec_indicators_SZ_IW)
-#define SZ_W MAX2(MAX2(MAX2(ec_residual_SZ_W, ec_derivatives_SZ_W), ec_outputs_SZ_W), ec_indicators_SZ_W)
+#define SZ_ARG MAX2(MAX2(MAX2(MAX2(ec_residual_SZ_ARG, ec_derivatives_SZ_ARG), ec_outputs_SZ_ARG), ec_indicators_SZ_ARG), \
+               ec_indicator_rates_SZ_ARG)
+#define SZ_RES MAX2(MAX2(MAX2(MAX2(ec_residual_SZ_RES, ec_derivatives_SZ_RES), ec_outputs_SZ_RES), ec_indicators_SZ_RES), \
+               ec_indicator_rates_SZ_RES)
+#define SZ_IW MAX2(MAX2(MAX2(MAX2(ec_residual_SZ_IW, ec_derivatives_SZ_IW), ec_outputs_SZ_IW), ec_indicators_SZ_IW), \
+               ec_indicator_rates_SZ_IW)
+#define SZ_W MAX2(MAX2(MAX2(MAX2(ec_residual_SZ_W, ec_derivatives_SZ_W), ec_outputs_SZ_W), ec_indicators_SZ_W), \
+               ec_indicator_rates_SZ_W)
 
 typedef int (*CasadiFn)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
 
@@ -171,6 +175,18 @@ int model_indicators_at(Instance *S, const double *x, const double *z, double *i
     if (eval(ec_indicators, x, z, S->d.p, ind, NULL)) return ST_ERROR;
     for (int r = 0; r < NI; r++)
         if (!isfinite(ind[r])) return ST_ERROR;
+    return ST_OK;
+}
+
+int model_indicator_rates_at(Instance *S, const double *x, const double *z, const double *xdot, double *rate) {
+    if (NI == 0) return ST_OK;
+    const casadi_real *arg[ALLOC(SZ_ARG)] = {x, NZ > 0 ? z : NULL, S->d.p, xdot};
+    casadi_real *res[ALLOC(SZ_RES)] = {rate};
+    casadi_int iw[ALLOC(SZ_IW)];
+    casadi_real w[ALLOC(SZ_W)];
+    if (ec_indicator_rates(arg, res, iw, w, 0)) return ST_ERROR;
+    for (int r = 0; r < NI; r++)
+        if (!isfinite(rate[r])) return ST_ERROR;
     return ST_OK;
 }
 

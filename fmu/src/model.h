@@ -95,11 +95,16 @@ int model_indicators(Instance *S, double *ind, size_t ni);
 int model_events(Instance *S, int *switched);
 /* Every indicator at a trial point (x, z solved there), watched or not (Co-Simulation's steps). */
 int model_indicators_at(Instance *S, const double *x, const double *z, double *ind);
-/* automata.h's hy_active, hy_crossed and hy_locate on this model's table (model.c holds it). */
+/* Every indicator's rate along the DAE at (x, z) where the states move at xdot (the steps' ends'
+ * stages): model_hidden's tangents. */
+int model_indicator_rates_at(Instance *S, const double *x, const double *z, const double *xdot, double *rate);
+/* automata.h's hy_active, hy_crossed, hy_locate and hy_hidden on this model's table (model.c holds it). */
 void model_active(Instance *S, double t, int *active);
 int model_crossed(const int *active, const double *ind);
 int model_locate(const int *active, const double *ind0, double *ind1, double h, HyProbe probe, void *ctx,
                  double *h_event);
+int model_hidden(const int *active, const double *ind0, double *ind1, const double *rate0, const double *rate1,
+                 double h, HyProbe probe, void *ctx, double *h_pos, int *probed);
 /* When the next dwell ends (INFINITY: none), a time event. */
 double model_next_event(Instance *S);
 extern const HyTable *const MODEL_AUTOMATA;   /* the table in config.h (model.c) */

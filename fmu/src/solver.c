@@ -11,7 +11,9 @@
  * So is the automata's rule (automata.h): steps end on each dwell's end, and where an
  * active guard turns positive within a step, its first crossing is located by re-stepping
  * and the step cut there; the modes switch at the event (model_events) inside the
- * communication step.
+ * communication step.  A guard under zero at both ends of a step whose tangents there say it
+ * may pass zero inside it (automata.h hy_hidden, the compiled loop's test and IDAS's) is
+ * searched for inside the step first.
  */
 #include "solver.h"
 #include "dopri5.h"
@@ -71,8 +73,9 @@ static int probe(void *ctx, double h, double *ind) {
 }
 
 /* The point (its time t) is an event: the automata switch there (model_events), and the next
- * step starts from the new modes' rates k1.  ind receives the indicators there. */
-static int switch_modes(Instance *S, double t, double *k1, double *ind) {
+ * step starts from the new modes' rates k1.  ind and rate receive the indicators and their
+ * rates there. */
+static int switch_modes(Instance *S, double t, double *k1, double *ind, double *rate) {
     S->d.time = t;
     S->d.valid = 0;
     int switched, status = model_events(S, &switched);
@@ -80,7 +83,8 @@ static int switch_modes(Instance *S, double t, double *k1, double *ind) {
     if ((status = model_update(S)) != ST_OK) return status;
     model_accept(S);
     memcpy(k1, S->d.dx, sizeof S->d.dx);
-    return model_indicators_at(S, S->d.x, S->d.z, ind);
+    if ((status = model_indicators_at(S, S->d.x, S->d.z, ind)) != ST_OK) return status;
+    return model_indicator_rates_at(S, S->d.x, S->d.z, k1, rate);
 }
 
 int solver_advance(Instance *S, double t_end) {
@@ -88,17 +92,19 @@ int solver_advance(Instance *S, double t_end) {
     if (status != ST_OK) return status;
     model_accept(S);  /* the inputs may have changed since the last step: the stages start from here */
     double k[DP_STAGES][NX], x_new[NX], err[NX], z[ALLOC(NZ)], z_new[ALLOC(NZ)], ind0[ALLOC(NI)], ind1[ALLOC(NI)];
+    double rate0[ALLOC(NI)], rate1[ALLOC(NI)];   /* the indicators' rates at the step's ends */
     int active[ALLOC(NI)];
     double t = S->d.time;
     memcpy(k[0], S->d.dx, sizeof k[0]);
-    if (model_indicators_at(S, S->d.x, S->d.z, ind0) != ST_OK) return ST_ERROR;
+    if (model_indicators_at(S, S->d.x, S->d.z, ind0) != ST_OK
+        || model_indicator_rates_at(S, S->d.x, S->d.z, k[0], rate0) != ST_OK) return ST_ERROR;
     if (!(S->d.h > 0)) S->d.h = initial_step(S, k[0], t_end - t);
     int rejected = 0;
     for (int n = 0; t < t_end; n++) {
         /* Steps end on the next dwell's end (a time event) and on the first guard crossing. */
         const double t_event = model_next_event(S), stop = fmin(t_end, t_event);
         if (t_event <= t) {  /* a dwell ends here: switch, and step on */
-            if (switch_modes(S, t, k[0], ind0) != ST_OK) return ST_ERROR;
+            if (switch_modes(S, t, k[0], ind0, rate0) != ST_OK) return ST_ERROR;
             continue;
         }
         model_active(S, t, active);
@@ -114,16 +120,27 @@ int solver_advance(Instance *S, double t_end) {
         int failed = dp_step(NX, stage_rates, &stages, S->d.x, h, k[0], x_new, err) != 0;
         double e = failed ? HUGE_VAL : weighted_norm(S, err, S->d.x, x_new);
         int crossed = 0;
+        double h_cross = h;
+        Probe pr = {&stages, k[0], x_new, err};
         if (e <= 1.0 && NI > 0) {
             if (model_indicators_at(S, x_new, z_new, ind1) != ST_OK) return ST_ERROR;
             crossed = model_crossed(active, ind1);
+            if (!crossed) {  /* one passing zero and back inside the step, by its ends' tangents */
+                int probed = 0;
+                if (model_indicator_rates_at(S, x_new, z_new, k[DP_STAGES - 1], rate1) != ST_OK) return ST_ERROR;
+                crossed = model_hidden(active, ind0, ind1, rate0, rate1, h, probe, &pr, &h_cross, &probed);
+                if (crossed == 2 || (!crossed && probed  /* the step as it was: the probes overwrote it */
+                                     && dp_step(NX, stage_rates, &stages, S->d.x, h, k[0], x_new, err))) {
+                    model_log(S, ST_ERROR, "After t = %.9g s the solver could not search its step for an event.", t);
+                    return ST_ERROR;
+                }
+            }
         }
         if (e <= 1.0) {
             double grow = dp_factor(e), taken = h;
             if (rejected) grow = fmin(grow, 1.0);
             if (crossed) {  /* the first crossing, located as the compiled loop locates it */
-                Probe pr = {&stages, k[0], x_new, err};
-                if (model_locate(active, ind0, ind1, h, probe, &pr, &taken)
+                if (model_locate(active, ind0, ind1, h_cross, probe, &pr, &taken)
                     || dp_step(NX, stage_rates, &stages, S->d.x, taken, k[0], x_new, err)) {
                     model_log(S, ST_ERROR, "After t = %.9g s the solver could not locate an event.", t);
                     return ST_ERROR;
@@ -136,10 +153,11 @@ int solver_advance(Instance *S, double t_end) {
             memcpy(S->d.anchor, z_new, sizeof S->d.anchor);
             memcpy(k[0], k[DP_STAGES - 1], sizeof k[0]);
             memcpy(ind0, ind1, sizeof ind0);
+            memcpy(rate0, rate1, sizeof rate0);   /* where no switch follows: this end's, computed above */
             rejected = 0;
             if (crossed || (last && stop == t_event)) {
                 S->d.valid = 0;
-                if (switch_modes(S, t, k[0], ind0) != ST_OK) return ST_ERROR;
+                if (switch_modes(S, t, k[0], ind0, rate0) != ST_OK) return ST_ERROR;
             }
         } else {
             /* A stage with no solution of the loop (past a fold) or too large an error. */

@@ -26,7 +26,7 @@ def indicator_rates(dae, automata, name: str) -> ca.Function:
     xdot = ca.SX.sym("xdot", dae.xs.numel())
     g = f(dae.xs, dae.zs, dae.ps)
     rate = indicator_rate(dae, g, xdot) if g.numel() else ca.SX(0, 1)
-    return ca.Function(name, [dae.xs, dae.zs, dae.ps, xdot], [ca.densify(rate)])
+    return ca.Function(name, [dae.xs, dae.zs, dae.ps, xdot], [ca.densify(rate)], {"cse": True})   # loop.py's merge
 
 
 def _number(x: float) -> str:
