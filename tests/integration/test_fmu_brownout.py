@@ -99,3 +99,22 @@ def test_the_brownout_fmu_and_the_scipy_model_agree_on_the_first_brownouts():
 def test_fmu_check_compares_a_brownout_fmu_with_its_reference():
     report = check_fmu(fmu("coast", 3), mechanism("coast"))
     assert report.ok, (report.problems, report.differences)
+
+
+def test_co_simulation_finds_the_shallow_dip_inside_its_steps():
+    # test_hidden_guard's shallow dip (0.03285 ohm): the bus is mV under 6.75 V for microseconds at
+    # the corner where the stator limit lets go.  Co-Simulation's steps looked inside a step only
+    # where a step's end showed a guard positive, and missed every brownout (the first at 0.161 s);
+    # they now test the ends' tangents (automata.h hy_hidden).  At each communication point the
+    # FMU is in the mode brownout_scipy's hybrid model is in there.
+    from .brownout_scipy import Drivetrain
+    from .test_hidden_guard import SHALLOW_R
+    _, ref = Drivetrain(5330, 2.41, 131, 2.7, 4, 10.71, 0.95, 0.0762, 60, 12, SHALLOW_R, 40).run(2.0)
+    run = simulate_fmu(str(fmu("coast", 3)), fmi_type="CoSimulation", stop_time=STOP, output_interval=INTERVAL,
+                       start_values={"battery.resistance": SHALLOW_R}, output=["controller.enabled"])
+    t, enabled = run["time"], run["controller.enabled"]
+    assert sum(start < STOP for start, _ in ref) > 40
+    edges = np.array([e for b in ref for e in b if e is not None])
+    away = np.array([np.min(np.abs(edges - x)) > 1e-6 for x in t])   # no sample on an event's time
+    assert away.sum() > 0.9 * len(t)
+    assert np.array_equal(enabled[away] == 0.0, [off_at(x, ref) for x in t[away]])
