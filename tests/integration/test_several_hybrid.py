@@ -155,7 +155,7 @@ def test_the_compiled_loop_finds_a_brownout_no_step_end_shows():
     inside one step of the compiled loop, whose step ends showed 6.7506 V and 6.7507 V on either
     side.  It took it for a recovery and reached both targets at 2.27 s and 1.82 s; the hand model
     (and IDAS's interpreter) browns out at every re-enable for as long as it runs.  Now the loop
-    looks inside the step (hybrid_loop.c hidden_crossing): its switches are the hand model's, and
+    looks inside the step (automata.h hy_hidden): its switches are the hand model's, and
     it spends its steps without reaching either target, leaving the run to IDAS."""
     from everycalc.simulate import several, several_compiled
     calls, loop = [], several_compiled.SeveralNative.__call__

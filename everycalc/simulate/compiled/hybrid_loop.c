@@ -5,8 +5,10 @@
  *
  * After each accepted step the indicators at its end are evaluated; where an active guard
  * turned positive, the first crossing is located by re-stepping from the step's start
- * (automata.h hy_locate, to 1e-12 of the step) and the step is cut there.  Steps are cut at
- * the dwells' ends too (time events).  At an event the modes switch (automata.h hy_fire),
+ * (automata.h hy_locate, to 1e-12 of the step) and the step is cut there; where none did, a
+ * guard whose tangent at either end of the step reaches zero inside it is searched for first
+ * (automata.h hy_hidden, IDAS's test: the rates from the step's first and last stages).
+ * Steps are cut at the dwells' ends too (time events).  At an event the modes switch (automata.h hy_fire),
  * their parameters are written into p, z is solved again by the loop's Newton steps (from
  * the z the new mode had when it was last left, else from the old mode's), and the new
  * modes' transitions are checked at once, up to HY_CHAIN switches at one instant.  Each
