@@ -174,10 +174,10 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     double p[hy->n_p];
     copy(p, p0, hy->n_p);
     EC_WORK(c, m, p);
-    casadi_int isz[4] = {4, 1, 0, 0}, rsz[4] = {4, 1, 0, 0};   /* the work of both functions: the larger */
+    casadi_int isz[4] = {3, 1, 0, 0}, rsz[4] = {4, 1, 0, 0};   /* the work of both functions: the larger */
     hy->indicators_work(&isz[0], &isz[1], &isz[2], &isz[3]);
     hy->rates_work(&rsz[0], &rsz[1], &rsz[2], &rsz[3]);
-    for (int q = 0; q < 4; ++q) isz[q] = EC_MAX(EC_MAX(isz[q], rsz[q]), q == 0 ? 4 : 0);
+    for (int q = 0; q < 4; ++q) isz[q] = EC_MAX(isz[q], rsz[q]);
     const casadi_real *iarg[EC_MAX(isz[0], 4)];
     casadi_real *ires[EC_MAX(isz[1], 1)], iw_w[isz[3] + 1];
     casadi_int iw_i[isz[2] + 1];
