@@ -85,8 +85,8 @@ ROTORS = SLIP | {"name": "rotors behind a slip latch", "motor": CIM | {"count": 
 # tests/integration/test_fmu_events.py's drivetrain: a lower supply limit, [brownout] and a slip latch.
 LIMITS = SLIP | {
     "name": "drivetrain at its limits", "battery": {"resistance": "0.05 ohm"},
-    "controller": {"supply_current_limit": "60 A", "supply_current_lower_limit": "30 A",
-                   "supply_current_lower_time": "0.1 s"},
+    "controller": {"supply_current_limit": "30 A", "supply_current_lower_limit": "15 A",
+                   "supply_current_lower_time": "0.205 s"},
     "traction": {"static_friction_coefficient": 0.6, "kinetic_friction_coefficient": 0.5},
     "brownout": {"voltage": "8 V", "recovery": "8.5 V"}, "target": {"distance": "10 ft"},
 }
