@@ -226,12 +226,16 @@ def _several(name: str) -> int:
     sim, failures = SeveralSimulator(Mechanism.from_dict(d | {"brownout": {}})), 0
     unlimited = {"elevator_controller.supply_current_limit": 1000.0,
                  "elevator_controller.supply_current_lower_limit": 1000.0, "battery.resistance": 0.028}
-    for label, p, kinds in (("the file's values", sim.dae.parameters(), {"slip", "supply_limit"}),
-                            ("0.028 ohm, supply limits out of reach", sim.dae.parameters(**unlimited), {"slip", "brownout"})):
+    # The second browns out, and the elevator comes to rest with its outputs off: the compiled loop's
+    # step vanishes there (a known gap, docs/transient.md) and IDAS finishes the run; the loop's C
+    # has run under the sanitizers up to there.
+    for label, p, kinds, compiled in (
+            ("the file's values", sim.dae.parameters(), {"slip", "supply_limit"}, True),
+            ("0.028 ohm, supply limits out of reach", sim.dae.parameters(**unlimited), {"slip", "brownout"}, False)):
         run = sim.run(p)
         switches = [s for tr in run.transients.values() for s in tr.switches]
         seen = {sim.mech.automata[s.automaton].name for s in switches}
-        ok = sim.compiled_last and all(tr.reached for tr in run.transients.values()) and kinds <= seen
+        ok = sim.compiled_last == compiled and all(tr.reached for tr in run.transients.values()) and kinds <= seen
         failures += _line(ok, f"{name} {label}: {'compiled hybrid loop' if sim.compiled_last else 'IDAS'}, times "
                               f"{[tr.time_to_target for tr in run.transients.values()]} ({', '.join(sorted(seen))})")
     return failures

@@ -272,7 +272,7 @@ def scale_graph_gearboxes(built: dict, joins: list, tables: dict) -> None:
                 masses = [built[m] for m, _ in others(o, "flange_b") if isinstance(built[m], c.Mass)]
                 if masses:
                     return masses[0].mass * comp.radius ** 2
-            if isinstance(comp, c.FrictionClamp) and p == "flange_a":
+            if isinstance(comp, (c.FrictionClamp, c.SlipLatchClamp)) and p == "flange_a":
                 return output_inertia(o, "flange_b")
         return None
 
@@ -287,7 +287,8 @@ def scale_graph_gearboxes(built: dict, joins: list, tables: dict) -> None:
         inertia = output_inertia(n, "flange_b")
         if inertia is not None and "hold_scale" not in given:
             gb.scaled_by(inertia)
-        clamps = [built[o] for o, p in others(n, "flange_b") if isinstance(built[o], c.FrictionClamp) and p == "flange_a"]
+        clamps = [built[o] for o, p in others(n, "flange_b")   # a friction clamp, or a slip latch (mechanism/slip.py)
+                  if isinstance(built[o], (c.FrictionClamp, c.SlipLatchClamp)) and p == "flange_a"]
         if clamps and motors and not motors[0].has_rotor:
             gb.held_with(clamps[0].flange_b.w)
 

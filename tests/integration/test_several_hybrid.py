@@ -359,3 +359,18 @@ def test_a_reason_is_shown_in_si_where_a_mechanism_built_in_code_has_no_display_
     from tests.robot_builder import case_b_elevators, neo_arms
     assert show(dataclasses.replace(case_b_elevators(1, 0.0), display_units={}), 2.5, "speed") == "2.5 m/s"
     assert show(dataclasses.replace(neo_arms(1, 0.0), display_units={}), 3.0, "force") == "3 N*m"
+
+
+def test_a_latch_behind_a_direction_aware_gearbox_in_a_graph_file():
+    """[brownout] gives the robot's gearboxes the direction-aware law, and its drive side before
+    the slip latch has no inertia: the gearbox's holding law reads the speed beyond the latch
+    (back_drive.scale_graph_gearboxes; it had looked for a FrictionClamp only, and the file said
+    its law needed a rate no state has).  On a battery that never browns out the section changes
+    nothing and the gearboxes are never back-driven, so the run is the one without [brownout], on
+    the seed's gearboxes."""
+    with_section = everycalc.solve(robot_file(0.005, brownout=True, latch=LATCH))
+    without = everycalc.solve(robot_file(0.005, latch=LATCH))
+    assert with_section.supplies["battery"].brownouts == []
+    for name, target in without.targets.items():
+        got = with_section.targets[name].transient
+        assert got.reached and got.time_to_target == pytest.approx(target.transient.time_to_target, abs=1e-8)
