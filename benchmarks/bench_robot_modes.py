@@ -88,15 +88,16 @@ CASES = [
 assert NEO["Vn"] == 12.0 and SCIPY.R == 0.04   # the hand models' motor (robot.toml's NEOs) and battery
 
 
-def everycalc_figures(run, brownouts: bool):
+def everycalc_figures(run, brownouts: bool, mech):
     """(each target's time, every switch's time) of a SeveralRun (``brownouts``: the brownouts'
-    starts and ends instead, as brownout_scipy gives them)."""
+    starts and ends instead, as brownout_scipy gives them).  Not the gearboxes' direction of
+    power switches (mechanism/back_drive.py): the hand models have the law, not its switches."""
     times = [tr.time_to_target for tr in run.transients.values()]
     if brownouts:
         return times, [e for b in run.supplies[next(iter(run.supplies))].brownouts for e in (b.start, b.end)
                        if e is not None]
     last = max(run.transients.values(), key=lambda tr: tr.time_to_target or 0.0)
-    return times, [s.t for s in last.switches]
+    return times, [s.t for s in last.switches if mech.automata[s.automaton].name != "gearbox"]
 
 
 def error(got, ref) -> tuple[float, bool]:
@@ -117,7 +118,7 @@ def main():
     print(f"robot (drive + lift on one battery) with modes, {ROUNDS} rounds, medians (wall, CPU):")
     for name, mech, scipy_script in CASES:
         ref = scipy_script()
-        figures = lambda run: everycalc_figures(run, name.startswith("two"))  # noqa: E731
+        figures = lambda run: everycalc_figures(run, name.startswith("two"), mech)  # noqa: E731
         sim = SeveralSimulator(mech)
         first_began = time.process_time()
         run = sim.run()      # the library built (or found in the cache) and loaded
