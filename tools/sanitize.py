@@ -106,8 +106,9 @@ STUCK = BROWNOUT | {"controller": {}, "battery": {"resistance": "0.03 ohm"}}
 HYBRID = {
     "brownout": ([("coast", BROWNOUT, "reached"), ("brake", BROWNOUT | {"brownout": {"neutral": "brake"}}, "reached"),
                   ("stuck at rest", STUCK, "no progress")], ["controller.enabled"]),
-    "limits": ([("", LIMITS, "reached")],
-               ["controller.enabled", "controller.lower_limit_in_force", "traction.slipping"]),
+    # (the file's run no longer browns out: a brownout breaks the lower limit's timer, and the old
+    # values made no progress; the enabled mode's switches are the brownout items')
+    "limits": ([("", LIMITS, "reached")], ["controller.lower_limit_in_force", "traction.slipping"]),
     "lower_limit": ([("", LOWER, "reached")], ["controller.lower_limit_in_force"]),
     "slip": ([("", SLIP, "reached")], ["traction.slipping"]),
     "slip_rotors": ([("", ROTORS, "reached")], ["traction.slipping"]),
