@@ -25,7 +25,7 @@ from everycalc.simulate.compiled import build as compiled
 from everycalc.simulate.idas import integrators
 from everycalc.simulate.machine_time import MachineTimeLimit
 from everycalc.simulate.transient import Simulator
-from tests.conftest import ISSUE_ARM, MODELS, ROOT, one_target_models
+from tests.conftest import ISSUE_ARM, MODELS, ROOT, SUITE_CFLAGS, one_target_models
 
 # One worker runs the module (pyproject: --dist loadgroup): its module-scoped fixtures
 # (the quiet reference runs, 14 processes) are computed once, not once a worker.
@@ -48,10 +48,14 @@ def files(tmp_path_factory) -> list[Path]:
     return one_target_models() + [arm]
 
 
-def _env(cache: Path, compiler: str | None = None) -> dict:
+def _env(cache: Path, compiler: str | None = None, shipped: bool = False) -> dict:
+    """The command lines' environment; ``shipped``: the C at the levels a user's builds take
+    (compiled/build.py), not the suite's -O0 (tests/conftest.py SUITE_CFLAGS)."""
     env = dict(os.environ, EVERYCALC_CACHE=str(cache), EVERYCALC_NATIVE="1",
                PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     env.pop("CC", None)
+    if shipped and env.get("EVERYCALC_CFLAGS") == SUITE_CFLAGS:
+        del env["EVERYCALC_CFLAGS"]
     if compiler:
         env["CC"] = compiler
     return env
@@ -108,9 +112,12 @@ def _slow_compiler(folder: Path) -> str:
 @pytest.fixture(scope="module")
 def quiet(files, tmp_path_factory) -> dict[str, dict]:
     """The figures of a quiet machine, with the compiled loops in the cache (built by a first
-    process, whose figures, the builds inside it, are the same), each pass one process."""
+    process, whose figures, the builds inside it, are the same), each pass one process; built
+    at the shipped optimisation levels, where the tests below build at the suite's -O0: the
+    level changes no figure either."""
     cache = tmp_path_factory.mktemp("cache_quiet")
-    building, built = _solve_in_one_process(files, _env(cache)), _solve_in_one_process(files, _env(cache))
+    env = _env(cache, shipped=True)
+    building, built = _solve_in_one_process(files, env), _solve_in_one_process(files, env)
     assert building == built
     return built
 
