@@ -12,6 +12,10 @@ the other so they see the same load on a shared machine:
     (~0.4 s: Python, numpy, CasADi, the mechanism) inside the time, as one
     ``everycalc sweep --jobs 2`` pays it; and the same cold on 5x the points, where
     the start-up is repaid;
+  - the machine's own ceiling for two processes: the one-core sweep in two independent
+    processes at once (no split, no messages: each does the whole sweep), 2x one's time over
+    the pair's; two processes on this VM's two vCPUs run slower each than one alone (shared
+    caches and host), so jobs=2 is bounded by this, not by 2.0;
   - the scipy loop: benchmarks/bench_studies.py's scripts (RK45, event, rtol 1e-8);
   - the compiled floor, per point: the generated right-hand side's cost times the stages a
     run evaluates.  The cost: loop.c's rates() (dx/dt with z solved by Newton's steps, as the
@@ -91,6 +95,40 @@ def floor_per_point(sweeper, P, every: int = 25) -> tuple[float, float]:
     return cost * per_point, per_point
 
 
+def _twin(path, ratios, conn):
+    """The ceiling's second process: a one-core sweep of the same points, run on each "go"."""
+    import everycalc
+    from everycalc.cli.common import native_stderr_quiet
+    from everycalc.studies.sweep import Sweep
+    mech = everycalc.load(path)
+    one, P = Sweep(mech, jobs=1), columns(mech, ratios)
+    with native_stderr_quiet():
+        one.columns(P)
+        conn.send("ready")
+        while conn.recv() == "go":
+            one.columns(P)
+            conn.send("done")
+
+
+def two_at_once(path, ratios, own, rounds: int):
+    """Wall times of ``own`` (this process's one-core sweep) run at the same time as the twin's."""
+    import multiprocessing as mp
+    here, there = mp.Pipe()
+    twin = mp.get_context("spawn").Process(target=_twin, args=(path, ratios, there), daemon=True)
+    twin.start()
+    assert here.recv() == "ready"
+    walls = []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        here.send("go")
+        own()
+        assert here.recv() == "done"
+        walls.append(time.perf_counter() - t0)
+    here.send("stop")
+    twin.join()
+    return walls
+
+
 def section(label, path, lo, hi, scipy_one, goal):
     import everycalc
     from everycalc.cli.common import native_stderr_quiet
@@ -132,6 +170,7 @@ def section(label, path, lo, hi, scipy_one, goal):
             s.columns(P10)
             s.close()
         big2 = timed(cold_big)
+        pair = two_at_once(path, ratios, lambda: one.columns(P), ROUNDS)
     warm.close()
     m1, m2, mc, ms = (statistics.median(t) for t in (t1, t2, tc, ts))
     cm1 = statistics.median(cpu1)
@@ -145,6 +184,9 @@ def section(label, path, lo, hi, scipy_one, goal):
     print(f"    CPU: one core {cm1 * 1e3:.0f} ms; two: this process {here * 1e3:.0f} ms, the worker "
           f"{there * 1e3:.0f} ms: with a free second core {cm1 / max(here, there):4.2f}x (one core's CPU over "
           f"the larger share)")
+    ceiling = 2 * m1 / statistics.median(pair)
+    print(f"  the machine's ceiling: two independent one-core sweeps at once, {ceiling:4.2f}x one's "
+          f"throughput; jobs=2 warm is {m1 / m2 / ceiling:4.0%} of it")
     print(f"  two, cold (start-up inside)       {mc * 1e3:8.1f} ms  {us(mc)}  ratio {m1 / mc:4.2f}x one core")
     print(f"  two, cold, {BIG * N} ratios          {big2 * 1e3:8.1f} ms  {us(big2, BIG * N)}  ratio {big1 / big2:4.2f}x "
           f"one core's {big1 * 1e3:.0f} ms (one round)")
