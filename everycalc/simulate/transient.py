@@ -60,9 +60,13 @@ UNDETERMINED = ("whether the mechanism starts is not determined: at rest the dri
                 "model's figures and the sign of the net force is rounding's; not integrated")
 
 
-def _rises_throughout(v: np.ndarray) -> bool:
-    """Whether the target's variable never falls on the way, but for the steps' own error."""
-    return bool(np.all(np.diff(v) >= -1e-9 * max(float(np.max(np.abs(v))), 1e-300)))
+def _rises_throughout(v: np.ndarray, floor: float) -> bool:
+    """Whether the target's variable never falls on the way, but for the steps' own error, or by
+    less than its ``floor`` (the compiled loop's: the least size its absolute tolerance is taken
+    of), which the loop does not resolve: a drivetrain at rest with its outputs off wanders by
+    1e-65 m about 0, the holding law's decay stepped past its stability (and well within that
+    tolerance), and was not taken for a target passed and left."""
+    return bool(np.all(np.diff(v) >= -max(1e-9 * float(np.max(np.abs(v))), floor, 1e-300)))
 
 
 class Simulator:
@@ -153,8 +157,8 @@ class Simulator:
                 return self._result(run, ts, xs, zs, None, creeping)
         if mech.automata and self._compiled and not run.notes:  # modes switched at events: the compiled
             done = hybrid_transient(self, run, x, start, t_char)  # loop's (compiled/hybrid_run.py), else IDAS's
-            if done is not None and not _rises_throughout(done["states"][ev.i_pos if target.kind == "position"
-                                                                           else ev.i_speed]):
+            k = ev.i_pos if target.kind == "position" else ev.i_speed   # the target's state
+            if done is not None and not _rises_throughout(done["states"][k], native.FLOOR * run.scale[k]):
                 # the loop looks for the target at its steps' ends: one passed and left within a step
                 # (a swinging arm's speed) it would miss; IDAS's crossings find it (idas/crossings.py)
                 done = None

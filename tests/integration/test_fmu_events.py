@@ -202,10 +202,7 @@ def test_the_compiled_loop_takes_the_run_and_agrees_with_idas(mech, idas):
     assert [s.t for s in run.switches] == pytest.approx([s.t for s in idas.switches], abs=1e-6)
 
 
-@pytest.mark.parametrize("compiled", [False, pytest.param(True, marks=pytest.mark.xfail(strict=True, reason=(
-    "a known gap since the gearbox's direction of power became the default (mechanism/back_drive.py): at rest "
-    "with the outputs off its input torque is 0 and the holding band empty, and the compiled loop declines the "
-    "run; IDAS's interpreter (the other case) gives the answer")))])
+@pytest.mark.parametrize("compiled", [False, True])
 def test_browning_out_at_rest_the_timer_never_runs_and_the_run_makes_no_progress(mech, compiled):
     """On 0.08 ohm: off at t = 0, and at 0.02 s on and off again at one instant, the supply limit
     not holding in between (the brownout's switch comes first, and off it holds nothing): the

@@ -56,17 +56,9 @@ def robot_file(resistance=None, brownout=False, latch=None, lower=None, supply=N
     return Mechanism.from_dict(d)
 
 
-# Runs the compiled loop declines since the gearbox's direction of power became the default
-# (mechanism/back_drive.py): IDAS takes them, to the same references, but not at the compiled
-# loop's speed.  A known gap (docs/transient.md), reported as xfail where it happens.
-DECLINED_SINCE_LOSSY = ("the compiled loop's step vanishes where the elevator, its outputs off, comes to rest and "
-                        "its gearbox turns round (tau_in = 0, the holding band empty): IDAS's interpreter runs it")
-
-
-def solved(mech: Mechanism, path: str | None, declined: str | None = None):
+def solved(mech: Mechanism, path: str | None):
     """everycalc.solve(mech), its several-target run by the engine ``path`` names (both_paths):
-    the compiled loop's, or IDAS's where EVERYCALC_NATIVE=0; ``declined``: why the compiled loop
-    is known not to take this run (an xfail where it does not)."""
+    the compiled loop's, or IDAS's where EVERYCALC_NATIVE=0."""
     from everycalc.simulate import several
     took, run = [], several.SeveralSimulator.run
 
@@ -77,8 +69,6 @@ def solved(mech: Mechanism, path: str | None, declined: str | None = None):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(several.SeveralSimulator, "run", watched)
         res = everycalc.solve(mech)
-    if declined and path == "compiled" and took == [False]:
-        pytest.xfail(declined)
     assert took == [path == "compiled"], f"the run was {'not ' if path == 'compiled' else ''}the compiled loop's"
     return res
 
@@ -111,7 +101,7 @@ def browning_reference():
 
 @pytest.fixture(scope="module")
 def browning_robot(both_paths, browning_reference):
-    return solved(robot_file(BROWNOUT_R, brownout=True), both_paths, DECLINED_SINCE_LOSSY), *browning_reference
+    return solved(robot_file(BROWNOUT_R, brownout=True), both_paths), *browning_reference
 
 
 def test_driving_and_lifting_at_once_brown_out_where_the_hand_model_says(browning_robot):

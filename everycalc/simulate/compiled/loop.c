@@ -20,16 +20,32 @@
 
 #include <math.h>
 
+/* Whether Newton's rounds, spent without a step under `converged`, have settled z as far as
+ * rounding lets them: the last step (relative to 1 + |z|) under same_root, and no less than
+ * half the one before it (step, before), where quadratic convergence would have taken it to
+ * rounding at once.  A law whose residual is a small difference of large terms is evaluated
+ * only to their rounding: a LossyGearbox turning, its holding law's trial M*(w/T + der(w))
+ * thousands of times the torque it passes (a drivetrain coasting with its outputs off, a
+ * flywheel near its back-driven speed), leaves the force it determines to 2e-12 of itself,
+ * and Newton's steps go round a cycle of that size for ever; at a fold, where no root is,
+ * the steps do not fall under same_root. */
+EC_INLINE int newton_stalled(const EcSettings *s, double step, double before) {
+    return step < s->same_root && step >= 0.5 * before;
+}
+
 /* dx/dt at x, z solved from its guess (updated in place), the outputs in y if given:
  * 0 if Newton's steps settled, no further than jump (relative) from the guess, and
  * every figure is finite.  A stage's z is the stage before's moved a little: a root
  * further away is another branch of the loop (past a fold, the full-duty state),
  * which the step must not cross into unnoticed; smaller steps then either keep to
- * the branch or vanish at the fold, and IDAS takes the run over. */
+ * the branch or vanish at the fold, and IDAS takes the run over.  Where the rounds are
+ * spent with Newton's step stalled at rounding's floor (newton_stalled), z is taken as
+ * settled there. */
 EC_INLINE int rates(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot, casadi_real *y) {
     const EcModel *m = c->m;
     const EcSettings *s = &m->settings;
-    casadi_real step, *znew = c->znew, *guess = c->guess, steps[2];
+    casadi_real step = INFINITY, *znew = c->znew, *guess = c->guess, steps[2];
+    double before = INFINITY;            /* the step of the round before the last */
     int k = 0, pending = 0, known = 0;   /* pending: z and step from m->stage, not yet tested; known: xdot too */
     copy(guess, z, m->nz);
     if (m->stage && s->rounds >= 2) {   /* the first two rounds and dx/dt after them in one call */
@@ -39,12 +55,17 @@ EC_INLINE int rates(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *x
         known = !(steps[0] < s->converged);   /* else z settled at the first round: its dx/dt below */
         copy(z, known ? znew : c->zfirst, m->nz);
         step = steps[known];
+        if (known) before = steps[0];
         k = 1 + known;
         pending = 1;
     }
     for (;;) {
         if (!pending) {
-            if (k++ >= s->rounds) return 1;
+            if (k++ >= s->rounds) {
+                if (newton_stalled(s, step, before)) break;
+                return 1;
+            }
+            before = step;
             c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
             c->res[0] = znew; c->res[1] = &step;
             if (m->newton(c->arg, c->res, c->iw, c->w, 0)) return 1;
@@ -52,23 +73,23 @@ EC_INLINE int rates(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *x
             known = 0;
         }
         pending = 0;
-        if (!(step < s->converged)) continue;
-        for (int i = 0; i < m->nz; ++i)
-            if (!(fabs(z[i] - guess[i]) <= s->jump * (1 + fabs(guess[i])))) return 1;
-        c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
-        c->res[0] = xdot;
-        if (!known && m->ode(c->arg, c->res, c->iw, c->w, 0)) return 1;
-        for (int i = 0; i < m->nx; ++i)
-            if (!isfinite(xdot[i])) return 1;
-        if (y) {
-            c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
-            c->res[0] = y;
-            if (m->outputs(c->arg, c->res, c->iw, c->w, 0)) return 1;
-            for (int i = 0; i < m->ny; ++i)
-                if (!isfinite(y[i])) return 1;
-        }
-        return 0;
+        if (step < s->converged) break;
     }
+    for (int i = 0; i < m->nz; ++i)
+        if (!(fabs(z[i] - guess[i]) <= s->jump * (1 + fabs(guess[i])))) return 1;
+    c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
+    c->res[0] = xdot;
+    if (!known && m->ode(c->arg, c->res, c->iw, c->w, 0)) return 1;
+    for (int i = 0; i < m->nx; ++i)
+        if (!isfinite(xdot[i])) return 1;
+    if (y) {
+        c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
+        c->res[0] = y;
+        if (m->outputs(c->arg, c->res, c->iw, c->w, 0)) return 1;
+        for (int i = 0; i < m->ny; ++i)
+            if (!isfinite(y[i])) return 1;
+    }
+    return 0;
 }
 
 /* dopri5.h's stage function: z carried from stage to stage, the outputs at the step's end. */
