@@ -227,9 +227,10 @@ def _several(name: str) -> int:
     sim, failures = SeveralSimulator(Mechanism.from_dict(d | {"brownout": {}})), 0
     unlimited = {"elevator_controller.supply_current_limit": 1000.0,
                  "elevator_controller.supply_current_lower_limit": 1000.0, "battery.resistance": 0.028}
-    # The second browns out, and the elevator comes to rest with its outputs off: the compiled loop's
-    # step vanishes there (a known gap, docs/transient.md) and IDAS finishes the run; the loop's C
-    # has run under the sanitizers up to there.
+    # The second browns out: at 0.0655 s the outputs go off with the wheel slipping, the latch grips
+    # at once, and Newton (plain and damped) goes round a cycle between two points for z there (the
+    # drive side's speed at +-1253 rad/s), so the compiled loop declines (a known gap) and IDAS
+    # finishes the run; the loop's C has run under the sanitizers up to there.
     for label, p, kinds, compiled in (
             ("the file's values", sim.dae.parameters(), {"slip", "supply_limit"}, True),
             ("0.028 ohm, supply limits out of reach", sim.dae.parameters(**unlimited), {"slip", "brownout"}, False)):
