@@ -227,13 +227,12 @@ def _several(name: str) -> int:
     sim, failures = SeveralSimulator(Mechanism.from_dict(d | {"brownout": {}})), 0
     unlimited = {"elevator_controller.supply_current_limit": 1000.0,
                  "elevator_controller.supply_current_lower_limit": 1000.0, "battery.resistance": 0.028}
-    # The second browns out: at 0.0655 s the outputs go off with the wheel slipping, the latch grips
-    # at once, and Newton (plain and damped) goes round a cycle between two points for z there (the
-    # drive side's speed at +-1253 rad/s), so the compiled loop declines (a known gap) and IDAS
-    # finishes the run; the loop's C has run under the sanitizers up to there.
+    # The second browns out: at 0.0655 s the outputs go off with the wheel slipping and the latch
+    # grips at once, z there from the z those modes together had when last left (hybrid_loop.c
+    # set_of: Newton from the old modes' went round a cycle between two points).
     for label, p, kinds, compiled in (
             ("the file's values", sim.dae.parameters(), {"slip", "supply_limit"}, True),
-            ("0.028 ohm, supply limits out of reach", sim.dae.parameters(**unlimited), {"slip", "brownout"}, False)):
+            ("0.028 ohm, supply limits out of reach", sim.dae.parameters(**unlimited), {"slip", "brownout"}, True)):
         run = sim.run(p)
         switches = [s for tr in run.transients.values() for s in tr.switches]
         seen = {sim.mech.automata[s.automaton].name for s in switches}

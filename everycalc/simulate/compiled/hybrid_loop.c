@@ -10,7 +10,8 @@
  * (automata.h hy_hidden, IDAS's test: the rates from the step's first and last stages).
  * Steps are cut at the dwells' ends too (time events).  At an event the modes switch (automata.h hy_fire),
  * their parameters are written into p, z is solved again by the loop's Newton steps (from
- * the z the new mode had when it was last left, else from the old mode's), and the new
+ * the z the new mode had when it was last left, else from the old mode's, else from the z all
+ * the new modes together had when last left: set_of), and the new
  * modes' transitions are checked at once, up to HY_CHAIN switches at one instant.  Each
  * switch is recorded (time, automaton, source, target) and the point is sampled on both
  * sides of it.  The target is located as loop.c locates it, in whatever mode it is reached.
@@ -28,6 +29,7 @@
 enum { EC_STUCK = 8, EC_CHATTERS = 9, EC_NO_SWITCH = 10 };
 #define EC_SWITCH_ROUNDS 64     /* Newton calls at most for z after a switch (no jump limit: the mode moved it) */
 #define EC_NO_PROGRESS 1e-12    /* a state that moved less than this of its size between two events has not */
+#define EC_SETS 16              /* the sets of modes whose z is kept as each was last left (set_of) */
 
 /* A model's automata, with its indicator function (x, z, p) -> the table's rows and their rates
  * (x, z, p, xdot) -> the rows' rates along the DAE (automata_table.indicator_rates). */
@@ -134,6 +136,20 @@ EC_INLINE int resolve_damped(Ctx *c, const casadi_real *x, casadi_real *z, casad
     return 1;
 }
 
+/* The entry of `sets` (n of them, NA modes each: every automaton's together) holding `modes`, or
+ * -1.  The z each set had when last left is the last resort after a switch (IDAS's interpreter
+ * keys its guesses so, idas/events.py): where the z each automaton's new mode had when last left
+ * is another set's (a latch gripping with the outputs on, for it gripping with them off), Newton
+ * from there, as from the old mode's, went round a cycle between two points. */
+EC_INLINE int set_of(const int *sets, int n, int NA, const int *modes) {
+    for (int e = 0; e < n; ++e) {
+        int same = 1;
+        for (int a = 0; a < NA && same; ++a) same = sets[e * NA + a] == modes[a];
+        if (same) return e;
+    }
+    return -1;
+}
+
 /* How long until the transitions of automaton A's current mode whose dwell has not ended at
  * t are all free to fire (0: none waits): an event that repeats the one before only in this
  * is no repetition. */
@@ -189,6 +205,8 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     for (int a = 0; a < NA; ++a) total_modes += T->automata[a].n_modes;
     casadi_real memory[(total_modes + 1) * (NZ + 1)];  /* z as each mode was last left */
     int remembered[total_modes + 1], first_mode[NA + 1];
+    int sets[EC_SETS * NA + 1], n_sets = 0, oldest = 0;   /* set_of's: their modes, and z as each was left */
+    casadi_real set_z[EC_SETS * (NZ + 1)];
     for (int a = 0, o = 0; a < NA; o += T->automata[a].n_modes, ++a) first_mode[a] = o;
     for (int i = 0; i < total_modes; ++i) remembered[i] = 0;
     HyCtx hc = {&c, hy, iarg, ires, iw_i, iw_w, x, z_acc, k, xn, err};
@@ -220,13 +238,27 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             int left = first_mode[a] + from[a], entered = first_mode[a] + s[a].mode;
             copy(memory + (size_t)left * (NZ + 1), z, NZ);
             remembered[left] = 1;
+            int e = set_of(sets, n_sets, NA, from);
+            if (e < 0) {   /* a set not kept: in a free entry, else in the oldest's */
+                e = n_sets < EC_SETS ? n_sets++ : oldest;
+                if (e == oldest && n_sets == EC_SETS) oldest = (oldest + 1) % EC_SETS;
+                for (int b = 0; b < NA; ++b) sets[e * NA + b] = from[b];
+            }
+            copy(set_z + (size_t)e * (NZ + 1), z, NZ);
             hy_apply(T, s, p);
             if (sw_k) sw_k[*n_sw - 1] = *n;   /* the sample kept below */
             copy(z_acc, z, NZ);
             if (!(remembered[entered] && (copy(z, memory + (size_t)entered * (NZ + 1), NZ), !resolve(&c, x, z, k, y)))) {
                 copy(z, z_acc, NZ);
-                if (resolve(&c, x, z, k, y) && (copy(z, z_acc, NZ), resolve_damped(&c, x, z, k, y)))
-                    return EC_NO_SWITCH;
+                if (resolve(&c, x, z, k, y) && (copy(z, z_acc, NZ), resolve_damped(&c, x, z, k, y))) {
+                    int now[NA + 1];   /* last: from the z the modes together had when last left */
+                    for (int b = 0; b < NA; ++b) now[b] = s[b].mode;
+                    if ((e = set_of(sets, n_sets, NA, now)) < 0) return EC_NO_SWITCH;
+                    const casadi_real *was = set_z + (size_t)e * (NZ + 1);
+                    copy(z, was, NZ);
+                    if (resolve(&c, x, z, k, y) && (copy(z, was, NZ), resolve_damped(&c, x, z, k, y)))
+                        return EC_NO_SWITCH;
+                }
             }
             if (keep(m, n, t, x, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
         }
