@@ -15,6 +15,8 @@ import numpy as np
 import pytest
 
 import everycalc
+import everycalc.motors
+from everycalc.simulate.transient import Simulator
 from tests.integration.test_closed_form import MOTOR
 from tests.integration.test_friction import rest_window, times
 
@@ -30,16 +32,20 @@ def flywheel(target, back=ETA_BACK, torque=-T, duty=1.0):
             "controller": {"duty": duty}, "load": {"inertia": J, "torque": torque}, "target": target}
 
 
-def back_speed(eta_back: float = ETA_BACK) -> float:
-    return W_FREE * (1 + T * eta_back / (G * T_S))
+def back_speed(eta_back: float = ETA_BACK, g=G, push=T, w_f=W_F, t_s=T_S) -> float:
+    return w_f / g * (1 + push * eta_back / (g * t_s))
 
 
-def two_phase_time(target: float, eta_back: float = ETA_BACK) -> float:
-    w_drive = W_FREE * (1 + T / (G * ETA * T_S))      # where the driving phase would settle
-    tau_drive = J * W_F / (G * G * ETA * T_S)
-    tau_back = J * W_F * eta_back / (G * G * T_S)
-    return (-tau_drive * math.log(1 - W_FREE / w_drive)
-            + tau_back * math.log((back_speed(eta_back) - W_FREE) / (back_speed(eta_back) - target)))
+def two_phase_time(target: float, eta_back: float = ETA_BACK, g=G, eta=ETA, inertia=J, push=T, w_f=W_F,
+                   t_s=T_S) -> float:
+    """The module's flywheel's time to ``target`` (or another's: its ratio g, efficiency eta,
+    inertia, push and its motors' free speed and stall torque t_s, all of them together)."""
+    w_free, w_back = w_f / g, back_speed(eta_back, g, push, w_f, t_s)
+    w_drive = w_free * (1 + push / (g * eta * t_s))      # where the driving phase would settle
+    tau_drive = inertia * w_f / (g * g * eta * t_s)
+    tau_back = inertia * w_f * eta_back / (g * g * t_s)
+    return (-tau_drive * math.log(1 - w_free / w_drive)
+            + tau_back * math.log((w_back - w_free) / (w_back - target)))
 
 
 # back_efficiency given (0.6), and left out: then it is the efficiency (issue 17's default).
@@ -96,6 +102,26 @@ def test_a_speed_target_past_the_free_speed_takes_the_two_phases_closed_form_tim
     target = W_FREE + between * (back_speed(eta_back) - W_FREE)
     assert times(flywheel({"speed": target}, back=back)) == pytest.approx([two_phase_time(target, eta_back)] * 2,
                                                                          rel=1e-8)
+
+
+def test_the_compiled_loop_takes_a_flywheel_whose_holding_law_stalls_newton_at_rounding():
+    # Three 775pros on 5.03:1 (eta 0.9, eta_back its default, eta) pushed by 1.44 times their
+    # stall torque at the output, to 0.45 of the way from the free speed to the back-driven one
+    # (near one of test_back_driven_energy's draws): there the holding law's trial,
+    # M*(w/T + der(w)), is thousands of times the torque the gearbox passes, Newton's step stalls
+    # at rounding over 1e-12, and the compiled loop's step vanished (IDAS ran it) until it took z
+    # there (loop.c newton_stalled).  The two phases' closed form.
+    fig = everycalc.motors.motor_figures("775pro")
+    g, eta, inertia, t_s, w_f = 5.03, 0.9, 0.076, 3 * fig["stall_torque"], fig["free_speed"]
+    push = 1.44 * g * t_s
+    target = w_f / g + 0.45 * (back_speed(eta, g, push, w_f, t_s) - w_f / g)
+    spec = {"name": "pushed", "kind": "rotary", "motor": {"name": "775pro", "count": 3},
+            "gearbox": {"ratio": g, "efficiency": eta}, "load": {"inertia": inertia, "torque": -push},
+            "target": {"speed": target}}
+    sim = Simulator(everycalc.Mechanism.from_dict(spec, si=True), compiled=True)
+    run = sim.run()
+    assert sim.compiled_last
+    assert run.time_to_target == pytest.approx(two_phase_time(target, eta, g, eta, inertia, push, w_f, t_s), rel=1e-8)
 
 
 def test_at_rest_the_gearbox_holds_a_load_within_its_band():
