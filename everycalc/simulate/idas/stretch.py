@@ -73,18 +73,33 @@ def hidden(runner, t, x, z, grid, X, Z, p, rows):
     samples close enough under zero that it may pass it and come back (a brownout's bus
     dipping under the level at the corner where a current limit lets go, 1.5 ms into a
     first interval 13 ms long) is looked at closer, GRID/2 times finer a level, as a
-    run looks for a target hidden between samples (crossings.touched).  The window's
-    samples after t, finer, up to the first with a guard positive; None where none is."""
+    run looks for a target hidden between samples (crossings.touched).  Looked for before
+    the window's first sample with a guard positive too (``grid`` ends there, or at the
+    target's first sample): another guard's crossing may come first, hidden (the robot's
+    elevator reaching its supply limit 0.7 ms into a window whose first positive sample, the
+    slip latch's grip, is 0.2 s in), and only intervals where a guard is under zero at
+    both ends are looked into for it.  The window's samples after t, finer, up to the first
+    with a guard positive that was not at the window's first such sample (a crossing the
+    samples did not show); None where there is none (the window's own samples stand)."""
     run = runner.run
     run.p = p
     tt, XX, ZZ = np.concatenate([[t], grid]), np.hstack([x[:, None], X]), np.hstack([z[:, None], Z])
+    shown = None    # the window's first sample with a guard positive: (the sample before's time, which are)
     for _ in range(REFINE_LEVELS):
         G, rate = (np.array(v).reshape(-1, len(tt))[rows] for v in runner.guards(XX, ZZ, p))
         # Not the first: the window's start, an event's (a guard just crossed is at its zero there).
         up = np.flatnonzero(np.any(G[:, 1:] > 0, axis=0)) + 1
-        if up.size:
-            return tt[1:up[0] + 1], XX[:, 1:up[0] + 1], ZZ[:, 1:up[0] + 1]
-        brackets = sorted({b for g, r in zip(G, rate) for b in may_cross(tt, g, r)})
+        end = up[0] if up.size else len(tt) - 1
+        if shown is None:
+            shown = (tt[end - 1], G[:, end] > 0) if up.size else (math.inf, np.zeros(len(rows), dtype=bool))
+        elif up.size and (tt[end] <= shown[0] or np.any((G[:, end] > 0) & ~shown[1])):
+            # A crossing the samples did not show: before their interval onto the first positive,
+            # or in it by a guard not positive at its end (that interval's own is located as it was).
+            return tt[1:end + 1], XX[:, 1:end + 1], ZZ[:, 1:end + 1]
+        # Intervals up to that sample where the guard is under zero at every sample but the start's.
+        brackets = sorted({(lo, hi) for g, r in zip(G, rate) for lo, hi in may_cross(tt[:end + 1], g[:end + 1],
+                                                                                     r[:end + 1])
+                           if np.all(g[max(lo, 1):hi + 1] <= 0)})
         if not brackets:
             return None
         lo, hi = brackets[0]
@@ -149,7 +164,7 @@ def stretch(runner, x, z, t):
         G = np.array(runner.guards(X, Z, p)[0]).reshape(-1, len(grid))[rows] if rows else np.zeros((0, len(grid)))
         up, hit = np.flatnonzero(np.any(G > 0, axis=0)), runner.crossed(X)
         j = min(up[0] if up.size else len(grid), hit[0] if hit.size else len(grid))
-        if rows and stop is None and not (up.size and up[0] == j):   # a guard's crossing no sample shows
+        if rows and stop is None:   # a guard's crossing no sample shows, before the first that does
             finer = hidden(runner, t, x, z, grid[:j + 1], X[:, :j + 1], Z[:, :j + 1], p, rows)
             if finer is not None:   # the window's samples, finer, up to the first with a guard positive
                 (grid, X, Z), to_dwell = finer, False
