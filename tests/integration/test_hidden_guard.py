@@ -15,7 +15,7 @@ tangents as IDAS does (automata.h hy_hidden: stretch.may_cross's ahead and behin
 
 The robot of models/robot.toml (several targets, several_hybrid.py) with a slip latch on its drive:
 IDAS's windows looked between samples only where no sample showed a guard positive, and the
-latch's grip showed positive 0.16-0.2 s into the window, so a guard crossing and coming back
+latch's grip showed positive 0.17-0.2 s into the window, so a guard crossing and coming back
 before it was stepped over though the tangent test ("ahead") flagged it: on 0.028 ohm the bus
 dipping under 6.75 V 2.6 ms after each re-enable (1 brownout, where the compiled loop had 53),
 and with the elevator's lower supply limit, the limit reaching its hold 0.7 ms in (no switch:

@@ -8,8 +8,10 @@ they go straight to the next dwell's end, where nothing but the target can come 
 Among the samples, the first with an armed guard positive brackets a crossing with
 the one before, located exactly (brownouts.crossing_of; several in one interval: the
 earliest); a guard that passes zero and back between two samples none of which shows it
-is looked for closer (``hidden``), for one target as for several; the target is the last stretch onto it (crossings.last_stretch), unless a
-guard turned positive on the way there.  What the target is, where it is crossed and
+is looked for closer (``hidden``), for one target as for several, before that first sample
+(another guard's crossing shown later, a latch's grip, says nothing of the ones before it);
+the target is the last stretch onto it (crossings.last_stretch), unless a guard turned
+positive on the way there.  What the target is, where it is crossed and
 landed on, and when the motion has settled short of it, the runner says (events.Runner's
 crossed, land, reached, seen, settled): a run of several targets goes on past the first
 (several_hybrid.py).
