@@ -130,7 +130,7 @@ class Replay:
     def __call__(self, t, until, targets=False):
         x = self.state_at(t)
         modes = (True, self.slips(x), None)
-        under = lambda _t, s: self.hand.bus(s, modes) - LEVEL   # noqa: E731
+        under = lambda _t, s: self.hand.bus(s, modes) - LEVEL
         under.terminal, under.direction = True, -1
         events = [under]
         for k, goal in enumerate((ROBOT["drive"]["target"], ROBOT["elevator"]["target"]) if targets else ()):
