@@ -11,27 +11,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 
-# The suite's C at -O0 (this module is imported before the workers start, which inherit the
-# environment, as do the command lines the tests run).  The suite builds the compiled loop ~95
-# times and ~50 FMUs, each a new mechanism: at the shipped levels (compiled/build.py RUN_LEVEL
-# -O1, STUDIES_LEVEL -O2, the FMU's -O2) gcc was ~200 s of its ~530 s of CPU, at -O0 ~85 s.  No
-# level changes a number (IEEE operations in the written order at every level: no fast-math, no
-# FMA on baseline x86-64; every bundled model's solve, sweep and sensitivity --json checked
-# byte-identical at -O0), and test_machine_independence's quiet references are built at the
-# shipped levels, so the suite holds them to the -O0 builds' figures.  EVERYCALC_CFLAGS follows
-# the shipped level (build.flags), so the last -O wins; a caller's own (tools/sanitize.py) stands.
-SUITE_CFLAGS = "-O0"
-os.environ.setdefault("EVERYCALC_CFLAGS", SUITE_CFLAGS)
-
-# Where the environment says PYTHONDONTWRITEBYTECODE (this machine's does), each of the suite's
-# ~300 Python processes (workers, command lines, examples) compiles the package from source again
-# (~0.15 s each) and each worker rewrites every test module's asserts (~6 s): the suite keeps its
-# bytecode in one folder outside the checkout instead, shared by its processes and later runs.
-if sys.dont_write_bytecode or os.environ.get("PYTHONDONTWRITEBYTECODE"):
-    _PYCACHE = Path(tempfile.gettempdir()) / f"everycalc-suite-pycache-{getattr(os, 'getuid', lambda: 0)()}"
-    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
-    os.environ["PYTHONPYCACHEPREFIX"] = str(_PYCACHE)
-    sys.dont_write_bytecode, sys.pycache_prefix = False, str(_PYCACHE)
 
 # Conversion constants written out here, independent of everycalc.units.
 INCH, FOOT, POUND = 0.0254, 0.3048, 0.45359237
@@ -90,7 +69,35 @@ def compiler_found() -> bool:
     return shutil.which(os.environ.get("CC", "gcc")) is not None
 
 
+# The suite's C at -O0, set in pytest_configure (before the workers start: they inherit the
+# environment, as do the command lines the tests run), not on import: the benchmarks import
+# the tests' hand models, and time the C as shipped.  The suite builds the compiled loop ~95
+# times and ~50 FMUs, each a new mechanism: at the shipped levels (compiled/build.py RUN_LEVEL
+# -O1, STUDIES_LEVEL -O2, the FMU's -O2) gcc was ~200 s of its ~530 s of CPU, at -O0 ~85 s.  No
+# level changes a number (IEEE operations in the written order at every level: no fast-math, no
+# FMA on baseline x86-64; every bundled model's solve, sweep and sensitivity --json checked
+# byte-identical at -O0), and test_machine_independence's quiet references are built at the
+# shipped levels, so the suite holds them to the -O0 builds' figures.  EVERYCALC_CFLAGS follows
+# the shipped level (build.flags), so the last -O wins; a caller's own (tools/sanitize.py) stands.
+SUITE_CFLAGS = "-O0"
+
+
+def _suite_environment() -> None:
+    os.environ.setdefault("EVERYCALC_CFLAGS", SUITE_CFLAGS)
+    # Where the environment says PYTHONDONTWRITEBYTECODE (this machine's does), each of the
+    # suite's ~300 Python processes (workers, command lines, examples) compiles the package from
+    # source again (~0.15 s each) and each worker rewrites every test module's asserts (~6 s):
+    # the suite keeps its bytecode in one folder outside the checkout instead, shared by its
+    # processes and later runs.
+    if sys.dont_write_bytecode or os.environ.get("PYTHONDONTWRITEBYTECODE"):
+        folder = str(Path(tempfile.gettempdir()) / f"everycalc-suite-pycache-{getattr(os, 'getuid', lambda: 0)()}")
+        os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+        os.environ["PYTHONPYCACHEPREFIX"] = folder
+        sys.dont_write_bytecode, sys.pycache_prefix = False, folder
+
+
 def pytest_configure(config):
+    _suite_environment()
     config.addinivalue_line("markers", "engine_free: the test runs no transient, so both_paths runs it once")
 
 
