@@ -159,8 +159,15 @@ static inline int hy_locate(const HyTable *T, const int *active, const double *i
     double f_lo = lo_ind[g], f_hi = ind1[g];
     for (int it = 0; it < HY_LOCATE_ROUNDS && hi - lo > HY_LOCATE * h; ++it) {
         double hx = f_hi != f_lo ? hi - f_hi * (hi - lo) / (f_hi - f_lo) : 0.5 * (lo + hi);
-        double margin = 0.5 * HY_LOCATE * h;  /* strictly inside, so the bracket always shrinks */
-        if (!(hx > lo + margin && hx < hi - margin)) hx = 0.5 * (lo + hi);
+        /* Strictly inside, so the bracket always shrinks.  A secant point within the margin of
+         * an end is moved to the margin there, not to the middle: it is an end the secant has
+         * all but converged on (a guard met to rounding at lo, the other end far: bisections
+         * from there took some 17-40 more probes a crossing, each a step of the DAE), and the
+         * probe at the margin closes the bracket beside it (Brent's least step, as his zero). */
+        double margin = 0.5 * HY_LOCATE * h;
+        if (!(hx > lo && hx < hi)) hx = 0.5 * (lo + hi);
+        else if (hx < lo + margin) hx = lo + margin;
+        else if (hx > hi - margin) hx = hi - margin;
         int failed = probe(ctx, hx, at);
         if (failed) return failed;
         int first = -1;

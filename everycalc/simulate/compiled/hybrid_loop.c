@@ -11,7 +11,7 @@
  * Steps are cut at the dwells' ends too (time events).  At an event the modes switch (automata.h hy_fire),
  * their parameters are written into p, z is solved again by the loop's Newton steps (from
  * the z the new mode had when it was last left, else from the old mode's, else from the z all
- * the new modes together had when last left: set_of), and the new
+ * the new modes together had when last left: hybrid_switch.h), and the new
  * modes' transitions are checked at once, up to HY_CHAIN switches at one instant.  Each
  * switch is recorded (time, automaton, source, target) and the point is sampled on both
  * sides of it.  The target is located as loop.c locates it, in whatever mode it is reached.
@@ -24,10 +24,10 @@
 #include "loop.c"
 #endif
 #include "automata.h"
+#include "hybrid_switch.h"
 
 /* The hybrid run's codes beyond loop.h's. */
 enum { EC_STUCK = 8, EC_CHATTERS = 9, EC_NO_SWITCH = 10 };
-#define EC_SWITCH_ROUNDS 64     /* Newton calls at most for z after a switch (no jump limit: the mode moved it) */
 #define EC_NO_PROGRESS 1e-12    /* a state that moved less than this of its size between two events has not */
 #define EC_SETS 16              /* the sets of modes whose z is kept as each was last left (set_of) */
 
@@ -51,6 +51,7 @@ typedef struct {
     casadi_real *w;
     const casadi_real *x;   /* the step's start */
     casadi_real *z_acc, *k, *xn, *err;
+    double stepped;         /* the length of the step from x that xn, z, k, err, y hold, or NAN */
 } HyCtx;
 
 EC_INLINE int indicators(HyCtx *h, const casadi_real *x, const casadi_real *z, double *ind) {
@@ -76,16 +77,21 @@ EC_INLINE int indicator_rates(HyCtx *h, const casadi_real *x, const casadi_real 
 }
 
 /* The step of length len from the step's start (x, z_acc) into xn, z and the outputs: the
- * re-steps of an event's and the target's location.  Not inlined: the loop's own step is, and
- * one more copy of the stages for each caller made the unit's build under the sanitizers
- * (tools/sanitize.py) run past the compiler's time limit. */
+ * re-steps of an event's and the target's location; none where they hold that step already
+ * (the located event is most often the last probe's length: the same operations from the same
+ * values, the same numbers).  Any other step from x says so (stepped NAN).  Not inlined: the
+ * loop's own step is, and one more copy of the stages for each caller made the unit's build
+ * under the sanitizers (tools/sanitize.py) run past the compiler's time limit. */
 #if defined(__GNUC__)
 __attribute__((noinline))
 #endif
 static int restep(HyCtx *h, double len) {
     const EcModel *m = h->c->m;
+    if (h->stepped == len) return 0;
     copy(h->c->z, h->z_acc, m->nz);
-    return dp_step(m->nx, stage_rates, h->c, h->x, len, h->k, h->xn, h->err);
+    int failed = dp_step(m->nx, stage_rates, h->c, h->x, len, h->k, h->xn, h->err);
+    h->stepped = failed ? NAN : len;
+    return failed;
 }
 
 /* automata.h's probe: the step of length len from the step's start, its indicators. */
@@ -93,61 +99,6 @@ static int probe(void *ctx, double len, double *ind) {
     HyCtx *h = ctx;
     if (restep(h, len)) return 1;
     return indicators(h, h->xn, h->c->z, ind);
-}
-
-/* z at x in the current modes from the guess z (in place), dx/dt into xdot and the outputs
- * into y: Newton's steps until they settle, however far the switch moved z. */
-EC_INLINE int resolve(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot, casadi_real *y) {
-    const EcModel *m = c->m;
-    casadi_real step, znew[m->nz + 1];
-    for (int k = 0; k < EC_SWITCH_ROUNDS; ++k) {
-        c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
-        c->res[0] = znew; c->res[1] = &step;
-        if (m->newton(c->arg, c->res, c->iw, c->w, 0)) return 1;
-        copy(z, znew, m->nz);
-        if (!isfinite(step)) return 1;
-        if (step < m->settings.converged) return rates(c, x, z, xdot, y);
-    }
-    return 1;
-}
-
-/* resolve's Newton with its steps shortened where a full one does not shrink the next: a
- * saturating law far from its root (a slip latch's clamp taken off its cap by a brownout, the
- * motors' force gone) makes plain Newton cycle between two points.  The fraction of the step
- * halves after each that does not shrink and doubles after each that does; z is taken only
- * where a full step has fallen under `converged`, as resolve takes it. */
-EC_INLINE int resolve_damped(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot, casadi_real *y) {
-    const EcModel *m = c->m;
-    casadi_real step, znew[m->nz + 1];
-    double fraction = 0.25, last = INFINITY;
-    for (int k = 0; k < 4 * EC_SWITCH_ROUNDS; ++k) {
-        c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
-        c->res[0] = znew; c->res[1] = &step;
-        if (m->newton(c->arg, c->res, c->iw, c->w, 0)) return 1;
-        if (!isfinite(step)) return 1;
-        if (step < m->settings.converged) {
-            copy(z, znew, m->nz);
-            return rates(c, x, z, xdot, y);
-        }
-        fraction = step < last ? EC_MIN(1.0, 2 * fraction) : EC_MAX(fraction / 2, 1.0 / 1024);
-        last = step;
-        for (int i = 0; i < m->nz; ++i) z[i] += fraction * (znew[i] - z[i]);
-    }
-    return 1;
-}
-
-/* The entry of `sets` (n of them, NA modes each: every automaton's together) holding `modes`, or
- * -1.  The z each set had when last left is the last resort after a switch (IDAS's interpreter
- * keys its guesses so, idas/events.py): where the z each automaton's new mode had when last left
- * is another set's (a latch gripping with the outputs on, for it gripping with them off), Newton
- * from there, as from the old mode's, went round a cycle between two points. */
-EC_INLINE int set_of(const int *sets, int n, int NA, const int *modes) {
-    for (int e = 0; e < n; ++e) {
-        int same = 1;
-        for (int a = 0; a < NA && same; ++a) same = sets[e * NA + a] == modes[a];
-        if (same) return e;
-    }
-    return -1;
 }
 
 /* How long until the transitions of automaton A's current mode whose dwell has not ended at
@@ -209,7 +160,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     casadi_real set_z[EC_SETS * (NZ + 1)];
     for (int a = 0, o = 0; a < NA; o += T->automata[a].n_modes, ++a) first_mode[a] = o;
     for (int i = 0; i < total_modes; ++i) remembered[i] = 0;
-    HyCtx hc = {&c, hy, iarg, ires, iw_i, iw_w, x, z_acc, k, xn, err};
+    HyCtx hc = {&c, hy, iarg, ires, iw_i, iw_w, x, z_acc, k, xn, err, NAN};
     HyMode s[NA + 1];
     double t = 0, h = h0;
     int events = 0;
@@ -291,6 +242,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             const double len = landing ? t_event - t : h;
             if (!(len > 1e-14 * EC_MAX(t, h0))) return EC_STEP_VANISHED;
             copy(z_acc, z, NZ);
+            hc.stepped = NAN;
             if (dp_step(N, stage_rates, &c, x, len, k, xn, err)) {
                 copy(z, z_acc, NZ);
                 h = len * DP_FAILED_SHRINK;
@@ -334,12 +286,14 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                 if (n_crossed > 1) {
                     double first = INFINITY;
                     for (int q = 0; q < n_crossed; ++q) {
-                        if (restep(&hc, taken) || onto_target(&c, x, z_acc, taken, k, xn, err, i_targets[crossed[q]],
-                                                              targets[crossed[q]], &hx)) return EC_STEP_VANISHED;
+                        if (restep(&hc, taken) || (hc.stepped = NAN, onto_target(&c, x, z_acc, taken, k, xn, err,
+                                                               i_targets[crossed[q]], targets[crossed[q]], &hx)))
+                            return EC_STEP_VANISHED;
                         if (hx < first) first = hx, j = crossed[q];
                     }
                     if (restep(&hc, taken)) return EC_STEP_VANISHED;
                 }
+                hc.stepped = NAN;
                 if (onto_target(&c, x, z_acc, taken, k, xn, err, i_targets[j], targets[j], &hx)) return EC_STEP_VANISHED;
                 if (keep(m, n, t + hx, xn, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
                 /* and those there already, reached at the same instant (two identical drivetrains) */
