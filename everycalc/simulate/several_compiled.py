@@ -162,13 +162,24 @@ def _blocks(mech, base, t, X, Z, Y, switches, firsts):
     each switch with the state it left (the sample before it, in its source modes), and the
     blocks of one set of modes: (first sample, parameters), a new one at each switch's first."""
     modes = Modes(mech.automata, mech.dae.p_names, base)
-    p = modes.p(base)
+    # One vector for each set of modes, built the first time the run enters it (a run of
+    # brownouts enters a few sets hundreds of times; nothing writes into them), and one object
+    # for equal vectors: SampledSpans joins blocks by it.
+    known: dict[tuple, np.ndarray] = {}
+
+    def parameters():
+        key = modes.key()
+        if key not in known:
+            p = modes.p(base)
+            known[key] = next((q for q in known.values() if np.array_equal(q, p)), p)
+        return known[key]
+    p = parameters()
     ny = len(Evaluator.OUTPUTS)   # the first view's outputs: the run's own (SeveralSimulator's runs[0])
     out, blocks = Hybrid(ts=[t], xs=[X], zs=[Z], ys=[Y[:ny]], switches=list(switches)), [(0, p)]
     for s, k in zip(switches, firsts):
         out.left.append((X[:, k - 1], Z[:, k - 1], p))
         modes.current[s.automaton] = s.target
-        p = modes.p(base)
+        p = parameters()
         blocks.append((k, p))
     return out, blocks
 
@@ -183,7 +194,7 @@ class SampledSpans:
         starts = [k for k, _ in blocks] + [len(t)]
         self.groups = []
         for (first, p), end in zip(blocks, starts[1:]):
-            if self.groups and np.array_equal(self.groups[-1][2], p):
+            if self.groups and self.groups[-1][2] is p:   # equal parameters, one object (_blocks)
                 self.groups[-1][1] = end
             elif end > first:
                 self.groups.append([first, end, p])
