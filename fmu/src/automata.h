@@ -146,9 +146,10 @@ typedef int (*HyProbe)(void *ctx, double h, double *ind);
  * guard <= 0 (ind0) and whose end has one > 0 (ind1): the least length found at which one is
  * positive, within HY_LOCATE * h of the crossing (Illinois' regula falsi on the guard that
  * crossed, switching to another where it crosses first).  ind1 receives the indicators
- * there.  Returns 0, or the probe's failure. */
-static inline int hy_locate(const HyTable *T, const int *active, const double *ind0, double *ind1, double h,
-                            HyProbe probe, void *ctx, double *h_event) {
+ * there.  Returns 0, or the probe's failure.  hy_locate_from takes its first trial at `first`
+ * where that lies inside the step (an engine's estimate of the crossing), hy_locate the secant's. */
+static inline int hy_locate_from(const HyTable *T, const int *active, const double *ind0, double *ind1, double h,
+                                 double first, HyProbe probe, void *ctx, double *h_event) {
     const int n = T->n_indicators;
     double lo = 0, hi = h, lo_ind[n > 0 ? n : 1], at[n > 0 ? n : 1];
     for (int r = 0; r < n; ++r) lo_ind[r] = ind0[r];
@@ -158,14 +159,15 @@ static inline int hy_locate(const HyTable *T, const int *active, const double *i
     if (g < 0) return 1;
     double f_lo = lo_ind[g], f_hi = ind1[g];
     for (int it = 0; it < HY_LOCATE_ROUNDS && hi - lo > HY_LOCATE * h; ++it) {
-        double hx = f_hi != f_lo ? hi - f_hi * (hi - lo) / (f_hi - f_lo) : 0.5 * (lo + hi);
+        double hx = it == 0 && first > 0 && first < h ? first
+                    : f_hi != f_lo ? hi - f_hi * (hi - lo) / (f_hi - f_lo) : 0.5 * (lo + hi);
         /* Strictly inside, so the bracket always shrinks.  A secant point within the margin of
          * an end is moved to the margin there, not to the middle: it is an end the secant has
          * all but converged on (a guard met to rounding at lo, the other end far: bisections
          * from there took some 17-40 more probes a crossing, each a step of the DAE), and the
          * probe at the margin closes the bracket beside it (Brent's least step, as his zero). */
         double margin = 0.5 * HY_LOCATE * h;
-        if (!(hx > lo && hx < hi)) hx = 0.5 * (lo + hi);
+        if (!(hx >= lo && hx <= hi)) hx = 0.5 * (lo + hi);   /* NaN: the middle */
         else if (hx < lo + margin) hx = lo + margin;
         else if (hx > hi - margin) hx = hi - margin;
         int failed = probe(ctx, hx, at);
@@ -188,6 +190,11 @@ static inline int hy_locate(const HyTable *T, const int *active, const double *i
     }
     *h_event = hi;
     return 0;
+}
+
+static inline int hy_locate(const HyTable *T, const int *active, const double *ind0, double *ind1, double h,
+                            HyProbe probe, void *ctx, double *h_event) {
+    return hy_locate_from(T, active, ind0, ind1, h, NAN, probe, ctx, h_event);
 }
 
 /* A crossing no step end shows: an active guard under zero at both ends of a step of length h

@@ -101,6 +101,25 @@ static int probe(void *ctx, double len, double *ind) {
     return indicators(h, h->xn, h->c->z, ind);
 }
 
+/* Where the cubic with the guard's values (g0 <= 0 < g1) and rates (r0, r1) at the ends of a step
+ * of length len first passes zero: hy_locate_from's first trial, which the secant on the two
+ * values alone reached only after two or three probes (a bus falling faster as the speed rises);
+ * NAN where the cubic shows no crossing. */
+EC_INLINE double tangent_crossing(double g0, double g1, double r0, double r1, double len) {
+    const double d0 = r0 * len, d1 = r1 * len;
+#define EC_HERMITE(s) ((((2 * g0 - 2 * g1 + d0 + d1) * (s) + (3 * g1 - 3 * g0 - 2 * d0 - d1)) * (s) + d0) * (s) + g0)
+    double lo = 0, hi = 1;
+    for (int q = 1; q <= 16; ++q)   /* the first of 16 parts where it turns positive */
+        if (EC_HERMITE(q / 16.0) > 0) { lo = (q - 1) / 16.0; hi = q / 16.0; break; }
+    if (!(EC_HERMITE(hi) > 0)) return NAN;
+    for (int it = 0; it < 40; ++it) {
+        double mid = 0.5 * (lo + hi);
+        if (EC_HERMITE(mid) > 0) hi = mid; else lo = mid;
+    }
+#undef EC_HERMITE
+    return hi * len;
+}
+
 /* How long until the transitions of automaton A's current mode whose dwell has not ended at
  * t are all free to fire (0: none waits): an event that repeats the one before only in this
  * is no repetition. */
@@ -271,7 +290,14 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                 if (hidden == 2 || (!hidden && probed && restep(&hc, len))) return EC_STEP_VANISHED;
             }
             if (hidden || hy_crossed(T, active, ind1)) {
-                if (hy_locate(T, active, ind0, ind1, h_cross, probe, &hc, &taken)) return EC_STEP_VANISHED;
+                double first = NAN;   /* a crossing at the step's end: the tangents' estimate of it */
+                int g = -1;
+                for (int r = 0; r < NI && g < 0; ++r)
+                    if (active[r] && ind1[r] > 0) g = r;
+                if (!hidden && g >= 0 && (have_rate0 || !indicator_rates(&hc, x, z_acc, k, rate0))
+                    && !indicator_rates(&hc, xn, z, k + (DP_STAGES - 1) * N, rate1))
+                    first = tangent_crossing(ind0[g], ind1[g], rate0[g], rate1[g], len);
+                if (hy_locate_from(T, active, ind0, ind1, h_cross, first, probe, &hc, &taken)) return EC_STEP_VANISHED;
                 if (restep(&hc, taken)) return EC_STEP_VANISHED;
                 state_event = 1;
             }
