@@ -52,6 +52,8 @@ typedef struct {
     const casadi_real *x;   /* the step's start */
     casadi_real *z_acc, *k, *xn, *err;
     double stepped;         /* the length of the step from x that xn, z, k, err, y hold, or NAN */
+    casadi_real *stage_z;   /* each stage's z in the last step from x (DP_STAGES rows of nz + 1) */
+    int stages_kept;        /* which rows hold one (bit s: stage s), 0 at each new step from x */
 } HyCtx;
 
 EC_INLINE int indicators(HyCtx *h, const casadi_real *x, const casadi_real *z, double *ind) {
@@ -76,12 +78,40 @@ EC_INLINE int indicator_rates(HyCtx *h, const casadi_real *x, const casadi_real 
     return 0;
 }
 
-/* The step of length len from the step's start (x, z_acc) into xn, z and the outputs: the
- * re-steps of an event's and the target's location; none where they hold that step already
- * (the located event is most often the last probe's length: the same operations from the same
- * values, the same numbers).  Any other step from x says so (stepped NAN).  Not inlined: the
- * loop's own step is, and one more copy of the stages for each caller made the unit's build
- * under the sanitizers (tools/sanitize.py) run past the compiler's time limit. */
+/* stage_rates for the steps from x, each stage's z guessed from that stage's in the last step
+ * from x where one was kept: an event's probes differ less and less in length, and the stage
+ * before's z (moving 0.2-10 % between stages) cost 3-5 Newton rounds a stage.  Not inlined:
+ * one copy of the stage (restep's note). */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static int step_rates(void *ctx, int stage, const double *x, double *dx) {
+    HyCtx *h = ctx;
+    Ctx *c = h->c;
+    const int NZ = c->m->nz;
+    casadi_real *kept = h->stage_z + (size_t)stage * (NZ + 1), chain[NZ + 1];
+    int from_kept = h->stages_kept & (1 << stage);
+    if (from_kept) {
+        copy(chain, c->z, NZ);
+        copy(c->z, kept, NZ);
+    }
+    for (;;) {
+        int failed = rates(c, x, c->z, dx, stage == DP_STAGES - 1 ? c->y : 0);
+        if (!failed) {
+            copy(kept, c->z, NZ);
+            h->stages_kept |= 1 << stage;
+            return 0;
+        }
+        if (!from_kept) return failed;
+        from_kept = 0;   /* Newton from the kept z failed: from the stage before's, as stage_rates */
+        copy(c->z, chain, NZ);
+    }
+}
+
+/* The step of length len from the step's start (x, z_acc) into xn, z and the outputs, none where
+ * they hold it already (most often the located event's, the last probe's: the same numbers); any
+ * other step from x sets stepped NAN.  Not inlined: a copy of the stages for each caller made the
+ * unit's build under the sanitizers (tools/sanitize.py) run past the compiler's time limit. */
 #if defined(__GNUC__)
 __attribute__((noinline))
 #endif
@@ -89,7 +119,7 @@ static int restep(HyCtx *h, double len) {
     const EcModel *m = h->c->m;
     if (h->stepped == len) return 0;
     copy(h->c->z, h->z_acc, m->nz);
-    int failed = dp_step(m->nx, stage_rates, h->c, h->x, len, h->k, h->xn, h->err);
+    int failed = dp_step(m->nx, step_rates, h, h->x, len, h->k, h->xn, h->err);
     h->stepped = failed ? NAN : len;
     return failed;
 }
@@ -101,10 +131,9 @@ static int probe(void *ctx, double len, double *ind) {
     return indicators(h, h->xn, h->c->z, ind);
 }
 
-/* Where the cubic with the guard's values (g0 <= 0 < g1) and rates (r0, r1) at the ends of a step
- * of length len first passes zero: hy_locate_from's first trial, which the secant on the two
- * values alone reached only after two or three probes (a bus falling faster as the speed rises);
- * NAN where the cubic shows no crossing. */
+/* Where the cubic of the guard's values (g0 <= 0 < g1) and rates (r0, r1) at a step's ends first
+ * passes zero (NAN: nowhere): hy_locate_from's first trial, which the secant on the values alone
+ * reached after two or three probes (a bus falling faster as the speed rises). */
 EC_INLINE double tangent_crossing(double g0, double g1, double r0, double r1, double len) {
     const double d0 = r0 * len, d1 = r1 * len;
 #define EC_HERMITE(s) ((((2 * g0 - 2 * g1 + d0 + d1) * (s) + (3 * g1 - 3 * g0 - 2 * d0 - d1)) * (s) + d0) * (s) + g0)
@@ -118,18 +147,6 @@ EC_INLINE double tangent_crossing(double g0, double g1, double r0, double r1, do
     }
 #undef EC_HERMITE
     return hi * len;
-}
-
-/* How long until the transitions of automaton A's current mode whose dwell has not ended at
- * t are all free to fire (0: none waits): an event that repeats the one before only in this
- * is no repetition. */
-EC_INLINE double pending_dwell(const HyAutomaton *A, const HyMode *s, double t) {
-    double wait = 0;
-    for (int k = 0; k < A->n_transitions; ++k) {
-        const HyTransition *tr = &A->transitions[k];
-        if (tr->source == s->mode) wait = EC_MAX(wait, hy_dwell_end(s, tr) - t);
-    }
-    return wait;
 }
 
 /* From (x0, z0) at t = 0, in the automata's initial modes (p's mode parameters replaced by
@@ -168,6 +185,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     casadi_real *ires[EC_MAX(isz[1], 1)], iw_w[isz[3] + 1];
     casadi_int iw_i[isz[2] + 1];
     casadi_real x[N], z[NZ + 1], k[DP_STAGES * N], xn[N], err[N], z_acc[NZ + 1], y[m->ny], top[N];
+    casadi_real stage_z[DP_STAGES * (NZ + 1)];
     double ind0[NI + 1], ind1[NI + 1], rate0[NI + 1], rate1[NI + 1], before_x[N];
     int have_rate0 = 0;   /* rate0 is the rates at the step's start (the step before's end's) */
     int active[NI + 1], modes_before[NA + 1], total_modes = 0;
@@ -179,7 +197,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     casadi_real set_z[EC_SETS * (NZ + 1)];
     for (int a = 0, o = 0; a < NA; o += T->automata[a].n_modes, ++a) first_mode[a] = o;
     for (int i = 0; i < total_modes; ++i) remembered[i] = 0;
-    HyCtx hc = {&c, hy, iarg, ires, iw_i, iw_w, x, z_acc, k, xn, err, NAN};
+    HyCtx hc = {&c, hy, iarg, ires, iw_i, iw_w, x, z_acc, k, xn, err, NAN, stage_z, 0};
     HyMode s[NA + 1];
     double t = 0, h = h0;
     int events = 0;
@@ -262,7 +280,8 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             if (!(len > 1e-14 * EC_MAX(t, h0))) return EC_STEP_VANISHED;
             copy(z_acc, z, NZ);
             hc.stepped = NAN;
-            if (dp_step(N, stage_rates, &c, x, len, k, xn, err)) {
+            hc.stages_kept = 0;
+            if (dp_step(N, step_rates, &hc, x, len, k, xn, err)) {
                 copy(z, z_acc, NZ);
                 h = len * DP_FAILED_SHRINK;
                 continue;

@@ -1,13 +1,15 @@
-/* z after a switch of modes in the compiled hybrid loop (hybrid_loop.c, which includes this file
- * after loop.c: it uses its Ctx and rates): Newton's steps from a guess until they settle, plain
- * (resolve) or shortened where a full step does not shrink the next (resolve_damped), and the
- * sets of modes whose z is kept as each was last left (set_of), the guesses' last resort. */
+/* After a switch of modes in the compiled hybrid loop (hybrid_loop.c, which includes this file
+ * after loop.c and automata.h: it uses its Ctx and rates): z by Newton's steps from a guess until
+ * they settle, plain (resolve) or shortened where a full step does not shrink the next
+ * (resolve_damped), the sets of modes whose z is kept as each was last left (set_of), the
+ * guesses' last resort; and the dwells still to end (pending_dwell), the test of a repetition. */
 #ifndef EVERYCALC_HYBRID_SWITCH_H
 #define EVERYCALC_HYBRID_SWITCH_H
 
 #ifndef EC_INLINE   /* loop.c's (which defines it), unless the including unit has it already */
 #include "loop.c"
 #endif
+#include "automata.h"
 
 #define EC_SWITCH_ROUNDS 64     /* Newton calls at most for z after a switch (no jump limit: the mode moved it) */
 
@@ -64,6 +66,18 @@ EC_INLINE int set_of(const int *sets, int n, int NA, const int *modes) {
         if (same) return e;
     }
     return -1;
+}
+
+/* How long until the transitions of automaton A's current mode whose dwell has not ended at
+ * t are all free to fire (0: none waits): an event that repeats the one before only in this
+ * is no repetition. */
+EC_INLINE double pending_dwell(const HyAutomaton *A, const HyMode *s, double t) {
+    double wait = 0;
+    for (int k = 0; k < A->n_transitions; ++k) {
+        const HyTransition *tr = &A->transitions[k];
+        if (tr->source == s->mode) wait = EC_MAX(wait, hy_dwell_end(s, tr) - t);
+    }
+    return wait;
 }
 
 #endif
