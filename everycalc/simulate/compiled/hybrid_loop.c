@@ -11,7 +11,7 @@
  * Steps are cut at the dwells' ends too (time events).  At an event the modes switch (automata.h hy_fire),
  * their parameters are written into p, z is solved again by the loop's Newton steps (from
  * the z the new mode had when it was last left, else from the old mode's, else from the z all
- * the new modes together had when last left: set_of), and the new
+ * the new modes together had when last left: hybrid_switch.h), and the new
  * modes' transitions are checked at once, up to HY_CHAIN switches at one instant.  Each
  * switch is recorded (time, automaton, source, target) and the point is sampled on both
  * sides of it.  The target is located as loop.c locates it, in whatever mode it is reached.
@@ -24,10 +24,10 @@
 #include "loop.c"
 #endif
 #include "automata.h"
+#include "hybrid_switch.h"
 
 /* The hybrid run's codes beyond loop.h's. */
 enum { EC_STUCK = 8, EC_CHATTERS = 9, EC_NO_SWITCH = 10 };
-#define EC_SWITCH_ROUNDS 64     /* Newton calls at most for z after a switch (no jump limit: the mode moved it) */
 #define EC_NO_PROGRESS 1e-12    /* a state that moved less than this of its size between two events has not */
 #define EC_SETS 16              /* the sets of modes whose z is kept as each was last left (set_of) */
 
@@ -51,6 +51,9 @@ typedef struct {
     casadi_real *w;
     const casadi_real *x;   /* the step's start */
     casadi_real *z_acc, *k, *xn, *err;
+    double stepped;         /* the length of the step from x that xn, z, k, err, y hold, or NAN */
+    casadi_real *stage_z;   /* each stage's z in the last step from x (DP_STAGES rows of nz + 1) */
+    int stages_kept;        /* which rows hold one (bit s: stage s), 0 at each new step from x */
 } HyCtx;
 
 EC_INLINE int indicators(HyCtx *h, const casadi_real *x, const casadi_real *z, double *ind) {
@@ -75,17 +78,50 @@ EC_INLINE int indicator_rates(HyCtx *h, const casadi_real *x, const casadi_real 
     return 0;
 }
 
-/* The step of length len from the step's start (x, z_acc) into xn, z and the outputs: the
- * re-steps of an event's and the target's location.  Not inlined: the loop's own step is, and
- * one more copy of the stages for each caller made the unit's build under the sanitizers
- * (tools/sanitize.py) run past the compiler's time limit. */
+/* stage_rates for the steps from x, each stage's z guessed from that stage's in the last step
+ * from x where one was kept: an event's probes differ less and less in length, and the stage
+ * before's z (moving 0.2-10 % between stages) cost 3-5 Newton rounds a stage.  Not inlined:
+ * one copy of the stage (restep's note). */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static int step_rates(void *ctx, int stage, const double *x, double *dx) {
+    HyCtx *h = ctx;
+    Ctx *c = h->c;
+    const int NZ = c->m->nz;
+    casadi_real *kept = h->stage_z + (size_t)stage * (NZ + 1), chain[NZ + 1];
+    int from_kept = h->stages_kept & (1 << stage);
+    if (from_kept) {
+        copy(chain, c->z, NZ);
+        copy(c->z, kept, NZ);
+    }
+    for (;;) {
+        int failed = rates(c, x, c->z, dx, stage == DP_STAGES - 1 ? c->y : 0);
+        if (!failed) {
+            copy(kept, c->z, NZ);
+            h->stages_kept |= 1 << stage;
+            return 0;
+        }
+        if (!from_kept) return failed;
+        from_kept = 0;   /* Newton from the kept z failed: from the stage before's, as stage_rates */
+        copy(c->z, chain, NZ);
+    }
+}
+
+/* The step of length len from the step's start (x, z_acc) into xn, z and the outputs, none where
+ * they hold it already (most often the located event's, the last probe's: the same numbers); any
+ * other step from x sets stepped NAN.  Not inlined: a copy of the stages for each caller made the
+ * unit's build under the sanitizers (tools/sanitize.py) run past the compiler's time limit. */
 #if defined(__GNUC__)
 __attribute__((noinline))
 #endif
 static int restep(HyCtx *h, double len) {
     const EcModel *m = h->c->m;
+    if (h->stepped == len) return 0;
     copy(h->c->z, h->z_acc, m->nz);
-    return dp_step(m->nx, stage_rates, h->c, h->x, len, h->k, h->xn, h->err);
+    int failed = dp_step(m->nx, step_rates, h, h->x, len, h->k, h->xn, h->err);
+    h->stepped = failed ? NAN : len;
+    return failed;
 }
 
 /* automata.h's probe: the step of length len from the step's start, its indicators. */
@@ -95,71 +131,22 @@ static int probe(void *ctx, double len, double *ind) {
     return indicators(h, h->xn, h->c->z, ind);
 }
 
-/* z at x in the current modes from the guess z (in place), dx/dt into xdot and the outputs
- * into y: Newton's steps until they settle, however far the switch moved z. */
-EC_INLINE int resolve(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot, casadi_real *y) {
-    const EcModel *m = c->m;
-    casadi_real step, znew[m->nz + 1];
-    for (int k = 0; k < EC_SWITCH_ROUNDS; ++k) {
-        c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
-        c->res[0] = znew; c->res[1] = &step;
-        if (m->newton(c->arg, c->res, c->iw, c->w, 0)) return 1;
-        copy(z, znew, m->nz);
-        if (!isfinite(step)) return 1;
-        if (step < m->settings.converged) return rates(c, x, z, xdot, y);
+/* Where the cubic of the guard's values (g0 <= 0 < g1) and rates (r0, r1) at a step's ends first
+ * passes zero (NAN: nowhere): hy_locate_from's first trial, which the secant on the values alone
+ * reached after two or three probes (a bus falling faster as the speed rises). */
+EC_INLINE double tangent_crossing(double g0, double g1, double r0, double r1, double len) {
+    const double d0 = r0 * len, d1 = r1 * len;
+#define EC_HERMITE(s) ((((2 * g0 - 2 * g1 + d0 + d1) * (s) + (3 * g1 - 3 * g0 - 2 * d0 - d1)) * (s) + d0) * (s) + g0)
+    double lo = 0, hi = 1;
+    for (int q = 1; q <= 16; ++q)   /* the first of 16 parts where it turns positive */
+        if (EC_HERMITE(q / 16.0) > 0) { lo = (q - 1) / 16.0; hi = q / 16.0; break; }
+    if (!(EC_HERMITE(hi) > 0)) return NAN;
+    for (int it = 0; it < 40; ++it) {
+        double mid = 0.5 * (lo + hi);
+        if (EC_HERMITE(mid) > 0) hi = mid; else lo = mid;
     }
-    return 1;
-}
-
-/* resolve's Newton with its steps shortened where a full one does not shrink the next: a
- * saturating law far from its root (a slip latch's clamp taken off its cap by a brownout, the
- * motors' force gone) makes plain Newton cycle between two points.  The fraction of the step
- * halves after each that does not shrink and doubles after each that does; z is taken only
- * where a full step has fallen under `converged`, as resolve takes it. */
-EC_INLINE int resolve_damped(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *xdot, casadi_real *y) {
-    const EcModel *m = c->m;
-    casadi_real step, znew[m->nz + 1];
-    double fraction = 0.25, last = INFINITY;
-    for (int k = 0; k < 4 * EC_SWITCH_ROUNDS; ++k) {
-        c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
-        c->res[0] = znew; c->res[1] = &step;
-        if (m->newton(c->arg, c->res, c->iw, c->w, 0)) return 1;
-        if (!isfinite(step)) return 1;
-        if (step < m->settings.converged) {
-            copy(z, znew, m->nz);
-            return rates(c, x, z, xdot, y);
-        }
-        fraction = step < last ? EC_MIN(1.0, 2 * fraction) : EC_MAX(fraction / 2, 1.0 / 1024);
-        last = step;
-        for (int i = 0; i < m->nz; ++i) z[i] += fraction * (znew[i] - z[i]);
-    }
-    return 1;
-}
-
-/* The entry of `sets` (n of them, NA modes each: every automaton's together) holding `modes`, or
- * -1.  The z each set had when last left is the last resort after a switch (IDAS's interpreter
- * keys its guesses so, idas/events.py): where the z each automaton's new mode had when last left
- * is another set's (a latch gripping with the outputs on, for it gripping with them off), Newton
- * from there, as from the old mode's, went round a cycle between two points. */
-EC_INLINE int set_of(const int *sets, int n, int NA, const int *modes) {
-    for (int e = 0; e < n; ++e) {
-        int same = 1;
-        for (int a = 0; a < NA && same; ++a) same = sets[e * NA + a] == modes[a];
-        if (same) return e;
-    }
-    return -1;
-}
-
-/* How long until the transitions of automaton A's current mode whose dwell has not ended at
- * t are all free to fire (0: none waits): an event that repeats the one before only in this
- * is no repetition. */
-EC_INLINE double pending_dwell(const HyAutomaton *A, const HyMode *s, double t) {
-    double wait = 0;
-    for (int k = 0; k < A->n_transitions; ++k) {
-        const HyTransition *tr = &A->transitions[k];
-        if (tr->source == s->mode) wait = EC_MAX(wait, hy_dwell_end(s, tr) - t);
-    }
-    return wait;
+#undef EC_HERMITE
+    return hi * len;
 }
 
 /* From (x0, z0) at t = 0, in the automata's initial modes (p's mode parameters replaced by
@@ -198,6 +185,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     casadi_real *ires[EC_MAX(isz[1], 1)], iw_w[isz[3] + 1];
     casadi_int iw_i[isz[2] + 1];
     casadi_real x[N], z[NZ + 1], k[DP_STAGES * N], xn[N], err[N], z_acc[NZ + 1], y[m->ny], top[N];
+    casadi_real stage_z[DP_STAGES * (NZ + 1)];
     double ind0[NI + 1], ind1[NI + 1], rate0[NI + 1], rate1[NI + 1], before_x[N];
     int have_rate0 = 0;   /* rate0 is the rates at the step's start (the step before's end's) */
     int active[NI + 1], modes_before[NA + 1], total_modes = 0;
@@ -209,7 +197,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     casadi_real set_z[EC_SETS * (NZ + 1)];
     for (int a = 0, o = 0; a < NA; o += T->automata[a].n_modes, ++a) first_mode[a] = o;
     for (int i = 0; i < total_modes; ++i) remembered[i] = 0;
-    HyCtx hc = {&c, hy, iarg, ires, iw_i, iw_w, x, z_acc, k, xn, err};
+    HyCtx hc = {&c, hy, iarg, ires, iw_i, iw_w, x, z_acc, k, xn, err, NAN, stage_z, 0};
     HyMode s[NA + 1];
     double t = 0, h = h0;
     int events = 0;
@@ -291,7 +279,9 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             const double len = landing ? t_event - t : h;
             if (!(len > 1e-14 * EC_MAX(t, h0))) return EC_STEP_VANISHED;
             copy(z_acc, z, NZ);
-            if (dp_step(N, stage_rates, &c, x, len, k, xn, err)) {
+            hc.stepped = NAN;
+            hc.stages_kept = 0;
+            if (dp_step(N, step_rates, &hc, x, len, k, xn, err)) {
                 copy(z, z_acc, NZ);
                 h = len * DP_FAILED_SHRINK;
                 continue;
@@ -319,7 +309,14 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                 if (hidden == 2 || (!hidden && probed && restep(&hc, len))) return EC_STEP_VANISHED;
             }
             if (hidden || hy_crossed(T, active, ind1)) {
-                if (hy_locate(T, active, ind0, ind1, h_cross, probe, &hc, &taken)) return EC_STEP_VANISHED;
+                double first = NAN;   /* a crossing at the step's end: the tangents' estimate of it */
+                int g = -1;
+                for (int r = 0; r < NI && g < 0; ++r)
+                    if (active[r] && ind1[r] > 0) g = r;
+                if (!hidden && g >= 0 && (have_rate0 || !indicator_rates(&hc, x, z_acc, k, rate0))
+                    && !indicator_rates(&hc, xn, z, k + (DP_STAGES - 1) * N, rate1))
+                    first = tangent_crossing(ind0[g], ind1[g], rate0[g], rate1[g], len);
+                if (hy_locate_from(T, active, ind0, ind1, h_cross, first, probe, &hc, &taken)) return EC_STEP_VANISHED;
                 if (restep(&hc, taken)) return EC_STEP_VANISHED;
                 state_event = 1;
             }
@@ -334,12 +331,14 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                 if (n_crossed > 1) {
                     double first = INFINITY;
                     for (int q = 0; q < n_crossed; ++q) {
-                        if (restep(&hc, taken) || onto_target(&c, x, z_acc, taken, k, xn, err, i_targets[crossed[q]],
-                                                              targets[crossed[q]], &hx)) return EC_STEP_VANISHED;
+                        if (restep(&hc, taken) || (hc.stepped = NAN, onto_target(&c, x, z_acc, taken, k, xn, err,
+                                                               i_targets[crossed[q]], targets[crossed[q]], &hx)))
+                            return EC_STEP_VANISHED;
                         if (hx < first) first = hx, j = crossed[q];
                     }
                     if (restep(&hc, taken)) return EC_STEP_VANISHED;
                 }
+                hc.stepped = NAN;
                 if (onto_target(&c, x, z_acc, taken, k, xn, err, i_targets[j], targets[j], &hx)) return EC_STEP_VANISHED;
                 if (keep(m, n, t + hx, xn, z, y, ts, xs, zs, ys, cap)) return EC_BUFFER_FULL;
                 /* and those there already, reached at the same instant (two identical drivetrains) */
