@@ -24,7 +24,6 @@ Run:  python benchmarks/bench_events.py   (from any folder)
 Machines are shared and noisy: medians and ratios count, not a single timing.  The script
 prints figures only; it asserts nothing.
 """
-import os
 import statistics
 import sys
 import tempfile
@@ -33,10 +32,6 @@ from contextlib import contextmanager
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-# The hand models come from the tests, whose tests/conftest.py sets the suite's EVERYCALC_CFLAGS
-# (-O0: its compile time) where none is set: a benchmark times the C as shipped (compiled/build.py's
-# levels), so it sets an empty one first (a caller's own stands).
-os.environ.setdefault("EVERYCALC_CFLAGS", "")
 
 import everycalc  # noqa: E402
 from everycalc.mechanism import Mechanism  # noqa: E402

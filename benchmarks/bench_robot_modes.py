@@ -31,16 +31,12 @@ Run:  python benchmarks/bench_robot_modes.py   (from any folder)
 Machines are shared and noisy: medians of ROUNDS runs, CPU time (time.process_time) beside wall.
 The script prints figures only; it asserts nothing.
 """
-import os
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-# The C as shipped, not the suite's -O0 that tests/conftest.py sets where EVERYCALC_CFLAGS is unset
-# (bench_events.py says why; a caller's own stands).
-os.environ.setdefault("EVERYCALC_CFLAGS", "")
 
 from everycalc.simulate.several import SeveralSimulator  # noqa: E402
 from benchmarks.bench_events import median_time as events_median_time, tolerance  # noqa: E402
