@@ -111,14 +111,16 @@ def _twin(path, ratios, conn):
 
 
 def two_at_once(path, ratios, own, rounds: int):
-    """Wall times of ``own`` (this process's one-core sweep) run at the same time as the twin's."""
+    """(wall times of ``own``, this process's one-core sweep, alone; the same run at the same time
+    as the twin's), a round each one after the other, so both see the same load."""
     import multiprocessing as mp
     here, there = mp.Pipe()
     twin = mp.get_context("spawn").Process(target=_twin, args=(path, ratios, there), daemon=True)
     twin.start()
     assert here.recv() == "ready"
-    walls = []
+    alone, walls = [], []
     for _ in range(rounds):
+        alone.append(timed(own))
         t0 = time.perf_counter()
         here.send("go")
         own()
@@ -126,7 +128,7 @@ def two_at_once(path, ratios, own, rounds: int):
         walls.append(time.perf_counter() - t0)
     here.send("stop")
     twin.join()
-    return walls
+    return alone, walls
 
 
 def section(label, path, lo, hi, scipy_one, goal):
@@ -184,7 +186,7 @@ def section(label, path, lo, hi, scipy_one, goal):
     print(f"    CPU: one core {cm1 * 1e3:.0f} ms; two: this process {here * 1e3:.0f} ms, the worker "
           f"{there * 1e3:.0f} ms: with a free second core {cm1 / max(here, there):4.2f}x (one core's CPU over "
           f"the larger share)")
-    ceiling = 2 * m1 / statistics.median(pair)
+    ceiling = 2 * statistics.median(pair[0]) / statistics.median(pair[1])
     print(f"  the machine's ceiling: two independent one-core sweeps at once, {ceiling:4.2f}x one's "
           f"throughput; jobs=2 warm is {m1 / m2 / ceiling:4.0%} of it")
     print(f"  two, cold (start-up inside)       {mc * 1e3:8.1f} ms  {us(mc)}  ratio {m1 / mc:4.2f}x one core")
