@@ -146,10 +146,10 @@ typedef int (*HyProbe)(void *ctx, double h, double *ind);
  * guard <= 0 (ind0) and whose end has one > 0 (ind1): the least length found at which one is
  * positive, within HY_LOCATE * h of the crossing (Illinois' regula falsi on the guard that
  * crossed, switching to another where it crosses first).  ind1 receives the indicators
- * there.  Returns 0, or the probe's failure.  hy_locate_from takes its first trial at `first`
+ * there.  Returns 0, or the probe's failure.  hy_locate_from takes its first trial at `trial`
  * where that lies inside the step (an engine's estimate of the crossing), hy_locate the secant's. */
 static inline int hy_locate_from(const HyTable *T, const int *active, const double *ind0, double *ind1, double h,
-                                 double first, HyProbe probe, void *ctx, double *h_event) {
+                                 double trial, HyProbe probe, void *ctx, double *h_event) {
     const int n = T->n_indicators;
     double lo = 0, hi = h, lo_ind[n > 0 ? n : 1], at[n > 0 ? n : 1];
     for (int r = 0; r < n; ++r) lo_ind[r] = ind0[r];
@@ -159,7 +159,7 @@ static inline int hy_locate_from(const HyTable *T, const int *active, const doub
     if (g < 0) return 1;
     double f_lo = lo_ind[g], f_hi = ind1[g];
     for (int it = 0; it < HY_LOCATE_ROUNDS && hi - lo > HY_LOCATE * h; ++it) {
-        double hx = it == 0 && first > 0 && first < h ? first
+        double hx = it == 0 && trial > 0 && trial < h ? trial
                     : f_hi != f_lo ? hi - f_hi * (hi - lo) / (f_hi - f_lo) : 0.5 * (lo + hi);
         /* Strictly inside, so the bracket always shrinks.  A secant point within the margin of
          * an end is moved to the margin there, not to the middle: it is an end the secant has
