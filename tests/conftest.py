@@ -11,7 +11,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 
-
 # Conversion constants written out here, independent of everycalc.units.
 INCH, FOOT, POUND = 0.0254, 0.3048, 0.45359237
 LBF = POUND * 9.80665
