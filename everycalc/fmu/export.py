@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import platform
+import re
 import shlex
 import shutil
 import sys
@@ -182,13 +183,39 @@ def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
             with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
                 for f in sorted(p for p in root.rglob("*") if p.is_file()):
                     zf.write(f, f.relative_to(root).as_posix())
-            problems = fmpy.validation.validate_fmu(partial)
+            problems = _problems(fmpy, partial)
             if problems:
                 raise EveryCalcError(f"the exported FMU does not validate: {problems[0]}")
 
         # The one writer of output files: whole or not at all, with the user's umask.
         atomic_write(path, zip_and_validate)
     return path
+
+
+# The FMI standard's structured variable names (variableNamingConvention="structured") in the subset
+# EveryCalc writes: dotted identifiers, and der() of one.  Every name of this form is a legal
+# structured name (tests/unit/test_fmu_names.py holds it to fmpy's grammar); a component named
+# outside it (a graph file's "2arm") makes the export fail with the name, as fmpy's check did.
+_BNAME = r"[A-Za-z_][A-Za-z0-9_]*"
+_STRUCTURED = re.compile(rf"(?:{_BNAME}(?:\.{_BNAME})*|der\({_BNAME}(?:\.{_BNAME})*\))")
+
+
+def _problems(fmpy, partial: str) -> list[str]:
+    """fmpy's validate_fmu (the XML schema, unique names, the model structure, start values,
+    causality and variability, units) but for its check of the names, which parses each name
+    with an Earley parser built anew each call: 3-4 ms a name, up to 0.7 s an FMU.  The names
+    are checked against _STRUCTURED instead (`everycalc fmu check` and the tests run fmpy's
+    whole validate_fmu)."""
+    from fmpy.model_description import ValidationError
+
+    try:
+        md = fmpy.read_model_description(partial, validate=True, validate_model_structure=True)
+    except ValidationError as e:
+        return e.problems
+    except Exception as e:   # as validate_fmu reports them
+        return [str(e)]
+    return [f'"{v.name}" is not a structured variable name' for v in md.modelVariables
+            if not _STRUCTURED.fullmatch(v.name)]
 
 
 def _token(iface, ident: str, fmi_version: int) -> str:
