@@ -1,5 +1,6 @@
 """The FMU under the names ``everycalc inspect`` prints, its default experiment, the
 mechanism ``fmu check`` compares it with, and co-simulation traces without NaN."""
+import functools
 import json
 import re
 import subprocess
@@ -8,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import read_model_description, simulate_fmu
+from fmpy import extract, read_model_description, simulate_fmu
 
 from everycalc.fmu.cosim import cosimulate
 from everycalc.fmu.idas_loop import IdasLoop
@@ -19,6 +20,7 @@ ROOT = Path(__file__).resolve().parents[2]
 ME = {"fmi_type": "ModelExchange", "relative_tolerance": 1e-10}
 
 
+@functools.cache   # a subprocess: asked once a file, for the FMUs of both FMI versions
 def printed_parameters(path) -> tuple[dict[str, float], set[str]]:
     """The parameters ``everycalc inspect --json`` prints for a file: (free ones with their
     SI values, bound ones), as a user reads them, not from the FMU's own interface."""
@@ -41,18 +43,20 @@ def cli(*argv, cwd=None):
 
 @pytest.mark.parametrize("version", [3, 2])
 @pytest.mark.parametrize("name", BUNDLED)
-def test_the_fmu_takes_every_parameter_name_inspect_prints(name, version):
+def test_the_fmu_takes_every_parameter_name_inspect_prints(name, version, tmp_path):
     """Each free parameter set by its printed name as an fmpy start value is accepted (fmpy
     raises on a name the FMU lacks), and at the printed values the run is the default one;
     each bound one is the FMU's calculated parameter of that name."""
     free, bound = printed_parameters(mechanism_file(name))
     path = str(exported(name, version))
-    opts = dict(stop_time=0.05, output_interval=0.01, output=OUTPUTS, **ME)
-    plain = simulate_fmu(path, **opts)
+    # unzipped and its description read once: fmpy's simulate_fmu would do both each run
+    folder, md = extract(path, unzipdir=str(tmp_path / "fmu")), read_model_description(path)
+    opts = dict(stop_time=0.05, output_interval=0.01, output=OUTPUTS, model_description=md, **ME)
+    plain = simulate_fmu(folder, **opts)
     for pname, value in free.items():
-        run = simulate_fmu(path, start_values={pname: value}, **opts)
+        run = simulate_fmu(folder, start_values={pname: value}, **opts)
         assert all(np.array_equal(run[k], plain[k]) for k in OUTPUTS), pname
-    causality = {v.name: v.causality for v in read_model_description(path).modelVariables}
+    causality = {v.name: v.causality for v in md.modelVariables}
     assert {b: causality.get(b) for b in bound} == {b: "calculatedParameter" for b in bound}
 
 
