@@ -10,6 +10,7 @@ import pytest
 import everycalc
 from everycalc.components.base import SOFTNESS
 from everycalc.simulate.evaluate import Evaluator
+from everycalc.simulate.idas import integrators
 from everycalc.simulate.transient import Simulator
 from tests.cli_process import run_cli
 from tests.conftest import MODELS
@@ -143,7 +144,8 @@ REVERSING = list(itertools.product([0.3, 1.1], [500, 5000], [None, 40], ["distan
 @pytest.mark.engine_free  # it runs both engines itself
 @pytest.mark.parametrize("mu, rate, limit, target", REVERSING,
                          ids=[f"mu{mu}-k{rate}-limit{limit}-{target}" for mu, rate, limit, target in REVERSING])
-def test_reversing_motion_with_traction_springs_and_limits_obeys_force_and_energy_bounds(mu, rate, limit, target):
+def test_reversing_motion_with_traction_springs_and_limits_obeys_force_and_energy_bounds(mu, rate, limit, target,
+                                                                                     monkeypatch):
     # Case A's drive against a spring: 19 of 24 of these crashed IDAS before the corners
     # were rounded and the Newton scales matched.  The drive force never exceeds
     # F = min(stall force under the limit, mu*m*g); at stall under a limit the terminal
@@ -162,6 +164,10 @@ def test_reversing_motion_with_traction_springs_and_limits_obeys_force_and_energ
     if limit:
         spec["controller"] = {"stator_current_limit": limit}
     mech = everycalc.Mechanism.from_dict(spec, si=True)
+    # mu 0.3 against k 5000 swings on until IDAS's work budget ends the run (1,203 swings in 893 s
+    # with the budget's 300,000 steps, 2-2.7 s a case): a fifth of it samples ~240 swings, the
+    # same bounds and the same reason, in a fifth of the time.
+    monkeypatch.setattr(integrators, "MAX_STEPS", integrators.MAX_STEPS // 5)
     sim = Simulator(mech, compiled=True)
     runs = [sim.run()]
     if sim.compiled_last:
