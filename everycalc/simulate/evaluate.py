@@ -181,6 +181,11 @@ class Evaluator:
         return along_the_loop(self.dae, self.output_exprs, self.dae.xs, self.dae.odes)
 
     @cached_property
+    def output_rates_fn(self) -> ca.Function:
+        """(x, z, p) -> d(outputs)/dt (output_rates): how each figure leaves a sample."""
+        return ca.Function("output_rates", [self.dae.xs, self.dae.zs, self.dae.ps], [self.output_rates])
+
+    @cached_property
     def outputs_fn(self) -> ca.Function:
         """(x, z, p) -> the OUTPUTS, stacked."""
         return ca.Function("outputs", [self.dae.xs, self.dae.zs, self.dae.ps], [self.output_exprs])

@@ -29,7 +29,7 @@ import numpy as np
 from ..hybrid import intervals
 from .brownouts import Brownout, _acted, _bus_of, acted_note, run_off_time
 from .evaluate import BUS, MOTOR, SUPPLY
-from .extremes.peaks import refine_extremes
+from .extremes.peaks import refine_stretches as _span
 from .idas.crossings import last_stretch
 from .idas.events import Runner
 from .several_result import SeveralRun, SupplyFigures
@@ -51,17 +51,15 @@ class SeveralRunner(Runner):
         self.hits: dict[int, float] = {}
         self.reasons = reasons
         self.fastests = np.zeros(len(runs))
-        self.ps: list[np.ndarray] = []     # the parameters (modes) of each block of samples kept
         self.landed = None
 
     def open(self) -> list[int]:
         return [i for i in range(len(self.runs)) if i not in self.hits and i not in self.reasons]
 
-    def keep(self, t, X, Z, p, Y=None):
-        n = len(self.out.ts)
-        super().keep(t, X, Z, p, Y)
-        if len(self.out.ts) > n:
-            self.ps.append(np.array(p, dtype=float))
+    @property
+    def ps(self) -> list[np.ndarray]:
+        """The parameters (modes) of each block of samples kept."""
+        return self.out.ps
 
     def crossed(self, X) -> np.ndarray:
         firsts = [c[0] for c in (np.flatnonzero(X[self.ks[i]] >= self.goals[i]) for i in self.open()) if c.size]
@@ -191,41 +189,3 @@ def result(sim, runs, runner, out, span=None, acted=None):
             for b in brownouts[a] if b.start <= end]
         supplies[s.component] = SupplyFigures(float(np.max(np.abs(Y[SUPPLY]))), float(np.min(Y[BUS])), listed)
     return SeveralRun(transients, supplies, {"time": t, "x": X, "z": Z})
-
-
-def _span(run, out, ps, until, own):
-    """A view's samples up to ``until`` with its outputs, the extremes refined between them
-    within each stretch of one set of modes (refine_extremes: its re-integrations need one
-    parameter vector): (t, X, Z, Y, groups), groups (first, last + 1, p) of each stretch's
-    samples.  ``own``: the samples' outputs are this view's already."""
-    groups = []   # consecutive blocks in the same modes: one stretch
-    for k, p in enumerate(ps):
-        if groups and np.array_equal(groups[-1][0], p):
-            groups[-1][1].append(k)
-        else:
-            groups.append((p, [k]))
-    ts, xs, zs, ys, ranges = [], [], [], [], []
-    rates = run.start_rates
-    try:
-        for g, (p, blocks) in enumerate(groups):
-            t = np.concatenate([np.atleast_1d(out.ts[k]) for k in blocks])
-            keep = t <= until
-            if not keep.any():
-                break
-            X, Z = (np.hstack([part[k] for k in blocks])[:, keep] for part in (out.xs, out.zs))
-            t = t[keep]
-            run.p = p
-            if own:
-                Y = np.hstack([out.ys[k] for k in blocks])[:, keep]
-            else:
-                Z, Y = run.integrators.outputs(X.copy(), Z.copy(), p)
-            if len(t) > 1:
-                # Past the start's modes, a figure's rates at rest say nothing (refine_extremes' first look).
-                run.start_rates = rates if g == 0 else None
-                t, X, Z, Y = refine_extremes(run, t, X, Z, Y)
-            first = sum(len(a) for a in ts)
-            ts.append(t), xs.append(X), zs.append(Z), ys.append(Y), ranges.append((first, first + len(t), p))
-    finally:
-        run.start_rates = rates
-    return np.concatenate(ts), np.hstack(xs), np.hstack(zs), np.hstack(ys), ranges
-

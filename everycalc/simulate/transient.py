@@ -32,7 +32,7 @@ from .compiled import loop as native
 from .compiled.hybrid_run import hybrid_transient
 from .dense import dense_traces
 from .evaluate import BUS, FIGURE_ROWS, MOTOR, SUPPLY, Evaluator, NoOperatingPoint, quiet
-from .extremes.peaks import extremes_in_speed, refine_extremes
+from .extremes.peaks import extremes_in_speed, refine_extremes, refine_stretches
 from .idas.events import hybrid
 from .idas.integrators import GRID, SIGMA0, Integrators, Run, Stopped, show
 from .idas.windows import windows
@@ -298,11 +298,14 @@ class Simulator:
 
     def _hybrid(self, run: Run, x, start, horizon, t_char, automata) -> Transient:
         """A run with modes (mech.automata, idas/events.py): its samples carry the outputs of
-        their own modes, so the figures are those of the samples and the events; what the
-        switches mean (the brownouts) is read from them."""
+        their own modes; the figures are those of the samples and the events, with the extremes
+        between samples refined within each stretch of one set of modes (peaks.refine_stretches,
+        as several targets' are: a latched drivetrain's peak supply current read 115.8 A from
+        the samples, 3.4% under the 120.0 A the compiled loop's steps showed); what the switches
+        mean (the brownouts) is read from them."""
         ev = self.ev
         out = hybrid(run, start, horizon, t_char, automata)
-        t, X, Y = np.concatenate(out.ts), np.hstack(out.xs), np.hstack(out.ys)
+        t, X, _, Y, _ = refine_stretches(run, out, out.ps, math.inf, own=True)
         traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
                   "motor_current": Y[MOTOR], "supply_current": Y[SUPPLY], "bus_voltage": Y[BUS]}
         reached = out.t_hit is not None

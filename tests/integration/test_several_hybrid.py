@@ -364,3 +364,21 @@ def test_a_latch_behind_a_direction_aware_gearbox_in_a_graph_file():
     for name, target in without.targets.items():
         got = with_section.targets[name].transient
         assert got.reached and got.time_to_target == pytest.approx(target.transient.time_to_target, abs=1e-8)
+
+
+@pytest.mark.engine_free   # both engines, each set here
+def test_a_peak_just_after_a_switch_is_refined_in_its_stretch(monkeypatch):
+    """The latched robot's wheel breaks loose at t = 0; 2.8 ms later the supply current peaks at
+    212.3 A, inside IDAS's first sample interval of the slipping stretch (12.8 ms), which read
+    204.2 A (the sample before the switch) until the stretch's first look took the rates there.
+    The true peak is at least every sample of a run at rtol 1e-10 (the compiled loop's, a step
+    apart, within 1e-9 of the motion); the refined one at most 1e-4 above their highest."""
+    figures = {}
+    for native in ("1", "0"):
+        monkeypatch.setenv("EVERYCALC_NATIVE", native)
+        run = SeveralSimulator(robot_file(latch=LATCH)).run()
+        battery = run.supplies[next(iter(run.supplies))]
+        figures[native] = (battery.peak_supply_current, battery.min_bus_voltage)
+    (sampled_peak, sampled_low), (peak, low) = figures["1"], figures["0"]
+    assert sampled_peak * (1 - 1e-9) <= peak <= sampled_peak * (1 + 1e-4)
+    assert sampled_low * (1 - 1e-4) <= low <= sampled_low * (1 + 1e-9)

@@ -126,14 +126,57 @@ def _extreme_intervals(values, first_look: bool, leaves_start, t, start_rates) -
         for row in np.flatnonzero(peak.any(axis=1)):
             j = np.flatnonzero(peak[row]) + 1
             out |= {(i - 1, i + 1) for i in j[np.argsort(-values[row, j])][:3]}
-    if len(t) > 1 and t[1] > 1e-15 * t[-1]:
+    if len(t) > 1 and t[1] - t[0] > 1e-15 * (t[-1] - t[0]):   # t[0]: 0, or a stretch's first sample
         # Again while what it may hide, rising at its rate at rest and falling back just
         # before the next sample, passes what that sample shows: a 2356:1 arm's battery
         # current spiked to 10.4 A and fell back to 6.8 A inside the first interval of
         # the first refinement, and its peak read 6.8 A (an independent review's scipy).
-        hides = [row[0] + rate * t[1] - max(row[0], row[1]) > REFINE_RTOL * (1 + abs(row[1]))
+        hides = [row[0] + rate * (t[1] - t[0]) - max(row[0], row[1]) > REFINE_RTOL * (1 + abs(row[1]))
                  for row, rate in zip(values, start_rates)]
         if any(rises and (first_look or row[0] >= row[1] or hide)
                for rises, row, hide in zip(leaves_start, values, hides)):
             out.add((0, 1))
     return out
+
+
+def refine_stretches(run, out, ps, until, own):
+    """A run with modes switched at events (idas/events.py's Hybrid ``out``, ``ps`` its blocks'
+    parameters): a view's samples up to ``until`` with its outputs, the extremes refined between
+    them within each stretch of one set of modes (refine_extremes: its re-integrations need one
+    parameter vector): (t, X, Z, Y, groups), groups (first, last + 1, p) of each stretch's
+    samples.  ``own``: the samples' outputs are this view's already (one target: its own)."""
+    groups = []   # consecutive blocks in the same modes: one stretch
+    for k, p in enumerate(ps):
+        if groups and np.array_equal(groups[-1][0], p):
+            groups[-1][1].append(k)
+        else:
+            groups.append((p, [k]))
+    ts, xs, zs, ys, ranges = [], [], [], [], []
+    rates = run.start_rates
+    try:
+        for g, (p, blocks) in enumerate(groups):
+            t = np.concatenate([np.atleast_1d(out.ts[k]) for k in blocks])
+            keep = t <= until
+            if not keep.any():
+                break
+            X, Z = (np.hstack([part[k] for k in blocks])[:, keep] for part in (out.xs, out.zs))
+            t = t[keep]
+            run.p = p
+            if own:
+                Y = np.hstack([out.ys[k] for k in blocks])[:, keep]
+            else:
+                Z, Y = run.integrators.outputs(X.copy(), Z.copy(), p)
+            if len(t) > 1:
+                # refine_extremes' first look, at how each figure leaves the stretch's first sample:
+                # at rest the start's rates; past a switch, the rates there in the new modes (the
+                # latched robot's supply current rose from 173 A, just after its wheel broke loose
+                # at t = 0, to 212 A 2.8 ms later and fell under 149 A by the next sample, 12.8 ms:
+                # read 204 A, the sample before the switch, while the rates there went unused).
+                run.start_rates = rates if g == 0 else np.asarray(
+                    run.ev.output_rates_fn(X[:, 0], Z[:, 0], p), dtype=float).ravel()
+                t, X, Z, Y = refine_extremes(run, t, X, Z, Y)
+            first = sum(len(a) for a in ts)
+            ts.append(t), xs.append(X), zs.append(Z), ys.append(Y), ranges.append((first, first + len(t), p))
+    finally:
+        run.start_rates = rates
+    return np.concatenate(ts), np.hstack(xs), np.hstack(zs), np.hstack(ys), ranges

@@ -53,6 +53,7 @@ class Hybrid:
     switches: list[Switch] = field(default_factory=list)
     # The state each switch left: (x, z, p) in its source modes, one per switch.
     left: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
+    ps: list[np.ndarray] = field(default_factory=list)   # the parameters (modes) of each block kept
 
 
 class Modes:
@@ -140,6 +141,7 @@ class Runner:
         if Y is None:
             Z, Y = self.run.integrators.outputs(X.copy(), Z.copy(), p)
         self.out.ts.append(t), self.out.xs.append(X), self.out.zs.append(Z), self.out.ys.append(Y)
+        self.out.ps.append(np.array(p, dtype=float))
 
     # The target, as stretch.py asks of it (several_hybrid.py's runner answers for each of several).
     def crossed(self, X) -> np.ndarray:
