@@ -7,9 +7,9 @@ are, until every target is reached.  Its samples (each in its own modes, the poi
 on both sides of a switch) and switches become the same SeveralRun as IDAS's interpreter
 gives (several_hybrid.result): the samples cut into blocks of one set of modes, each switch
 with the state it left (the sample before it), each view's outputs at the samples.  As a
-one-target run through the compiled loop (compiled/hybrid_run.py), the peaks and the lowest
-bus are those of the samples and the events (a step a sample, at rtol 1e-10), not refined
-between them as IDAS's coarser samples are.
+one-target run through the compiled loop, the peaks and the lowest bus are those of the samples
+and the events (a step a sample, at rtol 1e-10), but not yet searched between them as a one-target
+run's are (compiled/hybrid_run.py searched_extremes) nor refined as IDAS's coarser samples are.
 
 A run the loop cannot finish (a target that settles short of its value, no solution of z
 after a switch, a step that vanishes, the step budget) is None: IDAS's interpreter takes it

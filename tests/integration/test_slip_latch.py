@@ -183,18 +183,16 @@ def test_sensitivities_across_the_latch_say_they_are_not_computed(write_toml):
     assert any("switches modes at events (slip)" in n for n in s.notes)
 
 
-def test_the_peak_supply_current_where_the_stator_limit_lets_go_is_the_closed_form(both_paths, request):
+def test_the_peak_supply_current_where_the_stator_limit_lets_go_is_the_closed_form(both_paths):
     """Case A's drive with the latch (mu_s 0.9, over the 60 A limited drive's 546 N at rest: it
     never breaks loose, but its automaton makes this a run with modes), a 60 A stator limit and
     0.02 ohm: the supply current is the limited stator current times the motor's
     voltage over the bus, so its peak is where the limit lets go, the motor's voltage there the
-    bus: 2 x 60 A = 120 A, the bus 12 V - 0.02 ohm x 120 A = 9.6 V.  IDAS's samples read
-    115.8 A and 9.68 V before each stretch of one set of modes had its extremes refined
-    (peaks.refine_stretches); the compiled loop reads its step samples: 119.968 A, 9.6006 V."""
-    if both_paths == "compiled":
-        request.applymarker(pytest.mark.xfail(strict=True, reason=(
-            "the compiled hybrid loop's figures are its step samples' (hybrid_run.py), not refined "
-            "between them: 2.6e-4 under the corner's 120 A here (an open defect, issue 17's notes)")))
+    bus: 2 x 60 A = 120 A, the bus 12 V - 0.02 ohm x 120 A = 9.6 V (both 2.8e-7 short of it: the
+    limit's clamp is rounded, components/base.py SOFTNESS).  IDAS's samples read 115.8 A and 9.68 V
+    before each stretch of one set of modes had its extremes refined (peaks.refine_stretches), the
+    compiled loop's steps 119.968 A and 9.6006 V before its search in speed in each stretch
+    (hybrid_run.searched_extremes)."""
     spec = {"name": "latched", "kind": "linear", "motor": dict(CIM, count=COUNT),
             "gearbox": {"ratio": 13.97, "efficiency": 0.9}, "drive": {"radius": WHEEL},
             "load": {"mass": MASS}, "battery": {"resistance": 0.02}, "controller": {"stator_current_limit": 60.0},

@@ -5,7 +5,8 @@ by fmu/src/automata.h, the FMU's C; it returns the samples (each in its own mode
 point sampled on both sides of a switch) and the switches.  Here they become the same
 Transient as IDAS's run gives (simulate/idas/events.py): the intervals of each automaton's
 reported modes read by hybrid.intervals, a brownout's lowest bus the lowest sample inside
-it, the peaks and the lowest bus those of the samples and the events.  A run the loop
+it, the peaks and the lowest bus those of the samples and the events, searched between the
+samples where the figures are functions of the speed (searched_extremes).  A run the loop
 cannot finish (no solution of z after a switch, a step that vanishes, the step budget) is
 None: IDAS takes it.
 """
@@ -17,7 +18,7 @@ import numpy as np
 
 from ...hybrid import Switch, intervals
 from ..brownouts import Brownout, acted_note, run_off_time
-from ..evaluate import BUS, MOTOR, SUPPLY
+from ..evaluate import BUS, FIGURE_ROWS, MOTOR, SUPPLY
 from . import loop as native
 
 REACHED, STUCK = 0, 8               # hybrid_loop.c's codes: the target reached; the modes repeat with no progress
@@ -89,6 +90,44 @@ def stuck_reason(mech, brownouts: list[Brownout], switches) -> str:
             "progress: the run would repeat them forever")
 
 
+def searched_extremes(runs, mech, run, t, X, Z, Y, switches) -> np.ndarray:
+    """[largest |motor current|, largest |supply current|, -lowest bus] between the samples of a
+    run whose figures are functions of the speed alone: the compiled loop's search in speed
+    (NativeRuns.extremes_of, peaks.c) in each stretch of one set of modes where the speed rises
+    and a sampled peak might pass the run's largest sample (as peaks.extremes_in_speed picks its
+    brackets; a latched drivetrain's steps showed 119.968 A of the 120 A where its stator limit
+    lets go), and the first.  The stretches end at the samples taken twice, a switch's two sides;
+    each one's parameters are the run's with its modes.  A stretch whose search gives up (its
+    Newton steps part onto two roots) keeps its samples' figures, as before the search."""
+    from ..idas.events import Modes
+    values = np.vstack([np.abs(Y[MOTOR]), np.abs(Y[SUPPLY]), -Y[BUS]])
+    best = values.max(axis=1)
+    mid, lo_n = values[:, 1:-1], np.minimum(values[:, :-2], values[:, 2:])
+    peaks = np.flatnonzero(((mid > values[:, :-2]) & (mid > values[:, 2:]) & (3 * mid - 2 * lo_n >= best[:, None])
+                            ).any(axis=0)) + 1
+    cuts = np.flatnonzero(np.diff(t) == 0) + 1
+    starts, ends = np.concatenate([[0], cuts]), np.concatenate([cuts, [len(t)]])
+    # the stretches holding such a peak inside (not at either end), and the first
+    holding = np.searchsorted(starts, peaks, side="right") - 1
+    holding = set(holding[(peaks > starts[holding]) & (peaks < ends[holding] - 1)].tolist()) | {0}
+    modes, base = Modes(mech.automata, mech.dae.p_names, run.p), run.p
+    i_speed, applied = runs.ev.i_speed, 0
+    for k in sorted(holding):
+        lo, hi = starts[k], ends[k]
+        for s in switches[applied:]:   # past the switches up to this stretch's first time
+            if s.t > t[lo]:
+                break
+            modes.current[s.automaton], applied = s.target, applied + 1
+        v = X[i_speed, lo:hi]
+        if hi - lo < 3 or not np.all(np.diff(v) > 0):
+            continue
+        rates = run.start_rates[FIGURE_ROWS] if lo == 0 else np.zeros(len(native.FIGURES))
+        found = runs.extremes_of(modes.p(base), v, Z[:, lo:hi], Y[:, lo:hi], rates, float(t[-1]))
+        if found is not None:
+            best = np.maximum(best, found)
+    return best
+
+
 def hybrid_transient(sim, run, x, start, t_char) -> dict | None:
     """The run of ``sim`` (transient.Simulator) from rest by the compiled hybrid loop, as the
     fields of its Transient, or None where the loop cannot give it (IDAS then runs it)."""
@@ -113,9 +152,11 @@ def hybrid_transient(sim, run, x, start, t_char) -> dict | None:
         notes.append(acted_note(mech.brownout, brownouts, run_off_time(mech, run.p)))
     traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
               "motor_current": Y[MOTOR], "supply_current": Y[SUPPLY], "bus_voltage": Y[BUS]}
+    best = (searched_extremes(runs, mech, run, t, X, Z, Y, switches) if sim.currents_of_speed else
+            np.array([np.max(np.abs(Y[MOTOR])), np.max(np.abs(Y[SUPPLY])), -np.min(Y[BUS])]))
     return {"time_to_target": float(t[-1]) if reached else None, "reached": reached,
             "reason": None if reached else stuck_reason(mech, brownouts, switches),
-            "final_speed": float(X[ev.i_speed, -1]), "peak_current": float(np.max(np.abs(Y[MOTOR]))),
-            "peak_supply_current": float(np.max(np.abs(Y[SUPPLY]))), "min_bus_voltage": float(np.min(Y[BUS])),
+            "final_speed": float(X[ev.i_speed, -1]), "peak_current": float(best[0]),
+            "peak_supply_current": float(best[1]), "min_bus_voltage": float(-best[2]),
             "traces": traces, "notes": notes, "brownouts": brownouts, "switches": switches,
             "states": X}

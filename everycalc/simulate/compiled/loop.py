@@ -347,13 +347,23 @@ class NativeRuns:
         extremes/search.py's search in each), or None where the search gives up (the caller
         then leaves the run to IDAS).  ``rates``: d/dt of the three at rest."""
         n = self._n.value
-        v = np.ascontiguousarray(self._x[:n, self.ev.i_speed])
+        return self._extremes(p, n, np.ascontiguousarray(self._x[:n, self.ev.i_speed]), self._out[3], self._out[2],
+                              rates, duration)
+
+    def extremes_of(self, p, v, Z, Y, rates, duration: float) -> np.ndarray | None:
+        """``extremes`` over given samples (the speeds v, and Z and Y a column a sample): a stretch
+        of one set of modes of a run with modes (hybrid_run.py), at that stretch's parameters p."""
+        z = np.ascontiguousarray(Z.T if len(Z) else np.zeros((len(v), 1)))
+        y = np.ascontiguousarray(Y.T)
+        return self._extremes(p, len(v), np.ascontiguousarray(v, dtype=float), y.ctypes.data_as(_REAL),
+                              z.ctypes.data_as(_REAL), rates, duration)
+
+    def _extremes(self, p, n: int, v, y, z, rates, duration: float) -> np.ndarray | None:
         best = np.empty(len(FIGURES))
         r = np.ascontiguousarray(rates, dtype=float)
         pp = np.ascontiguousarray(p, dtype=float)
         code = self._lib.ec_extremes(self._run_model, pp.ctypes.data_as(_REAL), n, v.ctypes.data_as(_REAL),
-                                     self._out[3], self._out[2], r.ctypes.data_as(_REAL), duration,
-                                     best.ctypes.data_as(_REAL), best.size)
+                                     y, z, r.ctypes.data_as(_REAL), duration, best.ctypes.data_as(_REAL), best.size)
         return None if code else best
 
     def sensitivities(self, p, x0, z0, scale, i_target: int, target: float, t_char: float):
