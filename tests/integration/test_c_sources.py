@@ -105,6 +105,11 @@ def test_the_constants_the_c_shares_with_python_are_defined_once(per_model):
     for path in [*FMU_SRC.glob("*.[ch]"), *LOOP_SRC.glob("*.[ch]")]:
         defined = re.findall(r"^\s*#\s*define\s+(\w+)", path.read_text(), flags=re.M)
         assert not set(defined) & set(shared), path.name
+    # ... and assigned in one Python module each (ABSTOL_FRACTION was in two, idas/ and compiled/);
+    # ROUNDS aside, a name three modules give their own counts (loop.py's is the C's)
+    assigned = {name: [p.relative_to(ROOT).as_posix() for p in sorted((ROOT / "everycalc").rglob("*.py"))
+                       if re.search(rf"^{name}\s*=", p.read_text(), flags=re.M)] for name in shared if name != "ROUNDS"}
+    assert all(len(where) == 1 for where in assigned.values()), assigned
     mech = everycalc.load(MODELS / "elevator_kraken.toml")
     factor = float(Evaluator(mech).continuations[1][mech.dae.p_names.index("controller.current_limit")])
     assert factor == 1e3   # the "the limit x1000"

@@ -27,13 +27,14 @@ from ...mechanism import Mechanism
 from ..algebra import along_the_loop, newton_steps
 from ..evaluate import Evaluator
 from ..rounding import rounding_noise
-from ..idas.integrators import FIGURE_NEWTON_STEPS, FigureParts
+from ..idas.integrators import ABSTOL_FRACTION, FIGURE_NEWTON_STEPS, FigureParts
 from ..extremes.search import CONVERGED, FIGURES, HIDDEN, RETRIES, SAME_ROOT, SEARCH
 from . import automata_table
 from .build import RUN_LEVEL, STUDIES_LEVEL, shared_library
 
 RTOL = 1e-10            # per step: lands 5e-11 from the exact time on the bundled models
-ABSTOL_FRACTION = 1e-2  # of rtol, on the largest size each state has had (as the IDAS windows')
+# ABSTOL_FRACTION (idas/integrators.py's, one figure for both engines): of rtol, on the largest size
+# each state has had, as the IDAS windows' on the scaled states.
 FLOOR = 1e-12           # of each state's scale: the least size its absolute tolerance is taken of
 MAX_STEPS = 5_000       # attempts, 2-8 ms; more, and IDAS takes the run over
 STIFF = 3_000           # the run's expected length in time constants past which it is left to IDAS:
