@@ -4,6 +4,7 @@ it the outputs going off and on at exact events."""
 from __future__ import annotations
 
 import copy
+import math
 import subprocess
 import sys
 import time
@@ -92,6 +93,21 @@ def test_a_drive_that_browns_out_at_every_re_enable_from_rest_is_not_reached_qui
     assert "at every re-enable" in result.reason and "no progress" in result.reason
     assert len(result.brownouts) == 1 and result.brownouts[0].start == 0.0 and result.brownouts[0].end is None
     assert spent < 1.0
+
+
+def test_a_battery_under_the_recovery_level_never_recovers_and_says_so(both_paths):
+    """On a 7.2 V battery (0.01 ohm) the drive at rest browns out at once, and off, the bus is the
+    EMF, under the 7.5 V recovery: the run ends there with that reason.  The lowest bus is the one
+    at rest, each of the four controllers at its 40 A limit applying I*R_m (R_m = 12 V / 131 A) and
+    drawing I*V_out/V_bus: V^2 - 7.2*V + 0.01*4*40*40*R_m = 0, its upper root."""
+    d = with_(DRIVETRAIN, battery={"voltage": "7.2 V", "resistance": "0.01 ohm"}, brownout={})
+    res = Simulator(Mechanism.from_dict(d)).run()
+    assert not res.reached and res.reason == ("the outputs went off in a brownout at t = 0 s and the bus, 7.2 V with "
+                                              "them off, never recovers above 7.5 V (brownout.recovery)")
+    c = 0.01 * 4 * 40 * 40 * 12 / 131
+    (b,) = res.brownouts
+    assert (b.start, b.end) == (0.0, None)
+    assert b.min_bus_voltage == pytest.approx((7.2 + math.sqrt(7.2 ** 2 - 4 * c)) / 2, rel=1e-9)
 
 
 FILE = """name = "bad"

@@ -69,6 +69,9 @@ BAD_INPUTS = {
     "negative diameter": (edit('"2 in"', '"-2 in"'), ["drive.diameter"]),
     "efficiency above 1": (edit("efficiency = 0.8", "efficiency = 1.5"), ["gearbox.efficiency", "1.5"]),
     "efficiency zero": (edit("efficiency = 0.8", "efficiency = 0"), ["gearbox.efficiency"]),
+    # issue 17's bad values the other tests check in code (test_supply_and_smart_limits.py): here as a user meets them
+    "smart limit rpm above the free speed": (BASE + '[controller]\nsmart_stall_limit = "40 A"\nsmart_limit_rpm = "20000 rpm"\n',
+                                             ["smart_limit_rpm = 20000 rpm is above the motor's"]),
     "missing target": (BASE.split("[target]")[0], ["[target]"]),
     "two targets": (BASE + 'speed = "1 ft/s"\n', ["[target]", "distance", "speed"]),
 }
