@@ -110,19 +110,21 @@ def searched_extremes(runs, mech, run, t, X, Z, Y, switches) -> np.ndarray:
     # the stretches holding such a peak inside (not at either end), and the first
     holding = np.searchsorted(starts, peaks, side="right") - 1
     holding = set(holding[(peaks > starts[holding]) & (peaks < ends[holding] - 1)].tolist()) | {0}
-    modes, base = Modes(mech.automata, mech.dae.p_names, run.p), run.p
-    i_speed, applied = runs.ev.i_speed, 0
+    modes, base, applied = Modes(mech.automata, mech.dae.p_names, run.p), run.p, 0
+    # a row a sample, C-contiguous: each stretch's rows are then a view, not a copy
+    V = np.ascontiguousarray(X[runs.ev.i_speed], dtype=float)
+    Zr, Yr = np.ascontiguousarray(Z.T if len(Z) else np.zeros((len(t), 1))), np.ascontiguousarray(Y.T)
     for k in sorted(holding):
         lo, hi = starts[k], ends[k]
         for s in switches[applied:]:   # past the switches up to this stretch's first time
             if s.t > t[lo]:
                 break
             modes.current[s.automaton], applied = s.target, applied + 1
-        v = X[i_speed, lo:hi]
+        v = V[lo:hi]
         if hi - lo < 3 or not np.all(np.diff(v) > 0):
             continue
         rates = run.start_rates[FIGURE_ROWS] if lo == 0 else np.zeros(len(native.FIGURES))
-        found = runs.extremes_of(modes.p(base), v, Z[:, lo:hi], Y[:, lo:hi], rates, float(t[-1]))
+        found = runs.extremes_of(modes.p(base), v, Zr[lo:hi], Yr[lo:hi], rates, float(t[-1]))
         if found is not None:
             best = np.maximum(best, found)
     return best

@@ -351,13 +351,10 @@ class NativeRuns:
         return self._extremes(p, n, np.ascontiguousarray(self._x[:n, self.ev.i_speed]), self._out[3], self._out[2],
                               rates, duration)
 
-    def extremes_of(self, p, v, Z, Y, rates, duration: float) -> np.ndarray | None:
-        """``extremes`` over given samples (the speeds v, and Z and Y a column a sample): a stretch
-        of one set of modes of a run with modes (hybrid_run.py), at that stretch's parameters p."""
-        z = np.ascontiguousarray(Z.T if len(Z) else np.zeros((len(v), 1)))
-        y = np.ascontiguousarray(Y.T)
-        return self._extremes(p, len(v), np.ascontiguousarray(v, dtype=float), y.ctypes.data_as(_REAL),
-                              z.ctypes.data_as(_REAL), rates, duration)
+    def extremes_of(self, p, v, z, y, rates, duration: float) -> np.ndarray | None:
+        """``extremes`` over given samples, C-contiguous (the speeds v; z and y a row a sample): a
+        stretch of one set of modes of a run with modes (hybrid_run.py), at its parameters p."""
+        return self._extremes(p, len(v), v, y.ctypes.data_as(_REAL), z.ctypes.data_as(_REAL), rates, duration)
 
     def _extremes(self, p, n: int, v, y, z, rates, duration: float) -> np.ndarray | None:
         best = np.empty(len(FIGURES))
