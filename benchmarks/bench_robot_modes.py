@@ -28,9 +28,15 @@ engine) for comparison.
 
 Run:  python benchmarks/bench_robot_modes.py   (from any folder)
 
-Machines are shared and noisy: medians of ROUNDS runs, CPU time (time.process_time) beside wall.
-The script prints figures only; it asserts nothing.
+Machines are shared and noisy: medians of ROUNDS runs, CPU time (time.process_time) beside wall,
+EveryCalc's rounds and each scipy tolerance's taken in turn (paired_medians), after an untimed
+call of each.  The machine runs at about half its speed for seconds at a time (the host's other
+work: a plain Python loop timed between the rounds slows with them, with the garbage collector
+off too); where each side's rounds were taken together, one side's could fall in such a spell and
+the other's not (the braking drivetrains 2.7x one run, 7.5x the next), which taken in turn they
+cannot.  The script prints figures only; it asserts nothing.
 """
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -46,7 +52,8 @@ from tests.integration.test_brownout import SCIPY  # noqa: E402
 from tests.integration.test_several_hybrid import BROWNOUT_R, LATCH, LOWER, drivetrains, robot_file  # noqa: E402,F401
 from tests.robot_builder import ROBOT  # noqa: E402
 
-ROUNDS, GOAL = 5, 5.0
+ROUNDS, GOAL = 9, 5.0
+IDAS_ROUNDS = 3   # IDAS's interpreter, a second or two a run: for comparison, not the goal
 TOLERANCES = (1e-6, 1e-8, 1e-10)
 
 
@@ -110,12 +117,31 @@ def error(got, ref) -> tuple[float, bool]:
     return worst, same
 
 
-def median_time(fn):
-    return events_median_time(fn, ROUNDS)
+def median_time(fn, rounds=IDAS_ROUNDS):
+    return events_median_time(fn, rounds)
+
+
+def paired_medians(ours, theirs, rounds=ROUNDS):
+    """The (wall, CPU) medians of ``rounds`` calls of ``ours`` and of ``theirs``, taken in turn
+    (one of ours, one of theirs) after an untimed call of each, so that a slow spell of the
+    machine falls on both alike; and ours' rounds themselves (CPU), to pool over the pairings."""
+    ours()
+    theirs()
+    rounds_of = {ours: ([], []), theirs: ([], [])}
+    for _ in range(rounds):
+        for fn in (ours, theirs):
+            wall, cpu = time.perf_counter(), time.process_time()
+            fn()
+            rounds_of[fn][0].append(time.perf_counter() - wall)
+            rounds_of[fn][1].append(time.process_time() - cpu)
+    (ours_wall, ours_cpu), (wall, cpu) = rounds_of[ours], rounds_of[theirs]
+    median = statistics.median
+    return (median(ours_wall), median(ours_cpu)), (median(wall), median(cpu)), ours_cpu
 
 
 def main():
-    print(f"robot (drive + lift on one battery) with modes, {ROUNDS} rounds, medians (wall, CPU):")
+    print(f"robot (drive + lift on one battery) with modes, {ROUNDS} rounds in turn with each scipy tolerance, "
+          "medians (wall, CPU):")
     for name, mech, scipy_script in CASES:
         ref = scipy_script()
         figures = lambda run: everycalc_figures(run, name.startswith("two"), mech)  # noqa: E731
@@ -124,33 +150,38 @@ def main():
         run = sim.run()      # the library built (or found in the cache) and loaded
         first = time.process_time() - first_began
         engine = "compiled loop" if sim.compiled_last else "IDAS (the compiled loop did not take it)"
-        ours, ours_err = median_time(sim.run), error(figures(run), ref)
+        ours_err = error(figures(run), ref)
         idas = SeveralSimulator(mech)
         idas._compiled = False
         idas_err = error(figures(idas.run()), ref)
         idas_time = median_time(idas.run)
-        print(f"{name}: {len(ref[1])} switches; EveryCalc ({engine}) {ours[0] * 1e3:.1f} ms wall, {ours[1] * 1e3:.1f} ms "
-              f"CPU (first run {first * 1e3:.0f} ms CPU), worst error {ours_err[0]:.1e} s"
-              f"{'' if ours_err[1] else ', NOT the same switches'}")
-        print(f"  IDAS's interpreter: {idas_time[0] * 1e3:.1f} ms wall, {idas_time[1] * 1e3:.1f} ms CPU, worst error "
-              f"{idas_err[0]:.1e} s{'' if idas_err[1] else ', NOT the same switches'}")
-        comparable = None
+        lines, comparable, pooled = [], None, []
         for rtol in TOLERANCES:
             err = error(scipy_script(rtol), ref)
-            theirs = median_time(lambda: scipy_script(rtol))
+            ours, theirs, ours_rounds = paired_medians(sim.run, lambda: scipy_script(rtol))
+            pooled += ours_rounds
             fair = err[1] and err[0] <= 10 * max(ours_err[0], 1e-12)
-            if fair and (comparable is None or theirs[1] < comparable[1][1]):
-                comparable = (rtol, theirs)
-            print(f"  scipy DOP853 rtol {rtol:g}: {theirs[0] * 1e3:.1f} ms wall, {theirs[1] * 1e3:.1f} ms CPU, worst error "
-                  f"{err[0]:.1e} s{'' if err[1] else ', NOT the same switches'}{'' if fair else ' (not comparable)'}; "
-                  f"ratio {theirs[0] / ours[0]:.1f}x wall, {theirs[1] / ours[1]:.1f}x CPU")
+            if fair and (comparable is None or theirs[1] / ours[1] < comparable[1][1] / comparable[2][1]):
+                comparable = (rtol, theirs, ours)
+            lines.append(f"  scipy DOP853 rtol {rtol:g}: {theirs[0] * 1e3:.1f} ms wall, {theirs[1] * 1e3:.1f} ms CPU, "
+                         f"worst error {err[0]:.1e} s{'' if err[1] else ', NOT the same switches'}"
+                         f"{'' if fair else ' (not comparable)'}; EveryCalc in turn with it {ours[1] * 1e3:.1f} ms CPU: "
+                         f"ratio {theirs[0] / ours[0]:.1f}x wall, {theirs[1] / ours[1]:.1f}x CPU")
         if comparable is None:
-            print(f"  no scipy tolerance above 1e-12 is within ten times EveryCalc's error: against the reference "
-                  f"itself, goal {GOAL:g}x")
-            comparable = (1e-12, median_time(scipy_script))
-        rtol, theirs = comparable
+            lines.append(f"  no scipy tolerance above 1e-12 is within ten times EveryCalc's error: against the "
+                         f"reference itself, goal {GOAL:g}x")
+            ours, theirs, ours_rounds = paired_medians(sim.run, scipy_script)
+            pooled += ours_rounds
+            comparable = (1e-12, theirs, ours)
+        print(f"{name}: {len(ref[1])} switches; EveryCalc ({engine}) {statistics.median(pooled) * 1e3:.1f} ms CPU "
+              f"(the median of its {len(pooled)} rounds; first run {first * 1e3:.0f} ms CPU), worst error "
+              f"{ours_err[0]:.1e} s{'' if ours_err[1] else ', NOT the same switches'}")
+        print(f"  IDAS's interpreter: {idas_time[0] * 1e3:.1f} ms wall, {idas_time[1] * 1e3:.1f} ms CPU "
+              f"({IDAS_ROUNDS} rounds), worst error {idas_err[0]:.1e} s{'' if idas_err[1] else ', NOT the same switches'}")
+        print("\n".join(lines))
+        rtol, theirs, ours = comparable
         ratio = theirs[1] / ours[1]
-        print(f"  goal {GOAL:g}x in CPU time against scipy at rtol {rtol:g}, the fastest of comparable accuracy: "
+        print(f"  goal {GOAL:g}x in CPU time against scipy at rtol {rtol:g}, the least ratio of comparable accuracy: "
               f"{ratio:.1f}x ({'met' if ratio >= GOAL else 'NOT met'}; {theirs[0] / ours[0]:.1f}x in wall time)")
 
 
