@@ -25,36 +25,12 @@
 #endif
 #include "automata.h"
 #include "hybrid_switch.h"
+#include "hybrid_guess.h"
 
 /* The hybrid run's codes beyond loop.h's. */
 enum { EC_STUCK = 8, EC_CHATTERS = 9, EC_NO_SWITCH = 10 };
 #define EC_NO_PROGRESS 1e-12    /* a state that moved less than this of its size between two events has not */
 #define EC_SETS 16              /* the sets of modes whose z is kept as each was last left (set_of) */
-
-/* A model's automata, with its indicator function (x, z, p) -> the table's rows and their rates
- * (x, z, p, xdot) -> the rows' rates along the DAE (automata_table.indicator_rates). */
-typedef struct {
-    const HyTable *table;
-    int n_p;
-    EcFunction indicators;
-    EcWork indicators_work;
-    EcFunction rates;
-    EcWork rates_work;
-} EcHybrid;
-
-typedef struct {
-    Ctx *c;
-    const EcHybrid *hy;
-    const casadi_real **arg;
-    casadi_real **res;
-    casadi_int *iw;
-    casadi_real *w;
-    const casadi_real *x;   /* the step's start */
-    casadi_real *z_acc, *k, *xn, *err;
-    double stepped;         /* the length of the step from x that xn, z, k, err, y hold, or NAN */
-    casadi_real *stage_z;   /* each stage's z in the last step from x (DP_STAGES rows of nz + 1) */
-    int stages_kept;        /* which rows hold one (bit s: stage s), 0 at each new step from x */
-} HyCtx;
 
 EC_INLINE int indicators(HyCtx *h, const casadi_real *x, const casadi_real *z, double *ind) {
     if (h->hy->table->n_indicators == 0) return 0;
@@ -78,36 +54,6 @@ EC_INLINE int indicator_rates(HyCtx *h, const casadi_real *x, const casadi_real 
     return 0;
 }
 
-/* stage_rates for the steps from x, each stage's z guessed from that stage's in the last step
- * from x where one was kept: an event's probes differ less and less in length, and the stage
- * before's z (moving 0.2-10 % between stages) cost 3-5 Newton rounds a stage.  Not inlined:
- * one copy of the stage (restep's note). */
-#if defined(__GNUC__)
-__attribute__((noinline))
-#endif
-static int step_rates(void *ctx, int stage, const double *x, double *dx) {
-    HyCtx *h = ctx;
-    Ctx *c = h->c;
-    const int NZ = c->m->nz;
-    casadi_real *kept = h->stage_z + (size_t)stage * (NZ + 1), chain[NZ + 1];
-    int from_kept = h->stages_kept & (1 << stage);
-    if (from_kept) {
-        copy(chain, c->z, NZ);
-        copy(c->z, kept, NZ);
-    }
-    for (;;) {
-        int failed = rates(c, x, c->z, dx, stage == DP_STAGES - 1 ? c->y : 0);
-        if (!failed) {
-            copy(kept, c->z, NZ);
-            h->stages_kept |= 1 << stage;
-            return 0;
-        }
-        if (!from_kept) return failed;
-        from_kept = 0;   /* Newton from the kept z failed: from the stage before's, as stage_rates */
-        copy(c->z, chain, NZ);
-    }
-}
-
 /* The step of length len from the step's start (x, z_acc) into xn, z and the outputs, none where
  * they hold it already (most often the located event's, the last probe's: the same numbers); any
  * other step from x sets stepped NAN.  Not inlined: a copy of the stages for each caller made the
@@ -118,6 +64,7 @@ __attribute__((noinline))
 static int restep(HyCtx *h, double len) {
     const EcModel *m = h->c->m;
     if (h->stepped == len) return 0;
+    h->len = len;
     copy(h->c->z, h->z_acc, m->nz);
     int failed = dp_step(m->nx, step_rates, h, h->x, len, h->k, h->xn, h->err);
     h->stepped = failed ? NAN : len;
@@ -185,7 +132,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     casadi_real *ires[EC_MAX(isz[1], 1)], iw_w[isz[3] + 1];
     casadi_int iw_i[isz[2] + 1];
     casadi_real x[N], z[NZ + 1], k[DP_STAGES * N], xn[N], err[N], z_acc[NZ + 1], y[m->ny], top[N];
-    casadi_real stage_z[DP_STAGES * (NZ + 1)];
+    casadi_real stage_z[DP_STAGES * (NZ + 1)], stage_z2[DP_STAGES * (NZ + 1)];
     double ind0[NI + 1], ind1[NI + 1], rate0[NI + 1], rate1[NI + 1], before_x[N];
     int have_rate0 = 0;   /* rate0 is the rates at the step's start (the step before's end's) */
     int active[NI + 1], modes_before[NA + 1], total_modes = 0;
@@ -197,11 +144,13 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     casadi_real set_z[EC_SETS * (NZ + 1)];
     for (int a = 0, o = 0; a < NA; o += T->automata[a].n_modes, ++a) first_mode[a] = o;
     for (int i = 0; i < total_modes; ++i) remembered[i] = 0;
-    HyCtx hc = {&c, hy, iarg, ires, iw_i, iw_w, x, z_acc, k, xn, err, NAN, stage_z, 0};
+    HyCtx hc = {.c = &c, .hy = hy, .arg = iarg, .res = ires, .iw = iw_i, .w = iw_w, .x = x, .z_acc = z_acc, .k = k,
+                .xn = xn, .err = err, .stepped = NAN, .stage_z = stage_z, .stage_z2 = stage_z2};
     HyMode s[NA + 1];
     double t = 0, h = h0;
     int events = 0;
     c.z = z; c.y = y;
+    c.second_round = 1;
     hy_start(T, s, 0.0);
     hy_apply(T, s, p);
     copy(x, x0, N);
@@ -279,8 +228,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             const double len = landing ? t_event - t : h;
             if (!(len > 1e-14 * EC_MAX(t, h0))) return EC_STEP_VANISHED;
             copy(z_acc, z, NZ);
-            hc.stepped = NAN;
-            hc.stages_kept = 0;
+            new_step(&hc, len);
             if (dp_step(N, step_rates, &hc, x, len, k, xn, err)) {
                 copy(z, z_acc, NZ);
                 h = len * DP_FAILED_SHRINK;

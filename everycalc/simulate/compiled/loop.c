@@ -52,7 +52,7 @@ EC_INLINE int rates(Ctx *c, const casadi_real *x, casadi_real *z, casadi_real *x
         c->arg[0] = x; c->arg[1] = z; c->arg[2] = c->p;
         c->res[0] = c->zfirst; c->res[1] = &steps[0]; c->res[2] = znew; c->res[3] = &steps[1]; c->res[4] = xdot;
         if (m->stage(c->arg, c->res, c->iw, c->w, 0)) return 1;
-        known = !(steps[0] < s->converged);   /* else z settled at the first round: its dx/dt below */
+        known = !(steps[0] < s->converged) || c->second_round;   /* else z settled at the first round: its dx/dt below */
         copy(z, known ? znew : c->zfirst, m->nz);
         step = steps[known];
         if (known) before = steps[0];

@@ -29,6 +29,10 @@ typedef struct {
     casadi_real *w;
     casadi_real *z, *y;     /* the stages' z (each from the one before's), the outputs at the step's end */
     casadi_real *znew, *guess, *zfirst; /* rates()'s scratch, nz + 1 each */
+    /* Where the first of a stage's two rounds in one call (m->stage) settles z: 0 takes that z
+     * and computes dx/dt there (a third call), 1 the second round's z and dx/dt, computed
+     * beside it (the hybrid loop, whose stages' guesses settle z at the first round: hybrid_guess.h). */
+    int second_round;
 } Ctx;
 
 /* Small vectors copied in line (memcpy of a size known only at run time is a library call:
@@ -58,6 +62,6 @@ EC_INLINE void work_sizes(const EcModel *m, casadi_int *sz) {
     casadi_int iw_[sz_[2]];                                                                    \
     casadi_real w_[sz_[3]], scratch_[3 * ((model)->nz + 1)];                                   \
     Ctx c = {model, params, arg_, res_, iw_, w_, 0, 0, scratch_, scratch_ + (model)->nz + 1,       \
-             scratch_ + 2 * ((model)->nz + 1)}
+             scratch_ + 2 * ((model)->nz + 1), 0}
 
 #endif

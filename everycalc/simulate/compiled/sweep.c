@@ -312,7 +312,7 @@ EC_INLINE int sweep(const EcModel *m, const EcStart *st, const EcSweepSettings *
     Lane lane[lanes];
     for (int l = 0; l < lanes; ++l) {
         lane[l].c = (Ctx){m, 0, arg[l], res[l], iw[l], w[l], z[l], y[l], scratch[l], scratch[l] + NZ + 1,
-                          scratch[l] + 2 * (NZ + 1)};
+                          scratch[l] + 2 * (NZ + 1), 0};
         lane[l].r = (Run){.c = &lane[l].c, .x = x[l], .k = k[l], .xn = xn[l], .err = err[l], .z_acc = z_acc[l],
                           .top = top[l]};
         lane[l].j = -1; lane[l].code = EC_RUNNING; lane[l].n = 0;
