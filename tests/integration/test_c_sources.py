@@ -52,7 +52,8 @@ def test_the_sources_are_all_here():
     # The lists below are the folders' files: a new one is compiled too, or this says so.
     assert {p.name for p in FMU_SRC.glob("*.[ch]")} >= {"dopri5.h", "solver.c", "model.c"}
     assert {p.name for p in LOOP_SRC.glob("*.[ch]")} == {"loop.c", "loop.h", "loop_work.h", "peaks.c", "sweep.c",
-                                                         "hybrid_loop.c", "hybrid_switch.h", "hybrid_guess.h"}
+                                                         "hybrid_loop.c", "hybrid_switch.h", "hybrid_guess.h",
+                                                         "hybrid_locate.h"}
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in FMU_SRC.glob("*.[ch]")))
@@ -64,8 +65,8 @@ def test_each_fmu_source_compiles_on_its_own(name, per_model):
 @pytest.mark.parametrize("name", sorted(p.name for p in LOOP_SRC.glob("*.[ch]")))
 def test_each_compiled_loop_source_compiles_on_its_own(name):
     # loop.c reads the shared Dormand-Prince header from the FMU's sources, nothing per model;
-    # sweep.c includes loop.c, and so do hybrid_loop.c (with the FMU's automata.h), hybrid_switch.h and
-    # hybrid_guess.h; peaks.c, the search for the peaks, its work header (loop_work.h) only.
+    # sweep.c includes loop.c, and so do hybrid_loop.c (with the FMU's automata.h), hybrid_switch.h,
+    # hybrid_guess.h and hybrid_locate.h; peaks.c, the search for the peaks, its work header (loop_work.h) only.
     done = syntax(LOOP_SRC / name, LOOP_SRC, FMU_SRC)
     assert done.returncode == 0, done.stderr
 

@@ -26,6 +26,7 @@
 #include "automata.h"
 #include "hybrid_switch.h"
 #include "hybrid_guess.h"
+#include "hybrid_locate.h"
 
 /* The hybrid run's codes beyond loop.h's. */
 enum { EC_STUCK = 8, EC_CHATTERS = 9, EC_NO_SWITCH = 10 };
@@ -76,6 +77,12 @@ static int probe(void *ctx, double len, double *ind) {
     HyCtx *h = ctx;
     if (restep(h, len)) return 1;
     return indicators(h, h->xn, h->c->z, ind);
+}
+
+/* hybrid_locate.h's rates: the indicators' at the end of the last probe (its last stage's rates). */
+static int probe_rates(void *ctx, double *rate) {
+    HyCtx *h = ctx;
+    return indicator_rates(h, h->xn, h->c->z, h->k + (DP_STAGES - 1) * h->c->m->nx, rate);
 }
 
 /* Where the cubic of the guard's values (g0 <= 0 < g1) and rates (r0, r1) at a step's ends first
@@ -264,7 +271,8 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                 if (!hidden && g >= 0 && (have_rate0 || !indicator_rates(&hc, x, z_acc, k, rate0))
                     && !indicator_rates(&hc, xn, z, k + (DP_STAGES - 1) * N, rate1))
                     first = tangent_crossing(ind0[g], ind1[g], rate0[g], rate1[g], len);
-                if (hy_locate_from(T, active, ind0, ind1, h_cross, first, probe, &hc, &taken)) return EC_STEP_VANISHED;
+                if (hy_locate_rated(T, active, ind0, ind1, h_cross, first, probe, probe_rates, &hc, &taken))
+                    return EC_STEP_VANISHED;
                 if (restep(&hc, taken)) return EC_STEP_VANISHED;
                 state_event = 1;
             }

@@ -82,13 +82,13 @@ def enabled() -> bool:
 def _generic_sources(hybrid: bool = False, studies: bool = False) -> dict[str, str]:
     """The files the model's unit includes: loop.c, peaks.c and their headers beside this module (and sweep.c
     for the studies' unit), and the Dormand-Prince header the FMUs use too (fmu/src, shipped as
-    everycalc.fmu_sources); for a mechanism with automata, hybrid_loop.c (with hybrid_switch.h and hybrid_guess.h) and
+    everycalc.fmu_sources); for a mechanism with automata, hybrid_loop.c (with hybrid_switch.h, hybrid_guess.h and hybrid_locate.h) and
     the FMU's automata.h as well."""
     from ...fmu.codegen import source_files  # here: the FMU package is not loaded for a run otherwise
     here = importlib.resources.files(__package__)
     fmu = source_files() / "src"
     loops = (("sweep.c",) if studies else ()) + ("loop.c", "loop.h", "loop_work.h", "peaks.c") + (
-        ("hybrid_loop.c", "hybrid_switch.h", "hybrid_guess.h") if hybrid else ())
+        ("hybrid_loop.c", "hybrid_switch.h", "hybrid_guess.h", "hybrid_locate.h") if hybrid else ())
     return {name: here.joinpath(name).read_text() for name in loops} | {
         name: (fmu / name).read_text() for name in ("dopri5.h",) + (("automata.h",) if hybrid else ())}
 
