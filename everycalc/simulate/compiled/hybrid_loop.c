@@ -139,7 +139,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     casadi_real *ires[EC_MAX(isz[1], 1)], iw_w[isz[3] + 1];
     casadi_int iw_i[isz[2] + 1];
     casadi_real x[N], z[NZ + 1], k[DP_STAGES * N], xn[N], err[N], z_acc[NZ + 1], y[m->ny], top[N];
-    casadi_real stage_z[DP_STAGES * (NZ + 1)], stage_z2[DP_STAGES * (NZ + 1)];
+    casadi_real stage_z[DP_STAGES * (NZ + 1)], stage_z2[DP_STAGES * (NZ + 1)], before_z[HY_BEFORE * (NZ + 1)];
     double ind0[NI + 1], ind1[NI + 1], rate0[NI + 1], rate1[NI + 1], before_x[N];
     int have_rate0 = 0;   /* rate0 is the rates at the step's start (the step before's end's) */
     int active[NI + 1], modes_before[NA + 1], total_modes = 0;
@@ -152,7 +152,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     for (int a = 0, o = 0; a < NA; o += T->automata[a].n_modes, ++a) first_mode[a] = o;
     for (int i = 0; i < total_modes; ++i) remembered[i] = 0;
     HyCtx hc = {.c = &c, .hy = hy, .arg = iarg, .res = ires, .iw = iw_i, .w = iw_w, .x = x, .z_acc = z_acc, .k = k,
-                .xn = xn, .err = err, .stepped = NAN, .stage_z = stage_z, .stage_z2 = stage_z2};
+                .xn = xn, .err = err, .stepped = NAN, .stage_z = stage_z, .stage_z2 = stage_z2, .before_z = before_z};
     HyMode s[NA + 1];
     double t = 0, h = h0;
     int events = 0;
@@ -179,6 +179,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             sw_t[*n_sw] = t;
             sw[3 * *n_sw] = a; sw[3 * *n_sw + 1] = from[a]; sw[3 * *n_sw + 2] = s[a].mode;
             ++*n_sw; ++switched;
+            hc.n_before = 0;   /* the step before's z are the old modes' */
             int left = first_mode[a] + from[a], entered = first_mode[a] + s[a].mode;
             copy(memory + (size_t)left * (NZ + 1), z, NZ);
             remembered[left] = 1;
@@ -304,6 +305,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                         --n_open;
                     }
                 if (n_open == 0) return EC_REACHED;
+                hc.n_before = 0;   /* the step's stages are not the landing's */
                 /* On from the landing as from a step's end: its indicators (and any guard positive
                  * there fired) at the events' head. */
                 t += hx;
@@ -314,6 +316,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                 h = EC_MAX(len * dp_factor(e), h);
                 break;
             }
+            step_taken(&hc, state_event ? taken : len);
             t = state_event ? t + taken : landing ? t_event : t + len;
             copy(x, xn, N);
             copy(k, k + (DP_STAGES - 1) * N, N);
