@@ -137,8 +137,10 @@ class SeveralSimulator:
         self.integrators = []
         for v, ev in zip(self.views, self.evs):
             self.integrators.append(ViewIntegrators(v, ev, rtol, self.integrators[0] if self.integrators else None))
-        # z's resolution is the DAE's: the first view's probe finds it for every view's start.
-        self.probes = [Prober(ev, rounding=not k) for k, ev in enumerate(self.evs)]
+        # z's resolution is the DAE's: the first view's probe finds it for every view's start,
+        # and its z at rest is theirs (Prober's lead).
+        self.probes = [Prober(self.evs[0])]
+        self.probes += [Prober(ev, rounding=False, lead=self.probes[0]) for ev in self.evs[1:]]
 
     def steady_states(self, p: np.ndarray) -> dict[str, SteadyState]:
         """Each target's figures, its mechanism alone on the supply (see the module's note)."""
