@@ -111,8 +111,8 @@ class SeveralNative:
         k, n_sw = self._n.value, self._n_sw.value
         t, X, Z, Y = (a[:k].copy() for a in self._arrays)
         names = [list(a.modes) for a in self.mech.automata]
-        switches = [Switch(float(self._sw_t[i]), int(a), names[a][src], names[a][dst])
-                    for i, (a, src, dst) in enumerate(self._sw[:n_sw].tolist())]
+        switches = [Switch(at, a, names[a][src], names[a][dst])
+                    for at, (a, src, dst) in zip(self._sw_t[:n_sw].tolist(), self._sw[:n_sw].tolist())]
         return code, t, X.T, Z[:, :nz].T, Y.T, switches, self._sw_k[:n_sw].tolist(), hits
 
 
@@ -136,7 +136,7 @@ def compiled_run(sim, runs, starts, x, z, reasons, horizons):
     code, t, X, Z, Y, switches, firsts, hit_t = loop(run.p, x, z, floor, ks, goals, t_char)
     if code not in (REACHED, STUCK) or not len(t) or not (np.isfinite(X).all() and np.isfinite(Y).all()):
         return None
-    out, blocks = _blocks(mech, run.p, t, X, Z, Y, switches, firsts)
+    out, blocks = _blocks(mech, run.p, t, X, Z, Y, switches, firsts, left=code == STUCK)
     reasons = dict(reasons)
     hits = {i: float(h) for i, h in zip(open_, hit_t) if np.isfinite(h)}
     if code == STUCK:   # the modes repeat with no progress: every target not reached ends so
@@ -157,28 +157,33 @@ class _Ended:
         self.hits, self.reasons, self.ps = hits, reasons, ps
 
 
-def _blocks(mech, base, t, X, Z, Y, switches, firsts):
+def _blocks(mech, base, t, X, Z, Y, switches, firsts, left: bool = True):
     """The compiled run's samples as events.Hybrid's (one block: its readers concatenate them),
-    each switch with the state it left (the sample before it, in its source modes), and the
-    blocks of one set of modes: (first sample, parameters), a new one at each switch's first."""
+    each switch with the state it left (the sample before it, in its source modes; ``left``
+    False: none, where nothing reads them: brownouts._acted reads them for a run that ends
+    stuck, loop.acted reads the samples), and the blocks of one set of modes: (first sample,
+    parameters), a new one at each switch's first."""
     modes = Modes(mech.automata, mech.dae.p_names, base)
+    current = modes.current
     # One vector for each set of modes, built the first time the run enters it (a run of
     # brownouts enters a few sets hundreds of times; nothing writes into them), and one object
     # for equal vectors: SampledSpans joins blocks by it.
     known: dict[tuple, np.ndarray] = {}
 
     def parameters():
-        key = modes.key()
-        if key not in known:
+        key = tuple(current)   # Modes.key
+        p = known.get(key)
+        if p is None:
             p = modes.p(base)
-            known[key] = next((q for q in known.values() if np.array_equal(q, p)), p)
-        return known[key]
+            p = known[key] = next((q for q in known.values() if np.array_equal(q, p)), p)
+        return p
     p = parameters()
     ny = len(Evaluator.OUTPUTS)   # the first view's outputs: the run's own (SeveralSimulator's runs[0])
     out, blocks = Hybrid(ts=[t], xs=[X], zs=[Z], ys=[Y[:ny]], switches=list(switches)), [(0, p)]
     for s, k in zip(switches, firsts):
-        out.left.append((X[:, k - 1], Z[:, k - 1], p))
-        modes.current[s.automaton] = s.target
+        if left:
+            out.left.append((X[:, k - 1], Z[:, k - 1], p))
+        current[s.automaton] = s.target
         p = parameters()
         blocks.append((k, p))
     return out, blocks
