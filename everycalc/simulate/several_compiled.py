@@ -92,10 +92,19 @@ class SeveralNative:
             automaton = mech.automata[a]
             bus = _bus_of(mech, automaton)
             view = next(i for i, ev in enumerate(self.evs) if ev.mech.supply.bus == bus)
-            going_off = [(s.t, float(Y[view * ny + BUS, k - 1])) for s, k in zip(out.switches, firsts)
-                         if s.automaton == a and s.target in automaton.report and s.source not in automaton.report]
-            return [Brownout(start, end, min(v for t, v in going_off if start <= t and (end is None or t <= end)))
-                    for start, end in intervals(out.switches, a, automaton)]
+            bus_row, report = Y[view * ny + BUS], automaton.report
+            going_off = [(s.t, k - 1) for s, k in zip(out.switches, firsts)
+                         if s.automaton == a and s.target in report and s.source not in report]
+            # Each interval's lowest of them, the intervals and the switches both in time order.
+            found, i = [], 0
+            for start, end in intervals(out.switches, a, automaton):
+                while i < len(going_off) and going_off[i][0] < start:
+                    i += 1
+                j = i
+                while j < len(going_off) and (end is None or going_off[j][0] <= end):
+                    j += 1
+                found.append(Brownout(start, end, min(float(v) for v in bus_row[[k for _, k in going_off[i:j]]])))
+            return found
         return acted
 
     def __call__(self, p, x0, z0, floor, i_targets, targets, t_char):
