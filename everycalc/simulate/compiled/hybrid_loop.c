@@ -156,6 +156,9 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     HyMode s[NA + 1];
     double t = 0, h = h0;
     int events = 0;
+    /* When the modes last switched, and each guard's crossing last located, its time from there */
+    double t_switched = 0, delay[NI + 1];
+    for (int r = 0; r < NI; ++r) delay[r] = NAN;
     c.z = z; c.y = y;
     c.second_round = 1;
     hy_start(T, s, 0.0);
@@ -222,6 +225,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             for (int a = 0; a < NA; ++a) modes_before[a] = s[a].mode, pending_before[a] = pending[a];
             copy(before_x, x, N);
             ++events;
+            t_switched = t;
         }
         /* -- a step in the current modes, cut at the next dwell's end -- */
         hy_active(T, s, t, active);
@@ -272,8 +276,18 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                 if (!hidden && g >= 0 && (have_rate0 || !indicator_rates(&hc, x, z_acc, k, rate0))
                     && !indicator_rates(&hc, xn, z, k + (DP_STAGES - 1) * N, rate1))
                     first = tangent_crossing(ind0[g], ind1[g], rate0[g], rate1[g], len);
+                /* A brownout's cycles repeat: the outputs browning out again as long after the
+                 * re-enable as the time before, to 1e-7 s or to the bit once the speed has settled,
+                 * where the tangents' estimate is some 3 % of the step off.  That time again is the
+                 * first trial where it lies within a tenth of the step of the tangents' estimate. */
+                if (g >= 0 && isfinite(delay[g])) {
+                    const double again = t_switched + delay[g] - t;
+                    if (again > 0 && again < h_cross && (isnan(first) || fabs(again - first) < 0.1 * len)) first = again;
+                }
                 if (hy_locate_rated(T, active, ind0, ind1, h_cross, first, probe, probe_rates, &hc, &taken))
                     return EC_STEP_VANISHED;
+                for (int r = 0, done = 0; r < NI && !done; ++r)
+                    if (active[r] && ind1[r] > 0) delay[r] = t + taken - t_switched, done = 1;
                 if (restep(&hc, taken)) return EC_STEP_VANISHED;
                 state_event = 1;
             }
