@@ -10,8 +10,8 @@
  * (automata.h hy_hidden, IDAS's test: the rates from the step's first and last stages).
  * Steps are cut at the dwells' ends too (time events).  At an event the modes switch (automata.h hy_fire),
  * their parameters are written into p, z is solved again by the loop's Newton steps (from
- * the z the new mode had when it was last left, else from the old mode's, else from the z all
- * the new modes together had when last left: hybrid_switch.h), and the new
+ * the z all the new modes together had when last left, else from the z the new mode had when it
+ * was last left, else from the old mode's, else damped: hybrid_switch.h), and the new
  * modes' transitions are checked at once, up to HY_CHAIN switches at one instant.  Each
  * switch is recorded (time, automaton, source, target) and the point is sampled on both
  * sides of it.  The target is located as loop.c locates it, in whatever mode it is reached.
@@ -196,12 +196,21 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             hy_apply(T, s, p);
             if (sw_k) sw_k[*n_sw - 1] = *n;   /* the sample kept below */
             copy(z_acc, z, NZ);
-            if (!(remembered[entered] && (copy(z, memory + (size_t)entered * (NZ + 1), NZ), !resolve(&c, x, z, k, y)))) {
+            /* First from the z these modes together had when last left (a brownout's cycles pass
+             * the same sets at states that differ little: 1-2 Newton rounds, where the entered
+             * mode's own z took 4), then as before. */
+            int entered_set[NA + 1], settled = 0;
+            for (int b = 0; b < NA; ++b) entered_set[b] = s[b].mode;
+            if ((e = set_of(sets, n_sets, NA, entered_set)) >= 0) {
+                copy(z, set_z + (size_t)e * (NZ + 1), NZ);
+                settled = !resolve(&c, x, z, k, y);
+            }
+            if (!settled && !(remembered[entered]
+                              && (copy(z, memory + (size_t)entered * (NZ + 1), NZ), !resolve(&c, x, z, k, y)))) {
                 copy(z, z_acc, NZ);
                 if (resolve(&c, x, z, k, y) && (copy(z, z_acc, NZ), resolve_damped(&c, x, z, k, y))) {
-                    int now[NA + 1];   /* last: from the z the modes together had when last left */
-                    for (int b = 0; b < NA; ++b) now[b] = s[b].mode;
-                    if ((e = set_of(sets, n_sets, NA, now)) < 0) return EC_NO_SWITCH;
+                    /* last: from the z the modes together had when last left, damped */
+                    if ((e = set_of(sets, n_sets, NA, entered_set)) < 0) return EC_NO_SWITCH;
                     const casadi_real *was = set_z + (size_t)e * (NZ + 1);
                     copy(z, was, NZ);
                     if (resolve(&c, x, z, k, y) && (copy(z, was, NZ), resolve_damped(&c, x, z, k, y)))
@@ -282,7 +291,8 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                  * first trial where it lies within a tenth of the step of the tangents' estimate. */
                 if (g >= 0 && isfinite(delay[g])) {
                     const double again = t_switched + delay[g] - t;
-                    if (again > 0 && again < h_cross && (isnan(first) || fabs(again - first) < 0.1 * len)) first = again;
+                    if (again > 0 && again < h_cross && (isnan(first) || fabs(again - first) < 0.1 * len))
+                        first = again;
                 }
                 if (hy_locate_rated(T, active, ind0, ind1, h_cross, first, probe, probe_rates, &hc, &taken))
                     return EC_STEP_VANISHED;

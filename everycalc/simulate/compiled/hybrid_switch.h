@@ -2,7 +2,7 @@
  * after loop.c and automata.h: it uses its Ctx and rates): z by Newton's steps from a guess until
  * they settle, plain (resolve) or shortened where a full step does not shrink the next
  * (resolve_damped), the sets of modes whose z is kept as each was last left (set_of), the
- * guesses' last resort; and the dwells still to end (pending_dwell), the test of a repetition. */
+ * guesses' first and last resort; and the dwells still to end (pending_dwell), the test of a repetition. */
 #ifndef EVERYCALC_HYBRID_SWITCH_H
 #define EVERYCALC_HYBRID_SWITCH_H
 
@@ -55,7 +55,8 @@ EC_INLINE int resolve_damped(Ctx *c, const casadi_real *x, casadi_real *z, casad
 }
 
 /* The entry of `sets` (n of them, NA modes each: every automaton's together) holding `modes`, or
- * -1.  The z each set had when last left is the last resort after a switch (IDAS's interpreter
+ * -1.  The z each set had when last left is the first guess after a switch (hybrid_loop.c), and
+ * again the last resort (IDAS's interpreter
  * keys its guesses so, idas/events.py): where the z each automaton's new mode had when last left
  * is another set's (a latch gripping with the outputs on, for it gripping with them off), Newton
  * from there, as from the old mode's, went round a cycle between two points. */
