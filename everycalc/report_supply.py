@@ -19,7 +19,7 @@ def supply_limit_held(result) -> dict | None:
     """{"held": [[start, end], ...], "lower_limit_from": t, "lower_limit_until": t}, or None
     for a mechanism without a supply limit (its JSON stays as it was).  The end of an
     interval still held when the run ends is the run's end.  With a lower limit the run's
-    switches say it all (_from_switches); without one the two times are null."""
+    switches say it all (held_from_switches); without one the two times are null."""
     mech = result.mechanism
     ctls = [c for c in mech.roles.controllers if c.supply_current_limit]
     tr = result.transient
@@ -30,7 +30,7 @@ def supply_limit_held(result) -> dict | None:
     timed = [a for a, automaton in enumerate(mech.automata) if automaton.name == "supply_limit"
              and automaton.parameters[0].startswith(ctls[0].component + ".")]
     if timed:
-        return _from_switches(tr, timed[0], mech.automata[timed[0]])
+        return held_from_switches(tr, timed[0], mech.automata[timed[0]])
     exact = len(mech.dae.x_names) == 2   # else: to the samples (the sample after each change)
     out = {"held": [], "lower_limit_from": None, "lower_limit_until": None}
     t = tr.traces.get("time")
@@ -96,7 +96,7 @@ def _without(spans: list[list], off) -> list[list]:
     return spans
 
 
-def _from_switches(tr, a: int, automaton) -> dict:
+def held_from_switches(tr, a: int, automaton) -> dict:
     """The held intervals (the modes "holding" and "lower", hybrid.intervals) and the first
     interval of the lower limit in force, from the run's switches (mechanism/supply_limit.py)."""
     from .hybrid import intervals

@@ -33,7 +33,8 @@ from .extremes.peaks import refine_extremes
 from .idas.crossings import last_stretch
 from .idas.events import Runner
 from .several_result import SeveralRun, SupplyFigures
-from .several_supply import held as supply_held, held_function
+from .several_supply import held as supply_held, held_function, lower_limit_automaton
+from ..report_supply import held_from_switches
 from .transient import Transient
 
 
@@ -176,6 +177,8 @@ def result(sim, runs, runner, out, span=None, acted=None):
         held = built["held", i] if ("held", i) in built else built.setdefault(("held", i), held_function(mech, view))
         if held is not None:
             transients[name].supply_limit = supply_held(run, held, ti, Xi, Zi, groups)
+        elif (lower := lower_limit_automaton(mech, view)) is not None:   # its automaton's switches say it all
+            transients[name].supply_limit = held_from_switches(transients[name], lower, mech.automata[lower])
     supplies = {}
     for s in mech.roles.supplies:
         on = [i for i, v in enumerate(sim.views) if v.supply.component == s.component]

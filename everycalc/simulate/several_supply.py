@@ -10,7 +10,7 @@ limit automaton's "holds") is above the limit, read on the run's own samples; be
 samples on either side the crossing is located on a re-integration from the first
 (brownouts.crossing_of, the indicator's rate along the DAE as Newton's derivative), so
 the times are the model's, not the grid's.  With a lower limit the run's switches say it
-all (report_supply._from_switches).
+all (report_supply.held_from_switches).
 """
 from __future__ import annotations
 
@@ -23,12 +23,18 @@ from .algebra import along_the_loop
 from .brownouts import crossing_of
 
 
+def lower_limit_automaton(mech, view) -> int | None:
+    """The index in mech.automata of the view's controller's lower supply limit, or None."""
+    ctl = view.controller
+    return next((a for a, automaton in enumerate(mech.automata) if automaton.name == "supply_limit"
+                 and automaton.parameters[0].startswith(ctl.component + ".")), None) if ctl.supply_current_limit else None
+
+
 def held_function(mech, view) -> ca.Function | None:
     """(x, z, p) -> (the command's supply current over the limit, its rate along the DAE) for
     the view's controller; None where it has no supply limit, or a lower one (its automaton's)."""
     ctl = view.controller
-    if not ctl.supply_current_limit or any(a.name == "supply_limit" and a.parameters[0].startswith(ctl.component + ".")
-                                           for a in mech.automata):
+    if not ctl.supply_current_limit or lower_limit_automaton(mech, view) is not None:
         return None
     dae, motor = mech.dae, view.roles.motors[0]
     excess = commanded_supply_current(ctl, motor)(dae) - _count(dae, ctl, motor) * dae.expr(ctl.supply_current_limit)

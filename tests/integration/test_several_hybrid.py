@@ -211,6 +211,10 @@ def test_the_elevator_s_lower_supply_limit_beside_the_drivetrain_switches_where_
     assert held["lower_limit_until"] == pytest.approx(ref["lower", "free"], abs=1e-6)
     np.testing.assert_allclose(held["held"], [[ref["free", "holding"], ref["lower", "free"]]], rtol=0, atol=1e-6)
     assert "supply_limit" not in out["drive"]["transient"]   # its controller has none
+    # The result itself has them, as a several-target run's transient.supply_limit (it was None,
+    # the JSON's read from the switches by report_supply alone).
+    assert res.targets["elevator"].transient.supply_limit == held
+    assert res.targets["drive"].transient.supply_limit is None
     for name, t_ref in zip(("drive", "elevator"), times):
         assert res.targets[name].transient.time_to_target == pytest.approx(t_ref, abs=1e-6)
     assert "lower supply limit in force" in table(res)
