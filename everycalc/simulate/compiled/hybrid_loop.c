@@ -10,8 +10,8 @@
  * (automata.h hy_hidden, IDAS's test: the rates from the step's first and last stages).
  * Steps are cut at the dwells' ends too (time events).  At an event the modes switch (automata.h hy_fire),
  * their parameters are written into p, z is solved again by the loop's Newton steps (from
- * the z the new mode had when it was last left, else from the old mode's, else from the z all
- * the new modes together had when last left: hybrid_switch.h), and the new
+ * the z all the new modes together had when last left, else from the z the new mode had when it
+ * was last left, else from the old mode's, else damped: hybrid_switch.h), and the new
  * modes' transitions are checked at once, up to HY_CHAIN switches at one instant.  Each
  * switch is recorded (time, automaton, source, target) and the point is sampled on both
  * sides of it.  The target is located as loop.c locates it, in whatever mode it is reached.
@@ -25,36 +25,13 @@
 #endif
 #include "automata.h"
 #include "hybrid_switch.h"
+#include "hybrid_guess.h"
+#include "hybrid_locate.h"
 
 /* The hybrid run's codes beyond loop.h's. */
 enum { EC_STUCK = 8, EC_CHATTERS = 9, EC_NO_SWITCH = 10 };
 #define EC_NO_PROGRESS 1e-12    /* a state that moved less than this of its size between two events has not */
 #define EC_SETS 16              /* the sets of modes whose z is kept as each was last left (set_of) */
-
-/* A model's automata, with its indicator function (x, z, p) -> the table's rows and their rates
- * (x, z, p, xdot) -> the rows' rates along the DAE (automata_table.indicator_rates). */
-typedef struct {
-    const HyTable *table;
-    int n_p;
-    EcFunction indicators;
-    EcWork indicators_work;
-    EcFunction rates;
-    EcWork rates_work;
-} EcHybrid;
-
-typedef struct {
-    Ctx *c;
-    const EcHybrid *hy;
-    const casadi_real **arg;
-    casadi_real **res;
-    casadi_int *iw;
-    casadi_real *w;
-    const casadi_real *x;   /* the step's start */
-    casadi_real *z_acc, *k, *xn, *err;
-    double stepped;         /* the length of the step from x that xn, z, k, err, y hold, or NAN */
-    casadi_real *stage_z;   /* each stage's z in the last step from x (DP_STAGES rows of nz + 1) */
-    int stages_kept;        /* which rows hold one (bit s: stage s), 0 at each new step from x */
-} HyCtx;
 
 EC_INLINE int indicators(HyCtx *h, const casadi_real *x, const casadi_real *z, double *ind) {
     if (h->hy->table->n_indicators == 0) return 0;
@@ -78,36 +55,6 @@ EC_INLINE int indicator_rates(HyCtx *h, const casadi_real *x, const casadi_real 
     return 0;
 }
 
-/* stage_rates for the steps from x, each stage's z guessed from that stage's in the last step
- * from x where one was kept: an event's probes differ less and less in length, and the stage
- * before's z (moving 0.2-10 % between stages) cost 3-5 Newton rounds a stage.  Not inlined:
- * one copy of the stage (restep's note). */
-#if defined(__GNUC__)
-__attribute__((noinline))
-#endif
-static int step_rates(void *ctx, int stage, const double *x, double *dx) {
-    HyCtx *h = ctx;
-    Ctx *c = h->c;
-    const int NZ = c->m->nz;
-    casadi_real *kept = h->stage_z + (size_t)stage * (NZ + 1), chain[NZ + 1];
-    int from_kept = h->stages_kept & (1 << stage);
-    if (from_kept) {
-        copy(chain, c->z, NZ);
-        copy(c->z, kept, NZ);
-    }
-    for (;;) {
-        int failed = rates(c, x, c->z, dx, stage == DP_STAGES - 1 ? c->y : 0);
-        if (!failed) {
-            copy(kept, c->z, NZ);
-            h->stages_kept |= 1 << stage;
-            return 0;
-        }
-        if (!from_kept) return failed;
-        from_kept = 0;   /* Newton from the kept z failed: from the stage before's, as stage_rates */
-        copy(c->z, chain, NZ);
-    }
-}
-
 /* The step of length len from the step's start (x, z_acc) into xn, z and the outputs, none where
  * they hold it already (most often the located event's, the last probe's: the same numbers); any
  * other step from x sets stepped NAN.  Not inlined: a copy of the stages for each caller made the
@@ -118,6 +65,7 @@ __attribute__((noinline))
 static int restep(HyCtx *h, double len) {
     const EcModel *m = h->c->m;
     if (h->stepped == len) return 0;
+    h->len = len;
     copy(h->c->z, h->z_acc, m->nz);
     int failed = dp_step(m->nx, step_rates, h, h->x, len, h->k, h->xn, h->err);
     h->stepped = failed ? NAN : len;
@@ -129,6 +77,12 @@ static int probe(void *ctx, double len, double *ind) {
     HyCtx *h = ctx;
     if (restep(h, len)) return 1;
     return indicators(h, h->xn, h->c->z, ind);
+}
+
+/* hybrid_locate.h's rates: the indicators' at the end of the last probe (its last stage's rates). */
+static int probe_rates(void *ctx, double *rate) {
+    HyCtx *h = ctx;
+    return indicator_rates(h, h->xn, h->c->z, h->k + (DP_STAGES - 1) * h->c->m->nx, rate);
 }
 
 /* Where the cubic of the guard's values (g0 <= 0 < g1) and rates (r0, r1) at a step's ends first
@@ -185,7 +139,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     casadi_real *ires[EC_MAX(isz[1], 1)], iw_w[isz[3] + 1];
     casadi_int iw_i[isz[2] + 1];
     casadi_real x[N], z[NZ + 1], k[DP_STAGES * N], xn[N], err[N], z_acc[NZ + 1], y[m->ny], top[N];
-    casadi_real stage_z[DP_STAGES * (NZ + 1)];
+    casadi_real stage_z[DP_STAGES * (NZ + 1)], stage_z2[DP_STAGES * (NZ + 1)], before_z[HY_BEFORE * (NZ + 1)];
     double ind0[NI + 1], ind1[NI + 1], rate0[NI + 1], rate1[NI + 1], before_x[N];
     int have_rate0 = 0;   /* rate0 is the rates at the step's start (the step before's end's) */
     int active[NI + 1], modes_before[NA + 1], total_modes = 0;
@@ -197,11 +151,16 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
     casadi_real set_z[EC_SETS * (NZ + 1)];
     for (int a = 0, o = 0; a < NA; o += T->automata[a].n_modes, ++a) first_mode[a] = o;
     for (int i = 0; i < total_modes; ++i) remembered[i] = 0;
-    HyCtx hc = {&c, hy, iarg, ires, iw_i, iw_w, x, z_acc, k, xn, err, NAN, stage_z, 0};
+    HyCtx hc = {.c = &c, .hy = hy, .arg = iarg, .res = ires, .iw = iw_i, .w = iw_w, .x = x, .z_acc = z_acc, .k = k,
+                .xn = xn, .err = err, .stepped = NAN, .stage_z = stage_z, .stage_z2 = stage_z2, .before_z = before_z};
     HyMode s[NA + 1];
     double t = 0, h = h0;
     int events = 0;
+    /* When the modes last switched, and each guard's crossing last located, its time from there */
+    double t_switched = 0, delay[NI + 1];
+    for (int r = 0; r < NI; ++r) delay[r] = NAN;
     c.z = z; c.y = y;
+    c.second_round = 1;
     hy_start(T, s, 0.0);
     hy_apply(T, s, p);
     copy(x, x0, N);
@@ -223,6 +182,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             sw_t[*n_sw] = t;
             sw[3 * *n_sw] = a; sw[3 * *n_sw + 1] = from[a]; sw[3 * *n_sw + 2] = s[a].mode;
             ++*n_sw; ++switched;
+            hc.n_before = 0;   /* the step before's z are the old modes' */
             int left = first_mode[a] + from[a], entered = first_mode[a] + s[a].mode;
             copy(memory + (size_t)left * (NZ + 1), z, NZ);
             remembered[left] = 1;
@@ -236,12 +196,21 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             hy_apply(T, s, p);
             if (sw_k) sw_k[*n_sw - 1] = *n;   /* the sample kept below */
             copy(z_acc, z, NZ);
-            if (!(remembered[entered] && (copy(z, memory + (size_t)entered * (NZ + 1), NZ), !resolve(&c, x, z, k, y)))) {
+            /* First from the z these modes together had when last left (a brownout's cycles pass
+             * the same sets at states that differ little: 1-2 Newton rounds, where the entered
+             * mode's own z took 4), then as before. */
+            int entered_set[NA + 1], settled = 0;
+            for (int b = 0; b < NA; ++b) entered_set[b] = s[b].mode;
+            if ((e = set_of(sets, n_sets, NA, entered_set)) >= 0) {
+                copy(z, set_z + (size_t)e * (NZ + 1), NZ);
+                settled = !resolve(&c, x, z, k, y);
+            }
+            if (!settled && !(remembered[entered]
+                              && (copy(z, memory + (size_t)entered * (NZ + 1), NZ), !resolve(&c, x, z, k, y)))) {
                 copy(z, z_acc, NZ);
                 if (resolve(&c, x, z, k, y) && (copy(z, z_acc, NZ), resolve_damped(&c, x, z, k, y))) {
-                    int now[NA + 1];   /* last: from the z the modes together had when last left */
-                    for (int b = 0; b < NA; ++b) now[b] = s[b].mode;
-                    if ((e = set_of(sets, n_sets, NA, now)) < 0) return EC_NO_SWITCH;
+                    /* last: from the z the modes together had when last left, damped */
+                    if ((e = set_of(sets, n_sets, NA, entered_set)) < 0) return EC_NO_SWITCH;
                     const casadi_real *was = set_z + (size_t)e * (NZ + 1);
                     copy(z, was, NZ);
                     if (resolve(&c, x, z, k, y) && (copy(z, was, NZ), resolve_damped(&c, x, z, k, y)))
@@ -265,6 +234,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             for (int a = 0; a < NA; ++a) modes_before[a] = s[a].mode, pending_before[a] = pending[a];
             copy(before_x, x, N);
             ++events;
+            t_switched = t;
         }
         /* -- a step in the current modes, cut at the next dwell's end -- */
         hy_active(T, s, t, active);
@@ -279,8 +249,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
             const double len = landing ? t_event - t : h;
             if (!(len > 1e-14 * EC_MAX(t, h0))) return EC_STEP_VANISHED;
             copy(z_acc, z, NZ);
-            hc.stepped = NAN;
-            hc.stages_kept = 0;
+            new_step(&hc, len);
             if (dp_step(N, step_rates, &hc, x, len, k, xn, err)) {
                 copy(z, z_acc, NZ);
                 h = len * DP_FAILED_SHRINK;
@@ -316,7 +285,19 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                 if (!hidden && g >= 0 && (have_rate0 || !indicator_rates(&hc, x, z_acc, k, rate0))
                     && !indicator_rates(&hc, xn, z, k + (DP_STAGES - 1) * N, rate1))
                     first = tangent_crossing(ind0[g], ind1[g], rate0[g], rate1[g], len);
-                if (hy_locate_from(T, active, ind0, ind1, h_cross, first, probe, &hc, &taken)) return EC_STEP_VANISHED;
+                /* A brownout's cycles repeat: the outputs browning out again as long after the
+                 * re-enable as the time before, to 1e-7 s or to the bit once the speed has settled,
+                 * where the tangents' estimate is some 3 % of the step off.  That time again is the
+                 * first trial where it lies within a tenth of the step of the tangents' estimate. */
+                if (g >= 0 && isfinite(delay[g])) {
+                    const double again = t_switched + delay[g] - t;
+                    if (again > 0 && again < h_cross && (isnan(first) || fabs(again - first) < 0.1 * len))
+                        first = again;
+                }
+                if (hy_locate_rated(T, active, ind0, ind1, h_cross, first, probe, probe_rates, &hc, &taken))
+                    return EC_STEP_VANISHED;
+                for (int r = 0, done = 0; r < NI && !done; ++r)
+                    if (active[r] && ind1[r] > 0) delay[r] = t + taken - t_switched, done = 1;
                 if (restep(&hc, taken)) return EC_STEP_VANISHED;
                 state_event = 1;
             }
@@ -348,6 +329,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                         --n_open;
                     }
                 if (n_open == 0) return EC_REACHED;
+                hc.n_before = 0;   /* the step's stages are not the landing's */
                 /* On from the landing as from a step's end: its indicators (and any guard positive
                  * there fired) at the events' head. */
                 t += hx;
@@ -358,6 +340,7 @@ EC_INLINE int solve_hybrid(const EcModel *m, const EcHybrid *hy, const double *p
                 h = EC_MAX(len * dp_factor(e), h);
                 break;
             }
+            step_taken(&hc, state_event ? taken : len);
             t = state_event ? t + taken : landing ? t_event : t + len;
             copy(x, xn, N);
             copy(k, k + (DP_STAGES - 1) * N, N);
