@@ -69,20 +69,22 @@ def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
     return best
 
 
-def refine_extremes(run: Run, t, X, Z, Y):
+def refine_extremes(run: Run, t, X, Z, Y, floor=None):
     """The samples with finer ones added around every extreme that may lie between
     two of them, until none does; (t, X, Z, Y) with Z consistent and Y its outputs.
 
     At rest, a current that rises (under a limit, its peak comes when the limit
     lets go) or a bus that falls has its extreme after the start, maybe before the
-    first grid point: that first interval is refined too."""
+    first grid point: that first interval is refined too.  ``floor``: the three
+    figures' largest values elsewhere in the run (a stretch of a run with modes,
+    refine_stretches): what cannot pass them is not refined."""
     r = run.start_rates if run.start_rates is not None else np.zeros(len(run.ev.OUTPUTS))
     leaves_start = [Y[MOTOR, 0] * r[MOTOR] > 0, Y[SUPPLY, 0] * r[SUPPLY] > 0, r[BUS] < 0]
     start_rates = np.abs(r[FIGURE_ROWS])  # how fast each figure leaves its value at rest
     for level in range(REFINE_LEVELS if run.scale is not None else 0):
         values = np.abs(Y[FIGURE_ROWS])
         values[2] = -Y[BUS]  # the bus (the third figure): its lowest
-        where = _extreme_intervals(values, level == 0, leaves_start, t, start_rates)
+        where = _extreme_intervals(values, level == 0, leaves_start, t, start_rates, floor)
         # Not across a brownout's jump (two samples at one time): its extreme is
         # sampled exactly, at the fold, and IDAS cannot integrate through it.
         fine = [f for lo, hi in where if np.all(np.diff(t[lo:hi + 1]) > 0)
@@ -108,7 +110,7 @@ def refine_extremes(run: Run, t, X, Z, Y):
     return t, X, Z, Y
 
 
-def _extreme_intervals(values, first_look: bool, leaves_start, t, start_rates) -> set[tuple[int, int]]:
+def _extreme_intervals(values, first_look: bool, leaves_start, t, start_rates, floor=None) -> set[tuple[int, int]]:
     """Brackets that may hide the largest value of a row of ``values``: around
     each peak that stands above both neighbours by more than REFINE_RTOL and
     might, by twice its rise over its lower neighbour, pass the row's largest
@@ -116,13 +118,15 @@ def _extreme_intervals(values, first_look: bool, leaves_start, t, start_rates) -
     level, a smooth peak faster); and the first interval, where the value rises
     away from the start: once, and again while the start stands above the next
     sample or rising at its rate at rest it could pass that sample (down to 1e-15
-    of the run).  All rows at once: this runs every solve."""
+    of the run).  All rows at once: this runs every solve.  ``floor``: each row's
+    largest value elsewhere, which a bracket's must be able to pass too."""
     out = set()
+    best = values.max(axis=1) if floor is None else np.maximum(values.max(axis=1), floor)
     d = values[:, 1:] - values[:, :-1]
     if ((d[:, :-1] > 0) & (d[:, 1:] < 0)).any():  # a peak at all? (most runs: none)
         mid, lo_n, hi_n = values[:, 1:-1], np.minimum(values[:, :-2], values[:, 2:]), np.maximum(
             values[:, :-2], values[:, 2:])
-        peak = (mid - hi_n > REFINE_RTOL * (1 + np.abs(mid))) & (3 * mid - 2 * lo_n >= values.max(axis=1)[:, None])
+        peak = (mid - hi_n > REFINE_RTOL * (1 + np.abs(mid))) & (3 * mid - 2 * lo_n >= best[:, None])
         for row in np.flatnonzero(peak.any(axis=1)):
             j = np.flatnonzero(peak[row]) + 1
             out |= {(i - 1, i + 1) for i in j[np.argsort(-values[row, j])][:3]}
@@ -133,8 +137,11 @@ def _extreme_intervals(values, first_look: bool, leaves_start, t, start_rates) -
         # the first refinement, and its peak read 6.8 A (an independent review's scipy).
         hides = [row[0] + rate * (t[1] - t[0]) - max(row[0], row[1]) > REFINE_RTOL * (1 + abs(row[1]))
                  for row, rate in zip(values, start_rates)]
-        if any(rises and (first_look or row[0] >= row[1] or hide)
-               for rises, row, hide in zip(leaves_start, values, hides)):
+        # (past a floor, only where rising at that rate it could reach the run's largest elsewhere)
+        reach = [True] * len(values) if floor is None else [
+            row[0] + rate * (t[1] - t[0]) >= top for row, rate, top in zip(values, start_rates, floor)]
+        if any(rises and can and (first_look or row[0] >= row[1] or hide)
+               for rises, can, row, hide in zip(leaves_start, reach, values, hides)):
             out.add((0, 1))
     return out
 
@@ -153,6 +160,14 @@ def refine_stretches(run, out, ps, until, own):
             groups.append((p, [k]))
     ts, xs, zs, ys, ranges = [], [], [], [], []
     rates = run.start_rates
+    # The run's largest sampled figures (own: this view's outputs at hand): a stretch refines only
+    # what could pass them (a brownout's dozens of stretches each refined their first interval).
+    floor = None
+    if own:
+        kept = [np.asarray(out.ys[k])[:, np.atleast_1d(out.ts[k]) <= until] for k in range(len(ps))]
+        Yall = np.hstack([y for y in kept if y.size]) if any(y.size for y in kept) else None
+        if Yall is not None:
+            floor = np.array([np.abs(Yall[MOTOR]).max(), np.abs(Yall[SUPPLY]).max(), -Yall[BUS].min()])
     try:
         for g, (p, blocks) in enumerate(groups):
             t = np.concatenate([np.atleast_1d(out.ts[k]) for k in blocks])
@@ -174,7 +189,7 @@ def refine_stretches(run, out, ps, until, own):
                 # read 204 A, the sample before the switch, while the rates there went unused).
                 run.start_rates = rates if g == 0 else np.asarray(
                     run.ev.output_rates_fn(X[:, 0], Z[:, 0], p), dtype=float).ravel()
-                t, X, Z, Y = refine_extremes(run, t, X, Z, Y)
+                t, X, Z, Y = refine_extremes(run, t, X, Z, Y, floor if g else None)
             first = sum(len(a) for a in ts)
             ts.append(t), xs.append(X), zs.append(Z), ys.append(Y), ranges.append((first, first + len(t), p))
     finally:
