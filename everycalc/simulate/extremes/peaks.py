@@ -137,11 +137,15 @@ def _extreme_intervals(values, first_look: bool, leaves_start, t, start_rates, f
         # the first refinement, and its peak read 6.8 A (an independent review's scipy).
         hides = [row[0] + rate * (t[1] - t[0]) - max(row[0], row[1]) > REFINE_RTOL * (1 + abs(row[1]))
                  for row, rate in zip(values, start_rates)]
-        # (past a floor, only where rising at that rate it could reach the run's largest elsewhere)
-        reach = [True] * len(values) if floor is None else [
-            row[0] + rate * (t[1] - t[0]) >= top for row, rate, top in zip(values, start_rates, floor)]
-        if any(rises and can and (first_look or row[0] >= row[1] or hide)
-               for rises, can, row, hide in zip(leaves_start, reach, values, hides)):
+        if floor is None:
+            first = any(rises and (first_look or row[0] >= row[1] or hide)
+                        for rises, row, hide in zip(leaves_start, values, hides))
+        else:   # past a switch: once, where rising at its rate there it could pass the run's largest
+            # elsewhere (a peak it hid is then a sampled one, which the brackets above take on)
+            first = first_look and any(
+                rises and row[0] + rate * (t[1] - t[0]) - max(row[0], row[1], top) > REFINE_RTOL * (1 + abs(top))
+                for rises, row, rate, top in zip(leaves_start, values, start_rates, floor))
+        if first:
             out.add((0, 1))
     return out
 
@@ -158,29 +162,28 @@ def refine_stretches(run, out, ps, until, own):
             groups[-1][1].append(k)
         else:
             groups.append((p, [k]))
+    # Each stretch's samples with this view's outputs, first all of them: the run's largest sampled
+    # figures are the floor a stretch past a switch refines above (a brownout's dozens of
+    # stretches each refined their first interval at every level).
+    stretches = []
+    for p, blocks in groups:
+        t = np.concatenate([np.atleast_1d(out.ts[k]) for k in blocks])
+        keep = t <= until
+        if not keep.any():
+            break
+        X, Z = (np.hstack([part[k] for k in blocks])[:, keep] for part in (out.xs, out.zs))
+        if own:
+            Y = np.hstack([out.ys[k] for k in blocks])[:, keep]
+        else:
+            Z, Y = run.integrators.outputs(X.copy(), Z.copy(), p)
+        stretches.append((p, t[keep], X, Z, Y))
+    Yall = np.hstack([s[4] for s in stretches])
+    floor = np.array([np.abs(Yall[MOTOR]).max(), np.abs(Yall[SUPPLY]).max(), -Yall[BUS].min()])
     ts, xs, zs, ys, ranges = [], [], [], [], []
     rates = run.start_rates
-    # The run's largest sampled figures (own: this view's outputs at hand): a stretch refines only
-    # what could pass them (a brownout's dozens of stretches each refined their first interval).
-    floor = None
-    if own:
-        kept = [np.asarray(out.ys[k])[:, np.atleast_1d(out.ts[k]) <= until] for k in range(len(ps))]
-        Yall = np.hstack([y for y in kept if y.size]) if any(y.size for y in kept) else None
-        if Yall is not None:
-            floor = np.array([np.abs(Yall[MOTOR]).max(), np.abs(Yall[SUPPLY]).max(), -Yall[BUS].min()])
     try:
-        for g, (p, blocks) in enumerate(groups):
-            t = np.concatenate([np.atleast_1d(out.ts[k]) for k in blocks])
-            keep = t <= until
-            if not keep.any():
-                break
-            X, Z = (np.hstack([part[k] for k in blocks])[:, keep] for part in (out.xs, out.zs))
-            t = t[keep]
+        for g, (p, t, X, Z, Y) in enumerate(stretches):
             run.p = p
-            if own:
-                Y = np.hstack([out.ys[k] for k in blocks])[:, keep]
-            else:
-                Z, Y = run.integrators.outputs(X.copy(), Z.copy(), p)
             if len(t) > 1:
                 # refine_extremes' first look, at how each figure leaves the stretch's first sample:
                 # at rest the start's rates; past a switch, the rates there in the new modes (the
