@@ -142,6 +142,66 @@ static inline int hy_crossed(const HyTable *T, const int *active, const double *
  * into ind; nonzero where the step cannot be taken. */
 typedef int (*HyProbe)(void *ctx, double h, double *ind);
 
+/* A bracket [lo, hi] of the first crossing of an active guard within a step, which hy_locate_from
+ * and the compiled loop's hy_locate_rated (everycalc/simulate/compiled/hybrid_locate.h) shrink
+ * alike: g the guard positive at hi (the first in order), f_lo and f_hi its values at the ends
+ * (Illinois: the end kept twice in a row weighs half), side the end moved last (-1 hi, 1 lo, 0
+ * none yet), lo_ind and hi_ind every indicator at the ends. */
+typedef struct { double lo, hi, f_lo, f_hi; int g, side; double *lo_ind, *hi_ind; } HyBracket;
+
+/* The bracket of a step of length h whose start has every active guard <= 0 (ind0, copied into
+ * lo_ind) and whose end has one > 0 (ind1, which hi_ind then is): 0, or 1 where none is. */
+static inline int hy_bracket(const HyTable *T, const int *active, const double *ind0, double *ind1, double h,
+                             double *lo_ind, HyBracket *b) {
+    const int n = T->n_indicators;
+    for (int r = 0; r < n; ++r) lo_ind[r] = ind0[r];
+    b->lo = 0; b->hi = h; b->g = -1; b->side = 0; b->lo_ind = lo_ind; b->hi_ind = ind1;
+    for (int r = 0; r < n && b->g < 0; ++r)
+        if (active[r] && ind1[r] > 0) b->g = r;
+    if (b->g < 0) return 1;
+    b->f_lo = lo_ind[b->g]; b->f_hi = ind1[b->g];
+    return 0;
+}
+
+/* The secant of the bracket's ends on its guard (the middle where its values there are equal). */
+static inline double hy_secant(const HyBracket *b) {
+    return b->f_hi != b->f_lo ? b->hi - b->f_hi * (b->hi - b->lo) / (b->f_hi - b->f_lo) : 0.5 * (b->lo + b->hi);
+}
+
+/* A trial moved strictly inside the bracket, so that it always shrinks: a point within `margin`
+ * of an end to the margin there, not to the middle (it is an end the secant has all but converged
+ * on: a guard met to rounding at lo, the other end far; bisections from there took some 17-40
+ * more probes a crossing, each a step of the DAE), so that the probe there closes the bracket
+ * beside it (Brent's least step, as his zero); one outside it, or NaN, to the middle. */
+static inline double hy_inside(const HyBracket *b, double hx, double margin) {
+    if (!(hx >= b->lo && hx <= b->hi)) return 0.5 * (b->lo + b->hi);
+    if (hx < b->lo + margin) return b->lo + margin;
+    if (hx > b->hi - margin) return b->hi - margin;
+    return hx;
+}
+
+/* The probe at hx, with the indicators `at` there, kept as the bracket's end on its side: hi where
+ * an active guard is positive (the first in order, which the bracket follows from then on where
+ * it is another: another crossed first), else lo. */
+static inline void hy_keep(const HyTable *T, const int *active, HyBracket *b, double hx, const double *at) {
+    const int n = T->n_indicators;
+    int first = -1;
+    for (int r = 0; r < n && first < 0; ++r)
+        if (active[r] && at[r] > 0) first = r;
+    if (first >= 0) {
+        if (first != b->g) { b->g = first; b->f_lo = b->lo_ind[b->g]; b->side = 0; }
+        b->hi = hx; b->f_hi = at[b->g];
+        for (int r = 0; r < n; ++r) b->hi_ind[r] = at[r];
+        if (b->side == -1) b->f_lo *= 0.5;
+        b->side = -1;
+    } else {
+        b->lo = hx; b->f_lo = at[b->g];
+        for (int r = 0; r < n; ++r) b->lo_ind[r] = at[r];
+        if (b->side == 1) b->f_hi *= 0.5;
+        b->side = 1;
+    }
+}
+
 /* The first crossing of an active guard in a step of length h whose start has every active
  * guard <= 0 (ind0) and whose end has one > 0 (ind1): the least length found at which one is
  * positive, within HY_LOCATE * h of the crossing (Illinois' regula falsi on the guard that
@@ -151,44 +211,16 @@ typedef int (*HyProbe)(void *ctx, double h, double *ind);
 static inline int hy_locate_from(const HyTable *T, const int *active, const double *ind0, double *ind1, double h,
                                  double trial, HyProbe probe, void *ctx, double *h_event) {
     const int n = T->n_indicators;
-    double lo = 0, hi = h, lo_ind[n > 0 ? n : 1], at[n > 0 ? n : 1];
-    for (int r = 0; r < n; ++r) lo_ind[r] = ind0[r];
-    int g = -1, side = 0;
-    for (int r = 0; r < n && g < 0; ++r)
-        if (active[r] && ind1[r] > 0) g = r;
-    if (g < 0) return 1;
-    double f_lo = lo_ind[g], f_hi = ind1[g];
-    for (int it = 0; it < HY_LOCATE_ROUNDS && hi - lo > HY_LOCATE * h; ++it) {
-        double hx = it == 0 && trial > 0 && trial < h ? trial
-                    : f_hi != f_lo ? hi - f_hi * (hi - lo) / (f_hi - f_lo) : 0.5 * (lo + hi);
-        /* Strictly inside, so the bracket always shrinks.  A secant point within the margin of
-         * an end is moved to the margin there, not to the middle: it is an end the secant has
-         * all but converged on (a guard met to rounding at lo, the other end far: bisections
-         * from there took some 17-40 more probes a crossing, each a step of the DAE), and the
-         * probe at the margin closes the bracket beside it (Brent's least step, as his zero). */
-        double margin = 0.5 * HY_LOCATE * h;
-        if (!(hx >= lo && hx <= hi)) hx = 0.5 * (lo + hi);   /* NaN: the middle */
-        else if (hx < lo + margin) hx = lo + margin;
-        else if (hx > hi - margin) hx = hi - margin;
+    double lo_ind[n > 0 ? n : 1], at[n > 0 ? n : 1];
+    HyBracket b;
+    if (hy_bracket(T, active, ind0, ind1, h, lo_ind, &b)) return 1;
+    for (int it = 0; it < HY_LOCATE_ROUNDS && b.hi - b.lo > HY_LOCATE * h; ++it) {
+        double hx = hy_inside(&b, it == 0 && trial > 0 && trial < h ? trial : hy_secant(&b), 0.5 * HY_LOCATE * h);
         int failed = probe(ctx, hx, at);
         if (failed) return failed;
-        int first = -1;
-        for (int r = 0; r < n && first < 0; ++r)
-            if (active[r] && at[r] > 0) first = r;
-        if (first >= 0) {
-            if (first != g) { g = first; f_lo = lo_ind[g]; side = 0; }  /* another crossed first */
-            hi = hx; f_hi = at[g];
-            for (int r = 0; r < n; ++r) ind1[r] = at[r];
-            if (side == -1) f_lo *= 0.5;  /* Illinois: the end kept twice in a row weighs half */
-            side = -1;
-        } else {
-            lo = hx; f_lo = at[g];
-            for (int r = 0; r < n; ++r) lo_ind[r] = at[r];
-            if (side == 1) f_hi *= 0.5;
-            side = 1;
-        }
+        hy_keep(T, active, &b, hx, at);
     }
-    *h_event = hi;
+    *h_event = b.hi;
     return 0;
 }
 

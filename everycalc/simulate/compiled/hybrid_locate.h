@@ -1,6 +1,7 @@
 /* The compiled hybrid loop's location of a guard's crossing within a step (hybrid_loop.c, which
- * includes this file after automata.h): automata.h hy_locate_from's bracket and answer, its
- * trials by Newton's method on the guard with its rate along the DAE at each probe's end.
+ * includes this file after automata.h): automata.h's bracket (HyBracket: hy_bracket, hy_inside,
+ * hy_keep, hy_secant, hy_locate_from's own) and answer, its trials by Newton's method on the guard
+ * with its rate along the DAE at each probe's end.
  *
  * hy_locate_from (the FMU's too) takes its trials by regula falsi (Illinois) on the guard's values
  * alone: six or seven probes a brownout's crossing, each a step of the DAE from the step's start,
@@ -26,48 +27,26 @@ static inline int hy_locate_rated(const HyTable *T, const int *active, const dou
                                   double trial, HyProbe probe, HyProbeRates probe_rates, void *ctx,
                                   double *h_event) {
     const int n = T->n_indicators;
-    double lo = 0, hi = h, lo_ind[n > 0 ? n : 1], at[n > 0 ? n : 1], rate[n > 0 ? n : 1];
-    for (int r = 0; r < n; ++r) lo_ind[r] = ind0[r];
-    int g = -1;
-    for (int r = 0; r < n && g < 0; ++r)
-        if (active[r] && ind1[r] > 0) g = r;
-    if (g < 0) return 1;
+    double lo_ind[n > 0 ? n : 1], at[n > 0 ? n : 1], rate[n > 0 ? n : 1];
+    HyBracket b;
+    if (hy_bracket(T, active, ind0, ind1, h, lo_ind, &b)) return 1;
     const double width = HY_LOCATE * h, margin = 0.5 * width;
-    double f_lo = lo_ind[g], f_hi = ind1[g];
-    int side = 0;   /* the bracket's end moved last: -1 hi, 1 lo (Illinois, for the secant's trials) */
-    double hx = trial > 0 && trial < h ? trial : hi - f_hi * (hi - lo) / (f_hi - f_lo);
-    for (int it = 0; it < HY_LOCATE_ROUNDS && hi - lo > width; ++it) {
-        /* Strictly inside, as hy_locate_from's trials: the bracket always shrinks. */
-        if (!(hx >= lo && hx <= hi)) hx = 0.5 * (lo + hi);
-        else if (hx < lo + margin) hx = lo + margin;
-        else if (hx > hi - margin) hx = hi - margin;
+    double hx = trial > 0 && trial < h ? trial : hy_secant(&b);
+    for (int it = 0; it < HY_LOCATE_ROUNDS && b.hi - b.lo > width; ++it) {
+        hx = hy_inside(&b, hx, margin);   /* as hy_locate_from's trials: the bracket always shrinks */
         int failed = probe(ctx, hx, at);
         if (failed) return failed;
-        int first = -1;
-        for (int r = 0; r < n && first < 0; ++r)
-            if (active[r] && at[r] > 0) first = r;
-        if (first >= 0) {
-            if (first != g) { g = first; f_lo = lo_ind[g]; side = 0; }   /* another crossed first */
-            hi = hx; f_hi = at[g];
-            for (int r = 0; r < n; ++r) ind1[r] = at[r];
-            if (side == -1) f_lo *= 0.5;
-            side = -1;
-        } else {
-            lo = hx; f_lo = at[g];
-            for (int r = 0; r < n; ++r) lo_ind[r] = at[r];
-            if (side == 1) f_hi *= 0.5;
-            side = 1;
-        }
-        if (!(hi - lo > width)) break;
+        hy_keep(T, active, &b, hx, at);
+        if (!(b.hi - b.lo > width)) break;
         /* The next trial: Newton's from this probe, a quarter of the width past its estimate */
         double next = NAN;
-        if (!probe_rates(ctx, rate) && isfinite(rate[g]) && rate[g] > 0) {
-            const double step = -at[g] / rate[g];
+        if (!probe_rates(ctx, rate) && isfinite(rate[b.g]) && rate[b.g] > 0) {
+            const double step = -at[b.g] / rate[b.g];
             next = hx + step + (step > 0 ? 0.25 : -0.25) * width;
         }
-        hx = next > lo && next < hi ? next : f_hi != f_lo ? hi - f_hi * (hi - lo) / (f_hi - f_lo) : 0.5 * (lo + hi);
+        hx = next > b.lo && next < b.hi ? next : hy_secant(&b);
     }
-    *h_event = hi;
+    *h_event = b.hi;
     return 0;
 }
 
