@@ -19,6 +19,7 @@ import numpy as np
 from ...hybrid import Switch, intervals
 from ..brownouts import Brownout, acted_note, run_off_time
 from ..evaluate import BUS, FIGURE_ROWS, MOTOR, SUPPLY
+from ..extremes.peaks import figure_values, sampled_peaks
 from . import loop as native
 
 REACHED, STUCK = 0, 8               # hybrid_loop.c's codes: the target reached; the modes repeat with no progress
@@ -100,11 +101,9 @@ def searched_extremes(runs, mech, run, t, X, Z, Y, switches) -> np.ndarray:
     each one's parameters are the run's with its modes.  A stretch whose search gives up (its
     Newton steps part onto two roots) keeps its samples' figures, as before the search."""
     from ..idas.events import Modes
-    values = np.vstack([np.abs(Y[MOTOR]), np.abs(Y[SUPPLY]), -Y[BUS]])
+    values = figure_values(Y)
     best = values.max(axis=1)
-    mid, lo_n = values[:, 1:-1], np.minimum(values[:, :-2], values[:, 2:])
-    peaks = np.flatnonzero(((mid > values[:, :-2]) & (mid > values[:, 2:]) & (3 * mid - 2 * lo_n >= best[:, None])
-                            ).any(axis=0)) + 1
+    peaks = np.flatnonzero(sampled_peaks(values, best).any(axis=0)) + 1
     cuts = np.flatnonzero(np.diff(t) == 0) + 1
     starts, ends = np.concatenate([[0], cuts]), np.concatenate([cuts, [len(t)]])
     # the stretches holding such a peak inside (not at either end), and the first
@@ -155,7 +154,7 @@ def hybrid_transient(sim, run, x, start, t_char) -> dict | None:
     traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
               "motor_current": Y[MOTOR], "supply_current": Y[SUPPLY], "bus_voltage": Y[BUS]}
     best = (searched_extremes(runs, mech, run, t, X, Z, Y, switches) if sim.currents_of_speed else
-            np.array([np.max(np.abs(Y[MOTOR])), np.max(np.abs(Y[SUPPLY])), -np.min(Y[BUS])]))
+            figure_values(Y).max(axis=1))
     return {"time_to_target": float(t[-1]) if reached else None, "reached": reached,
             "reason": None if reached else stuck_reason(mech, brownouts, switches),
             "final_speed": float(X[ev.i_speed, -1]), "peak_current": float(best[0]),

@@ -14,6 +14,23 @@ from .search import Bracket, search, slopes
 REFINE_RTOL = 1e-9      # until the extreme stands less than this above its neighbours, relative
 
 
+def figure_values(Y) -> np.ndarray:
+    """The three figures, a column a sample, each one whose largest is sought: |motor current|,
+    |supply current| and -bus (the lowest bus)."""
+    return np.vstack([np.abs(Y[MOTOR]), np.abs(Y[SUPPLY]), -Y[BUS]])
+
+
+def sampled_peaks(values, best) -> np.ndarray:
+    """Which interior samples (rows of ``values`` by their samples but the two ends) are a sampled
+    peak above its higher neighbour by more than rounding (a plateau, a limit holding, is none),
+    that might, by twice its rise over its lower neighbour, pass ``best``, the row's largest."""
+    d = values[:, 1:] - values[:, :-1]
+    mid = values[:, 1:-1]
+    noise = 1e-14 * (1 + np.abs(mid))
+    return (d[:, :-1] > noise) & (-d[:, 1:] > noise) & (3 * mid - 2 * np.minimum(values[:, :-2], values[:, 2:])
+                                                        >= best[:, None])
+
+
 def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
     """The largest |motor current|, |supply current| and -bus over a run whose figures
     are functions of the speed alone (nothing depends on the position: the speed then
@@ -26,16 +43,9 @@ def extremes_in_speed(run: Run, X, Z, Y, duration: float) -> np.ndarray | None:
     just as the bus reaches half the EMF): the caller then refines in time.  (The compiled
     run's own, in C, is native.NativeRuns.extremes: the same brackets, the same search.)"""
     v = X[run.ev.i_speed]
-    values = np.vstack([np.abs(Y[MOTOR]), np.abs(Y[SUPPLY]), -Y[BUS]])
+    values = figure_values(Y)
     best = values.max(axis=1)
-    d = values[:, 1:] - values[:, :-1]
-    mid = values[:, 1:-1]
-    # A sampled peak above its higher neighbour by more than rounding (a plateau, a limit
-    # holding, is none), that might pass the row's largest sample; this runs every solve.
-    noise = 1e-14 * (1 + np.abs(mid))
-    peak = (d[:, :-1] > noise) & (-d[:, 1:] > noise) & (3 * mid - 2 * np.minimum(values[:, :-2], values[:, 2:])
-                                                         >= best[:, None])
-    rows, centres = np.nonzero(peak)
+    rows, centres = np.nonzero(sampled_peaks(values, best))   # this runs every solve
     if rows.size:
         top = values[rows, centres + 1]
         top3 = [i for row in sorted(set(rows.tolist())) for i in np.flatnonzero(rows == row)[np.argsort(-top[rows == row])][:3]]
@@ -177,8 +187,7 @@ def refine_stretches(run, out, ps, until, own):
         else:
             Z, Y = run.integrators.outputs(X.copy(), Z.copy(), p)
         stretches.append((p, t[keep], X, Z, Y))
-    Yall = np.hstack([s[4] for s in stretches])
-    floor = np.array([np.abs(Yall[MOTOR]).max(), np.abs(Yall[SUPPLY]).max(), -Yall[BUS].min()])
+    floor = figure_values(np.hstack([s[4] for s in stretches])).max(axis=1)
     ts, xs, zs, ys, ranges = [], [], [], [], []
     rates = run.start_rates
     try:
