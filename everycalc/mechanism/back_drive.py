@@ -297,14 +297,24 @@ def has_lossy_twin(mech) -> bool:
     """Whether ``mech`` is an arm on the seed's gearbox because its travel stays within 90 degrees
     of horizontal (the module's doc), with the data to build its direction-aware twin from: its
     run that comes to rest short of the target is the twin's (simulate/back_driven.py)."""
-    return any(k.endswith(".start_angle") for k in mech.guards) and mech.source is not None
+    return any(k.endswith(".start_angle") for k in mech.guards) and mech.built_from is not None
+
+
+def seed_gearboxes(mech) -> list[str]:
+    """The seed's gearboxes that lose power in a mechanism built from a file, which its lossy
+    twin would make direction-aware (a lossless one's law is that one's; a System built in code
+    keeps the class it is given)."""
+    if mech.built_from is None:
+        return []
+    return [n for n, comp in mech.system.components.items()
+            if type(comp) is c.Gearbox and comp.param_values.get("efficiency", 1.0) != 1.0]
 
 
 def lossy_twin(mech):
     """(data, si, components) of ``mech``'s twin: its file with back_efficiency given to its
     gearbox ([gearbox], or a graph file's every Gearbox), the efficiency (the default's value;
     ``twin_values`` keeps it so at a study's values)."""
-    data, si, components = mech.source
+    data, si, components = mech.built_from
     data = copy.deepcopy(data)
     tables = [t for t in data.get("components", {}).values() if isinstance(t, dict) and t.get("type") == "Gearbox"]
     for gearbox in tables or [data.setdefault("gearbox", {})]:

@@ -37,8 +37,11 @@ class Mechanism:
     # back-driven (mechanism/back_drive.py); a study's value outside is refused with the why.
     guards: dict = field(default_factory=dict)
     # (data, si, components) it was built from, for worker processes to build it again
-    # (studies/sweep_workers.py)
+    # (studies/sweep_workers.py): None where its components cannot be pickled
     source: tuple | None = field(default=None, repr=False, compare=False)
+    # the same with the components as given, for this process to build a twin of it from
+    # (mechanism/back_drive.py's lossy twin); None for a mechanism built in code
+    built_from: tuple | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         if not self.automata:   # a brownout's, each controller's lower supply limit, each slip latch's,
@@ -88,7 +91,9 @@ class Mechanism:
         travels = parts.portable(components)
         # once checked: a mechanism's data is shallow.  Classes that cannot be pickled: no
         # worker can build it again, and a sweep runs in this process.
-        mech.source = None if travels is False else (copy.deepcopy(data), si, travels)
+        data = copy.deepcopy(data)
+        mech.built_from = (data, si, components)
+        mech.source = None if travels is False else (data, si, travels)
         return mech
 
     # -- the roles of a one-target mechanism --------------------------------------

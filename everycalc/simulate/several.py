@@ -50,6 +50,7 @@ from .several_hybrid import run_hybrid
 from .several_result import SeveralRun, SupplyFigures
 from .several_supply import held as supply_held, held_function
 from .shared_views import SharedRun, ViewIntegrators
+from .back_driven import several_again
 from .interrupts import checked
 from .start import Prober, first_horizon
 from .steady_state import SteadyState, steady_state
@@ -156,8 +157,12 @@ class SeveralSimulator:
     @checked   # Ctrl-C that CasADi swallowed: no figure returned (interrupts.py)
     @quiet
     def run(self, p: np.ndarray | None = None, check: bool = True) -> SeveralRun:
-        """From rest until every target is reached or cannot be, at parameters p."""
+        """From rest until every target is reached or cannot be, at parameters p; by the gearboxes
+        that know which way power flows where the run back-drives one (back_driven.py)."""
         p = self.dae.parameters() if p is None else self.dae.checked(p) if check else np.asarray(p, dtype=float)
+        return several_again(self, self._run(p), p, check)
+
+    def _run(self, p: np.ndarray) -> SeveralRun:
         memo: dict = {}  # every view's integrator calls, for the others' (shared_views.py)
         runs = [SharedRun(i, p, memo=memo) for i in self.integrators]
         x = self.rest()
