@@ -128,6 +128,35 @@ def under(run: Run, t, X, Z, Y, level: float = ROBORIO_2, lowest: float | None =
     return out
 
 
+def under_in_stretches(run: Run, t, X, Z, Y, ranges, lowest: float | None = None) -> list[Brownout]:
+    """``under`` for a run with modes switched at events and no [brownout] (a slip latch, a lower
+    supply limit, a gearbox's direction of power): in each stretch of one set of modes
+    (``ranges``: (first, last + 1, parameters) of its samples) with that stretch's parameters,
+    the crossings located there, an interval still under at a switch joined with the next
+    stretch's from its start, or ended at the switch where the bus jumps back over the level.
+    ``lowest``: the run's lowest bus between samples, looked for in the stretch of the lowest
+    sample."""
+    found, saved = [], run.p
+    deepest = int(np.argmin(Y[BUS])) if len(t) else -1
+    try:
+        for first, end, p in ranges:
+            if end <= first:
+                continue
+            run.p = p
+            part = under(run, t[first:end], X[:, first:end], Z[:, first:end], Y[:, first:end],
+                         lowest=lowest if first <= deepest < end else None)
+            if found and found[-1].end is None:   # under at the last stretch's end
+                if part and part[0].start <= t[first]:
+                    b = part.pop(0)
+                    found[-1] = Brownout(found[-1].start, b.end, min(found[-1].min_bus_voltage, b.min_bus_voltage))
+                else:
+                    found[-1].end = float(t[first])
+            found += part
+    finally:
+        run.p = saved
+    return found
+
+
 def _edge(run, t, X, Z, bus, i, level) -> float:
     """The crossing between samples i and i + 1 (at one time, a jump: that time)."""
     if t[i + 1] <= t[i]:

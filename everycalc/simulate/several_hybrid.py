@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 
 from ..hybrid import intervals
-from .brownouts import Brownout, _acted, _bus_of, acted_note, run_off_time
+from .brownouts import Brownout, _acted, _bus_of, acted_note, note as brownout_note, run_off_time, under_in_stretches
 from .evaluate import BUS, MOTOR, SUPPLY
 from .extremes.peaks import refine_stretches as _span
 from .idas.crossings import last_stretch
@@ -162,6 +162,9 @@ def result(sim, runs, runner, out, span=None, acted=None):
         off_time = run_off_time(mech, runner.ps[0] if runner.ps else None, a)   # the run's: a parameter
         notes = list(dict.fromkeys(run.notes + runs[0].notes)) + (
             [acted_note(mech.brownout, mine, off_time)] if mine else [])
+        if mech.brownout is None:   # where its supply's bus was under the roboRIO's level, as without modes
+            mine = under_in_stretches(run, ti, Xi, Zi[:, :len(ti)], Yi, groups)
+            notes += [brownout_note(mine)] if mine else []
         latches = built["latches", i] if ("latches", i) in built else built.setdefault(("latches", i),
                                                                                          latches_of(sim, i))
         slip = None if not latches else sorted(

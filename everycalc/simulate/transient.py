@@ -27,7 +27,7 @@ import numpy as np
 from ..mechanism import Mechanism
 from ..mechanism.slip import slip_intervals
 from . import back_driven
-from .brownouts import acted, acted_note, note as brownout_note, run_off_time, under
+from .brownouts import acted, acted_note, note as brownout_note, run_off_time, under, under_in_stretches
 from .compiled import loop as native
 from .compiled.hybrid_run import hybrid_transient
 from .dense import dense_traces
@@ -305,13 +305,17 @@ class Simulator:
         mean (the brownouts) is read from them."""
         ev = self.ev
         out = hybrid(run, start, horizon, t_char, automata)
-        t, X, _, Y, _ = refine_stretches(run, out, out.ps, math.inf, own=True)
+        t, X, Z, Y, ranges = refine_stretches(run, out, out.ps, math.inf, own=True)
         traces = {"time": t, "position": X[ev.i_pos], "speed": X[ev.i_speed],
                   "motor_current": Y[MOTOR], "supply_current": Y[SUPPLY], "bus_voltage": Y[BUS]}
         reached = out.t_hit is not None
         notes, brownouts = list(run.notes), acted(self.mech, out)
         if brownouts:
             notes.append(acted_note(self.mech.brownout, brownouts, run_off_time(self.mech, run.p)))
+        elif self.mech.brownout is None:   # where the bus was under the roboRIO's level, as without modes
+            brownouts = under_in_stretches(run, t, X, Z, Y, ranges)
+            if brownouts:
+                notes.append(brownout_note(brownouts))
         return Transient(out.t_hit, reached, out.reason, float(X[ev.i_speed, -1]),
                          float(np.max(np.abs(Y[MOTOR]))), float(np.max(np.abs(Y[SUPPLY]))), float(np.min(Y[BUS])),
                          traces, notes, None, brownouts, out.switches,

@@ -74,3 +74,20 @@ def test_a_lift_its_gearbox_can_hold_stays_at_rest_beside_a_drivetrain_until_it_
 def test_robot_toml_back_drives_nothing_so_its_run_is_the_seeds():
     res = everycalc.solve(everycalc.Mechanism.from_file(MODELS / "robot.toml"))
     assert not any("back-driven" in n for r in res.targets.values() for n in r.transient.notes)
+
+
+def test_the_falling_lifts_run_notes_its_bus_under_the_roborio_level_alike_in_both_engines(monkeypatch):
+    # The twin's run has modes (each gearbox's direction of power): its dips under 6.75 V are
+    # noted as a run without modes notes them (they were left out), the compiled loop's and
+    # IDAS's at the same times.
+    dips = {}
+    for native in ("1", "0"):
+        monkeypatch.setenv("EVERYCALC_NATIVE", native)
+        res = everycalc.solve(robot(700))
+        dips[native] = [res.targets[n].transient.brownouts for n in ("drive", "elevator")]
+        assert any("under 6.75 V" in note for note in res.targets["drive"].transient.notes)
+    for compiled, idas in zip(*dips.values()):
+        assert len(compiled) == len(idas) == 1
+        assert compiled[0].start == pytest.approx(idas[0].start, abs=1e-8)
+        assert compiled[0].end == pytest.approx(idas[0].end, abs=1e-8)
+        assert compiled[0].min_bus_voltage < 6.75 and idas[0].min_bus_voltage < 6.75

@@ -203,3 +203,43 @@ def test_the_peak_supply_current_where_the_stator_limit_lets_go_is_the_closed_fo
     assert [a.name for a in mech.automata] == ["slip"] and tr.reached and tr.slip == []
     assert tr.peak_supply_current == pytest.approx(2 * 60.0, rel=1e-6)
     assert tr.min_bus_voltage == pytest.approx(12.0 - 0.02 * 120.0, rel=1e-6)
+
+
+def test_a_bus_under_the_roborio_level_across_the_grip_is_noted_at_its_closed_form_times(write_toml, both_paths):
+    # Without [brownout] a run with modes notes where the bus was under 6.75 V, as one without
+    # (issue 17 item 3; the runs with modes left it out).  Case A's drive on a 0.08 ohm battery,
+    # mu_s = 0.5, mu_k = 0.45.  Per motor at duty 1, i = I_s*V/V_nom - (I_s - I_f)*w/w_f and
+    # tau = T_s*(V/V_nom - w/w_f) (the seed's eqs 15-16), and the bus V = V_b - R*N*i is linear
+    # in the motor speed w: V(w) = (V_b + R*N*(I_s - I_f)*w/w_f)/(1 + R*N*I_s/V_nom).  The wheel
+    # breaks loose at once; slipping (a massless drive) the motors run at the w where the drive's
+    # force is mu_k*m*g, so the bus stays at V(w) there, under 6.75 V; gripping from v1 (that
+    # w's ground speed, at t1 = v1/(mu_k*g)), m*dv/dt = F(v) = a - b*v, and the bus comes back
+    # over 6.75 V where w = G*v/r reaches V's root w*: t1 + (m/b)*ln((a - b*v1)/(a - b*v*)).
+    mu_s, mu_k, r_b, v_b, level, v_nom = 0.5, 0.45, 0.08, 12.0, 6.75, 12.0
+    i_s, i_f, t_s, w_f = CIM["stall_current"], CIM["free_current"], CIM["stall_torque"], CIM["free_speed"]
+    den = 1 + r_b * COUNT * i_s / v_nom
+
+    def force(w):   # N at the ground, the motors at speed w
+        volts = (v_b + r_b * COUNT * (i_s - i_f) * w / w_f) / den
+        return COUNT * RATIO * EFF * t_s * (volts / v_nom - w / w_f) / WHEEL
+    a = force(0.0)
+    b = (a - force(1.0)) * RATIO / WHEEL   # per m/s of ground speed
+    cap = mu_k * MASS * G0
+    assert a > mu_s * MASS * G0            # it slips from rest
+    w_slip = (a - cap) / b * RATIO / WHEEL
+    v1, t1 = w_slip * WHEEL / RATIO, w_slip * WHEEL / RATIO / (mu_k * G0)
+    w_star = (level * den - v_b) * w_f / (r_b * COUNT * (i_s - i_f))
+    v_star = w_star * WHEEL / RATIO
+    assert 0 < v1 < v_star < a / b         # under the level while slipping, back over it gripping
+    t_end = t1 + MASS / b * math.log((a - b * v1) / (a - b * v_star))
+    text = latched(write_toml, mu_s=mu_s, mu_k=mu_k).read_text().replace(
+        "[load]", f'[battery]\nvoltage = "{v_b} V"\nresistance = "{r_b} ohm"\n\n[load]')
+    res = everycalc.solve(everycalc.Mechanism.from_dict(__import__("tomllib").loads(text))).transient
+    assert res.slip[0][0] == 0.0 and res.slip[0][1] == pytest.approx(t1, rel=1e-8)
+    [dip] = res.brownouts
+    # (as test_brownout's dip without modes: IDAS's rtol of 1e-8 leaves 3.4e-9 s here, the loop 2.4e-10 s)
+    assert dip.start == 0.0 and dip.end == pytest.approx(t_end, abs=1e-8)
+    # the lowest bus at t = 0, where the wheel breaks loose transmitting mu_s*m*g
+    w_loose = (a - mu_s * MASS * G0) / b * RATIO / WHEEL
+    assert dip.min_bus_voltage == pytest.approx((v_b + r_b * COUNT * (i_s - i_f) * w_loose / w_f) / den, rel=1e-9)
+    assert any("under 6.75 V" in n for n in res.notes)

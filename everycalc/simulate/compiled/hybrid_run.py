@@ -17,7 +17,7 @@ import ctypes
 import numpy as np
 
 from ...hybrid import Switch, intervals
-from ..brownouts import Brownout, acted_note, run_off_time
+from ..brownouts import Brownout, acted_note, note as brownout_note, run_off_time, under_in_stretches
 from ..evaluate import BUS, FIGURE_ROWS, MOTOR, SUPPLY
 from ..extremes.peaks import figure_values, sampled_peaks
 from . import loop as native
@@ -91,6 +91,28 @@ def stuck_reason(mech, brownouts: list[Brownout], switches) -> str:
             "progress: the run would repeat them forever")
 
 
+def stretches_of(mech, p, t, switches) -> list[tuple]:
+    """(first, last + 1, parameters) of the samples of each stretch of one set of modes of the
+    loop's run at ``p``: the stretches end at the samples taken twice, a switch's two sides.  The
+    parameters are a function (called where needed: a braking run has a hundred stretches)."""
+    from ..idas.events import Modes
+    cuts = np.flatnonzero(np.diff(t) == 0) + 1
+    starts, ends = np.concatenate([[0], cuts]), np.concatenate([cuts, [len(t)]])
+    modes, out, applied = Modes(mech.automata, mech.dae.p_names, p), [], 0
+    current = list(modes.current)
+    for lo, hi in zip(starts.tolist(), ends.tolist()):
+        for s in switches[applied:]:   # past the switches up to this stretch's first time
+            if s.t > t[lo]:
+                break
+            current[s.automaton], applied = s.target, applied + 1
+
+        def params(these=list(current)):
+            modes.current = these
+            return modes.p(p)
+        out.append((lo, hi, params))
+    return out
+
+
 def searched_extremes(runs, mech, run, t, X, Z, Y, switches) -> np.ndarray:
     """[largest |motor current|, largest |supply current|, -lowest bus] between the samples of a
     run whose figures are functions of the speed alone: the compiled loop's search in speed
@@ -100,30 +122,25 @@ def searched_extremes(runs, mech, run, t, X, Z, Y, switches) -> np.ndarray:
     lets go), and the first.  The stretches end at the samples taken twice, a switch's two sides;
     each one's parameters are the run's with its modes.  A stretch whose search gives up (its
     Newton steps part onto two roots) keeps its samples' figures, as before the search."""
-    from ..idas.events import Modes
     values = figure_values(Y)
     best = values.max(axis=1)
     peaks = np.flatnonzero(sampled_peaks(values, best).any(axis=0)) + 1
-    cuts = np.flatnonzero(np.diff(t) == 0) + 1
-    starts, ends = np.concatenate([[0], cuts]), np.concatenate([cuts, [len(t)]])
+    stretches = stretches_of(mech, run.p, t, switches)
+    starts = np.array([lo for lo, _, _ in stretches])
+    ends = np.array([hi for _, hi, _ in stretches])
     # the stretches holding such a peak inside (not at either end), and the first
     holding = np.searchsorted(starts, peaks, side="right") - 1
     holding = set(holding[(peaks > starts[holding]) & (peaks < ends[holding] - 1)].tolist()) | {0}
-    modes, base, applied = Modes(mech.automata, mech.dae.p_names, run.p), run.p, 0
     # a row a sample, C-contiguous: each stretch's rows are then a view, not a copy
     V = np.ascontiguousarray(X[runs.ev.i_speed], dtype=float)
     Zr, Yr = np.ascontiguousarray(Z.T if len(Z) else np.zeros((len(t), 1))), np.ascontiguousarray(Y.T)
     for k in sorted(holding):
-        lo, hi = starts[k], ends[k]
-        for s in switches[applied:]:   # past the switches up to this stretch's first time
-            if s.t > t[lo]:
-                break
-            modes.current[s.automaton], applied = s.target, applied + 1
+        lo, hi, p = stretches[k]
         v = V[lo:hi]
         if hi - lo < 3 or not np.all(np.diff(v) > 0):
             continue
         rates = run.start_rates[FIGURE_ROWS] if lo == 0 else np.zeros(len(native.FIGURES))
-        found = runs.extremes_of(modes.p(base), v, Zr[lo:hi], Yr[lo:hi], rates, float(t[-1]))
+        found = runs.extremes_of(p(), v, Zr[lo:hi], Yr[lo:hi], rates, float(t[-1]))
         if found is not None:
             best = np.maximum(best, found)
     return best
@@ -155,6 +172,11 @@ def hybrid_transient(sim, run, x, start, t_char) -> dict | None:
               "motor_current": Y[MOTOR], "supply_current": Y[SUPPLY], "bus_voltage": Y[BUS]}
     best = (searched_extremes(runs, mech, run, t, X, Z, Y, switches) if sim.currents_of_speed else
             figure_values(Y).max(axis=1))
+    if mech.brownout is None:   # where the bus was under the roboRIO's level, as without modes
+        ranges = [(lo, hi, p()) for lo, hi, p in stretches_of(mech, run.p, t, switches)]
+        brownouts = under_in_stretches(run, t, X, Z, Y, ranges, lowest=float(-best[2]))
+        if brownouts:
+            notes.append(brownout_note(brownouts))
     return {"time_to_target": float(t[-1]) if reached else None, "reached": reached,
             "reason": None if reached else stuck_reason(mech, brownouts, switches),
             "final_speed": float(X[ev.i_speed, -1]), "peak_current": float(best[0]),
