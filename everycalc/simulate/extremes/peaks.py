@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..evaluate import BUS, FIGURE_ROWS, MOTOR, SUPPLY
+from ..fast_call import Buffered
 from ..idas.crossings import REFINE_LEVELS
 from ..idas.integrators import Run
 from ..idas.marching import refine
@@ -160,6 +161,15 @@ def _extreme_intervals(values, first_look: bool, leaves_start, t, start_rates, f
     return out
 
 
+def output_rates(ev) -> Buffered:
+    """ev.output_rates_fn through its buffer, built once an Evaluator: a run with modes asks it at
+    each switch (a braking run's hundred; CasADi's Python call converts every argument and result)."""
+    fn = ev.__dict__.get("_output_rates_buffered")
+    if fn is None:
+        fn = ev.__dict__["_output_rates_buffered"] = Buffered(ev.output_rates_fn)
+    return fn
+
+
 def refine_stretches(run, out, ps, until, own):
     """A run with modes switched at events (idas/events.py's Hybrid ``out``, ``ps`` its blocks'
     parameters): a view's samples up to ``until`` with its outputs, the extremes refined between
@@ -168,7 +178,7 @@ def refine_stretches(run, out, ps, until, own):
     samples.  ``own``: the samples' outputs are this view's already (one target: its own)."""
     groups = []   # consecutive blocks in the same modes: one stretch
     for k, p in enumerate(ps):
-        if groups and np.array_equal(groups[-1][0], p):
+        if groups and (groups[-1][0] is p or np.array_equal(groups[-1][0], p)):
             groups[-1][1].append(k)
         else:
             groups.append((p, [k]))
@@ -199,10 +209,9 @@ def refine_stretches(run, out, ps, until, own):
                 # latched robot's supply current rose from 173 A, just after its wheel broke loose
                 # at t = 0, to 212 A 2.8 ms later and fell under 149 A by the next sample, 12.8 ms:
                 # read 204 A, the sample before the switch, while the rates there went unused).
-                run.start_rates = rates if g == 0 else np.asarray(
-                    run.ev.output_rates_fn(X[:, 0], Z[:, 0], p), dtype=float).ravel()
+                run.start_rates = rates if g == 0 else output_rates(run.ev)(X[:, 0], Z[:, 0], p)[0].ravel()
                 t, X, Z, Y = refine_extremes(run, t, X, Z, Y, floor if g else None)
-            first = sum(len(a) for a in ts)
+            first = ranges[-1][1] if ranges else 0
             ts.append(t), xs.append(X), zs.append(Z), ys.append(Y), ranges.append((first, first + len(t), p))
     finally:
         run.start_rates = rates
