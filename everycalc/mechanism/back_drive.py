@@ -194,8 +194,9 @@ def graph_arm_travel(tables: dict, value, target) -> tuple[str, float, float] | 
 def graph_reason(tables: dict, rule, value, target=None) -> str | None:
     """A graph file's ``reason``: why one of its gearboxes can be back-driven, or None, read on
     its components as the template's rule reads its sections (a [brownout], a lower supply limit,
-    a force or torque that assists, a spring, an arm under gravity whose travel to its angle
-    target ``target`` passes vertical, or any other arm).  ``value(name, key)`` is a parameter's
+    a force or torque that assists, a spring, a push from outside (ExternalForce, ExternalTorque:
+    an FMU's input, which another model sets to anything), an arm under gravity whose travel to
+    its angle target ``target`` passes vertical, or any other arm).  ``value(name, key)`` is a parameter's
     value in SI as the file gives it, None where it gives none."""
     if rule is not None:
         return "a [brownout] disables the motors mid-run"
@@ -210,6 +211,8 @@ def graph_reason(tables: dict, rule, value, target=None) -> str | None:
                 return "the load assists the motion"
         if issubclass(cls, c.Spring):
             return "a spring gives back what it stores"
+        if issubclass(cls, (c.ExternalForce, c.ExternalTorque)):   # an FMU's input: any value, any time
+            return "a push from outside can drive the body"
         if issubclass(cls, c.ArmGravity):
             travel = graph_arm_travel(tables, value, target)
             if travel is None or not (-VERTICAL <= travel[1] and travel[2] <= VERTICAL):

@@ -79,7 +79,7 @@ def pushed(request, tmp_path_factory):
     folder = tmp_path_factory.mktemp("pushed")
     # the push's default, 0 N: the input sets it
     mech = case_b_graph_file_pushed(folder) if request.param == "graph file" else case_b_pushed()
-    return {v: export_fmu(mech, folder / f"pushed{v}.fmu", fmi_version=v) for v in (3, 2)}
+    return {v: export_fmu(mech, folder / f"pushed{v}.fmu", fmi_version=v) for v in (3, 2)} | {"from": request.param}
 
 
 @pytest.mark.parametrize("version", [3, 2])
@@ -99,6 +99,25 @@ def test_case_b_pushed_from_outside_reaches_the_closed_form_time(pushed, version
     assert np.allclose(out["push.force"], PUSH, rtol=1e-14, atol=0)   # fmpy's interpolation rounds
     t = crossing(out["time"], out["position"], out["speed"], TARGET)
     assert t == pytest.approx(t_star, rel=1e-9)   # achieved: 2e-12 (ME), 2e-14 (CS)
+
+
+def test_a_push_from_outside_that_drives_the_load_back_drives_the_gearbox_by_its_law(pushed):
+    # A push up beyond the carriage's weight (the input at -(154 lbf + 200 N)) drives it past
+    # the motors' free speed, where the load drives them through the gearbox.  The graph file's
+    # gearbox knows which way power flows (a push from outside can do that: back_drive.py), so
+    # back-driven it passes the motors eta_back = 0.8 of the power, and the carriage settles
+    # where N*G*T_s*(1 - G*v/(R*w_f))/(eta_back*R) = -200 N:
+    # v = (R*w_f/G)*(1 + 200*eta_back*R/(N*G*T_s)).  The System built in code keeps the seed's
+    # Gearbox it is given, eta both ways: 200*R/(eta*N*G*T_s) in its place.
+    law = ETA if pushed["from"] == "graph file" else 1 / ETA
+    settled = (R * WF / G) * (1 + 200.0 * law * R / (N * G * TS))
+    push = -(154 * LBF + 200.0)
+    signal = np.array([(0.0, 1.0, push), (1.0, 1.0, push)],
+                      dtype=[("time", float), ("duty_cycle", float), ("push.force", float)])
+    out = fmpy.simulate_fmu(str(pushed[3]), fmi_type="ModelExchange", stop_time=0.6, output_interval=1e-2,
+                            input=signal, output=["speed"], relative_tolerance=1e-10)
+    assert out["speed"][-1] > R * WF / G * 1.05   # past the free speed
+    assert out["speed"][-1] == pytest.approx(settled, rel=1e-8)
 
 
 @pytest.fixture(scope="module")
