@@ -193,10 +193,12 @@ def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
 
 
 # The FMI standard's structured variable names (variableNamingConvention="structured") in the subset
-# EveryCalc writes: dotted identifiers, and der() of one.  Every name of this form is a legal
-# structured name (tests/unit/test_fmu_names.py holds it to fmpy's grammar); a component named
-# outside it (a graph file's "2arm") makes the export fail with the name, as fmpy's check did.
-_BNAME = r"[A-Za-z_][A-Za-z0-9_]*"
+# EveryCalc writes: dotted identifiers, each maybe with array indices (an automaton's indicators
+# where several share its name: "gearbox[2].pulls"), and der() of one.  Every name of this form is
+# a legal structured name (tests/unit/test_fmu_variable_names.py holds it to fmpy's grammar); a
+# component named outside it (a graph file's "2arm") makes the export fail with the name, as
+# fmpy's check did.
+_BNAME = r"[A-Za-z_][A-Za-z0-9_]*(?:\[[0-9]+(?:,[0-9]+)*\])?"
 _STRUCTURED = re.compile(rf"(?:{_BNAME}(?:\.{_BNAME})*|der\({_BNAME}(?:\.{_BNAME})*\))")
 
 
