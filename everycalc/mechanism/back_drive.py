@@ -30,8 +30,9 @@ such a point of a sweep (batch/runs.py).
 
 Behind a [traction] clamp the rule is the same: the clamp transmits what the drive gives it, up
 to its cap, and changes nothing in the argument above (a gripping clamp makes drive and body one;
-a slipping one transmits the cap, positive, forward).  Where the gearbox can be back-driven
-there, see ``gearbox`` for its holding law.
+a slipping one transmits the cap, positive, forward).  With rotors there too: where the gearbox
+can be back-driven it is the LossyGearbox, and the figures of the body held at rest come from
+its seed's twin (``seed_twin``: at rest the drive pushes, where the two laws are one).
 
 Otherwise the gearbox can be back-driven: a load that assists (a negative force or torque; an arm
 past vertical, or to a speed target, which has no end to its travel), a spring (it gives back
@@ -47,6 +48,7 @@ with the fix, not run with the seed's law).
 """
 from __future__ import annotations
 
+import contextvars
 import copy
 import math
 
@@ -58,6 +60,9 @@ from ..errors import EveryCalcError
 # bit, and past vertical by that much gravity assists by 1e-12 of its torque, which back-drives
 # no motor short of its free speed.
 VERTICAL = math.pi / 2 * (1 + 1e-12)
+
+# True while a mechanism's seed's twin is built (seed_twin): every gearbox the rule picks is the seed's.
+_SEEDS = contextvars.ContextVar("seed_gearboxes", default=False)
 
 
 def reason(spec: dict) -> str | None:
@@ -102,8 +107,8 @@ def _lossless(spec: dict) -> bool:
 def guards(spec: dict, system) -> dict[str, tuple[Bounds, str]]:
     """parameter -> (the range that keeps it so, why), where the seed's gearbox stands for the
     direction-aware one: never back-driven (``reason`` None), or lossless; else none."""
-    if type(system.components["gearbox"]) is not c.Gearbox:
-        return {}   # the direction-aware one
+    if type(system.components["gearbox"]) is not c.Gearbox or _SEEDS.get():
+        return {}   # the direction-aware one, or its seed's twin (checked as the mechanism's values)
     fix = "give [gearbox] back_efficiency (the efficiency, for the default) so that it knows which way power flows"
     why = "back-drives the gearbox, and this mechanism's (its file's load only resisting) has the seed's law, " \
           f"which passes power back at 1/eta; {fix}"
@@ -115,8 +120,6 @@ def guards(spec: dict, system) -> dict[str, tuple[Bounds, str]]:
             out["arm.start_angle"] = (Bounds(-VERTICAL, VERTICAL - (travel[1] - travel[0])),
                                       f"an arm whose travel passes 90 degrees from horizontal {why}")
         return out
-    if not _lossless(spec):   # rotors behind a clamp: the seed's whatever the values (traction.ROTORS_KEEP_THE_SEEDS)
-        return {}
     # a gearbox that can be back-driven, the seed's kept only for being lossless: it stays so
     return {"gearbox.efficiency": (Bounds(1, 1), (
         f"a gearbox that loses power can be back-driven here, and this mechanism's (its file's lossless) has "
@@ -128,8 +131,7 @@ def gearbox(spec: dict, ratio, efficiency, motor) -> c.Gearbox:
     where it can be back-driven, else the seed's, which is that law there.  The holding law's scale
     is bound to the body's inertia once it exists (LossyGearbox.scaled_by)."""
     g = spec["gearbox"]
-    if "back_efficiency" not in g and (reason(spec) is None or _lossless(spec)
-                                       or (spec["traction"] and motor.has_rotor)):   # traction.ROTORS_KEEP_THE_SEEDS
+    if _SEEDS.get() or "back_efficiency" not in g and (reason(spec) is None or _lossless(spec)):
         return c.Gearbox("gearbox", ratio=ratio, efficiency=efficiency)
     back = {"back_efficiency": g["back_efficiency"]} if "back_efficiency" in g else {}
     return c.LossyGearbox("gearbox", ratio=ratio, efficiency=efficiency, **back,
@@ -222,7 +224,7 @@ def graph_guards(tables: dict, built: dict, value, target) -> dict[str, tuple[Bo
     back-drives them), a force or torque held at >= 0 and an arm's start angle within its
     travel's reach of vertical, as a template's."""
     seeds = [gb for gb in built.values() if type(gb) is c.Gearbox and gb.param_values.get("efficiency", 1.0) != 1.0]
-    if not seeds:
+    if not seeds or _SEEDS.get():
         return {}
     why = ("back-drives the gearbox, and this mechanism's (its file's load only resisting) has the seed's law, "
            "which passes power back at 1/eta; give the Gearbox back_efficiency (its efficiency, for the default) "
@@ -241,19 +243,11 @@ def graph_gearbox(cname: str, cls: type, body: dict, why: str | None, value) -> 
     """A graph file's gearbox class: the direction-aware LossyGearbox where the file gives
     back_efficiency, or where a gearbox can be back-driven (``graph_reason``) and loses power;
     else the seed's Gearbox, which is that law there (the module's doc)."""
-    if cls is not c.Gearbox:
+    if cls is not c.Gearbox or _SEEDS.get():
         return cls
     if "back_efficiency" in body or (why is not None and value(cname, "efficiency") not in (None, 1.0)):
         return c.LossyGearbox
     return cls
-
-
-def graph_rotors_behind_a_clamp(tables: dict) -> bool:
-    """Whether a graph file has motors with rotors and a friction clamp: its gearboxes stay the
-    seed's (traction.ROTORS_KEEP_THE_SEEDS), and back_efficiency is refused there."""
-    rotors = any(issubclass(cls, c.DCMotor) and body.get("rotor_inertia") not in (None, 0, 0.0)
-                 for cls, body in tables.values())
-    return rotors and any(issubclass(cls, c.FrictionClamp) for cls, _ in tables.values())
 
 
 def scale_graph_gearboxes(built: dict, joins: list, tables: dict) -> None:
@@ -317,3 +311,25 @@ def twin_values(values: dict) -> dict:
     its efficiency."""
     return values | {n[:-len("efficiency")] + "back_efficiency": v for n, v in values.items()
                      if n.endswith(".efficiency")}
+
+
+def seed_twin(mech):
+    """``mech`` built again from its file with the seed's Gearbox wherever the rule gave the
+    direction-aware one ([gearbox], or a graph file's Gearbox tables; back_efficiency left out),
+    or None where it has no file to build from.  The body held at rest by rotors behind a clamp
+    has its figures from it (simulate/two_bodies.held_evaluator): held, the drive pushes, where
+    the two laws are one, and the twin is the mechanism such a file made before it could be
+    back-driven, figures and all."""
+    if mech.source is None:
+        return None
+    from .model import Mechanism
+    data, si, components = mech.source
+    data = copy.deepcopy(data)
+    tables = [t for t in data.get("components", {}).values() if isinstance(t, dict) and t.get("type") == "Gearbox"]
+    for gearbox in tables + [data.get("gearbox", {})]:
+        gearbox.pop("back_efficiency", None)
+    token = _SEEDS.set(True)
+    try:
+        return Mechanism.from_dict(data, si=si, components=components)
+    finally:
+        _SEEDS.reset(token)

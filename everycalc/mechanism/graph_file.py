@@ -37,7 +37,6 @@ from . import back_drive, brownout, templates
 from .graph_checks import check_whole
 from .parts import library_types, user_types
 from .roles import Target
-from .traction import ROTORS_KEEP_THE_SEEDS
 
 TOP = ("name", "connections", "components", "target", "targets", "analysis", "brownout")
 # A body's states: its class -> state -> (target kind, the value's dimension, what a
@@ -85,13 +84,6 @@ def build(data: dict, si: bool = False, components=None):
     # The gearbox's law by direction of power where it can be back-driven (back_drive.py).
     given, angle = back_drive.graph_values(tables, data.get("target"), si, quantity)
     why = back_drive.graph_reason(tables, rule, given, angle)
-    if back_drive.graph_rotors_behind_a_clamp(tables):
-        given_back = [n for n, (cls, body) in tables.items() if issubclass(cls, c.Gearbox) and "back_efficiency" in body]
-        if given_back:
-            raise EveryCalcError(f"{given_back[0]}.back_efficiency with motors that have a rotor_inertia and a friction "
-                                 f"clamp: {ROTORS_KEEP_THE_SEEDS}; leave out back_efficiency (the seed's gearbox) or "
-                                 "rotor_inertia.")
-        why = None
     tables = {n: (back_drive.graph_gearbox(n, cls, body, why, given), body) for n, (cls, body) in tables.items()}
     built = _construct(tables, joins, si, written)
     back_drive.scale_graph_gearboxes(built, joins, tables)

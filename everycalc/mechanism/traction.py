@@ -7,14 +7,6 @@ from .. import components as c
 from ..errors import EveryCalcError
 
 
-# Why a gearbox behind a clamp between two bodies (rotors and load) stays the seed's: the stall figure
-# holds the body at rest as the rotors all but vanish (two_bodies.held_at_rest), and there the
-# direction-aware gearbox's input torque, an unknown of the loop the seed's law eliminates, is lost
-# to rounding (Newton finds no operating point under 1e-6 of the rotors' inertia).
-ROTORS_KEEP_THE_SEEDS = ("the direction-aware gearbox between rotors and a clamp has no stall figure EveryCalc can "
-                         "solve yet (docs/architecture.md)")
-
-
 def required(spec, section, key):
     """A value the builder needs: present (its range was checked as it was read)."""
     if key not in spec[section]:
@@ -41,9 +33,6 @@ def traction(spec: dict, s: System, mot, gb, radius, weight=None):
     flange = gb.flange_b
     if not t:
         return flange, False
-    if isinstance(gb, c.LossyGearbox) and mot.has_rotor:
-        raise EveryCalcError(f"gearbox.back_efficiency with [traction] and motor.rotor_inertia: {ROTORS_KEEP_THE_SEEDS}; "
-                             "leave out back_efficiency (the seed's gearbox) or rotor_inertia.")
     latch = _latch(t)
     mu = required(spec, "traction", "friction_coefficient") if latch is None else None
     if "normal_force" not in t and weight is None:
@@ -70,8 +59,8 @@ def traction(spec: dict, s: System, mot, gb, radius, weight=None):
         clamp = s.add(c.FrictionClamp("traction", friction_coefficient=mu, **common) if latch is None
                       else c.SlipLatchClamp("traction", **latch, **common))
     s.connect(flange, clamp.flange_a)
-    if isinstance(gb, c.LossyGearbox) and not mot.has_rotor:   # the drive side massless (rotors: ROTORS_KEEP_THE_SEEDS): its
-        gb.held_with(clamp.flange_b.w)      # speed has no rate; the holding law reads the body's
+    if isinstance(gb, c.LossyGearbox) and not mot.has_rotor:   # the drive side massless: its speed has
+        gb.held_with(clamp.flange_b.w)      # no rate; the holding law reads the body's (rotors: their own)
     return clamp.flange_b, True
 
 

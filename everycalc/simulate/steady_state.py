@@ -18,7 +18,7 @@ from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from .algebra import along_the_loop
 from .evaluate import Evaluator, NoOperatingPoint, quiet
-from .two_bodies import held_at_rest, slipping_current
+from .two_bodies import held_at_rest, held_evaluator, slipping_current
 from .interrupts import checked
 
 # Past these the state at rest is on a cap: the wheels slip by more than this of the
@@ -93,12 +93,19 @@ def steady_state(mech: Mechanism, *, p: np.ndarray | None = None, check: bool = 
     accel_at_rest = ev.at(ev.state(), p, z_rest)["accel"]
     # The stall figures are those of the body held at rest: no rotor inertia takes a share of
     # the drive's effort there (two_bodies.held_at_rest; at rest itself where no motor has one).
-    stall, p_held, z_held = held_at_rest(ev, p, z_rest, lambda out: mech.traction and out["slip"] > SLIPPING)
-    by = _stall_cap(mech, ev, p_held, z_held, stall)
+    # Behind a clamp after a direction-aware gearbox, they are its seed's twin's (held_evaluator).
+    held_ev, held_p = held_evaluator(ev, p)
+    try:
+        held_z = z_rest if held_ev is ev else held_ev.z_at_rest(held_p)
+    except NoOperatingPoint as e:
+        return SteadyState(free, nominal, adjusted, None, None, None, None, None, start_angle, [f"{e} at rest"])
+    stall, p_held, z_held = held_at_rest(held_ev, held_p, held_z, lambda out: mech.traction and out["slip"] > SLIPPING)
+    by = _stall_cap(held_ev.mech, held_ev, p_held, z_held, stall)
     notes = []
     traction_current = None
     if by == "traction":   # with the drive side a body, held, it spins at the speed where its effort is the cap
-        traction_current = slipping_current(ev, p, z_rest) if ev.gripping is not None else stall["motor_current"]
+        traction_current = (slipping_current(held_ev, held_p, held_z) if held_ev.gripping is not None
+                            else stall["motor_current"])
     if mech.traction and by == "current_limit":
         notes.append("traction never limits: the current limit keeps the drive under the traction limit")
     elif mech.traction and by == "motors":

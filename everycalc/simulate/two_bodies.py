@@ -109,6 +109,29 @@ def wheel_speed_function(mech) -> WheelSpeed | None:
 HELD_ROTOR = (1e-6, 1e-15)
 
 
+def held_evaluator(ev, p):
+    """(the Evaluator, p) the figures of the body held at rest are solved by: ``ev`` and ``p``, or
+    where rotors are behind a clamp after a direction-aware gearbox, its seed's twin's
+    (back_drive.seed_twin, built once per Evaluator) at ``p``'s values by name.  Held, the drive
+    pushes, where the two laws are one (G*eta*tau_in); but the direction-aware law keeps the
+    gearbox's input torque an unknown of the loop, which the seed's eliminates, and as the rotors
+    all but vanish (HELD_ROTOR) it is lost to rounding: Newton found no operating point under
+    1e-6 of a drivetrain's 1e-5 kg*m^2 rotors.  A mechanism with no file to build it from
+    (one built in code) keeps its own."""
+    if not clamps_between_bodies(ev.mech) or not any(
+            isinstance(comp, c.LossyGearbox) for comp in ev.mech.system.components.values()):
+        return ev, p
+    if not hasattr(ev, "_seed_twin"):
+        from ..mechanism import back_drive
+        twin = back_drive.seed_twin(ev.mech)
+        ev._seed_twin = None if twin is None else type(ev)(twin)
+    twin = ev._seed_twin
+    if twin is None:
+        return ev, p
+    values = dict(zip(ev.dae.p_names, np.asarray(p, dtype=float)))
+    return twin, np.array([values.get(n, v) for n, v in zip(twin.dae.p_names, twin.dae.p_values)])
+
+
 def held_at_rest(ev, p, z_rest, slips):
     """(outputs, p, z) of the target body held at rest: the outputs at rest where no motor has
     a rotor, or where the wheel slips at rest already (``slips(outputs)``: held, it slips the
