@@ -314,9 +314,9 @@ def twin_values(values: dict) -> dict:
 
 
 def seed_twin(mech):
-    """``mech`` built again from its file with the seed's Gearbox wherever the rule gave the
-    direction-aware one ([gearbox], or a graph file's Gearbox tables; back_efficiency left out),
-    or None where it has no file to build from.  The body held at rest by rotors behind a clamp
+    """``mech`` built again from its file with the seed's Gearbox for each direction-aware one
+    ([gearbox], a graph file's Gearbox tables, and its LossyGearbox tables, their own keys left
+    out), or None where it has no file to build from.  The body held at rest by rotors behind a clamp
     has its figures from it (simulate/two_bodies.held_evaluator): held, the drive pushes, where
     the two laws are one, and the twin is the mechanism such a file made before it could be
     back-driven, figures and all."""
@@ -325,9 +325,13 @@ def seed_twin(mech):
     from .model import Mechanism
     data, si, components = mech.source
     data = copy.deepcopy(data)
-    tables = [t for t in data.get("components", {}).values() if isinstance(t, dict) and t.get("type") == "Gearbox"]
+    tables = [t for t in data.get("components", {}).values()
+              if isinstance(t, dict) and t.get("type") in ("Gearbox", "LossyGearbox")]
     for gearbox in tables + [data.get("gearbox", {})]:
-        gearbox.pop("back_efficiency", None)
+        for key in set(c.LossyGearbox.params()) - set(c.Gearbox.params()):
+            gearbox.pop(key, None)
+        if gearbox.get("type") == "LossyGearbox":
+            gearbox["type"] = "Gearbox"
     token = _SEEDS.set(True)
     try:
         return Mechanism.from_dict(data, si=si, components=components)

@@ -8,8 +8,7 @@ m*dv/dt = (n*G*eta*T_s/r)*(1 - a) + F; past it the motors brake and the body dri
 m*dv/dt = (n*G*T_s/(eta_back*r))*(1 - a) + F: each phase first order.  Slipping (the drive's
 force at rest past mu*N), the clamp passes mu*N, the drive side (no inertia) turning ahead of
 the ground where the motors' torque meets it, forwards; it grips where the drive's force at the
-ground speed falls to mu*N.  (With rotors behind the clamp the gearbox stays the seed's:
-traction.ROTORS_KEEP_THE_SEEDS.)
+ground speed falls to mu*N.  (With rotors behind the clamp: test_lossy_rotors.py.)
 """
 import pytest
 

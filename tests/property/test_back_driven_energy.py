@@ -164,3 +164,31 @@ def test_a_browned_out_drivetrain_gives_its_motors_back_efficiency_of_what_it_lo
         assert e_motor == pytest.approx(0.95 * e_load, rel=1e-6)
         checked += 1
     assert checked >= 10
+
+
+@pytest.mark.parametrize("back", [0.7, None])
+def test_rotors_behind_a_clamp_take_back_efficiency_of_what_the_load_gives_less_their_own_energy(back, both_paths):
+    # tests/integration/test_lossy_rotors.py's drivetrain: 2 motors with 1e-4 kg*m^2 rotors behind
+    # a gripping clamp, pushed past their free speed by F.  From the first sample past it the
+    # gearbox is back-driven: the load gives it E_load = F*(distance) - (the body's kinetic energy
+    # gained), the gearbox passes eta_back of it to its input, and there the rotors gain kinetic
+    # energy N*J*(G*v/r)^2/2 (a third of it here: the check fails by that much without it) and
+    # the motors take the rest, E_motor = -integral of N*tau_each*G*v/r dt, their torque read from
+    # their current by the seed's eq 16 as above (12 V nominal, an ideal battery).  Simpson's rule
+    # on the samples: IDAS's 24 were 2.6e-7 off, the compiled loop's 186 1e-9.
+    from tests.integration.test_closed_form import MOTOR
+    from tests.integration.test_lossy_rotors import ROTOR, pushed
+    from tests.integration.test_lossy_traction import ETA, F, G, M, N, R, V_F
+    res = everycalc.solve(everycalc.Mechanism.from_dict(pushed(back), si=True)).transient
+    assert res.reached, res.reason
+    tr = res.traces
+    i = np.flatnonzero(tr["speed"] >= V_F)[0]
+    t, v, s, current, bus = (tr[k][i:] for k in ("time", "speed", "position", "motor_current", "bus_voltage"))
+    ts, i_s, i_f = MOTOR["stall_torque"], MOTOR["stall_current"], MOTOR["free_current"]
+    tau_each = ts * (current - i_f * bus / 12.0) / (i_s - i_f)
+    w = G * v / R   # the rotors' speed, gripping
+    e_motor = float(simpson(-N * tau_each * w, x=t))
+    e_rotors = 0.5 * N * ROTOR * (w[-1] ** 2 - w[0] ** 2)
+    e_load = F * (s[-1] - s[0]) - 0.5 * M * (v[-1] ** 2 - v[0] ** 2)
+    assert len(t) >= 20 and e_load > 0 and e_rotors > 0.3 * e_load
+    assert e_motor + e_rotors == pytest.approx((back or ETA) * e_load, rel=1e-5)
