@@ -115,9 +115,10 @@ def held_evaluator(ev, p):
     (back_drive.seed_twin, built once per Evaluator) at ``p``'s values by name.  Held, the drive
     pushes, where the two laws are one (G*eta*tau_in); but the direction-aware law keeps the
     gearbox's input torque an unknown of the loop, which the seed's eliminates, and as the rotors
-    all but vanish (HELD_ROTOR) it is lost to rounding: Newton found no operating point under
-    1e-6 of a drivetrain's 1e-5 kg*m^2 rotors.  A mechanism with no file to build it from
-    (one built in code) keeps its own."""
+    all but vanish (HELD_ROTOR) it is lost to rounding: at 1e-10 of a pushed drivetrain's 1e-5
+    kg*m^2 rotors Newton found no operating point, and at 1e-15 of 1e-4 kg*m^2 the wheel held
+    a slip of 2e-4 (rounding: "slipping" at 154.8 N under a 980 N cap).  A mechanism with no
+    file to build it from (one built in code) keeps its own."""
     if not clamps_between_bodies(ev.mech) or not any(
             isinstance(comp, c.LossyGearbox) for comp in ev.mech.system.components.values()):
         return ev, p
