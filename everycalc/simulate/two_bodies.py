@@ -118,14 +118,16 @@ def held_evaluator(ev, p):
     all but vanish (HELD_ROTOR) it is lost to rounding: at 1e-10 of a pushed drivetrain's 1e-5
     kg*m^2 rotors Newton found no operating point, and at 1e-15 of 1e-4 kg*m^2 the wheel held
     a slip of 2e-4 (rounding: "slipping" at 154.8 N under a 980 N cap).  A mechanism with no
-    file to build it from (one built in code) keeps its own."""
-    if not clamps_between_bodies(ev.mech) or not any(
-            isinstance(comp, c.LossyGearbox) for comp in ev.mech.system.components.values()):
+    file to build it from (one built in code) keeps its own, and so does one target of several
+    (its twin would be the whole file's, on its battery with the others: simulate/several.py)."""
+    from .evaluate import Evaluator
+    if type(ev) is not Evaluator or len(ev.mech.roles.targets) != 1 or not clamps_between_bodies(ev.mech) \
+            or not any(isinstance(comp, c.LossyGearbox) for comp in ev.mech.system.components.values()):
         return ev, p
     if not hasattr(ev, "_seed_twin"):
         from ..mechanism import back_drive
         twin = back_drive.seed_twin(ev.mech)
-        ev._seed_twin = None if twin is None else type(ev)(twin)
+        ev._seed_twin = None if twin is None else Evaluator(twin)
     twin = ev._seed_twin
     if twin is None:
         return ev, p

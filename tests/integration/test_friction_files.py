@@ -105,10 +105,6 @@ BAD = {
                            ["load.viscous_friction"]),
     "rotary coulomb as a force": (edit('inertia = "0.01 kg*m^2"', 'inertia = "0.01 kg*m^2"\n'
                                        'coulomb_friction = "2 N"', ROTARY), ["load.coulomb_friction", "torque"]),
-    "back efficiency with traction and rotors": (
-        edit("efficiency = 0.8", "efficiency = 0.8\nback_efficiency = 0.5").replace("[motor]", "[motor]\nrotor_inertia = "
-                                                                                    "\"1e-4 kg*m^2\"") +
-        "[traction]\nfriction_coefficient = 1.0\n", ["gearbox.back_efficiency", "[traction]", "rotor_inertia"]),
 }
 
 
