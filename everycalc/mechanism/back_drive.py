@@ -48,6 +48,7 @@ with the fix, not run with the seed's law).
 """
 from __future__ import annotations
 
+import contextlib
 import contextvars
 import copy
 import math
@@ -61,7 +62,7 @@ from ..errors import EveryCalcError
 # no motor short of its free speed.
 VERTICAL = math.pi / 2 * (1 + 1e-12)
 
-# True while a mechanism's seed's twin is built (seed_twin): every gearbox the rule picks is the seed's.
+# True while a seed's twin is built (seed_twin, seeds_only): every gearbox the rule picks is the seed's.
 _SEEDS = contextvars.ContextVar("seed_gearboxes", default=False)
 
 
@@ -313,16 +314,15 @@ def twin_values(values: dict) -> dict:
                      if n.endswith(".efficiency")}
 
 
-def seed_twin(mech):
-    """``mech`` built again from its file with the seed's Gearbox for each direction-aware one
-    ([gearbox], a graph file's Gearbox tables, and its LossyGearbox tables, their own keys left
-    out), or None where it has no file to build from.  The body held at rest by rotors behind a clamp
-    has its figures from it (simulate/two_bodies.held_evaluator): held, the drive pushes, where
-    the two laws are one, and the twin is the mechanism such a file made before it could be
-    back-driven, figures and all."""
+def seed_twin(mech) -> tuple | None:
+    """(data, si, components) of ``mech``'s seed's twin, to be built within ``seeds_only``: its
+    file with the seed's Gearbox for each direction-aware one ([gearbox], a graph file's Gearbox
+    tables, and its LossyGearbox tables, their own keys left out); None where it has no file to
+    build from.  The body held at rest by rotors behind a clamp has its figures from it
+    (simulate/steady_state.held_evaluator): held, the drive pushes, where the two laws are one,
+    and the twin is the mechanism such a file made before it could be back-driven, figures and all."""
     if mech.source is None:
         return None
-    from .model import Mechanism
     data, si, components = mech.source
     data = copy.deepcopy(data)
     tables = [t for t in data.get("components", {}).values()
@@ -332,8 +332,14 @@ def seed_twin(mech):
             gearbox.pop(key, None)
         if gearbox.get("type") == "LossyGearbox":
             gearbox["type"] = "Gearbox"
+    return data, si, components
+
+
+@contextlib.contextmanager
+def seeds_only():
+    """Within it, every gearbox the rule picks is the seed's (a seed's twin is being built)."""
     token = _SEEDS.set(True)
     try:
-        return Mechanism.from_dict(data, si=si, components=components)
+        yield
     finally:
         _SEEDS.reset(token)

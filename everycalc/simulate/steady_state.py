@@ -14,11 +14,12 @@ from dataclasses import asdict, dataclass, field
 import casadi as ca
 import numpy as np
 
+from .. import components as c
 from ..errors import EveryCalcError
-from ..mechanism import Mechanism
+from ..mechanism import Mechanism, back_drive
 from .algebra import along_the_loop
 from .evaluate import Evaluator, NoOperatingPoint, quiet
-from .two_bodies import held_at_rest, held_evaluator, slipping_current
+from .two_bodies import clamps_between_bodies, held_at_rest, slipping_current
 from .interrupts import checked
 
 # Past these the state at rest is on a cap: the wheels slip by more than this of the
@@ -126,6 +127,32 @@ def steady_state(mech: Mechanism, *, p: np.ndarray | None = None, check: bool = 
         notes.append("the load changes with position: loaded speed and current are at the start position")
     return SteadyState(free, nominal, adjusted, loaded, loaded_current, stall["effort"], by, traction_current,
                        start_angle, notes)
+
+
+def held_evaluator(ev, p):
+    """(the Evaluator, p) the figures of the body held at rest are solved by: ``ev`` and ``p``, or
+    where rotors are behind a clamp after a direction-aware gearbox, its seed's twin's
+    (back_drive.seed_twin, built once per Evaluator) at ``p``'s values by name.  Held, the drive
+    pushes, where the two laws are one (G*eta*tau_in); but the direction-aware law keeps the
+    gearbox's input torque an unknown of the loop, which the seed's eliminates, and as the rotors
+    all but vanish (two_bodies.HELD_ROTOR) it is lost to rounding: at 1e-10 of a pushed
+    drivetrain's 1e-5 kg*m^2 rotors Newton found no operating point, and at 1e-15 of 1e-4 kg*m^2
+    the wheel held a slip of 2e-4 (rounding: "slipping" at 154.8 N under a 980 N cap).  A mechanism with no
+    file to build it from (one built in code) keeps its own, and so does one target of several
+    (its twin would be the whole file's, on its battery with the others: simulate/several.py)."""
+    if type(ev) is not Evaluator or len(ev.mech.roles.targets) != 1 or not clamps_between_bodies(ev.mech) \
+            or not any(isinstance(comp, c.LossyGearbox) for comp in ev.mech.system.components.values()):
+        return ev, p
+    if not hasattr(ev, "_seed_twin"):
+        source, ev._seed_twin = back_drive.seed_twin(ev.mech), None
+        if source is not None:
+            with back_drive.seeds_only():
+                ev._seed_twin = Evaluator(Mechanism.from_dict(source[0], si=source[1], components=source[2]))
+    twin = ev._seed_twin
+    if twin is None:
+        return ev, p
+    values = dict(zip(ev.dae.p_names, np.asarray(p, dtype=float)))
+    return twin, np.array([values.get(n, v) for n, v in zip(twin.dae.p_names, twin.dae.p_values)])
 
 
 def free_speed_at_emf(ev: Evaluator, p) -> float:

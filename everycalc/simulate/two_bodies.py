@@ -109,32 +109,6 @@ def wheel_speed_function(mech) -> WheelSpeed | None:
 HELD_ROTOR = (1e-6, 1e-15)
 
 
-def held_evaluator(ev, p):
-    """(the Evaluator, p) the figures of the body held at rest are solved by: ``ev`` and ``p``, or
-    where rotors are behind a clamp after a direction-aware gearbox, its seed's twin's
-    (back_drive.seed_twin, built once per Evaluator) at ``p``'s values by name.  Held, the drive
-    pushes, where the two laws are one (G*eta*tau_in); but the direction-aware law keeps the
-    gearbox's input torque an unknown of the loop, which the seed's eliminates, and as the rotors
-    all but vanish (HELD_ROTOR) it is lost to rounding: at 1e-10 of a pushed drivetrain's 1e-5
-    kg*m^2 rotors Newton found no operating point, and at 1e-15 of 1e-4 kg*m^2 the wheel held
-    a slip of 2e-4 (rounding: "slipping" at 154.8 N under a 980 N cap).  A mechanism with no
-    file to build it from (one built in code) keeps its own, and so does one target of several
-    (its twin would be the whole file's, on its battery with the others: simulate/several.py)."""
-    from .evaluate import Evaluator
-    if type(ev) is not Evaluator or len(ev.mech.roles.targets) != 1 or not clamps_between_bodies(ev.mech) \
-            or not any(isinstance(comp, c.LossyGearbox) for comp in ev.mech.system.components.values()):
-        return ev, p
-    if not hasattr(ev, "_seed_twin"):
-        from ..mechanism import back_drive
-        twin = back_drive.seed_twin(ev.mech)
-        ev._seed_twin = None if twin is None else Evaluator(twin)
-    twin = ev._seed_twin
-    if twin is None:
-        return ev, p
-    values = dict(zip(ev.dae.p_names, np.asarray(p, dtype=float)))
-    return twin, np.array([values.get(n, v) for n, v in zip(twin.dae.p_names, twin.dae.p_values)])
-
-
 def held_at_rest(ev, p, z_rest, slips):
     """(outputs, p, z) of the target body held at rest: the outputs at rest where no motor has
     a rotor, or where the wheel slips at rest already (``slips(outputs)``: held, it slips the

@@ -203,7 +203,7 @@ def model(name: str, **sections) -> dict:
     (model("elevator_kraken", controller={"supply_current_limit": "60 A", "supply_current_lower_limit": "40 A",
                                           "supply_current_lower_time": "1 s"}), True),
     (model("case_a_drivetrain", load={"mass": "154 lb", "force": "-10 lbf"}), True),   # [traction], massless drive
-    # behind [traction] with rotors: the same rule (the stall figures by its seed's twin: two_bodies.held_evaluator)
+    # behind [traction] with rotors: the same rule (the stall figures by its seed's twin: steady_state.held_evaluator)
     (model("case_a_drivetrain", load={"mass": "154 lb", "force": "-10 lbf"},
            motor={"name": "CIM", "count": 2, "rotor_inertia": "1e-4 kg*m^2"}), True),
     # lossless both ways: the two laws are one

@@ -73,7 +73,7 @@ def test_the_stall_figures_with_rotors_are_the_massless_drives(rotor):
     the traction limit the motors' where their torque is the cap (the seed's eq 16); the loaded
     speed is where the back-driven drive balances F: n*G*tau_m/(eta_back*r) = -F.  Newton found
     no operating point of the direction-aware gearbox held at under 1e-6 of 1e-5 kg*m^2 rotors
-    (two_bodies.held_evaluator)."""
+    (steady_state.held_evaluator)."""
     assert HELD_ROTOR[-1] < 1e-6
     gripping = everycalc.steady_state(everycalc.Mechanism.from_dict(pushed(0.7, rotor), si=True))
     assert gripping.stall_load == pytest.approx(N * G * ETA * T_S / R, rel=1e-12)
@@ -90,19 +90,24 @@ def test_the_stall_figures_with_rotors_are_the_massless_drives(rotor):
 
 def test_a_graph_file_takes_back_efficiency_with_rotors_behind_a_clamp(write_toml, capsys):
     """The template's graph (inspect --graph) with its gearbox a Gearbox given back_efficiency, as
-    a person writes it: the same rule makes it the LossyGearbox, and it runs as the template."""
+    a person writes it: the same rule makes it the LossyGearbox, and it runs as the template.  The
+    printed graph, a LossyGearbox by name, holds at rest as its seed's twin too: held on its own
+    law at 1e-15 of the rotors the wheel "slipped" by rounding (2e-4), under a cap 6 times the
+    motors' stall force."""
     from everycalc.cli import main
     spec = pushed(0.7)
     template = everycalc.Mechanism.from_dict(spec, si=True)
     assert main(["inspect", str(write_toml(_toml(spec), "pushed.toml")), "--graph"]) == 0
-    text = capsys.readouterr().out.replace('type = "LossyGearbox"', 'type = "Gearbox"')
+    printed = capsys.readouterr().out
+    text = printed.replace('type = "LossyGearbox"', 'type = "Gearbox"')
     text = "\n".join(line for line in text.splitlines() if not line.startswith(("hold_scale", "torque_scale")))
     assert 'back_efficiency = 0.7' in text and 'type = "FrictionClampBetweenBodies"' in text
     graph = everycalc.load(write_toml(text, "graph.toml"))
     assert type(graph.system.components["gearbox"]) is everycalc.components.LossyGearbox
     a, b = everycalc.solve(template), everycalc.solve(graph)
     assert b.transient.time_to_target == pytest.approx(a.transient.time_to_target, rel=1e-12)
-    assert b.steady_state.stall_load == pytest.approx(N * G * ETA * T_S / R, rel=1e-12)
+    for held in (b.steady_state, everycalc.steady_state(everycalc.load(write_toml(printed, "printed.toml")))):
+        assert held.stall_load == pytest.approx(N * G * ETA * T_S / R, rel=1e-12) and held.stall_load_by == "motors"
 
 
 def _toml(spec: dict) -> str:
@@ -120,7 +125,7 @@ def _toml(spec: dict) -> str:
 def test_the_seeds_twin_is_built_once_and_only_behind_a_clamp():
     """Not a number: which mechanisms take their held figures from the seed's twin."""
     from everycalc.simulate.evaluate import Evaluator
-    from everycalc.simulate.two_bodies import held_evaluator
+    from everycalc.simulate.steady_state import held_evaluator
     ev = Evaluator(everycalc.Mechanism.from_dict(pushed(0.7), si=True))
     p = ev.dae.parameters()
     twin, q = held_evaluator(ev, p)
