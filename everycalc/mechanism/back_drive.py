@@ -129,8 +129,9 @@ def guards(spec: dict, system) -> dict[str, tuple[Bounds, str]]:
 
 def gearbox(spec: dict, ratio, efficiency, motor) -> c.Gearbox:
     """[gearbox]'s component: by direction of power (back_efficiency, by default the efficiency)
-    where it can be back-driven, else the seed's, which is that law there.  The holding law's scale
-    is bound to the body's inertia once it exists (LossyGearbox.scaled_by)."""
+    where it can be back-driven, else the seed's, which is that law there (and within
+    ``seeds_only``: a seed's twin).  The holding law's scale is bound to the body's inertia once it
+    exists (LossyGearbox.scaled_by)."""
     g = spec["gearbox"]
     if _SEEDS.get() or "back_efficiency" not in g and (reason(spec) is None or _lossless(spec)):
         return c.Gearbox("gearbox", ratio=ratio, efficiency=efficiency)
@@ -243,7 +244,7 @@ def graph_guards(tables: dict, built: dict, value, target) -> dict[str, tuple[Bo
 def graph_gearbox(cname: str, cls: type, body: dict, why: str | None, value) -> type:
     """A graph file's gearbox class: the direction-aware LossyGearbox where the file gives
     back_efficiency, or where a gearbox can be back-driven (``graph_reason``) and loses power;
-    else the seed's Gearbox, which is that law there (the module's doc)."""
+    else the seed's Gearbox, which is that law there (the module's doc), and within ``seeds_only``."""
     if cls is not c.Gearbox or _SEEDS.get():
         return cls
     if "back_efficiency" in body or (why is not None and value(cname, "efficiency") not in (None, 1.0)):
