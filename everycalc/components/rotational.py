@@ -67,7 +67,7 @@ class LossyGearbox(Gearbox):
         """Bind hold_scale to the output's inertia (an expression of the body's parameters), so
         the holding law stays linear for any value a study gives them, and no bare scale is
         left for it to set."""
-        if not self._scaled:   # the first binding stands (traction.py's, by the rotors)
+        if not self._scaled:   # the first binding stands
             self.param_values.pop("hold_scale", None)
             self._param_syms["hold_scale"] = inertia
             self._scaled = True
