@@ -17,6 +17,7 @@ import ctypes
 import numpy as np
 
 from ...hybrid import Switch, intervals
+from ...mechanism.brownout import ROBORIO_2
 from ..brownouts import Brownout, acted_note, note as brownout_note, run_off_time, under_in_stretches
 from ..evaluate import BUS, FIGURE_ROWS, MOTOR, SUPPLY
 from ..extremes.peaks import figure_values, sampled_peaks
@@ -172,7 +173,8 @@ def hybrid_transient(sim, run, x, start, t_char) -> dict | None:
               "motor_current": Y[MOTOR], "supply_current": Y[SUPPLY], "bus_voltage": Y[BUS]}
     best = (searched_extremes(runs, mech, run, t, X, Z, Y, switches) if sim.currents_of_speed else
             figure_values(Y).max(axis=1))
-    if mech.brownout is None:   # where the bus was under the roboRIO's level, as without modes
+    # Where the bus was under the roboRIO's level, as without modes (most runs: never, at a glance).
+    if mech.brownout is None and min(float(np.min(Y[BUS])), float(-best[2])) < ROBORIO_2:
         ranges = [(lo, hi, p()) for lo, hi, p in stretches_of(mech, run.p, t, switches)]
         brownouts = under_in_stretches(run, t, X, Z, Y, ranges, lowest=float(-best[2]))
         if brownouts:
