@@ -9,6 +9,7 @@ from .subsystem import Subsystem
 from .friction import Friction, RotaryFriction
 from .rotational import (ArmGravity, ConstantTorque, FrictionClamp, FrictionClampBetweenBodies, Gearbox, Inertia,
                          LossyGearbox)
+from .rotational import TurningLossyGearbox   # noqa: F401  (a study's, not a file's type: not in __all__)
 from .slip import SlipLatchClamp, SlipLatchClampBetweenBodies
 from .translational import ConstantForce, Mass, Spring, Wheel
 

@@ -108,6 +108,20 @@ class LossyGearbox(Gearbox):
         return 1 / (1 / scale + 1e-5 / (hi - lo + 1e-12 * scale))
 
 
+class TurningLossyGearbox(LossyGearbox):
+    """LossyGearbox for an output that turns forward throughout (w >= 0): a minimum-time motion
+    from rest to rest (studies/min_time.py), where the duty, its control, brakes the load through
+    the gearbox backwards.  The loss is the band's forward end, the law of an output turning
+    forward, G*(1 - eta)*tau_in pushing and G*(1 - 1/eta_back)*tau_in pulling, with no holding
+    law: at rest it is that law still (a motion at rest only at its two ends), and the
+    collocation's IPOPT, on the holding law's clamp, stalled short of its defects (Case B:
+    0.0094 of the target left after 225 iterations)."""
+
+    def equations(self):
+        a, b = self.flange_a, self.flange_b
+        return [a.w - self.ratio * b.w, b.tau + self.ratio * a.tau - self.loss, self.loss - self.band()[1]]
+
+
 class FrictionClamp(TwoFlange):
     """Torque-limiting friction interface (seed eq 5): |torque| <= mu * N * r.
 

@@ -64,6 +64,9 @@ VERTICAL = math.pi / 2 * (1 + 1e-12)
 
 # True while a seed's twin is built (seed_twin, seeds_only): every gearbox the rule picks is the seed's.
 _SEEDS = contextvars.ContextVar("seed_gearboxes", default=False)
+# True while a turning twin is built (turning_twin, turning_only): every direction-aware gearbox is
+# the TurningLossyGearbox, the law of an output turning forward throughout.
+_TURNING = contextvars.ContextVar("turning_gearboxes", default=False)
 
 
 def reason(spec: dict) -> str | None:
@@ -136,7 +139,8 @@ def gearbox(spec: dict, ratio, efficiency, motor) -> c.Gearbox:
     if _SEEDS.get() or "back_efficiency" not in g and (reason(spec) is None or _lossless(spec)):
         return c.Gearbox("gearbox", ratio=ratio, efficiency=efficiency)
     back = {"back_efficiency": g["back_efficiency"]} if "back_efficiency" in g else {}
-    return c.LossyGearbox("gearbox", ratio=ratio, efficiency=efficiency, **back,
+    law = c.TurningLossyGearbox if _TURNING.get() else c.LossyGearbox
+    return law("gearbox", ratio=ratio, efficiency=efficiency, **back,
                           torque_scale=motor.count * motor.stall_torque)
 
 
@@ -248,10 +252,12 @@ def graph_gearbox(cname: str, cls: type, body: dict, why: str | None, value) -> 
     """A graph file's gearbox class: the direction-aware LossyGearbox where the file gives
     back_efficiency, or where a gearbox can be back-driven (``graph_reason``) and loses power;
     else the seed's Gearbox, which is that law there (the module's doc), and within ``seeds_only``."""
+    if _TURNING.get() and cls is c.LossyGearbox:
+        return c.TurningLossyGearbox
     if cls is not c.Gearbox or _SEEDS.get():
         return cls
     if "back_efficiency" in body or (why is not None and value(cname, "efficiency") not in (None, 1.0)):
-        return c.LossyGearbox
+        return c.TurningLossyGearbox if _TURNING.get() else c.LossyGearbox
     return cls
 
 
@@ -322,10 +328,37 @@ def lossy_twin(mech):
 
 
 def twin_values(values: dict) -> dict:
-    """The twin's parameter values from its seed's (name -> value): each gearbox's back efficiency
-    its efficiency."""
-    return values | {n[:-len("efficiency")] + "back_efficiency": v for n, v in values.items()
-                     if n.endswith(".efficiency")}
+    """The twin's parameter values from its mechanism's (name -> value): each gearbox's back
+    efficiency its efficiency, where it has none of its own."""
+    return {n[:-len("efficiency")] + "back_efficiency": v for n, v in values.items()
+            if n.endswith(".efficiency")} | values
+
+
+def turning_twin(mech) -> tuple | None:
+    """(data, si, components) of ``mech``'s turning twin, to be built within ``turning_only``: its
+    file with back_efficiency given to every gearbox without one (the efficiency), so each one
+    that loses power is the TurningLossyGearbox (a minimum-time motion's: studies/min_time.py);
+    None where it has no gearbox that loses power, or no file to build from."""
+    if mech.built_from is None or not any(
+            isinstance(g, c.Gearbox) and g.param_values.get("efficiency", 1.0) != 1.0
+            for g in mech.system.components.values()):
+        return None
+    data, si, components = mech.built_from
+    data = copy.deepcopy(data)
+    tables = [t for t in data.get("components", {}).values() if isinstance(t, dict) and t.get("type") == "Gearbox"]
+    for gearbox in tables or ([data.setdefault("gearbox", {})] if "kind" in data else []):
+        gearbox.setdefault("back_efficiency", gearbox.get("efficiency", 1.0))
+    return data, si, components
+
+
+@contextlib.contextmanager
+def turning_only():
+    """Within it, every direction-aware gearbox is the TurningLossyGearbox (a turning twin)."""
+    token = _TURNING.set(True)
+    try:
+        yield
+    finally:
+        _TURNING.reset(token)
 
 
 def seed_twin(mech) -> tuple | None:

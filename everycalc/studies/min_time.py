@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import EveryCalcError
-from ..mechanism import Mechanism
+from ..mechanism import Mechanism, back_drive
 from .bang_bang import bang_bang, limits_held
 from .collocation import DEGREE, Collocation, Mesh, Solution
 from .design import parameters
@@ -61,6 +61,9 @@ class MinTime:
     notes: list[str] = field(default_factory=list)
     reached: bool = True
     reason: str | None = None                   # why there is no answer, when ``reached`` is False
+    # The mechanism the motion is of: the file's, each gearbox that loses power the law of an
+    # output turning forward (turning_twin), whose equations the trajectory satisfies.
+    model: Mechanism | None = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict:
         return {"min_time": self.min_time, "reached": self.reached, "reason": self.reason,
@@ -83,6 +86,7 @@ def min_time(mech: Mechanism, *, intervals: int = INTERVALS, p: np.ndarray | Non
         raise EveryCalcError(f"minimum-time motion is rest to rest at a position; this file's target is a "
                              f"{mech.target.key}: give target.distance or target.angle.")
     p = parameters(mech.dae, p, overrides)
+    mech, p = turning(mech, p)
     full = Simulator(mech).run(p)
     ev = Evaluator(mech)
     if not full.reached:
@@ -113,7 +117,28 @@ def min_time(mech: Mechanism, *, intervals: int = INTERVALS, p: np.ndarray | Non
     half = sol.mesh.halved()
     coarse = solve(half, col.resampled(sol, half))
     return MinTime(sol.time, t_full, _trajectory(ev, col, sol, z_rest), sol.mesh.n, iterations,
-                   coarse_min_time=coarse.time if coarse is not None else None, notes=notes)
+                   coarse_min_time=coarse.time if coarse is not None else None, notes=notes, model=mech)
+
+
+def turning(mech: Mechanism, p: np.ndarray) -> tuple[Mechanism, np.ndarray]:
+    """The mechanism a minimum-time motion is of, at ``p``'s values by name: ``mech`` with each
+    gearbox that loses power by direction of power (back_drive.turning_twin).  Braking, the duty
+    drives the motors backwards while the load turns forward, and the load drives them through the
+    gearbox: its output torque is G*tau_in/eta_back there, where the seed's law gave G*eta*tau_in,
+    eta*eta_back of it (Case B braked with 0.64 of its force).  No motion turns back before its
+    target (rest to rest, forward), so the law is that of an output turning forward throughout,
+    with no holding law (TurningLossyGearbox).  ``mech`` itself where it has no such gearbox or
+    no file to build the twin from."""
+    source = back_drive.turning_twin(mech)
+    if source is None:
+        return mech, p
+    cache = mech.__dict__.setdefault("_turning_twin", {})
+    if "twin" not in cache:
+        with back_drive.turning_only():
+            cache["twin"] = Mechanism.from_dict(source[0], si=source[1], components=source[2])
+    twin = cache["twin"]
+    values = back_drive.twin_values(dict(zip(mech.dae.p_names, np.asarray(p, dtype=float))))
+    return twin, np.array([values.get(n, v) for n, v in zip(twin.dae.p_names, twin.dae.p_values)])
 
 
 def _none(intervals: int, t_full: float | None, reason: str, notes: list[str] | None = None) -> MinTime:

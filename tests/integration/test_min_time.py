@@ -89,9 +89,28 @@ def test_slide_is_bang_bang_with_one_switch():
     assert np.allclose(tr["motor_current"], current, rtol=1e-7, atol=1e-6)
 
 
+def test_a_slide_with_losses_brakes_through_its_gearbox_backwards():
+    # The slide with efficiency 0.8 and back_efficiency 0.5: bang-bang still (the acceleration
+    # rises with the duty at every speed), full duty through the gearbox forwards (0.8 of the
+    # motor's torque), then full reverse with the load driving the motors through it (the output
+    # torque 1/0.5 of the motor's: its friction brakes too); the seed's law gave 0.8 both ways.
+    gearbox = {"ratio": 10.0, "efficiency": 0.8, "back_efficiency": 0.5}
+    for given in (gearbox, {"ratio": 10.0, "efficiency": 0.8}):   # and by default, back 0.8
+        r = min_time(everycalc.Mechanism.from_dict(SLIDE | {"gearbox": given}, si=True))
+        back = given.get("back_efficiency", 0.8)
+
+        def accel(v, duty):
+            torque = slide_accel(v, duty)
+            return torque * (0.8 if torque >= 0 else 1 / back)
+        assert r.min_time == pytest.approx(switching_search(accel, 1.5, r.time_to_target_full_duty), rel=1e-7)
+        assert not r.notes
+
+
 def kraken_accel(v, duty):
     """The Kraken elevator written out: seed eqs 15-16 per motor, the bus through the
-    battery resistance, the limit holding each motor's current to +-80 A."""
+    battery resistance, the limit holding each motor's current to +-80 A, and the gearbox by
+    direction of power (issue 17 item 5): eta of the motors' torque while they drive, 1/eta of
+    it while they brake the rising load (which then drives them through the gearbox)."""
     E, Rb, N, Vn, wf, Ts, Is, If, lim = 12.5, 0.02, 2, 12.0, 6000 * RPM, 7.09, 366.0, 2.0, 80.0
     G, eta, r, m = 10.0, 0.85, 0.875 * 0.0254, 25 * 0.45359237
     w_rel = G * v / r / wf
@@ -101,7 +120,8 @@ def kraken_accel(v, duty):
     if abs(i) > lim:
         vm = (np.sign(i) * lim + (Is - If) * w_rel) * Vn / Is
         v_bus = (E + np.sqrt(E * E - 4 * Rb * N * np.sign(i) * lim * vm)) / 2
-    return (N * G * eta * Ts * (vm / Vn - w_rel) / r - m * 9.80665) / m
+    torque = N * Ts * (vm / Vn - w_rel)
+    return (G * (eta if torque >= 0 else 1 / eta) * torque / r - m * 9.80665) / m
 
 
 def test_lift_with_limit_is_no_slower_than_the_best_one_switch_profile():
@@ -118,7 +138,7 @@ def test_lift_with_limit_is_no_slower_than_the_best_one_switch_profile():
     assert np.all(np.abs(tr["motor_current"]) <= 80 * (1 + 1e-6))
     assert tr["position"][-1] == pytest.approx(40 * 0.0254, rel=1e-9) and abs(tr["speed"][-1]) < 1e-9
     # The algebraic loop holds at every point: z re-solved from the trajectory's own gives the same bus.
-    ev, names, p = Evaluator(mech), mech.dae.p_names, mech.dae.parameters()
+    ev, names, p = Evaluator(r.model), r.model.dae.p_names, r.model.dae.parameters()
     for j in range(1, len(tr["time"]), 7):
         q = p.copy()
         q[names.index("controller.duty")] = tr["duty_cycle"][j]
@@ -183,7 +203,7 @@ def test_trajectory_is_the_model_s_motion_under_its_duty_profile(name):
     mech, r = bundled_min_time(name)
     assert r.min_time is not None and not r.notes, r.notes
     tr = r.trajectory
-    s, v = replay(mech, tr)
+    s, v = replay(r.model, tr)   # the equations it is of: the file's, its gearbox by direction of power
     # 1e-6 of each range: the study refines its mesh until the defect between collocation points is
     # under 1e-7 of the target and of the free speed on every interval, and these motions damp an
     # error rather than grow it; 1e-6 leaves ten times that for the ~100 intervals adding up
