@@ -58,6 +58,7 @@ def differences(run: dict, ref: dict, names=OUTPUTS) -> dict[str, float]:
 
 
 def check_fmu(path: str | Path, mech: Mechanism | None = None) -> CheckReport:
+    from .interface import with_varying_inputs
     try:
         from fmpy import read_model_description, simulate_fmu
         from fmpy.validation import validate_fmu
@@ -71,6 +72,7 @@ def check_fmu(path: str | Path, mech: Mechanism | None = None) -> CheckReport:
     except Exception as e:
         raise EveryCalcError(f"{path} is not a readable FMU: {e}") from None
     if mech is not None:
+        mech = with_varying_inputs(mech)   # the FMU's model (export.py)
         _same_mechanism(path, mech)
     report = CheckReport(problems=validate_fmu(str(path)), stop_time=float(md.defaultExperiment.stopTime),
                          outputs=[v.name for v in md.modelVariables if v.causality == "output"],

@@ -145,14 +145,18 @@ def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
     import tempfile
     import zipfile
 
+
     from ..output import atomic_write
     from .codegen import write_sources
-    from .interface import describe
+    from .interface import describe, with_varying_inputs
     from .model_description import build_description, model_description, model_identifier
 
     path = Path(path)
     if path.suffix.lower() != ".fmu":
         raise EveryCalcError(f"{path}: give a file name ending in .fmu.")
+    # Its duties are inputs another model moves: every gearbox that loses power knows which way
+    # power flows (back_drive.py), as a solve's does only where its file can back-drive it.
+    mech = with_varying_inputs(mech)
     if not path.parent.is_dir():
         raise EveryCalcError(f"{path}: folder {str(path.parent)!r} does not exist.")
     if fmi_version not in (2, 3):

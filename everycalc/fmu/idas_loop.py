@@ -23,7 +23,7 @@ from ..errors import EveryCalcError
 from ..mechanism import Mechanism
 from ..simulate import LoopRoots, NoOperatingPoint
 from .idas_modes import Modes
-from .interface import INPUT, OUTPUTS, inputs, output_sources
+from .interface import INPUT, OUTPUTS, inputs, output_sources, with_varying_inputs
 
 FOLD_RTOL = 1e-9
 TRACES = ["time"] + [name for name, _, _ in OUTPUTS] + [INPUT]   # a one-controller, one-target FMU's
@@ -37,6 +37,7 @@ class IdasLoop:
     """IDAS over one sample interval at a time, for one mechanism."""
 
     def __init__(self, mech: Mechanism, rtol: float = 1e-10):
+        mech = with_varying_inputs(mech)   # the FMU's model (export.py)
         self.mech, self.ev = mech, LoopRoots(mech)
         dae = self.dae = mech.dae
         self.inputs = inputs(mech)
@@ -56,8 +57,11 @@ class IdasLoop:
             problem |= {"z": zt, "alg": unscale(dae.algs)}
         # Time runs over [0, 1] in units of the interval, so one integrator serves every rate.
         # A step budget: next to a fold IDAS crawls, and failing early is what locates it.
+        # z is the loop's own, solved by Newton at every start (z_at, z_continued, the modes'
+        # settle): IDAS's consistent-start search, not needed, failed on it where a
+        # direction-aware gearbox's input torque is near its kink (Case A cruising behind its clamp).
         opts = {"reltol": rtol, "abstol": rtol * 1e-2, "max_num_steps": 2000, "suppress_algebraic": True,
-                "disable_internal_warnings": True, "first_time": 1e-6}
+                "disable_internal_warnings": True, "first_time": 1e-6, "calc_ic": False}
         self.step_fn = ca.integrator("zoh_interval", "idas", problem, 0.0, 1.0, opts)
         y = ca.vertcat(*[dae.expr(source) for _, source, _ in sources])
         self.outputs_fn = ca.Function("outputs", [dae.xs, dae.zs, dae.ps], [y])

@@ -23,7 +23,7 @@ import casadi as ca
 
 from ..components.external import input_parameters
 from ..errors import EveryCalcError
-from ..mechanism import Mechanism
+from ..mechanism import Mechanism, back_drive
 
 INPUT = "duty_cycle"    # a one-controller FMU's input; the controller's duty, inspect's name for it, is its alias
 
@@ -43,6 +43,18 @@ class Input:
     parameter: str      # the flat DAE's parameter it sets
     description: str
 
+
+
+def with_varying_inputs(mech: Mechanism) -> Mechanism:
+    """``mech`` as its FMU runs it, its duties inputs that vary in time: built again from its file
+    with every gearbox that loses power the direction-aware one (mechanism/back_drive.py:
+    ``Mechanism.from_dict(varying=True)``), as a file that can be back-driven has it; ``mech``
+    itself where it has none of the seed's, or no file to build from (a System built in code
+    keeps the class it is given)."""
+    if not back_drive.seed_gearboxes(mech):
+        return mech
+    data, si, components = mech.built_from
+    return Mechanism.from_dict(data, si=si, components=components, varying=True)
 
 def inputs(mech: Mechanism) -> list[Input]:
     """The FMU's inputs: each controller's duty, then each push from outside."""

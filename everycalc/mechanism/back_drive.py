@@ -69,9 +69,16 @@ _SEEDS = contextvars.ContextVar("seed_gearboxes", default=False)
 _TURNING = contextvars.ContextVar("turning_gearboxes", default=False)
 
 
+# An FMU's duties and pushes are inputs, which a controller in another model moves at will: a duty
+# that falls lets the load drive the motors (an elevator slowing to its setpoint), whatever its file.
+VARYING = "its duty varies in time (an FMU's input)"
+
+
 def reason(spec: dict) -> str | None:
     """Why this template mechanism's gearbox can be back-driven, or None: never (above)."""
     ld, ctl = spec["load"], spec["controller"]
+    if spec[""].get("varying"):
+        return VARYING
     if spec["brownout"]:
         return "a [brownout] disables the motors mid-run"
     if lower_limit_acts(ctl):

@@ -58,7 +58,7 @@ def _suggest(word, options) -> str:
     return f" Did you mean {close[0]!r}?" if close else ""
 
 
-def build(data: dict, si: bool = False, components=None):
+def build(data: dict, si: bool = False, components=None, varying: bool = False):
     """A graph file's data -> (system, targets, the Mechanism's other fields), as templates.build."""
     if "kind" in data:
         raise EveryCalcError("kind belongs to a template file; a graph file ([components.NAME]) has none: "
@@ -83,7 +83,7 @@ def build(data: dict, si: bool = False, components=None):
                   for n, (cls, body) in tables.items()}
     # The gearbox's law by direction of power where it can be back-driven (back_drive.py).
     given, angle = back_drive.graph_values(tables, data.get("target"), si, quantity)
-    why = back_drive.graph_reason(tables, rule, given, angle)
+    why = back_drive.graph_reason(tables, rule, given, angle) or (back_drive.VARYING if varying else None)
     tables = {n: (back_drive.graph_gearbox(n, cls, body, why, given), body) for n, (cls, body) in tables.items()}
     built = _construct(tables, joins, si, written)
     back_drive.scale_graph_gearboxes(built, joins, tables)

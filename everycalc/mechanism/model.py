@@ -73,20 +73,22 @@ class Mechanism:
         return cls.from_dict(read_toml(path), components=components)
 
     @classmethod
-    def from_dict(cls, data: dict, *, si: bool = False, components=None) -> "Mechanism":
+    def from_dict(cls, data: dict, *, si: bool = False, components=None, varying: bool = False) -> "Mechanism":
         """A mechanism from a file's data (sections of keys), with a file's rules: a
         quantity with a dimension needs its unit (``"2 in"``).  ``si=True`` is the path
         for code that builds the data in SI numbers: there a bare number is SI.
         A graph file (``[components.NAME]`` and ``connections``: graph_file.py) may name
         the user's own types, ``components``: a parts file's path, a list of Component
-        classes, or a dict of type name -> class (parts.py)."""
+        classes, or a dict of type name -> class (parts.py).  ``varying``: its duties may change
+        in time (an FMU's inputs), so every gearbox that loses power knows which way power flows
+        (fmu/interface.with_varying_inputs)."""
         if graph_file.is_graph(data):
-            system, targets, fields = graph_file.build(data, si, components)
+            system, targets, fields = graph_file.build(data, si, components, varying)
         elif components is not None:
             raise EveryCalcError("components name types for a graph file ([components.NAME] tables); this is a "
                                  "template file (kind = ...): leave them out.")
         else:
-            system, targets, fields = templates.build(data, si)
+            system, targets, fields = templates.build(data, si, varying)
         mech = cls.of_system(system, targets, **fields)
         travels = parts.portable(components)
         # once checked: a mechanism's data is shallow.  Classes that cannot be pickled: no

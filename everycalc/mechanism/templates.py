@@ -159,11 +159,12 @@ def _common(spec, written, system, *, kind, target, body):
         display_units=_display_units(kind, written), name_tables=lambda dae: name_tables(kind, dae, SCHEMA))
 
 
-def build(data: dict, si: bool = False) -> tuple[System, list[Target], dict]:
+def build(data: dict, si: bool = False, varying: bool = False) -> tuple[System, list[Target], dict]:
     """A template file's data -> its system, its target and the Mechanism's other fields
-    (see ``Mechanism.from_dict``)."""
+    (see ``Mechanism.from_dict``; ``varying``: its duty may change in time)."""
     spec, written = _read(data, si)
     keys_given = tuple(f"{section}.{key}" for section, body in spec.items() if section for key in body)
+    spec[""]["varying"] = varying   # back_drive.reason
     if "brownout" in data:  # an empty [brownout] acts with its defaults
         spec["brownout"].setdefault("neutral", "coast")
     system, targets, fields = (_build_linear if spec[""]["kind"] == "linear" else _build_rotary)(spec, written)

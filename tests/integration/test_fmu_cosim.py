@@ -112,8 +112,9 @@ def test_model_structure_is_what_perturbing_the_fmu_shows(name, point):
 def test_initial_unknowns_depend_on_what_perturbing_the_start_shows(name, start):
     """Each parameter, state start and the input, nudged before initialization: every
     initial unknown that moves is listed as depending on it.  Listed and not seen,
-    at this point past the current limit: the limit (the clamp is flat there), and
-    the stall torque in the electrical outputs (it cancels from the motor current)."""
+    at this point past the current limit: the limit (the clamp is flat there), the
+    stall torque in the electrical outputs (it cancels from the motor current), and the
+    gearbox's hold time (its holding law is flat where the load moves)."""
     path = exported(name)
     md, folder = read_model_description(str(path)), extract(str(path))
     fmu = FMU3Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
@@ -150,9 +151,11 @@ def test_initial_unknowns_depend_on_what_perturbing_the_start_shows(name, start)
         seen = {k for k, y in moved.items() if abs(y[j] - y0[j]) > 1e-12 * max(1.0, abs(y0[j]))}
         assert seen <= listed, (names[u], sorted(names[k] for k in seen - listed))
         unseen = {names[k] for k in listed - seen}
-        assert unseen <= {"controller.current_limit", "motor.stall_torque"}, (names[u], unseen)
+        assert unseen <= {"controller.current_limit", "motor.stall_torque", "gearbox.hold_time"}, (names[u], unseen)
         # The currents are (I_stall - I_free) tau/T_stall + ...: T_stall is in the
-        # equations and cancels; listing it is conservative, as structure is.
+        # equations and cancels; listing it is conservative, as structure is.  The gearbox's
+        # hold time (an FMU's gearbox knows which way power flows: interface.with_varying_inputs)
+        # sets its holding law, which at a moving start sits at its band's end (flat there).
         assert "motor.stall_torque" not in unseen or names[u] in ELECTRICAL, names[u]
 
 

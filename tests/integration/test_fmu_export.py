@@ -167,3 +167,27 @@ def test_a_failed_export_names_the_problem_and_leaves_no_file(tmp_path, monkeypa
         everycalc.export_fmu(mech, tmp_path / "b.zip")
     with pytest.raises(EveryCalcError, match="must be 3 or 2"):
         everycalc.export_fmu(mech, tmp_path / "b.fmu", fmi_version=1)
+
+
+def test_a_falling_duty_back_drives_the_fmus_gearbox_by_its_back_efficiency():
+    # Case B's file keeps the seed's gearbox for a solve (its duty constant, its load only resists),
+    # but an FMU's duty is an input: dropped from 1 to 0.3 at 0.3 s, at the loaded speed, the
+    # motors' torque T_s*(0.3 - G*v/(r*w_f)) turns negative and the rising load drives them through
+    # the gearbox, whose output force is then G*tau/(eta_back*r) (fmu/interface.with_varying_inputs).
+    # Until the speed falls to 0.3 of r*w_f/G, m*dv/dt = a - b*v with a = G*T_s*0.3/(eta_back*r) - F
+    # and b = G^2*T_s/(eta_back*r^2*w_f): an exponential from the speed at 0.3 s.  (The seed's law,
+    # eta in place of 1/eta_back, decays 1.56 times slower.)
+    G, eta, r, m, F = 100.0, 0.8, 0.0254, 154 * 0.45359237, 154 * 4.4482216152605
+    w_f, t_s = 13180 * np.pi / 30, 0.43
+    a, b = G * t_s * 0.3 / (eta * r) - F, G**2 * t_s / (eta * r**2 * w_f)
+    signal = np.array([(0.0, 1.0), (0.3, 1.0), (0.3, 0.3), (0.4, 0.3)], dtype=[("time", float), ("duty_cycle", float)])
+    out = simulate_fmu(str(exported("case_b_elevator", 3)), fmi_type="ModelExchange", relative_tolerance=1e-10,
+                       stop_time=0.35, output_interval=2e-4, input=signal, output=["speed"])
+    t, v = out["time"], out["speed"]
+    k0 = int(np.flatnonzero(t >= 0.3 - 1e-12)[0])
+    # loaded at duty 1 (within the law's rounding of its corner, 1e-6 of the stall torque: 6e-8 here)
+    assert v[k0] == pytest.approx((r * w_f / G) * (1 - F * r / (G * eta * t_s)), rel=1e-6)
+    back = (t > t[k0]) & (v > 0.3 * r * w_f / G * 1.001)
+    assert back.sum() >= 10
+    expected = a / b + (v[k0] - a / b) * np.exp(-b * (t[back] - t[k0]) / m)
+    assert np.max(np.abs(v[back] / expected - 1)) < 1e-7

@@ -98,7 +98,7 @@ def test_case_b_pushed_from_outside_reaches_the_closed_form_time(pushed, version
                             output=["position", "speed", "push.force"], **opts)
     assert np.allclose(out["push.force"], PUSH, rtol=1e-14, atol=0)   # fmpy's interpolation rounds
     t = crossing(out["time"], out["position"], out["speed"], TARGET)
-    assert t == pytest.approx(t_star, rel=1e-9)   # achieved: 2e-12 (ME), 2e-14 (CS)
+    assert t == pytest.approx(t_star, rel=1e-9)   # achieved: 4e-13 (ME), 1.3e-11 (CS)
 
 
 def test_a_push_from_outside_that_drives_the_load_back_drives_the_gearbox_by_its_law(pushed):

@@ -227,20 +227,17 @@ def test_a_study_value_that_would_back_drive_the_seeds_gearbox_is_refused_in_one
 
 
 @pytest.mark.parametrize("version", [3])
-def test_an_fmu_refuses_a_value_that_would_back_drive_the_seeds_gearbox(version):
-    # Case B keeps the seed's gearbox (its load only resists); its FMU's range for the force is the
-    # guard's, [0, 1e6] N, so an assisting force is refused as out of range, as Python refuses it.
-    from fmpy.fmi1 import FMICallException
-
+def test_an_fmu_takes_a_value_that_back_drives_the_gearbox_where_python_refuses_it(version):
+    # Case B keeps the seed's gearbox for a solve (its load only resists), so Python refuses an
+    # assisting force with the fix; its FMU's gearbox knows which way power flows (a duty, an
+    # input, can back-drive it: fmu/interface.with_varying_inputs), so the FMU takes one, as it
+    # takes any value in the force's own range.  (It refused one as out of the guard's range.)
     from everycalc.fmu.cosim import CoSimFMU
     from tests.integration.fmu_helpers import exported
     fmu = CoSimFMU(exported("case_b_elevator", version), initialize=False)
     try:
-        with pytest.raises(FMICallException) as e:
-            fmu.fmu.setFloat64([fmu.vr["resist.force"]], [-100.0])
-        assert e.value.status == 3
-        assert fmu.messages[-1] == "resist.force must be in [0, 1e+06] N, got -100."
-        fmu.fmu.setFloat64([fmu.vr["resist.force"]], [100.0])   # a resisting one is taken
+        fmu.fmu.setFloat64([fmu.vr["resist.force"]], [-100.0])
+        assert fmu.fmu.getFloat64([fmu.vr["resist.force"]]) == [-100.0]
     finally:
         fmu.close()
 
