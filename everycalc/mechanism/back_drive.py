@@ -62,11 +62,10 @@ from ..errors import EveryCalcError
 # no motor short of its free speed.
 VERTICAL = math.pi / 2 * (1 + 1e-12)
 
-# True while a seed's twin is built (seed_twin, seeds_only): every gearbox the rule picks is the seed's.
-_SEEDS = contextvars.ContextVar("seed_gearboxes", default=False)
-# True while a turning twin is built (turning_twin, turning_only): every direction-aware gearbox is
-# the TurningLossyGearbox, the law of an output turning forward throughout.
-_TURNING = contextvars.ContextVar("turning_gearboxes", default=False)
+# The law a twin is built with (``building``): "seed" for a seed's twin (seed_twin), every gearbox
+# the rule picks the seed's; "turning" for a turning twin (turning_twin), every direction-aware
+# gearbox the TurningLossyGearbox, the law of an output turning forward throughout; None: the rule's.
+_LAW = contextvars.ContextVar("gearbox_law", default=None)
 
 
 # An FMU's duties and pushes are inputs, which a controller in another model moves at will: a duty
@@ -118,7 +117,7 @@ def _lossless(spec: dict) -> bool:
 def guards(spec: dict, system) -> dict[str, tuple[Bounds, str]]:
     """parameter -> (the range that keeps it so, why), where the seed's gearbox stands for the
     direction-aware one: never back-driven (``reason`` None), or lossless; else none."""
-    if type(system.components["gearbox"]) is not c.Gearbox or _SEEDS.get():
+    if type(system.components["gearbox"]) is not c.Gearbox or _LAW.get() == "seed":
         return {}   # the direction-aware one, or its seed's twin (checked as the mechanism's values)
     fix = "give [gearbox] back_efficiency (the efficiency, for the default) so that it knows which way power flows"
     why = "back-drives the gearbox, and this mechanism's (its file's load only resisting) has the seed's law, " \
@@ -140,13 +139,13 @@ def guards(spec: dict, system) -> dict[str, tuple[Bounds, str]]:
 def gearbox(spec: dict, ratio, efficiency, motor) -> c.Gearbox:
     """[gearbox]'s component: by direction of power (back_efficiency, by default the efficiency)
     where it can be back-driven, else the seed's, which is that law there (and within
-    ``seeds_only``: a seed's twin).  The holding law's scale is bound to the body's inertia once it
+    ``building("seed")``: a seed's twin).  The holding law's scale is bound to the body's inertia once it
     exists (LossyGearbox.scaled_by)."""
     g = spec["gearbox"]
-    if _SEEDS.get() or "back_efficiency" not in g and (reason(spec) is None or _lossless(spec)):
+    if _LAW.get() == "seed" or "back_efficiency" not in g and (reason(spec) is None or _lossless(spec)):
         return c.Gearbox("gearbox", ratio=ratio, efficiency=efficiency)
     back = {"back_efficiency": g["back_efficiency"]} if "back_efficiency" in g else {}
-    law = c.TurningLossyGearbox if _TURNING.get() else c.LossyGearbox
+    law = c.TurningLossyGearbox if _LAW.get() == "turning" else c.LossyGearbox
     return law("gearbox", ratio=ratio, efficiency=efficiency, **back,
                           torque_scale=motor.count * motor.stall_torque)
 
@@ -240,7 +239,7 @@ def graph_guards(tables: dict, built: dict, value, target) -> dict[str, tuple[Bo
     back-drives them), a force or torque held at >= 0 and an arm's start angle within its
     travel's reach of vertical, as a template's."""
     seeds = [gb for gb in built.values() if type(gb) is c.Gearbox and gb.param_values.get("efficiency", 1.0) != 1.0]
-    if not seeds or _SEEDS.get():
+    if not seeds or _LAW.get() == "seed":
         return {}
     why = ("back-drives the gearbox, and this mechanism's (its file's load only resisting) has the seed's law, "
            "which passes power back at 1/eta; give the Gearbox back_efficiency (its efficiency, for the default) "
@@ -258,13 +257,13 @@ def graph_guards(tables: dict, built: dict, value, target) -> dict[str, tuple[Bo
 def graph_gearbox(cname: str, cls: type, body: dict, why: str | None, value) -> type:
     """A graph file's gearbox class: the direction-aware LossyGearbox where the file gives
     back_efficiency, or where a gearbox can be back-driven (``graph_reason``) and loses power;
-    else the seed's Gearbox, which is that law there (the module's doc), and within ``seeds_only``."""
-    if _TURNING.get() and cls is c.LossyGearbox:
+    else the seed's Gearbox, which is that law there (the module's doc), and within ``building("seed")``."""
+    if _LAW.get() == "turning" and cls is c.LossyGearbox:
         return c.TurningLossyGearbox
-    if cls is not c.Gearbox or _SEEDS.get():
+    if cls is not c.Gearbox or _LAW.get() == "seed":
         return cls
     if "back_efficiency" in body or (why is not None and value(cname, "efficiency") not in (None, 1.0)):
-        return c.TurningLossyGearbox if _TURNING.get() else c.LossyGearbox
+        return c.TurningLossyGearbox if _LAW.get() == "turning" else c.LossyGearbox
     return cls
 
 
@@ -342,7 +341,7 @@ def twin_values(values: dict) -> dict:
 
 
 def turning_twin(mech) -> tuple | None:
-    """(data, si, components) of ``mech``'s turning twin, to be built within ``turning_only``: its
+    """(data, si, components) of ``mech``'s turning twin, to be built within ``building("turning")``: its
     file with back_efficiency given to every gearbox without one (the efficiency), so each one
     that loses power is the TurningLossyGearbox (a minimum-time motion's: studies/min_time.py);
     None where it has no gearbox that loses power, or no file to build from."""
@@ -358,18 +357,8 @@ def turning_twin(mech) -> tuple | None:
     return data, si, components
 
 
-@contextlib.contextmanager
-def turning_only():
-    """Within it, every direction-aware gearbox is the TurningLossyGearbox (a turning twin)."""
-    token = _TURNING.set(True)
-    try:
-        yield
-    finally:
-        _TURNING.reset(token)
-
-
 def seed_twin(mech) -> tuple | None:
-    """(data, si, components) of ``mech``'s seed's twin, to be built within ``seeds_only``: its
+    """(data, si, components) of ``mech``'s seed's twin, to be built within ``building("seed")``: its
     file with the seed's Gearbox for each direction-aware one ([gearbox], a graph file's Gearbox
     tables, and its LossyGearbox tables, their own keys left out); None where it has no file to
     build from.  The body held at rest by rotors behind a clamp has its figures from it
@@ -390,10 +379,12 @@ def seed_twin(mech) -> tuple | None:
 
 
 @contextlib.contextmanager
-def seeds_only():
-    """Within it, every gearbox the rule picks is the seed's (a seed's twin is being built)."""
-    token = _SEEDS.set(True)
+def building(law: str):
+    """Within it, a twin's gearboxes are built with ``law``: "seed" (a seed's twin: every gearbox
+    the rule picks is the seed's) or "turning" (a turning twin: every direction-aware one the
+    TurningLossyGearbox)."""
+    token = _LAW.set(law)
     try:
         yield
     finally:
-        _SEEDS.reset(token)
+        _LAW.reset(token)

@@ -146,7 +146,7 @@ def held_evaluator(ev, p):
     if not hasattr(ev, "_seed_twin"):
         source, ev._seed_twin = back_drive.seed_twin(ev.mech), None
         if source is not None:
-            with back_drive.seeds_only():
+            with back_drive.building("seed"):
                 ev._seed_twin = Evaluator(Mechanism.from_dict(source[0], si=source[1], components=source[2]))
     twin = ev._seed_twin
     if twin is None:

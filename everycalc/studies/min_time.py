@@ -134,7 +134,7 @@ def turning(mech: Mechanism, p: np.ndarray) -> tuple[Mechanism, np.ndarray]:
         return mech, p
     cache = mech.__dict__.setdefault("_turning_twin", {})
     if "twin" not in cache:
-        with back_drive.turning_only():
+        with back_drive.building("turning"):
             cache["twin"] = Mechanism.from_dict(source[0], si=source[1], components=source[2])
     twin = cache["twin"]
     values = back_drive.twin_values(dict(zip(mech.dae.p_names, np.asarray(p, dtype=float))))
