@@ -23,7 +23,8 @@ import casadi as ca
 
 from ..components.external import input_parameters
 from ..errors import EveryCalcError
-from ..mechanism import Mechanism, back_drive
+from .. import components as c
+from ..mechanism import Mechanism
 
 INPUT = "duty_cycle"    # a one-controller FMU's input; the controller's duty, inspect's name for it, is its alias
 
@@ -51,7 +52,8 @@ def with_varying_inputs(mech: Mechanism) -> Mechanism:
     ``Mechanism.from_dict(varying=True)``), as a file that can be back-driven has it; ``mech``
     itself where it has none of the seed's, or no file to build from (a System built in code
     keeps the class it is given)."""
-    if not back_drive.seed_gearboxes(mech):
+    # A lossless one too: the FMU's efficiency is a start value, held at 1 there (back_drive.guards)
+    if mech.built_from is None or not any(type(g) is c.Gearbox for g in mech.system.components.values()):
         return mech
     data, si, components = mech.built_from
     return Mechanism.from_dict(data, si=si, components=components, varying=True)

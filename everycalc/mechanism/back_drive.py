@@ -234,12 +234,20 @@ def graph_reason(tables: dict, rule, value, target=None) -> str | None:
     return None
 
 
-def graph_guards(tables: dict, built: dict, value, target) -> dict[str, tuple[Bounds, str]]:
+def graph_guards(tables: dict, built: dict, value, target, back_driven: str | None = None) -> dict[str, tuple[Bounds, str]]:
     """A graph file's ``guards``: where its gearboxes are the seed's and lose power (nothing
     back-drives them), a force or torque held at >= 0 and an arm's start angle within its
-    travel's reach of vertical, as a template's."""
+    travel's reach of vertical, as a template's; where one can be back-driven (``back_driven``,
+    graph_reason's) and is the seed's for being lossless, its efficiency held at 1, as a template's."""
+    if _LAW.get() == "seed":
+        return {}
+    if back_driven is not None:
+        return {f"{n}.efficiency": (Bounds(1, 1), (
+            f"a gearbox that loses power can be back-driven here, and {n} (lossless in the file) has the seed's "
+            "law, which passes power back at 1/eta; give it back_efficiency so that it knows which way power flows"))
+            for n, gb in built.items() if type(gb) is c.Gearbox}
     seeds = [gb for gb in built.values() if type(gb) is c.Gearbox and gb.param_values.get("efficiency", 1.0) != 1.0]
-    if not seeds or _LAW.get() == "seed":
+    if not seeds:
         return {}
     why = ("back-drives the gearbox, and this mechanism's (its file's load only resisting) has the seed's law, "
            "which passes power back at 1/eta; give the Gearbox back_efficiency (its efficiency, for the default) "
@@ -344,10 +352,9 @@ def turning_twin(mech) -> tuple | None:
     """(data, si, components) of ``mech``'s turning twin, to be built within ``building("turning")``: its
     file with back_efficiency given to every gearbox without one (the efficiency), so each one
     that loses power is the TurningLossyGearbox (a minimum-time motion's: studies/min_time.py);
-    None where it has no gearbox that loses power, or no file to build from."""
-    if mech.built_from is None or not any(
-            isinstance(g, c.Gearbox) and g.param_values.get("efficiency", 1.0) != 1.0
-            for g in mech.system.components.values()):
+    None where it has no gearbox, or no file to build from."""
+    # Lossless ones too: a study may give the efficiency (the twin's law is the seed's at 1)
+    if mech.built_from is None or not any(isinstance(g, c.Gearbox) for g in mech.system.components.values()):
         return None
     data, si, components = mech.built_from
     data = copy.deepcopy(data)

@@ -87,7 +87,7 @@ def build(data: dict, si: bool = False, components=None, varying: bool = False):
     tables = {n: (back_drive.graph_gearbox(n, cls, body, why, given), body) for n, (cls, body) in tables.items()}
     built = _construct(tables, joins, si, written)
     back_drive.scale_graph_gearboxes(built, joins, tables)
-    guards = back_drive.graph_guards(tables, built, given, angle)
+    guards = back_drive.graph_guards(tables, built, given, angle, why)
     system = System(label)
     for comp in built.values():
         system.add(comp)

@@ -12,6 +12,8 @@ import math
 from pathlib import Path
 
 import numpy as np
+import tomllib
+
 import pytest
 
 import everycalc
@@ -224,6 +226,15 @@ def test_a_study_value_that_would_back_drive_the_seeds_gearbox_is_refused_in_one
                                                    gearbox={"ratio": 100}))
     with pytest.raises(everycalc.errors.EveryCalcError, match="gearbox.efficiency = 0.8 .*back_efficiency"):
         lossless.dae.parameters(**{"gearbox.efficiency": 0.8})
+    # A graph file's likewise: case_b_graph.toml lossless with a [brownout] (it can be back-driven),
+    # its Gearbox the seed's for being lossless: an efficiency under 1 is refused, as a template's
+    # (it was taken, and a back-driven run passed 1/eta).
+    text = (Path(__file__).parents[2] / "models" / "case_b_graph.toml").read_text()
+    assert "efficiency = 0.8\n" in text
+    graph = everycalc.Mechanism.from_dict(tomllib.loads(text.replace("efficiency = 0.8\n", "") + "\n[brownout]\n"))
+    assert type(graph.system.components["gearbox"]).__name__ == "Gearbox"
+    with pytest.raises(everycalc.errors.EveryCalcError, match="gearbox.efficiency = 0.8 .*back_efficiency"):
+        graph.dae.parameters(**{"gearbox.efficiency": 0.8})
 
 
 @pytest.mark.parametrize("version", [3])

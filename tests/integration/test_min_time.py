@@ -104,6 +104,9 @@ def test_a_slide_with_losses_brakes_through_its_gearbox_backwards():
             return torque * (0.8 if torque >= 0 else 1 / back)
         assert r.min_time == pytest.approx(switching_search(accel, 1.5, r.time_to_target_full_duty), rel=1e-7)
         assert not r.notes
+    # The lossless slide with its efficiency set by a study is that file's (it kept the seed's law)
+    lossless = min_time(everycalc.Mechanism.from_dict(SLIDE, si=True), **{"gearbox.efficiency": 0.8})
+    assert lossless.min_time == pytest.approx(r.min_time, rel=1e-12)
 
 
 def kraken_accel(v, duty):
