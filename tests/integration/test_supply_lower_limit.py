@@ -12,6 +12,7 @@ import everycalc
 import everycalc.errors
 import everycalc.report
 from tests.cli_process import run_cli
+from tests.conftest import MODELS
 
 from .test_supply_and_smart_limits import drive, elevator, terminal, torque
 
@@ -199,3 +200,32 @@ def test_the_solve_table_and_json_show_the_lower_limit(tmp_path, solved):
     got = json.loads(done.stdout)["transient"]["supply_limit"]
     assert got["lower_limit_from"] == pytest.approx(from_ref, abs=1e-6)
     assert got["lower_limit_until"] == pytest.approx(until_ref, abs=1e-6)
+
+
+def test_a_lift_its_lower_limit_cannot_hold_falls_at_the_closed_form_speed_and_is_not_reached(both_paths):
+    # Case B (BAG, 100:1 at 0.8, 1 in drum, 154 lbf, 12 V and no resistance) to 60 in with a 30 A
+    # supply limit falling to 2 A after 0.05 s: at 2 A the drive cannot hold the weight, the lift
+    # falls, and the supply current the duty would draw unlimited never comes under 2 A, so the
+    # lower limit stays.  Falling steadily the motor pushes up (tau > 0, w < 0: the load drives it
+    # through the gearbox), G*tau/(eta_back*r) = F, with tau = T_s*(u - w/w_f) and the supply
+    # current i*u = 2 A (u = V/12 V, i = I_f*u + (I_s - I_f)*tau/T_s): a quadratic in u.  The run
+    # ended when its work budget ran out, 40,000 s of simulated time and 18 s in, with a reason
+    # that gave the time of the lower limit's switch.
+    import math
+    import tomllib
+    i_s, i_f, t_s, w_f = 53.0, 1.8, 0.43, 13180 * math.pi / 30
+    force, ratio, radius, eta = 154 * 4.4482216152605, 100.0, 0.0254, 0.8
+    tau = force * eta * radius / ratio
+    k = (i_s - i_f) * tau / t_s
+    u = (-k + math.sqrt(k * k + 8 * i_f)) / (2 * i_f)
+    v_fall = w_f * (u - tau / t_s) * radius / ratio
+    data = tomllib.loads((MODELS / "case_b_elevator.toml").read_text())
+    data["target"] = {"distance": "60 in"}
+    data["controller"] = {"supply_current_limit": "30 A", "supply_current_lower_limit": "2 A",
+                          "supply_current_lower_time": "0.05 s"}
+    solved = everycalc.solve(everycalc.Mechanism.from_dict(data))
+    res, held = solved.transient, everycalc.report.to_json(solved)["transient"]["supply_limit"]
+    assert not res.reached and "moves away from the target at a steady" in res.reason
+    assert res.final_speed == pytest.approx(v_fall, rel=1e-9)
+    assert held["lower_limit_from"] == pytest.approx(0.05, abs=1e-9) and held["lower_limit_until"] is None
+    assert res.traces["time"][-1] < 100   # simulated seconds: it ends once the fall is steady

@@ -258,8 +258,9 @@ class Runner:
                 if ended is None:
                     return out
                 t, x, z, forced, sampled = ended
-        except OutOfWork as spent:
-            out.reason = f"not reached within {t:.6g} s of simulated time ({len(out.switches)} switches); {spent}"
+        except OutOfWork as spent:   # the time the run got to: its last sample, past the last switch
+            reached = max(t, float(out.ts[-1][-1])) if out.ts else t
+            out.reason = f"not reached within {reached:.6g} s of simulated time ({len(out.switches)} switches); {spent}"
         except (Stopped, NoOperatingPoint, Chatter) as stop:
             out.reason = str(stop)
         except Stuck as stuck:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 
+import casadi as ca
 import numpy as np
 
 from ..brownouts import crossing_of
@@ -35,11 +36,17 @@ MAX_WINDOWS = 100_000   # a bound only: the run's work budget (integrators.py) e
 
 def settled(runner, x, z, p) -> str | None:
     """Why the run ends here, if the motion has come to rest (a position target) or its
-    speed no longer moves (a speed target), short of the target."""
+    speed no longer moves (a speed target), short of the target; or, a position target, if it
+    moves away from it at a speed that no longer changes, where nothing depends on the position
+    (no mode left to switch in time: the caller's; a lift its lower supply limit cannot hold fell
+    at a steady 0.072 m/s for 40,000 s of simulated time, until the work budget ran out)."""
     ev, target, mech = runner.ev, runner.run.mech.target, runner.run.mech
     accel, v = ev.at(x, p, z)["accel"], x[ev.i_speed]
     if target.kind == "position":
         still = abs(v) < 1e-9 * runner.fastest and abs(accel) * runner.t_char < 1e-9 * runner.fastest
+        if not still and v < 0 and abs(accel) * runner.t_char < 1e-9 * abs(v) and _speed_only(ev):
+            return (f"the mechanism moves away from the target at a steady {show(mech, -v, 'speed')} (at "
+                    f"{show(mech, x[ev.i_pos], 'position')}): it never gets there")
     else:
         still = abs(accel) * runner.t_char < 1e-9 * max(abs(v), 1e-12 * runner.free)
     if not still:
@@ -47,6 +54,15 @@ def settled(runner, x, z, p) -> str | None:
     what = (f"comes to rest at {show(mech, x[ev.i_pos], 'position')}" if target.kind == "position"
             else f"settles at {show(mech, v, 'speed')}")
     return f"the mechanism {what}, short of the target"
+
+
+def _speed_only(ev) -> bool:
+    """Whether the DAE depends on no position (no arm's gravity, no spring): a speed that no longer
+    changes then never does.  Once an Evaluator."""
+    if "_speed_only" not in ev.__dict__:
+        dae = ev.dae
+        ev.__dict__["_speed_only"] = not ca.depends_on(ca.vertcat(dae.odes, dae.algs), dae.x[ev.i_pos])
+    return ev.__dict__["_speed_only"]
 
 
 def _window(runner, x, z, t, span, p):
