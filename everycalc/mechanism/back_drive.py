@@ -166,8 +166,8 @@ def automata(system) -> tuple:
             # torque of exactly 0 (a coasting motor at rest) left both at the rounding's noise, and
             # IDAS's events switched back and forth at one instant (chatter).
             h = 1e-9 * comp.torque_scale
-            out.append(Automaton(
-                name="gearbox", parameters=(), modes={"pushing": (), "pulling": ()}, initial="pushing",
+            out.append(Automaton(   # by its gearbox's name: an FMU's indicators say whose (drive_gearbox.pulls)
+                name=n, parameters=(), modes={"pushing": (), "pulling": ()}, initial="pushing",
                 transitions=(Transition("pushing", "pulling", "pulls"), Transition("pulling", "pushing", "pushes")),
                 indicators={"pulls": lambda dae, t=tau_in, h=h: -dae.expr(t) - h,
                             "pushes": lambda dae, t=tau_in, h=h: dae.expr(t) - h}))

@@ -2,8 +2,9 @@
 for fmpy's Earley parse of each name: 3-4 ms a name) against fmpy's own grammar of structured
 names: every name the export accepts, fmpy accepts; names the export refuses are illegal, or
 legal but of a form EveryCalc never writes (quoted names, der(x, 2)).  And every name the
-interface gives a mechanism with two automata of one name (robot.toml with [brownout]: each
-LossyGearbox's, "gearbox[1].pulls") is one the export accepts: the export refused it."""
+interface gives robot.toml with [brownout] (a brownout automaton, two LossyGearboxes' by their
+names: "drive_gearbox.pulls"; two automata of one name are indexed, "slip[2].caught_up") is one
+the export accepts: the export refused the indexed names it then gave the gearboxes."""
 from types import SimpleNamespace
 
 from fmpy.validation import _validate_variable_names
@@ -39,6 +40,6 @@ def test_every_name_of_a_mechanism_with_two_automata_of_one_name_is_accepted():
     data = everycalc.toml_file.read_toml(MODELS / "robot.toml") | {"brownout": {}}
     iface = describe(everycalc.Mechanism.from_dict(data))
     names = [v.name for v in iface.variables]
-    assert "gearbox[2].pulls" in names
+    assert "drive_gearbox.pulls" in names and "elevator_gearbox.pushes" in names
     assert [n for n in names if not _STRUCTURED.fullmatch(n)] == []
     assert fmpy_problems(names) == []
