@@ -156,7 +156,9 @@ def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
         raise EveryCalcError(f"{path}: give a file name ending in .fmu.")
     # Its duties are inputs another model moves: every gearbox that loses power knows which way
     # power flows (back_drive.py), as a solve's does only where its file can back-drive it.
-    mech = with_varying_inputs(mech)
+    # (The default experiment is the file's run at full duty, where the two laws are one: its stop
+    # time from the mechanism as given, whose compiled run a solve has built already.)
+    given, mech = mech, with_varying_inputs(mech)
     if not path.parent.is_dir():
         raise EveryCalcError(f"{path}: folder {str(path.parent)!r} does not exist.")
     if fmi_version not in (2, 3):
@@ -175,7 +177,7 @@ def export_fmu(mech: Mechanism, path: str | Path, fmi_version: int = 3) -> Path:
         src.mkdir()
         token = _token(iface, ident, fmi_version)
         files = write_sources(iface, src, ident, token, fmi_version)
-        xml = model_description(iface, ident, token, fmi_version, _stop_time(mech))
+        xml = model_description(iface, ident, token, fmi_version, _stop_time(given))
         (root / "modelDescription.xml").write_bytes(xml)
         if fmi_version == 3:
             (src / "buildDescription.xml").write_bytes(build_description(ident))

@@ -55,8 +55,11 @@ def with_varying_inputs(mech: Mechanism) -> Mechanism:
     # A lossless one too: the FMU's efficiency is a start value, held at 1 there (back_drive.guards)
     if mech.built_from is None or not any(type(g) is c.Gearbox for g in mech.system.components.values()):
         return mech
-    data, si, components = mech.built_from
-    return Mechanism.from_dict(data, si=si, components=components, varying=True)
+    twin = mech.__dict__.get("_varying")   # built once a mechanism: its DAE and functions with it
+    if twin is None:
+        data, si, components = mech.built_from
+        twin = mech.__dict__["_varying"] = Mechanism.from_dict(data, si=si, components=components, varying=True)
+    return twin
 
 def inputs(mech: Mechanism) -> list[Input]:
     """The FMU's inputs: each controller's duty, then each push from outside."""
