@@ -118,7 +118,7 @@ def steady_state(mech: Mechanism, *, p: np.ndarray | None = None, check: bool = 
         if loaded is None:
             notes.append("the load keeps accelerating the mechanism: no running speed")
         elif loaded == 0.0:
-            notes.append("the load is at or above the stall load: the mechanism does not move")
+            notes.append("the load is at or above the stall load: the drive cannot move it forward (no running speed)")
         else:
             loaded_current = ev.at(ev.state(speed=loaded, p=p), p, guess=z_rest)["motor_current"]
     except NoOperatingPoint as e:
