@@ -330,14 +330,14 @@ def seed_gearboxes(mech) -> list[str]:
 
 
 def lossy_twin(mech):
-    """(data, si, components) of ``mech``'s twin: its file with back_efficiency given to its
-    gearbox ([gearbox], or a graph file's every Gearbox), the efficiency (the default's value;
-    ``twin_values`` keeps it so at a study's values)."""
+    """(data, si, components) of ``mech``'s twin: its file with back_efficiency given to each
+    gearbox without one ([gearbox], or a graph file's every Gearbox), the efficiency (the
+    default's value; ``twin_values`` keeps it so at a study's values)."""
     data, si, components = mech.built_from
     data = copy.deepcopy(data)
     tables = [t for t in data.get("components", {}).values() if isinstance(t, dict) and t.get("type") == "Gearbox"]
-    for gearbox in tables or [data.setdefault("gearbox", {})]:
-        gearbox["back_efficiency"] = gearbox.get("efficiency", 1.0)
+    for gearbox in tables or ([data.setdefault("gearbox", {})] if "kind" in data else []):
+        gearbox.setdefault("back_efficiency", gearbox.get("efficiency", 1.0))
     return data, si, components
 
 
@@ -356,12 +356,7 @@ def turning_twin(mech) -> tuple | None:
     # Lossless ones too: a study may give the efficiency (the twin's law is the seed's at 1)
     if mech.built_from is None or not any(isinstance(g, c.Gearbox) for g in mech.system.components.values()):
         return None
-    data, si, components = mech.built_from
-    data = copy.deepcopy(data)
-    tables = [t for t in data.get("components", {}).values() if isinstance(t, dict) and t.get("type") == "Gearbox"]
-    for gearbox in tables or ([data.setdefault("gearbox", {})] if "kind" in data else []):
-        gearbox.setdefault("back_efficiency", gearbox.get("efficiency", 1.0))
-    return data, si, components
+    return lossy_twin(mech)   # built within building("turning"): the TurningLossyGearbox
 
 
 def seed_twin(mech) -> tuple | None:
